@@ -1,0 +1,73 @@
+"""``dyngrid`` entry point.
+
+Each subcommand lives in its own module ``dyngrid.cli.cmd_<name>`` exposing
+
+* ``add_parser(subparsers)`` — registers the subcommand and its options (must import nothing heavy), and
+* ``run(args) -> int`` — does the work; heavy imports (numba kernels) happen inside ``run``.
+
+so ``dyngrid --help`` never waits for numba.  User mistakes raise :class:`dyngrid.errors.DyngridError`
+(or ``FileNotFoundError``/``PermissionError``); they are printed as one line ``dyngrid: error: ...`` with exit
+status 1, never a traceback.  Set ``DYNGRID_DEBUG=1`` to see the traceback anyway.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+
+#: Subcommand modules, in the order ``--help`` lists them.  Add one line per new command.
+COMMANDS = [
+    "dyngrid.cli.cmd_demo",
+    "dyngrid.cli.cmd_map",
+    "dyngrid.cli.cmd_localize",
+    "dyngrid.cli.cmd_bench",
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from dyngrid import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="dyngrid",
+        description="Lifelong 2D-laser localization in changing environments "
+                    "(dynamic occupancy grids, RBPF-HMM, MCL baselines, mapping, SLAM, benchmarks).")
+    parser.add_argument("--version", action="version", version=f"dyngrid {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        try:
+            mod = importlib.import_module(name)
+        except ModuleNotFoundError as err:  # a command still being written must not break the others
+            if err.name == name:
+                continue
+            raise
+        mod.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from dyngrid.errors import DyngridError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("dyngrid: interrupted", file=sys.stderr)
+        return 130
+    except (DyngridError, FileNotFoundError, PermissionError, IsADirectoryError) as err:
+        if os.environ.get("DYNGRID_DEBUG"):
+            raise
+        msg = str(err)
+        if isinstance(err, OSError) and err.filename is not None:
+            msg = f"{err.filename}: {err.strerror}"
+        print(f"dyngrid: error: {msg}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,32 @@
+"""One place for the numba policy (after stumpy's ``config.py``).
+
+Every kernel in dyngrid is decorated with ``@njit(**NJIT)`` or ``@njit(**NJIT_PARALLEL)``. Kernels are
+cached on disk (``cache=True``), so only the first call on a machine pays the compile.  ``fastmath`` stays
+off: the tests compare kernels with plain-numpy oracles at tight tolerances, and the inner loops are
+memory-bound anyway.
+
+Environment:
+    DYNGRID_THREADS   number of numba threads for the parallel kernels (default: all cores).
+"""
+
+from __future__ import annotations
+
+import os
+
+NJIT = dict(cache=True, nogil=True, fastmath=False)
+NJIT_PARALLEL = dict(cache=True, nogil=True, fastmath=False, parallel=True)
+
+#: Absolute tolerance used by tests comparing float64 kernels with their oracles.
+TEST_ATOL = 1e-9
+
+
+def set_threads(n: int | None = None) -> int:
+    """Set the number of numba threads (``None``: ``$DYNGRID_THREADS`` or all cores); return it."""
+    import numba
+
+    if n is None:
+        env = os.environ.get("DYNGRID_THREADS")
+        n = int(env) if env else numba.config.NUMBA_NUM_THREADS
+    n = max(1, min(int(n), numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(n)
+    return n

@@ -1,0 +1,1 @@
+"""Dynamic occupancy grid: one two-state hidden Markov model per cell."""

@@ -1,0 +1,1 @@
+"""Readers and writers: CARMEN logs, TUM trajectories, ROS map_server maps, relation files."""

@@ -1,0 +1,1 @@
+"""Occupancy mapping with known poses (log-odds)."""

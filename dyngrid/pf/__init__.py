@@ -1,0 +1,1 @@
+"""Particle filters: resampling, pose statistics, MCL and its baselines."""
