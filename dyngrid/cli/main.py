@@ -23,6 +23,8 @@ COMMANDS = [
     "dyngrid.cli.cmd_map",
     "dyngrid.cli.cmd_localize",
     "dyngrid.cli.cmd_bench",
+    "dyngrid.cli.cmd_evaluate",
+    "dyngrid.cli.cmd_slam",
 ]
 
 
