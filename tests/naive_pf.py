@@ -1,0 +1,81 @@
+"""Plain-numpy oracles for the particle-filter pieces (motion model, resampling, pose statistics).
+
+Slow and obviously correct; the numba kernels in ``dyngrid.motion`` and ``dyngrid.pf`` are tested against them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def wrap(a):
+    return (np.asarray(a, dtype=float) + np.pi) % (2 * np.pi) - np.pi
+
+
+def decompose(o0, o1, min_trans=0.01):
+    """Table 5.6 lines 2-4 with AMCL's pure-rotation rule."""
+    dx, dy = o1[0] - o0[0], o1[1] - o0[1]
+    trans = math.hypot(dx, dy)
+    rot1 = 0.0 if trans < min_trans else float(wrap(math.atan2(dy, dx) - o0[2]))
+    rot2 = float(wrap(o1[2] - o0[2] - rot1))
+    return rot1, trans, rot2
+
+
+def noise_rot(r):
+    return min(abs(r), abs(float(wrap(r - math.pi))))
+
+
+def variances(rot1, trans, rot2, alphas):
+    a1, a2, a3, a4 = alphas
+    r1, r2 = noise_rot(rot1), noise_rot(rot2)
+    return (a1 * r1 ** 2 + a2 * trans ** 2,
+            a3 * trans ** 2 + a4 * (r1 ** 2 + r2 ** 2),
+            a1 * r2 ** 2 + a2 * trans ** 2)
+
+
+def sample_odometry(poses, o0, o1, alphas, normals, min_trans=0.01):
+    """Table 5.6, one particle at a time."""
+    rot1, trans, rot2 = decompose(o0, o1, min_trans)
+    v1, vt, v2 = variances(rot1, trans, rot2, alphas)
+    out = np.empty_like(poses, dtype=float)
+    for i, (x, y, th) in enumerate(poses):
+        r1 = rot1 - math.sqrt(v1) * normals[i, 0]
+        tr = trans - math.sqrt(vt) * normals[i, 1]
+        r2 = rot2 - math.sqrt(v2) * normals[i, 2]
+        out[i] = (x + tr * math.cos(th + r1), y + tr * math.sin(th + r1), float(wrap(th + r1 + r2)))
+    return out
+
+
+def systematic_indexes(weights, u0):
+    """Table 4.4 (low-variance sampler) written the textbook way."""
+    n = len(weights)
+    out = np.empty(n, dtype=np.int64)
+    c = weights[0]
+    i = 0
+    for m in range(n):
+        u = (u0 + m) / n
+        while u >= c and i < n - 1:
+            i += 1
+            c += weights[i]
+        out[m] = i
+    return out
+
+
+def weighted_mean_pose(poses, w):
+    w = np.asarray(w, float) / np.sum(w)
+    x = float(np.sum(w * poses[:, 0]))
+    y = float(np.sum(w * poses[:, 1]))
+    th = math.atan2(float(np.sum(w * np.sin(poses[:, 2]))), float(np.sum(w * np.cos(poses[:, 2]))))
+    return np.array([x, y, th])
+
+
+def weighted_cov(poses, w):
+    w = np.asarray(w, float) / np.sum(w)
+    m = weighted_mean_pose(poses, w)
+    c = np.zeros((3, 3))
+    for p, wi in zip(poses, w):
+        r = np.array([p[0] - m[0], p[1] - m[1], float(wrap(p[2] - m[2]))])
+        c += wi * np.outer(r, r)
+    return c
