@@ -71,6 +71,8 @@ class ScanLog:
         Path of the file read.
     lines : (N,) int64
         1-based line number of each scan in ``source`` (for error messages).
+    skipped : int
+        Lines skipped by a lenient read (0 for a strict read, which raises instead).
     """
 
     timestamps: np.ndarray
@@ -84,6 +86,7 @@ class ScanLog:
     params: dict = field(default_factory=dict)
     source: str | None = None
     lines: np.ndarray | None = None
+    skipped: int = 0
 
     def __len__(self) -> int:
         return int(self.ranges.shape[0])
