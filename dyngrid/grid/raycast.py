@@ -1,0 +1,482 @@
+"""Ray casting on occupancy grids: exact grid traversal, exact sphere tracing, approximate marching.
+
+Convention (all methods, and the oracle ``tests/naive_raycast.py``)
+-------------------------------------------------------------------
+A ray starts at world point ``p0 = (x, y)`` [m] and runs along the unit direction ``u = (cos φ, sin φ)``.
+Cell ``(iy, ix)`` is the square ``[ox + ix·r, ox + (ix+1)·r) × [oy + iy·r, oy + (iy+1)·r)``
+(see :class:`dyngrid.grid.GridMap`).  The expected range is
+
+    ẑ = min( max_range,  inf{ t ≥ 0 : p0 + t·u lies in an occupied cell the ray *enters* } )
+
+i.e. the distance [m] from ``p0`` to the **entry point of the first occupied cell** crossed, where a cell
+counts as crossed when the ray runs through its interior over a parameter interval longer than
+``TIE_EPS`` cells (a ray through a cell's corner only, within that tolerance, does not hit it: corner ties
+step diagonally).  Further:
+
+* the start cell is ``(floor(gy), floor(gx))``; if it is occupied, ẑ = 0;
+* a start point outside the map, a ray that leaves the map before hitting, or ẑ ≥ ``max_range``
+  all give exactly ``max_range``.
+
+Methods
+-------
+``"dda"``
+    Amanatides & Woo (1987), "A fast voxel traversal algorithm for ray tracing", Eurographics: visit the
+    cells along the ray in order; every boundary crossing ``t = (b − g)/u`` is computed directly from the
+    integer boundary ``b`` (no accumulated ``tMax += tDelta`` drift).
+``"exact"`` (default)
+    The same traversal, but in free space it jumps ahead by the conservative free radius of the current
+    cell (:func:`dyngrid.grid.distance.skip_field`: no occupied cell lies within that many cells of any
+    point of the cell) — sphere tracing (Hart 1996) — and falls back to the Amanatides–Woo steps near
+    obstacles.  Because a jump never passes an occupied cell and the final crossing is computed by the same
+    boundary formula, the result is *bit-identical* to ``"dda"`` (tested).
+``"march"``
+    Plain sphere tracing (as range_libc's ``RayMarching``): step by ``max(D − √2, 1)`` cells, ``D`` the
+    centre-to-centre distance of the current cell, until the point stands in an occupied cell.
+    Approximate: it overshoots the entry point by up to about one cell, and the unit steps near obstacles
+    may clip through the corner of an obstacle (then the error is large; rare).
+
+Kernels take only arrays and scalars (``occ`` uint8 (H, W) with 1 = occupied, ``skip`` uint8 (H, W),
+``geom`` = float64 ``[origin_x, origin_y, resolution, max_range]``), so a caller with its own occupancy
+(e.g. a particle's predicted map in the RBPF-HMM) can call :func:`cast_ray_exact` / :func:`cast_ray_dda`
+inside its own ``@njit`` kernel.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from dyngrid.config import NJIT, NJIT_PARALLEL
+from dyngrid.errors import InputError, OptionError
+
+#: Two boundary crossings closer than this [cells] count as one corner crossing (diagonal step).
+TIE_EPS = 1e-9
+
+#: Smallest free radius [cells] worth a jump; below it an Amanatides–Woo step is cheaper.
+JUMP_MIN = 2
+
+METHODS = ("exact", "dda", "march")
+
+_INF = np.inf
+
+
+# --------------------------------------------------------------------------------------------- kernels
+@njit(**NJIT)
+def cast_cells_dda(occ, gx, gy, c, s, max_t):
+    """Amanatides–Woo traversal in grid units.
+
+    Parameters
+    ----------
+    occ : uint8 (H, W)
+        1 where occupied.
+    gx, gy : float
+        Start point in grid units (``(x − ox)/r``) [cells].
+    c, s : float
+        Unit direction.
+    max_t : float
+        Max range [cells].
+
+    Returns
+    -------
+    float
+        Ray parameter [cells] of the entry point of the first occupied cell, or ``max_t`` when none is
+        entered before ``max_t`` or the map border.
+    """
+    H, W = occ.shape
+    if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
+        return max_t
+    ix = int(math.floor(gx))
+    iy = int(math.floor(gy))
+    if occ[iy, ix] != 0:
+        return 0.0
+    stepx = 1 if c > 0.0 else (-1 if c < 0.0 else 0)
+    stepy = 1 if s > 0.0 else (-1 if s < 0.0 else 0)
+    invx = 1.0 / c if stepx != 0 else 0.0
+    invy = 1.0 / s if stepy != 0 else 0.0
+    # next grid lines crossed (floats holding integers); t = (b − g)/u computed afresh at every crossing
+    bx = ix + (1.0 if stepx > 0 else 0.0)
+    by = iy + (1.0 if stepy > 0 else 0.0)
+    tx = (bx - gx) * invx if stepx != 0 else _INF
+    ty = (by - gy) * invy if stepy != 0 else _INF
+    while True:
+        if tx < ty - TIE_EPS:
+            t = tx
+            ix += stepx
+            bx += stepx
+            tx = (bx - gx) * invx
+        elif ty < tx - TIE_EPS:
+            t = ty
+            iy += stepy
+            by += stepy
+            ty = (by - gy) * invy
+        else:  # through a corner: step diagonally
+            t = tx if tx < ty else ty
+            ix += stepx
+            iy += stepy
+            bx += stepx
+            by += stepy
+            tx = (bx - gx) * invx
+            ty = (by - gy) * invy
+        if t >= max_t or ix < 0 or ix >= W or iy < 0 or iy >= H:
+            return max_t
+        if occ[iy, ix] != 0:
+            return t
+
+
+@njit(**NJIT)
+def cast_cells_exact(code, gx, gy, c, s, max_t):
+    """Exact sphere tracing in grid units: jumps by the free radius in free space, Amanatides–Woo near
+    obstacles.
+
+    Parameters
+    ----------
+    code : uint8 (H+2, W+2)
+        :func:`ray_code` of the occupied grid: the map with a one-cell frame, 0 = occupied,
+        255 = outside the map, else 1 + the free radius of :func:`dyngrid.grid.distance.skip_field`.
+    gx, gy, c, s, max_t
+        As :func:`cast_cells_dda` (``gx, gy`` relative to the map's corner, not to the frame's).
+
+    Returns
+    -------
+    float
+        Bit-identical to :func:`cast_cells_dda` on the same occupancy.
+    """
+    H = code.shape[0] - 2
+    W = code.shape[1] - 2
+    if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
+        return max_t
+    stride = code.shape[1]
+    ix = int(gx)  # gx >= 0: truncation is floor
+    iy = int(gy)
+    flat = code.ravel()
+    idx = (iy + 1) * stride + ix + 1
+    v = flat[idx]
+    if v == 0:
+        return 0.0
+    stepx = 1 if c > 0.0 else (-1 if c < 0.0 else 0)
+    stepy = 1 if s > 0.0 else (-1 if s < 0.0 else 0)
+    invx = 1.0 / c if stepx != 0 else 0.0
+    invy = 1.0 / s if stepy != 0 else 0.0
+    dbx = 1.0 if stepx > 0 else 0.0
+    dby = 1.0 if stepy > 0 else 0.0
+    didx_y = stepy * stride
+    # next grid lines crossed, as floats; crossing parameters come from them directly
+    bx = ix + dbx
+    by = iy + dby
+    tx = (bx - gx) * invx if stepx != 0 else _INF
+    ty = (by - gy) * invy if stepy != 0 else _INF
+    t = 0.0
+    while True:
+        if v > JUMP_MIN:
+            # no occupied cell within v-1 cells of any point of this cell: the segment [t, t+v-1] is free
+            t += v - 1
+            if t >= max_t:
+                return max_t
+            px = gx + t * c
+            py = gy + t * s
+            if not (px >= 0.0 and px < W and py >= 0.0 and py < H):
+                return max_t
+            ix = int(px)
+            iy = int(py)
+            idx = (iy + 1) * stride + ix + 1
+            bx = ix + dbx
+            by = iy + dby
+            if stepx != 0:
+                tx = (bx - gx) * invx
+            if stepy != 0:
+                ty = (by - gy) * invy
+            v = flat[idx]
+            continue
+        if tx < ty - TIE_EPS:
+            t = tx
+            idx += stepx
+            bx += stepx
+            tx = (bx - gx) * invx
+        elif ty < tx - TIE_EPS:
+            t = ty
+            idx += didx_y
+            by += stepy
+            ty = (by - gy) * invy
+        else:  # through a corner: step diagonally
+            t = tx if tx < ty else ty
+            idx += stepx + didx_y
+            bx += stepx
+            by += stepy
+            tx = (bx - gx) * invx
+            ty = (by - gy) * invy
+        if t >= max_t:
+            return max_t
+        v = flat[idx]
+        if v == 0:
+            return t
+        if v == 255:
+            return max_t
+
+
+@njit(**NJIT)
+def cast_cells_march(occ, dist, gx, gy, c, s, max_t):
+    """Approximate sphere tracing in grid units on a step field ``dist`` [cells].
+
+    Steps by ``dist`` of the current cell (:attr:`RayCaster.march_step`: ``max(D − √2, 1)``) until the point
+    stands in an occupied cell and returns that ray parameter; ``max_t`` when it leaves the map or passes
+    ``max_t``.
+    """
+    H, W = occ.shape
+    t = 0.0
+    while True:
+        px = gx + t * c
+        py = gy + t * s
+        if not (px >= 0.0 and px < W and py >= 0.0 and py < H):
+            return max_t
+        ix = int(px)
+        iy = int(py)
+        if occ[iy, ix] != 0:
+            return t
+        t += dist[iy, ix]
+        if t >= max_t:
+            return max_t
+
+
+@njit(**NJIT)
+def _to_metres(t, max_t, geom):
+    if t >= max_t:
+        return geom[3]
+    r = t * geom[2]
+    return r if r < geom[3] else geom[3]
+
+
+@njit(**NJIT)
+def cast_ray_exact(code, geom, x, y, c, s):
+    """Expected range [m] from world point ``(x, y)`` [m] along unit direction ``(c, s)`` (exact method).
+
+    ``code`` is :func:`ray_code` of the occupancy, ``geom`` = ``[origin_x, origin_y, resolution,
+    max_range]`` (float64, [m]).  For use inside other kernels (sensor models, RBPF); see the module
+    docstring for the convention.
+    """
+    inv = 1.0 / geom[2]
+    max_t = geom[3] * inv
+    t = cast_cells_exact(code, (x - geom[0]) * inv, (y - geom[1]) * inv, c, s, max_t)
+    return _to_metres(t, max_t, geom)
+
+
+@njit(**NJIT)
+def cast_ray_dda(occ, geom, x, y, c, s):
+    """Expected range [m] by plain Amanatides–Woo traversal (no distance field needed)."""
+    inv = 1.0 / geom[2]
+    max_t = geom[3] * inv
+    t = cast_cells_dda(occ, (x - geom[0]) * inv, (y - geom[1]) * inv, c, s, max_t)
+    return _to_metres(t, max_t, geom)
+
+
+@njit(**NJIT)
+def cast_ray_march(occ, dist, geom, x, y, c, s):
+    """Expected range [m] by approximate sphere tracing on the step field ``dist`` [cells]."""
+    inv = 1.0 / geom[2]
+    max_t = geom[3] * inv
+    t = cast_cells_march(occ, dist, (x - geom[0]) * inv, (y - geom[1]) * inv, c, s, max_t)
+    return _to_metres(t, max_t, geom)
+
+
+@njit(**NJIT)
+def ray_direction(ct, st, ca, sa):
+    """Direction ``(cos(θ+α), sin(θ+α))`` from ``cos θ, sin θ, cos α, sin α`` (no trig per ray)."""
+    return ct * ca - st * sa, st * ca + ct * sa
+
+
+@njit(**NJIT_PARALLEL)
+def cast_batch(occ, code, dist, geom, method, poses, cos_a, sin_a, out):
+    """Cast all beams from all poses into ``out`` (N, B) [m]; ``prange`` over poses.
+
+    Parameters
+    ----------
+    occ : uint8 (H, W)
+        1 = occupied (methods 1 and 2).
+    code : uint8 (H+2, W+2)
+        :func:`ray_code` (method 0).
+    dist : float32 (H, W)
+        Step field of the marcher [cells] (method 2, :attr:`RayCaster.march_step`).
+    geom : float64 (4,)
+        ``[origin_x, origin_y, resolution, max_range]``.
+    method : int
+        0 exact, 1 dda, 2 march.
+    poses : float64 (N, 3)
+        Laser poses ``(x [m], y [m], θ [rad])``.
+    cos_a, sin_a : float64 (B,)
+        Cosine and sine of the beam bearings in the laser frame.
+    out : float64 (N, B)
+    """
+    n = poses.shape[0]
+    nb = cos_a.shape[0]
+    inv = 1.0 / geom[2]
+    max_t = geom[3] * inv
+    for i in prange(n):
+        gx = (poses[i, 0] - geom[0]) * inv
+        gy = (poses[i, 1] - geom[1]) * inv
+        ct = math.cos(poses[i, 2])
+        st = math.sin(poses[i, 2])
+        for j in range(nb):
+            c, s = ray_direction(ct, st, cos_a[j], sin_a[j])
+            if method == 0:
+                t = cast_cells_exact(code, gx, gy, c, s, max_t)
+            elif method == 1:
+                t = cast_cells_dda(occ, gx, gy, c, s, max_t)
+            else:
+                t = cast_cells_march(occ, dist, gx, gy, c, s, max_t)
+            out[i, j] = _to_metres(t, max_t, geom)
+
+
+# ---------------------------------------------------------------------------------------------- front
+def ray_code(occupied, skip=None) -> np.ndarray:
+    """The fast kernel's grid: occupancy and free radius in one uint8 array with a one-cell frame.
+
+    Parameters
+    ----------
+    occupied : array_like of bool (H, W)
+    skip : uint8 (H, W), optional
+        :func:`dyngrid.grid.distance.skip_field` of ``occupied`` when already computed.
+
+    Returns
+    -------
+    uint8 (H+2, W+2)
+        ``code[iy+1, ix+1]`` is 0 for an occupied cell, else ``1 + min(skip, 253)``; the frame is 255
+        ("outside"), so the traversal needs no bounds test per step.
+    """
+    from dyngrid.grid.distance import skip_field
+
+    occ = np.asarray(occupied, dtype=bool)
+    if skip is None:
+        skip = skip_field(occ)
+    code = np.full((occ.shape[0] + 2, occ.shape[1] + 2), 255, dtype=np.uint8)
+    inner = (1 + np.minimum(np.asarray(skip, dtype=np.int64), 253)).astype(np.uint8)
+    inner[occ] = 0
+    code[1:-1, 1:-1] = inner
+    return code
+
+
+def _method_code(method: str) -> int:
+    if method not in METHODS:
+        raise OptionError(f"unknown ray casting method {method!r}; choose one of {', '.join(METHODS)}")
+    return {"exact": 0, "dda": 1, "march": 2}[method]
+
+
+def check_poses(poses, name: str = "laser_poses") -> np.ndarray:
+    """``(N, 3)`` float64 C-contiguous finite poses, else :class:`InputError` naming the first bad row."""
+    p = np.asarray(poses, dtype=np.float64)
+    if p.ndim == 1 and p.shape == (3,):
+        p = p[None, :]
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise InputError(f"expected an (N, 3) array of poses [m, m, rad], got shape {p.shape}", field=name)
+    bad = ~np.isfinite(p).all(axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InputError(f"pose {i} is not finite: {p[i].tolist()}", field=f"{name}[{i}]")
+    return np.ascontiguousarray(p)
+
+
+def check_angles(angles, name: str = "angles") -> np.ndarray:
+    """``(B,)`` float64 finite bearings [rad], else :class:`InputError`."""
+    a = np.asarray(angles, dtype=np.float64)
+    if a.ndim != 1:
+        raise InputError(f"expected a 1-D array of beam bearings [rad], got shape {a.shape}", field=name)
+    bad = ~np.isfinite(a)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InputError(f"bearing {i} is not finite: {a[i]!r}", field=f"{name}[{i}]")
+    return np.ascontiguousarray(a)
+
+
+class RayCaster:
+    """Expected ranges on a fixed occupancy grid, batched over poses × beams.
+
+    Parameters
+    ----------
+    gridmap : dyngrid.grid.GridMap
+    threshold : float
+        A cell is occupied for ray casting when ``prob > threshold`` (0.6, as in Tipaldi et al. 2013).
+    max_range : float
+        Sensor max range [m]; rays leaving the map or reaching it return exactly ``max_range``.
+    method : {"exact", "dda", "march"}
+        See the module docstring; ``"exact"`` and ``"dda"`` give identical results.
+    unknown_occupied : bool
+        Count unknown (NaN) cells as obstacles (AMCL does); default False: unknown is passable.
+    occupied : array_like of bool, optional
+        Use this mask (shape of the map) instead of thresholding ``gridmap.prob``.
+
+    Attributes
+    ----------
+    occ : uint8 (H, W)
+        1 = occupied.
+    skip : uint8 (H, W)
+        Conservative free radius [cells] (:func:`dyngrid.grid.distance.skip_field`).
+    code : uint8 (H+2, W+2)
+        :func:`ray_code`, the grid of the exact kernel.
+    dist_cells : float32 (H, W)
+        Centre-to-centre distance to the nearest occupied cell [cells].
+    march_step : float32 (H, W)
+        ``max(dist_cells − √2, 1)``, the step of the approximate marcher [cells].
+    geom : float64 (4,)
+        ``[origin_x, origin_y, resolution, max_range]`` for the kernels.
+    """
+
+    def __init__(self, gridmap, threshold: float = 0.6, max_range: float = 30.0, method: str = "exact",
+                 unknown_occupied: bool = False, occupied=None):
+        from dyngrid.grid.distance import SKIP_MAX, distance_field_cells, skip_field
+
+        self._method = _method_code(method)
+        self.method = method
+        if not (np.isfinite(threshold) and 0.0 <= threshold <= 1.0):
+            raise OptionError(f"ray casting threshold must lie in [0, 1], got {threshold!r}")
+        if not (np.isfinite(max_range) and max_range > 0.0):
+            raise OptionError(f"max_range must be a positive number of metres, got {max_range!r}")
+        self.gridmap = gridmap
+        self.threshold = float(threshold)
+        self.max_range = float(max_range)
+        if occupied is None:
+            occupied = gridmap.occupied_mask(self.threshold, unknown_occupied=unknown_occupied)
+        occupied = np.asarray(occupied, dtype=bool)
+        if occupied.shape != gridmap.shape:
+            raise InputError(f"occupied mask has shape {occupied.shape}, the map {gridmap.shape}",
+                             gridmap.source, field="occupied")
+        self.occ = np.ascontiguousarray(occupied, dtype=np.uint8)
+        d = distance_field_cells(occupied)
+        self.skip = skip_field(occupied, d)
+        self.code = ray_code(occupied, self.skip)
+        self.dist_cells = np.ascontiguousarray(np.minimum(d, 2.0 * SKIP_MAX), dtype=np.float32)
+        self.march_step = np.maximum(self.dist_cells - np.float32(np.sqrt(2.0)), np.float32(1.0))
+        ox, oy, _ = gridmap.origin
+        self.geom = np.array([ox, oy, gridmap.resolution, self.max_range], dtype=np.float64)
+
+    def cast(self, laser_poses, angles, out=None) -> np.ndarray:
+        """Expected ranges [m] of every beam from every laser pose.
+
+        Parameters
+        ----------
+        laser_poses : array_like (N, 3)
+            Laser poses in the world ``(x [m], y [m], θ [rad])``.
+        angles : array_like (B,)
+            Beam bearings in the laser frame [rad].
+        out : ndarray (N, B) float64, optional
+            Written in place when given.
+
+        Returns
+        -------
+        ndarray (N, B) float64
+            In ``[0, max_range]``.
+        """
+        p = check_poses(laser_poses)
+        a = check_angles(angles)
+        shape = (p.shape[0], a.shape[0])
+        if out is None:
+            out = np.empty(shape, dtype=np.float64)
+        elif out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
+            raise InputError(f"out must be a C-contiguous float64 array of shape {shape}", field="out")
+        cast_batch(self.occ, self.code, self.march_step, self.geom, self._method, p, np.cos(a), np.sin(a), out)
+        return out
+
+    def cast_rays(self, x, y, bearing) -> np.ndarray:
+        """Expected ranges [m] of single rays from world points ``x, y`` [m] at world bearings [rad]."""
+        x, y, b = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float), np.asarray(bearing, float))
+        poses = np.stack([x.ravel(), y.ravel(), b.ravel()], axis=1)
+        return self.cast(poses, np.zeros(1))[:, 0].reshape(x.shape)
