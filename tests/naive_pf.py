@@ -79,3 +79,30 @@ def weighted_cov(poses, w):
         r = np.array([p[0] - m[0], p[1] - m[1], float(wrap(p[2] - m[2]))])
         c += wi * np.outer(r, r)
     return c
+
+
+class NaiveBZSensor:
+    """Blake–Zisserman beam likelihood in plain numpy over a ray caster (test double for the MCL tests).
+
+    ``log p(z | x) = Σ_b log(exp(−d_b²/σ²) + ε)``, ε = exp(−d_c²/σ²), max-range readings skipped.
+    """
+
+    def __init__(self, caster, sigma=0.2, crossover=1.0):
+        self.caster = caster
+        self.sigma = sigma
+        self.log_eps = -(crossover ** 2) / sigma ** 2
+        self.calls = 0
+
+    def log_likelihood(self, laser_poses, ranges, angles, beam_mask=None):
+        self.calls += 1
+        zhat = self.caster.cast(laser_poses, angles)
+        return self.log_likelihood_expected(zhat, ranges, beam_mask)
+
+    def log_likelihood_expected(self, zhat, ranges, beam_mask=None):
+        ranges = np.asarray(ranges, float)
+        use = ranges < self.caster.max_range
+        if beam_mask is not None:
+            use &= np.asarray(beam_mask, bool)
+        s = (ranges[None, :] - zhat) ** 2 / self.sigma ** 2
+        ll = np.logaddexp(-s, self.log_eps)
+        return np.sum(ll[:, use], axis=1)

@@ -1,0 +1,287 @@
+"""Monte Carlo localization, *Probabilistic Robotics* Table 8.2, as an orchestrator of pure steps.
+
+One filter update (:meth:`MCL.update`) is::
+
+    x_t^[i]  ~ sample_motion_model_odometry(u_t, x_{t-1}^[i])        (Table 5.6, dyngrid.motion.odometry)
+    log w^[i] += weigher(x_t^[i] ⊕ laser_offset, z_t)                  (sensor model, e.g. BZ beam model)
+    normalise in log space (subtract the max, exponentiate, divide by the sum)
+    resample (low-variance, Table 4.4) when N_eff < ratio·N            (dyngrid.pf.resample)
+    estimate = weighted mean pose (circular heading) and covariance    (dyngrid.pf.stats)
+
+As in AMCL the filter only updates when the odometry moved at least ``update_min_d`` [m] or turned
+``update_min_a`` [rad] since the last update; both 0 means "every scan".  The motion since the last update is
+then applied in one sample (AMCL does the same).  Initialisation is uniform over the map's free cells
+(global localization) or Gaussian around a pose (tracking; the paper uses covariance diag(1, 1, 0.5)).
+
+The sensor is pluggable: anything with ``log_likelihood(laser_poses (N,3), ranges (B,), angles (B,),
+beam_mask=None) -> (N,)`` (see :class:`SensorWeigher`), or a *weigher* object
+``weigher(laser_poses, ranges, angles, weights) -> (N,) log-likelihoods`` for methods that need the
+particle weights (e.g. the per-scan beam rejection of :mod:`dyngrid.pf.methods`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from dyngrid.config import NJIT
+from dyngrid.errors import InputError, OptionError
+from dyngrid.motion.odometry import OdometryMotionConfig, sample_motion_model_odometry
+from dyngrid.pf.resample import RESAMPLERS, neff, resample_indexes
+from dyngrid.pf.stats import weighted_mean_and_covariance
+
+
+@dataclass(frozen=True)
+class MCLConfig:
+    """Filter options.
+
+    Parameters
+    ----------
+    particles : int
+        Number of particles N (fixed; no KLD adaptation).
+    resample_ratio : float
+        Resample when ``N_eff < resample_ratio · N`` (0.5); 1 resamples at every update.
+    resampler : str
+        ``"systematic"`` (low-variance, default), ``"stratified"`` or ``"multinomial"``.
+    update_min_d : float
+        Filter update after this much odometric translation [m] (dyngrid default 0.1 m; AMCL 0.2 m).
+    update_min_a : float
+        ... or this much rotation [rad] (dyngrid default 0.1 rad; AMCL π/6).  Both 0: every scan.
+    init_cov : tuple of 3 floats
+        Diagonal of the Gaussian initial covariance for tracking [m², m², rad²] (the paper: 1, 1, 0.5).
+    """
+
+    particles: int = 500
+    resample_ratio: float = 0.5
+    resampler: str = "systematic"
+    update_min_d: float = 0.1
+    update_min_a: float = 0.1
+    init_cov: tuple = (1.0, 1.0, 0.5)
+
+    def __post_init__(self):
+        if not (isinstance(self.particles, (int, np.integer)) and self.particles >= 1):
+            raise OptionError(f"particles must be a positive integer, got {self.particles!r}")
+        if not (0.0 <= self.resample_ratio <= 1.0):
+            raise OptionError(f"resample_ratio must lie in [0, 1], got {self.resample_ratio!r}")
+        if self.resampler not in RESAMPLERS:
+            raise OptionError(f"unknown resampler {self.resampler!r}; valid: {', '.join(RESAMPLERS)}")
+        if not (self.update_min_d >= 0 and self.update_min_a >= 0):
+            raise OptionError("update_min_d and update_min_a must be >= 0")
+        if len(self.init_cov) != 3 or not all(v >= 0 for v in self.init_cov):
+            raise OptionError(f"init_cov must be 3 variances >= 0, got {self.init_cov!r}")
+
+
+class SensorWeigher:
+    """Adapter: a sensor model with ``log_likelihood(laser_poses, ranges, angles, beam_mask=None)``."""
+
+    def __init__(self, sensor):
+        if not hasattr(sensor, "log_likelihood"):
+            raise OptionError(f"{type(sensor).__name__} has no log_likelihood(laser_poses, ranges, angles)")
+        self.sensor = sensor
+
+    def __call__(self, laser_poses, ranges, angles, weights):
+        return self.sensor.log_likelihood(laser_poses, ranges, angles)
+
+
+@njit(**NJIT)
+def _laser_poses_kernel(poses: np.ndarray, off: np.ndarray, out: np.ndarray) -> None:
+    """``out[i] = poses[i] ⊕ off`` (laser pose of each particle)."""
+    c0 = off[0]
+    c1 = off[1]
+    for i in range(poses.shape[0]):
+        c = math.cos(poses[i, 2])
+        s = math.sin(poses[i, 2])
+        out[i, 0] = poses[i, 0] + c * c0 - s * c1
+        out[i, 1] = poses[i, 1] + s * c0 + c * c1
+        t = poses[i, 2] + off[2]
+        out[i, 2] = math.pi - ((math.pi - t) % (2.0 * math.pi))
+
+
+@njit(**NJIT)
+def _normalise_log_kernel(log_w_prev: np.ndarray, loglik: np.ndarray, w_out: np.ndarray) -> float:
+    """``w ∝ w_prev · exp(loglik)`` computed in log space; returns the log of the mean likelihood
+    ``log Σ w_prev·exp(loglik)`` (the scan's marginal likelihood), −inf when all are −inf/NaN."""
+    n = loglik.shape[0]
+    m = -math.inf
+    for i in range(n):
+        v = log_w_prev[i] + loglik[i]
+        if v > m:  # NaN compares False: never the max
+            m = v
+    if m == -math.inf:
+        return -math.inf
+    s = 0.0
+    for i in range(n):
+        v = log_w_prev[i] + loglik[i]
+        e = math.exp(v - m) if v == v else 0.0
+        w_out[i] = e
+        s += e
+    for i in range(n):
+        w_out[i] /= s
+    return m + math.log(s)
+
+
+def select_beams(num_beams: int, beams: int | None) -> np.ndarray:
+    """Indexes of ``beams`` evenly spread beams out of ``num_beams`` (all when ``None`` or larger)."""
+    if beams is None or beams >= num_beams:
+        return np.arange(num_beams)
+    if beams < 1:
+        raise OptionError(f"beams must be >= 1, got {beams}")
+    return np.unique(np.round(np.linspace(0, num_beams - 1, int(beams))).astype(np.int64))
+
+
+@dataclass
+class UpdateInfo:
+    """What one call of :meth:`MCL.update` did."""
+
+    updated: bool
+    resampled: bool = False
+    neff: float = float("nan")
+    log_marginal: float = float("nan")
+
+
+class MCL:
+    """Monte Carlo localization (Table 8.2) over a fixed map.
+
+    Parameters
+    ----------
+    gridmap : dyngrid.grid.GridMap
+        Used for the uniform initialisation over free cells.
+    weigher : callable or sensor model
+        ``weigher(laser_poses, ranges, angles, weights) -> (N,)`` log-likelihoods, or a sensor model with
+        ``log_likelihood(...)`` (wrapped in :class:`SensorWeigher`).
+    angles : (B,) array
+        Bearings of the beams given to :meth:`update` in the laser frame [rad].
+    laser_offset : (3,) array
+        Laser pose in the robot frame.
+    motion : OdometryMotionConfig
+    config : MCLConfig
+    rng : numpy.random.Generator
+        The filter's only source of randomness.
+    """
+
+    def __init__(self, gridmap, weigher, angles, laser_offset=(0.0, 0.0, 0.0),
+                 motion: OdometryMotionConfig = OdometryMotionConfig(), config: MCLConfig = MCLConfig(),
+                 rng: np.random.Generator | None = None):
+        if rng is None:
+            raise OptionError("MCL needs a numpy.random.Generator (rng=np.random.default_rng(seed))")
+        self.gridmap = gridmap
+        self.weigher = weigher if not hasattr(weigher, "log_likelihood") else SensorWeigher(weigher)
+        self.angles = np.ascontiguousarray(angles, dtype=np.float64)
+        self.laser_offset = np.asarray(laser_offset, dtype=np.float64).reshape(3)
+        self.motion = motion
+        self.config = config
+        self.rng = rng
+        n = config.particles
+        self.particles = np.zeros((n, 3))
+        self.weights = np.full(n, 1.0 / n)
+        self._laser = np.empty((n, 3))
+        self._odom_last: np.ndarray | None = None
+        self.mean = np.full(3, np.nan)
+        self.cov = np.full((3, 3), np.nan)
+        self.updates = 0
+        self.resamples = 0
+
+    # ------------------------------------------------------------------ initialisation
+    def init_uniform(self, free=None) -> None:
+        """Global localization: particles uniform over the free cells, heading uniform in (−π, π]."""
+        free = self.gridmap.free_mask() if free is None else np.asarray(free, dtype=bool)
+        iy, ix = np.nonzero(free)
+        if iy.size == 0:
+            raise InputError("the map has no free cells to spread particles over", self.gridmap.source,
+                             field="free_thresh")
+        n = self.config.particles
+        k = self.rng.integers(0, iy.size, n)
+        r = self.gridmap.resolution
+        ox, oy, _ = self.gridmap.origin
+        u = self.rng.random((n, 3))
+        self.particles[:, 0] = ox + (ix[k] + u[:, 0]) * r
+        self.particles[:, 1] = oy + (iy[k] + u[:, 1]) * r
+        self.particles[:, 2] = math.pi - 2.0 * math.pi * u[:, 2]
+        self.weights[:] = 1.0 / n
+        self._estimate()
+
+    def init_gaussian(self, mean, cov=None) -> None:
+        """Tracking: particles ~ N(mean, cov) (default ``diag(config.init_cov)``), headings wrapped."""
+        mean = np.asarray(mean, dtype=np.float64).reshape(3)
+        if not np.all(np.isfinite(mean)):
+            raise InputError(f"initial pose must be finite, got {mean.tolist()}", field="init")
+        cov = np.diag(self.config.init_cov) if cov is None else np.asarray(cov, dtype=np.float64)
+        n = self.config.particles
+        z = self.rng.standard_normal((n, 3))
+        L = np.linalg.cholesky(cov + 1e-15 * np.eye(3))
+        self.particles[:] = mean + z @ L.T
+        self.particles[:, 2] = np.pi - np.mod(np.pi - self.particles[:, 2], 2 * np.pi)
+        self.weights[:] = 1.0 / n
+        self._estimate()
+
+    # --------------------------------------------------------------------------- steps
+    def predict(self, odom_prev, odom_curr) -> None:
+        """Move every particle by the sampled odometry increment (Table 5.6)."""
+        sample_motion_model_odometry(self.particles, odom_prev, odom_curr, self.motion, self.rng,
+                                     out=self.particles)
+
+    def laser_poses(self) -> np.ndarray:
+        """World poses of the laser of every particle ``(N, 3)``."""
+        _laser_poses_kernel(self.particles, self.laser_offset, self._laser)
+        return self._laser
+
+    def weight(self, ranges) -> float:
+        """Multiply the weights by the scan likelihood (normalised in log space); returns log p(z | ·)."""
+        loglik = np.asarray(self.weigher(self.laser_poses(), ranges, self.angles, self.weights),
+                            dtype=np.float64)
+        if loglik.shape != self.weights.shape:
+            raise OptionError(f"sensor returned shape {loglik.shape}, expected {self.weights.shape}")
+        with np.errstate(divide="ignore"):
+            lw = np.log(self.weights)
+        lm = _normalise_log_kernel(lw, loglik, self.weights)
+        if not math.isfinite(lm):  # no particle explains the scan at all: keep the prior weights
+            self.weights[:] = 1.0 / self.weights.size
+        return float(lm)
+
+    def resample_if_needed(self) -> tuple[bool, float]:
+        """Low-variance resampling when ``N_eff < ratio·N``; returns (resampled, N_eff before)."""
+        ne = neff(self.weights)
+        if self.config.resample_ratio >= 1.0 or ne < self.config.resample_ratio * self.weights.size:
+            idx = resample_indexes(self.weights, self.rng, self.config.resampler)
+            self.particles[:] = self.particles[idx]
+            self.weights[:] = 1.0 / self.weights.size
+            self.resamples += 1
+            return True, ne
+        return False, ne
+
+    def _estimate(self) -> None:
+        self.mean, self.cov = weighted_mean_and_covariance(self.particles, self.weights)
+
+    # -------------------------------------------------------------------------- update
+    def moved_enough(self, odom) -> bool:
+        """AMCL's update rule: translation ≥ update_min_d or |rotation| ≥ update_min_a since the last update."""
+        if self._odom_last is None:
+            return True
+        d = math.hypot(odom[0] - self._odom_last[0], odom[1] - self._odom_last[1])
+        a = abs(math.remainder(odom[2] - self._odom_last[2], 2.0 * math.pi))
+        return d >= self.config.update_min_d or a >= self.config.update_min_a
+
+    def update(self, odom, ranges) -> UpdateInfo:
+        """Feed one scan with its odometry pose; runs a filter update when the robot moved enough.
+
+        The first call weights the particles with the scan without moving them.
+        """
+        odom = np.asarray(odom, dtype=np.float64).reshape(3)
+        if not self.moved_enough(odom):
+            return UpdateInfo(False)
+        if self._odom_last is not None:
+            self.predict(self._odom_last, odom)
+        self._odom_last = odom.copy()
+        lm = self.weight(ranges)
+        resampled, ne = self.resample_if_needed()
+        self._estimate()
+        self.updates += 1
+        return UpdateInfo(True, resampled, ne, lm)
+
+    @property
+    def odom_last(self) -> np.ndarray | None:
+        """Odometry pose of the last filter update (``None`` before the first)."""
+        return None if self._odom_last is None else self._odom_last.copy()

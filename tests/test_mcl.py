@@ -1,0 +1,247 @@
+"""MCL (Table 8.2) on a planted synthetic world: tracking and global localization over seeded trials,
+initialisation, the update rule, log-space normalisation, reproducibility, methods and beam rejection."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dyngrid.errors import OptionError
+from dyngrid.geometry import ominus, oplus, wrap_angle
+from dyngrid.grid.gridmap import GridMap
+from dyngrid.grid.raycast import RayCaster
+from dyngrid.io.scanlog import LaserConfig, ScanLog
+from dyngrid.motion.odometry import OdometryMotionConfig
+from dyngrid.pf.mcl import MCL, MCLConfig, select_beams
+from dyngrid.pf.methods import RejectionWeigher, get_method, make_localizer, method_names
+from dyngrid.pf.runner import match_reference, run_localizer
+
+import naive_pf
+
+RES = 0.1
+MAX_RANGE = 10.0
+
+
+def world_map() -> GridMap:
+    """12 m × 10 m room, asymmetric furniture; everything else free."""
+    p = np.zeros((100, 120), np.float32)
+    p[:2, :] = p[-2:, :] = p[:, :2] = p[:, -2:] = 1.0
+    p[20:35, 30:38] = 1.0      # box
+    p[60:64, 10:50] = 1.0      # long shelf
+    p[70:90, 85:88] = 1.0      # partition
+    p[15:20, 80:100] = 1.0     # table
+    return GridMap(p, RES, (0.0, 0.0, 0.0))
+
+
+def simulate(gridmap, n_steps=120, seed=0, noise=0.02, obstacle=None):
+    """A loop through the room; returns (log, true poses).  ``obstacle``: cell slice set occupied in the
+    world rendering only (not in the map)."""
+    rng = np.random.default_rng(seed)
+    world = gridmap.prob.copy()
+    if obstacle is not None:
+        world[obstacle] = 1.0
+    caster = RayCaster(gridmap.with_prob(world), max_range=MAX_RANGE)
+    corners = np.array([[2.0, 2.0], [10.0, 2.5], [10.0, 5.0], [6.0, 8.0], [2.5, 7.5], [2.0, 2.0]])
+    seg = np.linalg.norm(np.diff(corners, axis=0), axis=1)
+    s = np.linspace(0, seg.sum(), n_steps)
+    cum = np.r_[0, np.cumsum(seg)]
+    k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
+    f = (s - cum[k]) / seg[k]
+    xy = corners[k] + f[:, None] * (corners[k + 1] - corners[k])
+    d = corners[k + 1] - corners[k]
+    th = np.arctan2(d[:, 1], d[:, 0])
+    truth = np.column_stack([xy, th])
+    # odometry: true increments with 5 % scale error and small noise
+    odom = np.zeros_like(truth)
+    odom[0] = [0.0, 0.0, 0.3]
+    for i in range(1, n_steps):
+        inc = ominus(truth[i - 1], truth[i])
+        inc = inc * [1.05, 1.05, 1.03] + rng.normal(0, [0.01, 0.01, 0.01])
+        odom[i] = oplus(odom[i - 1], inc)
+    angles = np.linspace(-math.pi / 2, math.pi / 2, 181)
+    ranges = np.empty((n_steps, angles.size))
+    for i in range(n_steps):
+        r = caster.cast(truth[i:i + 1], angles)[0]
+        r = np.where(r < MAX_RANGE, r + rng.normal(0, noise, r.size), MAX_RANGE)
+        ranges[i] = np.clip(r, 0.0, MAX_RANGE)
+    laser = LaserConfig(angles.size, -math.pi / 2, math.pi / 180, MAX_RANGE, (0.0, 0.0, 0.0))
+    t = 100.0 + 0.5 * np.arange(n_steps)
+    log = ScanLog(timestamps=t, ranges=ranges, odom=odom, pose=odom.copy(), laser=laser,
+                  logger_timestamps=t - 100.0, true_pose=truth, source="synthetic")
+    return log, truth
+
+
+@pytest.fixture(scope="module")
+def gm():
+    return world_map()
+
+
+@pytest.fixture(scope="module")
+def sim(gm):
+    return simulate(gm)
+
+
+def _mcl(gm, log, n, seed, beams=60, sensor=None, cfg=None, motion=None):
+    idx = select_beams(log.num_beams, beams)
+    sensor = sensor or naive_pf.NaiveBZSensor(RayCaster(gm, max_range=MAX_RANGE), sigma=0.2)
+    cfg = cfg or MCLConfig(particles=n, update_min_d=0.0, update_min_a=0.0)
+    motion = motion or OdometryMotionConfig(0.1, 0.1, 0.1, 0.05)
+    return MCL(gm, sensor, log.laser.angles[idx], log.laser.offset, motion, cfg,
+               np.random.default_rng(seed)), idx
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_tracking_follows_planted_truth(gm, sim, seed):
+    log, truth = sim
+    mcl, idx = _mcl(gm, log, 300, seed)
+    res = run_localizer(mcl, log, mode="tracking", init_pose=truth[0], reference=truth, beam_index=idx)
+    st = res.stats
+    assert st["rmse_m"] < 0.15 and st["max_error_m"] < 0.5 and st["success"] and not st["diverged"]
+    assert st["updates"] == len(log) and st["particles"] == 300 and st["beams"] == idx.size
+
+
+@pytest.mark.parametrize("seed", [4, 5])
+def test_global_localization_converges_to_truth(gm, sim, seed):
+    log, truth = sim
+    mcl, idx = _mcl(gm, log, 4000, seed, beams=30)
+    res = run_localizer(mcl, log, mode="global", reference=truth, beam_index=idx)
+    st = res.stats
+    assert st["converged"] and st["success"]
+    assert st["final_error_m"] < 0.3 and st["final_error_rad"] < 0.1
+
+
+def test_same_seed_same_trajectory(gm, sim):
+    log, truth = sim
+    runs = []
+    for seed in (9, 9, 10):
+        mcl, idx = _mcl(gm, log, 100, seed, beams=20)
+        runs.append(run_localizer(mcl, log, mode="tracking", init_pose=truth[0], beam_index=idx).poses)
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert not np.array_equal(runs[0], runs[2])
+
+
+def test_uniform_init_over_free_cells(gm):
+    mcl = MCL(gm, lambda *a: np.zeros(20000), np.zeros(1), config=MCLConfig(particles=20000),
+              rng=np.random.default_rng(0))
+    mcl.init_uniform()
+    ix, iy = gm.world_to_cell(mcl.particles[:, :2])
+    assert np.all(gm.free_mask()[iy, ix])
+    # each free cell equally likely: counts per free-cell block ~ proportional to free area
+    left = mcl.particles[:, 0] < 6.0
+    frac_free_left = gm.free_mask()[:, :60].sum() / gm.free_mask().sum()
+    assert abs(left.mean() - frac_free_left) < 4 * math.sqrt(0.25 / 20000)
+    h = np.histogram(mcl.particles[:, 2], bins=8, range=(-math.pi, math.pi))[0]
+    assert np.all(np.abs(h - 2500) < 4 * math.sqrt(2500))
+
+
+def test_gaussian_init_moments(gm):
+    mcl = MCL(gm, lambda *a: 0, np.zeros(1), config=MCLConfig(particles=50000), rng=np.random.default_rng(1))
+    mcl.init_gaussian([3.0, 4.0, 3.0])
+    np.testing.assert_allclose(mcl.mean[:2], [3, 4], atol=0.02)
+    np.testing.assert_allclose(np.diag(mcl.cov)[:2], [1.0, 1.0], rtol=0.03)
+    assert abs(wrap_angle(mcl.mean[2] - 3.0)) < 0.02
+    assert np.all(np.abs(mcl.particles[:, 2]) <= math.pi)
+
+
+def test_update_only_after_motion(gm):
+    calls = []
+
+    def weigher(lp, r, a, w):
+        calls.append(1)
+        return np.zeros(lp.shape[0])
+
+    cfg = MCLConfig(particles=10, update_min_d=0.2, update_min_a=0.5)
+    mcl = MCL(gm, weigher, np.zeros(1), config=cfg, rng=np.random.default_rng(0))
+    mcl.init_gaussian([5, 5, 0])
+    assert mcl.update([0, 0, 0], [1.0]).updated          # first scan always
+    assert not mcl.update([0.1, 0, 0], [1.0]).updated
+    assert not mcl.update([0.15, 0, 0.4], [1.0]).updated
+    assert mcl.update([0.2, 0, 0], [1.0]).updated         # 0.2 m since the last update
+    assert mcl.update([0.2, 0, 0.5], [1.0]).updated       # 0.5 rad
+    assert mcl.update([0.2, 0, 0.5 - 2 * math.pi + 0.6], [1.0]).updated  # wraps: 0.6 rad
+    assert len(calls) == 4 and mcl.updates == 4
+    every = MCL(gm, weigher, np.zeros(1), config=MCLConfig(particles=10, update_min_d=0, update_min_a=0),
+                rng=np.random.default_rng(0))
+    every.init_gaussian([5, 5, 0])
+    assert all(every.update([0, 0, 0], [1.0]).updated for _ in range(3))
+
+
+def test_log_space_normalisation_survives_huge_log_likelihoods(gm):
+    ll = np.array([-1e6, -1e6 + 1.0, -1e6 + 3.0, -np.inf])
+    mcl = MCL(gm, lambda *a: ll, np.zeros(1), config=MCLConfig(particles=4, resample_ratio=0.0),
+              rng=np.random.default_rng(0))
+    mcl.init_gaussian([5, 5, 0])
+    mcl.update([0, 0, 0], [1.0])
+    want = np.exp(ll - ll.max())
+    np.testing.assert_allclose(mcl.weights, want / want.sum(), rtol=1e-12)
+    mcl2 = MCL(gm, lambda *a: np.full(4, -np.inf), np.zeros(1), config=MCLConfig(particles=4),
+               rng=np.random.default_rng(0))
+    mcl2.init_gaussian([5, 5, 0])
+    mcl2.update([0, 0, 0], [1.0])
+    np.testing.assert_allclose(mcl2.weights, 0.25)
+
+
+def test_resampling_follows_neff(gm):
+    n = 100
+    peaked = np.full(n, -50.0)
+    peaked[:3] = 0.0
+    mcl = MCL(gm, lambda *a: peaked, np.zeros(1), config=MCLConfig(particles=n, update_min_d=0,
+                                                                        update_min_a=0),
+              rng=np.random.default_rng(0))
+    mcl.init_gaussian([5, 5, 0])
+    keep = mcl.particles[:3].copy()
+    info = mcl.update([0, 0, 0], [1.0])
+    assert info.resampled and info.neff == pytest.approx(3.0, rel=1e-6)
+    assert {tuple(p) for p in mcl.particles} <= {tuple(p) for p in keep}
+    flat = MCL(gm, lambda *a: np.zeros(n), np.zeros(1), config=MCLConfig(particles=n),
+               rng=np.random.default_rng(0))
+    flat.init_gaussian([5, 5, 0])
+    assert not flat.update([0, 0, 0], [1.0]).resampled
+
+
+def test_methods_registry(gm, sim):
+    assert {"mcl", "static-robust", "static-rejection"} <= set(method_names())
+    with pytest.raises(OptionError, match="static-rejection"):
+        get_method("amcl-classic")
+    log, truth = sim
+    sensor = naive_pf.NaiveBZSensor(RayCaster(gm, max_range=MAX_RANGE))
+    for name in ("mcl", "static-robust", "static-rejection"):
+        loc = make_localizer(name, gm, log.laser, angles=log.laser.angles, config=MCLConfig(particles=50),
+                             motion=OdometryMotionConfig(), rng=np.random.default_rng(0), sensor=sensor)
+        loc.init_gaussian(truth[0])
+        assert loc.update(log.odom[0], log.ranges[0]).updated
+
+
+def test_rejection_drops_beams_on_unmapped_obstacle(gm):
+    """A planted 1 m × 1 m object absent from the map: the beams that hit it are rejected, the others kept,
+    and tracking stays on the truth."""
+    obstacle = (slice(40, 50), slice(60, 70))   # x 6–7 m, y 4–5 m
+    log, truth = simulate(gm, obstacle=obstacle, seed=3)
+    caster = RayCaster(gm, max_range=MAX_RANGE)
+    sensor = naive_pf.NaiveBZSensor(caster, sigma=0.2)
+    weigher = RejectionWeigher(sensor, caster, delta=0.3, reject_prob=0.5)
+    # beams that hit the object in the true world: their reading is much shorter than the map's
+    i = 20  # at (6.1, 2.3), heading east: the object is in view
+    zmap = caster.cast(truth[i:i + 1], log.laser.angles)[0]
+    on_obj = log.ranges[i] < zmap - 0.3
+    mask = weigher.beam_mask(caster.cast(truth[i:i + 1], log.laser.angles), log.ranges[i], [1.0])
+    np.testing.assert_array_equal(mask, ~on_obj)
+    assert on_obj.sum() > 5
+    mcl = MCL(gm, weigher, log.laser.angles, config=MCLConfig(particles=300, update_min_d=0, update_min_a=0),
+              motion=OdometryMotionConfig(0.1, 0.1, 0.1, 0.05), rng=np.random.default_rng(2))
+    res = run_localizer(mcl, log, mode="tracking", init_pose=truth[0], reference=truth)
+    assert res.stats["rmse_m"] < 0.15
+    assert max(weigher.rejected_fraction) > 0.03
+
+
+def test_match_reference_uses_logger_clock(sim):
+    log, truth = sim
+    # a "corrected log": every 3rd scan, stamped with the logger clock at 6 significant digits
+    sel = np.arange(0, len(log), 3)
+    ref_t = np.array([float(f"{t:.6g}") for t in log.logger_timestamps[sel]])
+    ref = match_reference(log, ref_t, truth[sel])
+    have = np.all(np.isfinite(ref), axis=1)
+    np.testing.assert_array_equal(np.flatnonzero(have), sel)
+    np.testing.assert_array_equal(ref[sel], truth[sel])
