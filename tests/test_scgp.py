@@ -46,7 +46,8 @@ def _planted(rng, n_true=20, n_wrong_cluster=7, n_wrong_random=13, mutual_cluste
         z = ominus(truth[a], truth[b]) + rng.normal(0, sig)
         hyps.append((a, b, z, True))
     # A consistent wrong cluster: the b-region shifted rigidly by 1.2 m in the world (aliasing).
-    shift = np.array([1.2 * np.cos(rng.uniform(0, 2 * np.pi)), 1.2 * np.sin(rng.uniform(0, 2 * np.pi)), 0.0])
+    phi = rng.uniform(0, 2 * np.pi)
+    shift = np.array([1.2 * np.cos(phi), 1.2 * np.sin(phi), 0.0])
     nc = n_wrong_cluster if mutual_cluster is None else mutual_cluster
     bc = rng.choice(b_true, nc, replace=False)
     for b in bc:
@@ -103,7 +104,7 @@ NOISE = TrajectoryNoise(sigma_t2=0.003, sigma_r2=3e-4, floor_t2=0.003, floor_r2=
 
 @pytest.mark.parametrize("trials", [30])
 def test_scgp_precision_recall_over_seeded_trials(trials):
-    # 200 seeds (1000..1199) give precision 0.9967 and recall 0.9915; this runs 30 of them.
+    # 200 seeds (1000..1199) give precision 0.9995 and recall 0.987; this runs 30 of them.
     tp = fp = fn = 0
     for seed in range(trials):
         rng = np.random.default_rng(1000 + seed)
