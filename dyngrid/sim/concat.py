@@ -1,0 +1,116 @@
+"""Join CARMEN logs into one continuous run (for an "all sessions as one run" static map and for SLAM).
+
+As in the paper (§6.1: "the final and starting pose of the robot were manually aligned to preserve
+continuity") and the benchmarking talk ("generate arbitrarily long datasets by combining real data"): log
+``k + 1`` is moved so that its first odometry pose equals the last odometry pose of log ``k`` (the rigid
+transform ``T = last_k ⊕ first_{k+1}⁻¹`` applied to every ODOM pose and to the FLASER ``x y theta`` and
+``odom_*`` fields), and its timestamps are shifted so that its first message comes one scan interval after
+the last message of log ``k``.  TRUEPOS poses stay in the world frame; their ``odom_*`` fields move with the
+odometry.  PARAM lines are kept from the first log; a later log whose laser PARAMs differ is an error.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from dyngrid.errors import InputError
+from dyngrid.geometry import inverse, oplus
+
+_LASER_PARAMS = ("robot_frontlaser_offset", "robot_front_laser_max")
+
+
+def _scan_summary(path):
+    """First and last odometry pose, first and last timestamp, median scan interval, params of a log."""
+    from dyngrid.io.carmen import Laser, Odom, Param, TruePos, iter_records
+
+    first = last = None
+    t_first = t_last = None
+    laser_t = []
+    params = {}
+    for rec in iter_records(path):
+        if isinstance(rec, Param):
+            params.setdefault(rec.name, rec.value)
+            continue
+        if isinstance(rec, (Odom, Laser, TruePos)):
+            t_first = rec.timestamp if t_first is None else t_first
+            t_last = rec.timestamp
+        if isinstance(rec, (Odom, Laser)):
+            p = rec.pose if isinstance(rec, Odom) else rec.odom
+            first = p if first is None else first
+            last = p
+        if isinstance(rec, Laser):
+            if rec.kind == "ROBOTLASER1":
+                raise InputError("ROBOTLASER1 logs cannot be concatenated (only FLASER/RLASER/ODOM/TRUEPOS)",
+                                 path, rec.line)
+            laser_t.append(rec.timestamp)
+    if first is None:
+        raise InputError("no ODOM or laser messages", path)
+    dt = float(np.median(np.diff(laser_t))) if len(laser_t) > 1 else 0.1
+    return np.array(first), np.array(last), t_first, t_last, max(dt, 1e-3), params
+
+
+def concat_logs(paths, out, hostname: str = "dyngrid") -> dict:
+    """Concatenate CARMEN ``paths`` into ``out``; return a summary (per-log transform and time shift).
+
+    Parameters
+    ----------
+    paths : list of str or Path
+        Two or more logs, in order.
+    out : str or Path
+        Output log (``.gz`` / ``.bz2`` compress).
+    """
+    from dyngrid.io.carmen import CarmenWriter, Comment, Laser, Odom, Param, TruePos, iter_records
+
+    paths = [Path(p) for p in paths]
+    if len(paths) < 1:
+        raise InputError("give at least one log to concatenate")
+    out = Path(out)
+    if any(out.resolve() == p.resolve() for p in paths):
+        raise InputError("the output would overwrite an input log", out)
+    summaries = [_scan_summary(p) for p in paths]
+    p0 = summaries[0][5]
+    for p, s in zip(paths[1:], summaries[1:]):
+        for k in _LASER_PARAMS:
+            if k in p0 and k in s[5] and s[5][k] != p0[k]:
+                raise InputError(f"PARAM {k} is {s[5][k]} here but {p0[k]} in {paths[0]}", p, field=k)
+    transforms, shifts = [], []
+    prev_last_pose = None
+    prev_last_t = None
+    prev_dt = None
+    for first, last, t_first, t_last, dt, _ in summaries:
+        if prev_last_pose is None:
+            T = np.zeros(3)
+            shift = 0.0
+        else:
+            T = oplus(prev_last_pose, inverse(first))
+            shift = (prev_last_t + prev_dt) - t_first
+        transforms.append(T)
+        shifts.append(shift)
+        prev_last_pose = oplus(T, last)
+        prev_last_t = t_last + shift
+        prev_dt = dt
+
+    with CarmenWriter(out, hostname=hostname, t0=None) as w:
+        w.header()
+        w.comment("concatenated by dyngrid sessions concat: " + " ".join(p.name for p in paths))
+        for k, p in enumerate(paths):
+            T, shift = transforms[k], shifts[k]
+            w.comment(f"--- {p.name}: odometry moved by {np.round(T, 6).tolist()}, time shifted by "
+                      f"{shift:.6f} s")
+            for rec in iter_records(p):
+                if isinstance(rec, Param):
+                    if k == 0:
+                        w.param(rec.name, rec.value, 0.0)
+                elif isinstance(rec, Comment):
+                    continue
+                elif isinstance(rec, Odom):
+                    w.odom(oplus(T, np.array(rec.pose)), rec.tv, rec.rv, rec.timestamp + shift, rec.accel)
+                elif isinstance(rec, Laser):
+                    w.flaser(rec.ranges, oplus(T, np.array(rec.pose)), oplus(T, np.array(rec.odom)),
+                             rec.timestamp + shift, kind=rec.kind)
+                elif isinstance(rec, TruePos):
+                    w.truepos(rec.pose, oplus(T, np.array(rec.odom)), rec.timestamp + shift)
+    return {"logs": [str(p) for p in paths], "transforms": [np.round(T, 9).tolist() for T in transforms],
+            "time_shifts": shifts, "out": str(out)}
