@@ -24,6 +24,7 @@ COMMANDS = [
     "dyngrid.cli.cmd_localize",
     "dyngrid.cli.cmd_bench",
     "dyngrid.cli.cmd_evaluate",
+    "dyngrid.cli.cmd_simulate", "dyngrid.cli.cmd_sessions", "dyngrid.cli.cmd_show",
     "dyngrid.cli.cmd_slam",
 ]
 
