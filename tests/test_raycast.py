@@ -15,7 +15,8 @@ from hypothesis import strategies as st
 
 from dyngrid.errors import InputError, OptionError
 from dyngrid.grid import GridMap
-from dyngrid.grid.distance import distance_field, distance_field_cells, skip_field
+from dyngrid.grid.distance import (SKIP_QUANTUM, distance_field, distance_field_cells, skip_field,
+                                   square_distance_cells)
 from dyngrid.grid.raycast import RayCaster, ray_code
 
 from naive_raycast import naive_cast, naive_cast_all, sampled_cast
@@ -57,14 +58,16 @@ def test_skip_field_is_conservative():
     """No point of an occupied square is within skip[c] cells of any point of square c."""
     rng = np.random.default_rng(4)
     occ = rng.random((30, 30)) < 0.03
-    sk = skip_field(occ).astype(float)
+    sk = skip_field(occ).astype(float) * SKIP_QUANTUM
     iy, ix = np.nonzero(occ)
     gy, gx = np.mgrid[0:30, 0:30]
     dx = np.maximum(np.abs(gx[..., None] - ix) - 1, 0)
     dy = np.maximum(np.abs(gy[..., None] - iy) - 1, 0)
     square_dist = np.sqrt(dx ** 2 + dy ** 2).min(axis=-1)  # exact square-to-square distance
-    assert (sk < square_dist + 1e-12).all() or (sk[occ] == 0).all()
-    assert (sk <= square_dist).all()
+    free = ~occ & (square_dist > 0)
+    assert (sk[free] < square_dist[free]).all() and (sk[~free] == 0).all()
+    assert (square_dist[free] - sk[free] <= SKIP_QUANTUM + 1e-9).all()  # and not needlessly small
+    np.testing.assert_allclose(square_distance_cells(occ), square_dist, atol=1e-12)
     assert (sk[occ] == 0).all()
     code = ray_code(occ)
     assert code.shape == (32, 32) and (code[0] == 255).all() and (code[:, -1] == 255).all()

@@ -6,21 +6,23 @@ Maurer et al. 2003):
 * :func:`distance_field_cells` / :func:`distance_field` — the distance from the *centre* of each cell to the
   centre of the nearest occupied cell (0 on occupied cells).  This is the field of the likelihood field model
   (Probabilistic Robotics, Table 6.3) and of AMCL's ``map_update_cspace``.
-* :func:`skip_field` — a *conservative* free-space radius for exact sphere tracing (see
-  :mod:`dyngrid.grid.raycast`): from **any** point of cell ``c`` no occupied cell is closer than
-  ``skip[c]`` cells.  It is ``floor(D(c) − √2)`` clipped to ``[0, 255]`` (uint8), where ``D`` is the
-  centre-to-centre distance in cells: two unit squares whose centres are ``D`` apart are at least
-  ``D − √2`` apart (triangle inequality on ``(|dx|−1, |dy|−1) = (|dx|, |dy|) − (1, 1)``).
+* :func:`square_distance_cells` — the exact distance between the closed square of each cell and the
+  nearest occupied square [cells].  For cells whose centres differ by integers ``(dx, dy)`` it is
+  ``sqrt(max(|dx|−1, 0)² + max(|dy|−1, 0)²)``, i.e. the EDT to the occupied set dilated by a 3 × 3 block.
+* :func:`skip_field` — that distance quantised *down* to quarter cells (uint8): the conservative free
+  radius of exact sphere tracing (see :mod:`dyngrid.grid.raycast`).  From **any** point of cell ``c`` no
+  occupied cell is closer than ``skip[c] · SKIP_QUANTUM`` cells, strictly.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-#: Largest value of the uint8 skip field [cells].
-SKIP_MAX = 255
+#: Largest value of the uint8 skip field (in units of ``SKIP_QUANTUM``).
+SKIP_MAX = 253
 
-_SQRT2 = float(np.sqrt(2.0))
+#: Unit of the skip field [cells].
+SKIP_QUANTUM = 0.25
 
 
 def _as_occupied(occupied) -> np.ndarray:
@@ -76,26 +78,41 @@ def distance_field(gridmap, threshold: float | None = None, unknown_occupied: bo
     return distance_field_cells(occupied) * gridmap.resolution
 
 
-def skip_field(occupied, dist_cells=None) -> np.ndarray:
-    """Conservative free-space radius per cell for exact sphere tracing [cells], uint8.
+def square_distance_cells(occupied) -> np.ndarray:
+    """Exact distance from the closed square of each cell to the nearest occupied square [cells].
+
+    Returns float64 (H, W): 0 on occupied cells and their 8-neighbours, ``inf`` when nothing is occupied.
+    """
+    from scipy.ndimage import binary_dilation
+
+    occ = _as_occupied(occupied)
+    if not occ.any():
+        return np.full(occ.shape, np.inf)
+    grown = binary_dilation(occ, structure=np.ones((3, 3), dtype=bool))
+    return np.asarray(_edt(~grown), dtype=np.float64)
+
+
+def skip_field(occupied, square_dist=None) -> np.ndarray:
+    """Conservative free radius per cell for exact sphere tracing, in units of ``SKIP_QUANTUM`` (uint8).
 
     Parameters
     ----------
     occupied : array_like of bool, shape (H, W)
-    dist_cells : ndarray, optional
-        :func:`distance_field_cells` of ``occupied`` when already computed.
+    square_dist : ndarray, optional
+        :func:`square_distance_cells` of ``occupied`` when already computed.
 
     Returns
     -------
     ndarray, shape (H, W), uint8
-        ``floor(D − √2 − 1e-6)`` clipped to ``[0, 255]``: no point of an occupied cell is closer than this
-        to any point of the cell.  0 on occupied cells and on their 8-neighbours.
+        ``q = floor(S / SKIP_QUANTUM − 1e-6)`` clipped to ``[0, SKIP_MAX]``: every point of an occupied
+        cell is *more* than ``q · SKIP_QUANTUM`` cells from every point of the cell.  0 on occupied cells
+        and on their 8-neighbours.
     """
     occ = _as_occupied(occupied)
-    d = distance_field_cells(occ) if dist_cells is None else np.asarray(dist_cells, dtype=np.float64)
-    # the 1e-6 keeps the bound strict against rounding of the EDT's square root
-    k = np.floor(np.minimum(d, SKIP_MAX + 2.0) - _SQRT2 - 1e-6)
-    return np.clip(k, 0, SKIP_MAX).astype(np.uint8)
+    S = square_distance_cells(occ) if square_dist is None else np.asarray(square_dist, dtype=np.float64)
+    # the 1e-6 keeps the bound strict (and guards the EDT's square root against rounding up)
+    q = np.floor(np.minimum(S, (SKIP_MAX + 1) * SKIP_QUANTUM) / SKIP_QUANTUM - 1e-6)
+    return np.clip(q, 0, SKIP_MAX).astype(np.uint8)
 
 
 def _edt(free: np.ndarray) -> np.ndarray:

@@ -25,8 +25,8 @@ Methods
     integer boundary ``b`` (no accumulated ``tMax += tDelta`` drift).
 ``"exact"`` (default)
     The same traversal, but in free space it jumps ahead by the conservative free radius of the current
-    cell (:func:`dyngrid.grid.distance.skip_field`: no occupied cell lies within that many cells of any
-    point of the cell) — sphere tracing (Hart 1996) — and falls back to the Amanatides–Woo steps near
+    cell (:func:`dyngrid.grid.distance.skip_field`: the exact distance from the cell's square to the
+    nearest occupied square, rounded down to quarter cells) — sphere tracing (Hart 1996) — and falls back to the Amanatides–Woo steps near
     obstacles.  Because a jump never passes an occupied cell and the final crossing is computed by the same
     boundary formula, the result is *bit-identical* to ``"dda"`` (tested).
 ``"march"``
@@ -54,8 +54,12 @@ from dyngrid.errors import InputError, OptionError
 #: Two boundary crossings closer than this [cells] count as one corner crossing (diagonal step).
 TIE_EPS = 1e-9
 
-#: Smallest free radius [cells] worth a jump; below it an Amanatides–Woo step is cheaper.
-JUMP_MIN = 2
+#: A jump happens when the ray code exceeds this: code − 1 is the free radius in quarter cells, so > 4 means
+#: a jump of at least one cell (shorter ones cost more than an Amanatides–Woo step).
+JUMP_MIN = 4
+
+#: Ray-code unit [cells] (:data:`dyngrid.grid.distance.SKIP_QUANTUM`).
+_Q = 0.25
 
 METHODS = ("exact", "dda", "march")
 
@@ -101,23 +105,17 @@ def cast_cells_dda(occ, gx, gy, c, s, max_t):
     tx = (bx - gx) * invx if stepx != 0 else _INF
     ty = (by - gy) * invy if stepy != 0 else _INF
     while True:
-        if tx < ty - TIE_EPS:
-            t = tx
+        # step in x, in y, or in both when the two crossings are within TIE_EPS (a corner)
+        mx = tx <= ty + TIE_EPS
+        my = ty <= tx + TIE_EPS
+        t = min(tx, ty)
+        if mx:
             ix += stepx
             bx += stepx
             tx = (bx - gx) * invx
-        elif ty < tx - TIE_EPS:
-            t = ty
+        if my:
             iy += stepy
             by += stepy
-            ty = (by - gy) * invy
-        else:  # through a corner: step diagonally
-            t = tx if tx < ty else ty
-            ix += stepx
-            iy += stepy
-            bx += stepx
-            by += stepy
-            tx = (bx - gx) * invx
             ty = (by - gy) * invy
         if t >= max_t or ix < 0 or ix >= W or iy < 0 or iy >= H:
             return max_t
@@ -126,15 +124,18 @@ def cast_cells_dda(occ, gx, gy, c, s, max_t):
 
 
 @njit(**NJIT)
-def cast_cells_exact(code, gx, gy, c, s, max_t):
+def cast_cells_exact(flat, stride, gx, gy, c, s, max_t):
     """Exact sphere tracing in grid units: jumps by the free radius in free space, Amanatides–Woo near
     obstacles.
 
     Parameters
     ----------
-    code : uint8 (H+2, W+2)
-        :func:`ray_code` of the occupied grid: the map with a one-cell frame, 0 = occupied,
-        255 = outside the map, else 1 + the free radius of :func:`dyngrid.grid.distance.skip_field`.
+    flat : uint8 ((H+2)·(W+2),)
+        ``ray_code(occupied).ravel()``: the map with a one-cell frame, 0 = occupied, 255 = outside the
+        map, else 1 + the free radius of :func:`dyngrid.grid.distance.skip_field` [quarter cells].
+        Flattened once by the caller: a ``ravel()`` per ray costs more than the traversal.
+    stride : int
+        ``W + 2``, the row length of the framed grid.
     gx, gy, c, s, max_t
         As :func:`cast_cells_dda` (``gx, gy`` relative to the map's corner, not to the frame's).
 
@@ -143,15 +144,14 @@ def cast_cells_exact(code, gx, gy, c, s, max_t):
     float
         Bit-identical to :func:`cast_cells_dda` on the same occupancy.
     """
-    H = code.shape[0] - 2
-    W = code.shape[1] - 2
+    W = stride - 2
+    H = flat.shape[0] // stride - 2
     if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
         return max_t
-    stride = code.shape[1]
     ix = int(gx)  # gx >= 0: truncation is floor
     iy = int(gy)
-    flat = code.ravel()
-    idx = (iy + 1) * stride + ix + 1
+    # unsigned index: no negative-index wraparound test in the loop (the frame keeps it in range)
+    idx = np.uint64((iy + 1) * stride + ix + 1)
     v = flat[idx]
     if v == 0:
         return 0.0
@@ -162,6 +162,8 @@ def cast_cells_exact(code, gx, gy, c, s, max_t):
     dbx = 1.0 if stepx > 0 else 0.0
     dby = 1.0 if stepy > 0 else 0.0
     didx_y = stepy * stride
+    fsx = float(stepx)
+    fsy = float(stepy)
     # next grid lines crossed, as floats; crossing parameters come from them directly
     bx = ix + dbx
     by = iy + dby
@@ -170,8 +172,8 @@ def cast_cells_exact(code, gx, gy, c, s, max_t):
     t = 0.0
     while True:
         if v > JUMP_MIN:
-            # no occupied cell within v-1 cells of any point of this cell: the segment [t, t+v-1] is free
-            t += v - 1
+            # every occupied square is more than (v-1)/4 cells from every point of this cell
+            t += (v - 1) * _Q
             if t >= max_t:
                 return max_t
             px = gx + t * c
@@ -180,7 +182,8 @@ def cast_cells_exact(code, gx, gy, c, s, max_t):
                 return max_t
             ix = int(px)
             iy = int(py)
-            idx = (iy + 1) * stride + ix + 1
+            idx = np.uint64((iy + 1) * stride + ix + 1)
+            # the next crossings come from the integer grid lines, exactly as in the plain traversal
             bx = ix + dbx
             by = iy + dby
             if stepx != 0:
@@ -189,23 +192,17 @@ def cast_cells_exact(code, gx, gy, c, s, max_t):
                 ty = (by - gy) * invy
             v = flat[idx]
             continue
-        if tx < ty - TIE_EPS:
-            t = tx
-            idx += stepx
-            bx += stepx
-            tx = (bx - gx) * invx
-        elif ty < tx - TIE_EPS:
-            t = ty
-            idx += didx_y
-            by += stepy
-            ty = (by - gy) * invy
-        else:  # through a corner: step diagonally
-            t = tx if tx < ty else ty
-            idx += stepx + didx_y
-            bx += stepx
-            by += stepy
-            tx = (bx - gx) * invx
-            ty = (by - gy) * invy
+        # Amanatides–Woo step, branch-free: x, y, or both (corner within TIE_EPS)
+        mx = tx <= ty + TIE_EPS
+        my = ty <= tx + TIE_EPS
+        t = min(tx, ty)
+        idx = np.uint64(idx + (stepx if mx else 0) + (didx_y if my else 0))
+        bx2 = bx + fsx
+        by2 = by + fsy
+        bx = bx2 if mx else bx
+        by = by2 if my else by
+        tx = (bx2 - gx) * invx if mx else tx
+        ty = (by2 - gy) * invy if my else ty
         if t >= max_t:
             return max_t
         v = flat[idx]
@@ -253,11 +250,13 @@ def cast_ray_exact(code, geom, x, y, c, s):
 
     ``code`` is :func:`ray_code` of the occupancy, ``geom`` = ``[origin_x, origin_y, resolution,
     max_range]`` (float64, [m]).  For use inside other kernels (sensor models, RBPF); see the module
-    docstring for the convention.
+    docstring for the convention.  In a loop over many rays, hoist ``code.ravel()`` and call
+    :func:`cast_cells_exact` (as :func:`cast_batch_exact` does).
     """
     inv = 1.0 / geom[2]
     max_t = geom[3] * inv
-    t = cast_cells_exact(code, (x - geom[0]) * inv, (y - geom[1]) * inv, c, s, max_t)
+    t = cast_cells_exact(code.ravel(), code.shape[1], (x - geom[0]) * inv, (y - geom[1]) * inv, c, s,
+                         max_t)
     return _to_metres(t, max_t, geom)
 
 
@@ -286,27 +285,40 @@ def ray_direction(ct, st, ca, sa):
 
 
 @njit(**NJIT_PARALLEL)
-def cast_batch(occ, code, dist, geom, method, poses, cos_a, sin_a, out):
-    """Cast all beams from all poses into ``out`` (N, B) [m]; ``prange`` over poses.
+def cast_batch_exact(code, geom, poses, cos_a, sin_a, out):
+    """Cast all beams from all poses into ``out`` (N, B) [m] by the exact method; ``prange`` over poses.
 
     Parameters
     ----------
-    occ : uint8 (H, W)
-        1 = occupied (methods 1 and 2).
     code : uint8 (H+2, W+2)
-        :func:`ray_code` (method 0).
-    dist : float32 (H, W)
-        Step field of the marcher [cells] (method 2, :attr:`RayCaster.march_step`).
+        :func:`ray_code` of the occupancy.
     geom : float64 (4,)
         ``[origin_x, origin_y, resolution, max_range]``.
-    method : int
-        0 exact, 1 dda, 2 march.
     poses : float64 (N, 3)
         Laser poses ``(x [m], y [m], θ [rad])``.
     cos_a, sin_a : float64 (B,)
         Cosine and sine of the beam bearings in the laser frame.
     out : float64 (N, B)
     """
+    n = poses.shape[0]
+    nb = cos_a.shape[0]
+    inv = 1.0 / geom[2]
+    max_t = geom[3] * inv
+    flat = code.ravel()
+    stride = code.shape[1]
+    for i in prange(n):
+        gx = (poses[i, 0] - geom[0]) * inv
+        gy = (poses[i, 1] - geom[1]) * inv
+        ct = math.cos(poses[i, 2])
+        st = math.sin(poses[i, 2])
+        for j in range(nb):
+            c, s = ray_direction(ct, st, cos_a[j], sin_a[j])
+            out[i, j] = _to_metres(cast_cells_exact(flat, stride, gx, gy, c, s, max_t), max_t, geom)
+
+
+@njit(**NJIT_PARALLEL)
+def cast_batch_dda(occ, geom, poses, cos_a, sin_a, out):
+    """As :func:`cast_batch_exact` with the plain Amanatides–Woo traversal on ``occ`` uint8 (H, W)."""
     n = poses.shape[0]
     nb = cos_a.shape[0]
     inv = 1.0 / geom[2]
@@ -318,13 +330,24 @@ def cast_batch(occ, code, dist, geom, method, poses, cos_a, sin_a, out):
         st = math.sin(poses[i, 2])
         for j in range(nb):
             c, s = ray_direction(ct, st, cos_a[j], sin_a[j])
-            if method == 0:
-                t = cast_cells_exact(code, gx, gy, c, s, max_t)
-            elif method == 1:
-                t = cast_cells_dda(occ, gx, gy, c, s, max_t)
-            else:
-                t = cast_cells_march(occ, dist, gx, gy, c, s, max_t)
-            out[i, j] = _to_metres(t, max_t, geom)
+            out[i, j] = _to_metres(cast_cells_dda(occ, gx, gy, c, s, max_t), max_t, geom)
+
+
+@njit(**NJIT_PARALLEL)
+def cast_batch_march(occ, step, geom, poses, cos_a, sin_a, out):
+    """As :func:`cast_batch_exact` with the approximate marcher (``step`` float32 (H, W) [cells])."""
+    n = poses.shape[0]
+    nb = cos_a.shape[0]
+    inv = 1.0 / geom[2]
+    max_t = geom[3] * inv
+    for i in prange(n):
+        gx = (poses[i, 0] - geom[0]) * inv
+        gy = (poses[i, 1] - geom[1]) * inv
+        ct = math.cos(poses[i, 2])
+        st = math.sin(poses[i, 2])
+        for j in range(nb):
+            c, s = ray_direction(ct, st, cos_a[j], sin_a[j])
+            out[i, j] = _to_metres(cast_cells_march(occ, step, gx, gy, c, s, max_t), max_t, geom)
 
 
 # ---------------------------------------------------------------------------------------------- front
@@ -340,8 +363,8 @@ def ray_code(occupied, skip=None) -> np.ndarray:
     Returns
     -------
     uint8 (H+2, W+2)
-        ``code[iy+1, ix+1]`` is 0 for an occupied cell, else ``1 + min(skip, 253)``; the frame is 255
-        ("outside"), so the traversal needs no bounds test per step.
+        ``code[iy+1, ix+1]`` is 0 for an occupied cell, else ``1 + skip`` (≤ 254, free radius in quarter
+        cells); the frame is 255 ("outside"), so the traversal needs no bounds test per step.
     """
     from dyngrid.grid.distance import skip_field
 
@@ -409,7 +432,7 @@ class RayCaster:
     occ : uint8 (H, W)
         1 = occupied.
     skip : uint8 (H, W)
-        Conservative free radius [cells] (:func:`dyngrid.grid.distance.skip_field`).
+        Conservative free radius [quarter cells] (:func:`dyngrid.grid.distance.skip_field`).
     code : uint8 (H+2, W+2)
         :func:`ray_code`, the grid of the exact kernel.
     dist_cells : float32 (H, W)
@@ -422,7 +445,7 @@ class RayCaster:
 
     def __init__(self, gridmap, threshold: float = 0.6, max_range: float = 30.0, method: str = "exact",
                  unknown_occupied: bool = False, occupied=None):
-        from dyngrid.grid.distance import SKIP_MAX, distance_field_cells, skip_field
+        from dyngrid.grid.distance import distance_field_cells, skip_field
 
         self._method = _method_code(method)
         self.method = method
@@ -441,9 +464,9 @@ class RayCaster:
                              gridmap.source, field="occupied")
         self.occ = np.ascontiguousarray(occupied, dtype=np.uint8)
         d = distance_field_cells(occupied)
-        self.skip = skip_field(occupied, d)
+        self.skip = skip_field(occupied)
         self.code = ray_code(occupied, self.skip)
-        self.dist_cells = np.ascontiguousarray(np.minimum(d, 2.0 * SKIP_MAX), dtype=np.float32)
+        self.dist_cells = np.ascontiguousarray(np.minimum(d, 1e6), dtype=np.float32)
         self.march_step = np.maximum(self.dist_cells - np.float32(np.sqrt(2.0)), np.float32(1.0))
         ox, oy, _ = gridmap.origin
         self.geom = np.array([ox, oy, gridmap.resolution, self.max_range], dtype=np.float64)
@@ -472,7 +495,13 @@ class RayCaster:
             out = np.empty(shape, dtype=np.float64)
         elif out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
             raise InputError(f"out must be a C-contiguous float64 array of shape {shape}", field="out")
-        cast_batch(self.occ, self.code, self.march_step, self.geom, self._method, p, np.cos(a), np.sin(a), out)
+        ca, sa = np.cos(a), np.sin(a)
+        if self._method == 0:
+            cast_batch_exact(self.code, self.geom, p, ca, sa, out)
+        elif self._method == 1:
+            cast_batch_dda(self.occ, self.geom, p, ca, sa, out)
+        else:
+            cast_batch_march(self.occ, self.march_step, self.geom, p, ca, sa, out)
         return out
 
     def cast_rays(self, x, y, bearing) -> np.ndarray:
