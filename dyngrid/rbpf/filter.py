@@ -1,0 +1,359 @@
+"""RBPF-HMM: Rao-Blackwellized particle filter over the robot pose and a dynamic occupancy grid.
+
+Tipaldi, Meyer-Delius & Burgard, "Lifelong localization in changing environments", IJRR 32(14), 2013
+(and ``design/algorithms.md`` §2).  The posterior factorises as
+
+    p(x_{1:t}, m | z_{1:t}, u_{1:t}) = p(x_{1:t} | z, u) · Π_c p(m_c | x_{1:t}, z_{1:t}):
+
+particles sample the pose trajectory with the odometry motion model; given a particle's trajectory each cell
+is an independent two-state HMM filter.  One update:
+
+1. predict poses (Table 5.6);
+2. weight each particle by the scan likelihood under its *predicted* map — cells with predicted
+   P(occupied) > ``occ_thresh`` (0.6) are occupied for ray casting and the range residual goes through the
+   Blake–Zisserman function (``weight="bz"``, as every baseline), or the marginal hit/miss likelihood
+   (``weight="exact"``);
+3. resample on N_eff (local maps copied with their particles);
+4. HMM correction of each particle's dynamic cells with the scan, from its own pose.
+
+Memory: only cells whose rates are non-negligible are dynamic; a particle stores only the dynamic cells it
+changed within their mixing time (:mod:`dyngrid.rbpf.localmap`); every other cell reads the shared belief.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from dyngrid.errors import InputError, OptionError
+from dyngrid.grid.gridmap import GridMap
+from dyngrid.pf.mcl import MCL, MCLConfig, UpdateInfo
+from dyngrid.motion.odometry import OdometryMotionConfig
+
+WEIGHTS = ("bz", "exact")
+PRIORS = ("map", "stationary")
+
+
+@dataclass(frozen=True)
+class RBPFConfig:
+    """RBPF-HMM options (defaults as in the paper where it states them).
+
+    Parameters
+    ----------
+    occ_thresh : float
+        A cell is occupied for ray casting when its predicted belief exceeds this (paper: 0.6).
+    sigma : float
+        Blake–Zisserman σ [m].
+    d_c : float
+        Blake–Zisserman crossover [m] (paper: 1 m): ε = exp(−d_c²/σ²).
+    weight : {"bz", "exact"}
+        Scan likelihood: ray cast + BZ (paper), or the marginal hit/miss likelihood.
+    h_o, h_f : float
+        P(hit | occupied), P(hit | free) of the cell observation model.
+    window : float
+        Cells within this distance before a beam's end point are updated as misses [m].
+    store_eps : float
+        A corrected belief within this of the shared belief is not stored.
+    mix_eps : float
+        Mixing tolerance ε: an entry expires after its cell's mixing time ``ln ε / ln|λ|``.
+    capacity : int or None
+        Local-map slots per particle (a power of two; 8 bytes each).  None: the largest power of two that
+        keeps all particles' maps within ``memory_budget``, at most 1024 (10,000 particles: 256 slots,
+        20.5 MB; 500 particles: 1024 slots, 4.1 MB — the paper's 24 MB / 5 MB).
+    memory_budget : float
+        Bytes for all local maps together when ``capacity`` is None.
+    rate_threshold : float
+        Cells with entry + exit rate above this [1/s] are dynamic (per-particle state).
+    prior : {"map", "stationary"}
+        Shared belief at the start: the prior map m0 (the paper: the MCL-S map) or the stationary map.
+    prior_clip : float
+        Prior-map beliefs of dynamic cells are clipped to ``[prior_clip, 1 − prior_clip]``: a trinary map
+        says 0 or 1, and a belief of exactly 0 or 1 could never be corrected by observations.
+    map_beams : int or None
+        Beams used for the map update (evenly spread over those given); None: all.
+    """
+
+    occ_thresh: float = 0.6
+    sigma: float = 0.2
+    d_c: float = 1.0
+    weight: str = "bz"
+    h_o: float = 0.9
+    h_f: float = 0.1
+    window: float = 1.0
+    store_eps: float = 0.05
+    mix_eps: float = 0.01
+    capacity: int | None = None
+    memory_budget: float = 24e6
+    rate_threshold: float = 1e-6
+    prior: str = "map"
+    prior_clip: float = 0.05
+    map_beams: int | None = None
+
+    def __post_init__(self):
+        if self.weight not in WEIGHTS:
+            raise OptionError(f"unknown weight {self.weight!r}; valid: {', '.join(WEIGHTS)}")
+        if self.prior not in PRIORS:
+            raise OptionError(f"unknown prior {self.prior!r}; valid: {', '.join(PRIORS)}")
+        if not (0.0 < self.occ_thresh < 1.0):
+            raise OptionError("occ_thresh must lie in (0, 1)")
+        if not (0.0 < self.h_f < self.h_o < 1.0):
+            raise OptionError("need 0 < h_f < h_o < 1")
+        if not (self.sigma > 0 and self.d_c > 0 and self.window >= 0 and 0 < self.mix_eps < 1):
+            raise OptionError("sigma, d_c must be > 0, window >= 0, mix_eps in (0, 1)")
+
+
+def overlay_code(maybe_occupied: np.ndarray) -> np.ndarray:
+    """The overlay caster's grid (H+2, W+2) uint8: 0 on cells that may be occupied (static occupied or
+    dynamic), 255 on the one-cell frame, else ``1 + r`` with ``r = floor(D − √2)`` the conservative free
+    radius [cells] (``D`` the centre distance to the nearest such cell: no point of one lies within ``r`` of
+    any point of the cell), clipped to 253."""
+    from dyngrid.grid.distance import distance_field_cells
+
+    m = np.asarray(maybe_occupied, dtype=bool)
+    d = distance_field_cells(m)
+    r = np.clip(np.floor(np.minimum(d, 300.0) - math.sqrt(2.0) - 1e-6), 0, 253).astype(np.int64)
+    code = np.full((m.shape[0] + 2, m.shape[1] + 2), 255, dtype=np.uint8)
+    inner = (1 + r).astype(np.uint8)
+    inner[m] = 0
+    code[1:-1, 1:-1] = inner
+    return code
+
+
+class SharedBelief:
+    """What all particles share: the static grid, the dynamic cells and their HMM rates.
+
+    Parameters
+    ----------
+    prior_map : GridMap
+        m0: occupancy of every cell at the start (the paper uses the MCL-S map).
+    entry_rate, exit_rate : (H, W) arrays [1/s]
+        Learned rates of the dynamic grid (same grid as ``prior_map``).
+    stationary : (H, W) array, optional
+        Stationary occupancy (default ``q_e / (q_e + q_x)``).
+    """
+
+    def __init__(self, prior_map: GridMap, entry_rate, exit_rate, stationary=None,
+                 config: RBPFConfig = RBPFConfig(), source: str | None = None):
+        qe = np.asarray(entry_rate, dtype=np.float64)
+        qx = np.asarray(exit_rate, dtype=np.float64)
+        if qe.shape != prior_map.shape or qx.shape != prior_map.shape:
+            raise InputError(f"dynamic grid has shape {qe.shape}, the map {prior_map.shape}", source,
+                             field="shape")
+        if np.any(~np.isfinite(qe) | ~np.isfinite(qx) | (qe < 0) | (qx < 0)):
+            raise InputError("rates must be finite and >= 0", source, field="entry_rate")
+        rate = qe + qx
+        with np.errstate(invalid="ignore", divide="ignore"):
+            pi = np.where(rate > 0, qe / np.where(rate > 0, rate, 1.0), 0.0)
+        if stationary is not None:
+            pi = np.where(np.isfinite(stationary), np.asarray(stationary, dtype=np.float64), pi)
+        self.shape = prior_map.shape
+        self.geom_map = prior_map
+        dynamic = rate > config.rate_threshold
+        self.dynamic = dynamic
+        self.cell_index = np.flatnonzero(dynamic.ravel())  # dynamic id -> flat (iy*W+ix)
+        self.num_dynamic = int(self.cell_index.size)
+        prior = np.asarray(prior_map.prob, dtype=np.float64)
+        static_occ = (np.nan_to_num(prior, nan=0.0) > config.occ_thresh) & ~dynamic
+        self.static_occ = static_occ
+        H, W = self.shape
+        self.code = overlay_code(static_occ | dynamic).ravel()
+        dyn = np.full((H + 2, W + 2), -1, dtype=np.int32)
+        dyn[1:-1, 1:-1][dynamic] = np.arange(self.num_dynamic, dtype=np.int32)
+        self.dyn = dyn.ravel()
+        # static cells' belief for the exact likelihood (unknown → 0.5)
+        self.prior_static = np.where(np.isfinite(prior), prior, 0.5)
+        self.pi = np.ascontiguousarray(pi.ravel()[self.cell_index])
+        self.rate = np.ascontiguousarray(rate.ravel()[self.cell_index])
+        if config.prior == "map":
+            p0 = prior.ravel()[self.cell_index]
+            p0 = np.where(np.isfinite(p0), p0, self.pi)
+            self.p_ref = np.clip(p0, config.prior_clip, 1.0 - config.prior_clip)
+        else:
+            self.p_ref = self.pi.copy()
+        with np.errstate(divide="ignore"):
+            self.horizon = np.where(self.rate > 0, -math.log(config.mix_eps) / self.rate, 1e12)
+        self.geom = np.array([prior_map.origin[0], prior_map.origin[1], prior_map.resolution, 0.0])
+        self.t_ref: float | None = None
+
+    def shared_at(self, t: float) -> np.ndarray:
+        """Shared belief of every dynamic cell at time ``t`` [s]: the prior moved forward (closed form)."""
+        if self.t_ref is None:
+            self.t_ref = float(t)
+        dt = max(float(t) - self.t_ref, 0.0)
+        return self.pi + (self.p_ref - self.pi) * np.exp(-self.rate * dt)
+
+
+class RBPFHMM(MCL):
+    """The RBPF-HMM localizer (an :class:`~dyngrid.pf.mcl.MCL` whose particles carry local maps).
+
+    ``update(odom, ranges, t)`` needs the scan time ``t`` [s] (the HMM prediction runs in continuous time).
+    """
+
+    def __init__(self, shared: SharedBelief, angles, max_range: float, laser_offset=(0.0, 0.0, 0.0),
+                 motion: OdometryMotionConfig = OdometryMotionConfig(), config: MCLConfig = MCLConfig(),
+                 rbpf: RBPFConfig = RBPFConfig(), rng: np.random.Generator | None = None,
+                 free_map: GridMap | None = None):
+        from dyngrid.rbpf.localmap import LocalMaps
+
+        super().__init__(free_map if free_map is not None else shared.geom_map, self._weigh, angles,
+                         laser_offset, motion, config, rng)
+        self.shared = shared
+        self.rbpf = rbpf
+        self.max_range = float(max_range)
+        self.geom = shared.geom.copy()
+        self.geom[3] = self.max_range
+        cap = rbpf.capacity
+        if cap is None:
+            cap = 1024
+            while cap > 16 and cap * 8 * config.particles > rbpf.memory_budget:
+                cap //= 2
+        self.maps = LocalMaps(config.particles, cap)
+        self.cos_a = np.cos(self.angles)
+        self.sin_a = np.sin(self.angles)
+        if rbpf.map_beams is not None and rbpf.map_beams < self.angles.size:
+            sel = np.unique(np.round(np.linspace(0, self.angles.size - 1, rbpf.map_beams)).astype(np.int64))
+        else:
+            sel = np.arange(self.angles.size)
+        self.map_sel = sel
+        self.times = np.zeros(65536)
+        self.step = 0
+        self.now = 0.0
+        self._shared_now = shared.p_ref.copy()
+        self._counts = np.zeros(config.particles, np.int64)
+        self.cells_mean_history: list[float] = []
+        self.cells_max = 0
+        self.live_bytes_max = 0
+
+    # ------------------------------------------------------------------ weighting
+    def _hmm(self):
+        return (self.shared.pi, self.shared.rate, self._shared_now)
+
+    def _weigh(self, laser_poses, ranges, angles, weights):
+        from dyngrid.rbpf import kernels as K
+
+        r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
+        out = np.empty(laser_poses.shape[0])
+        shp = np.array(self.shared.shape, dtype=np.int64)
+        log_eps = -(self.rbpf.d_c ** 2) / (self.rbpf.sigma ** 2)
+        m = self.maps
+        if self.rbpf.weight == "bz":
+            K.weigh_bz(self.shared.code, self.shared.dyn, shp, self.geom, laser_poses, self.cos_a, self.sin_a, r,
+                       m.keys, m.pq, m.tq, self._hmm(), self.times, self.now, self.rbpf.occ_thresh,
+                       1.0 / self.rbpf.sigma ** 2, log_eps, out)
+        else:
+            K.weigh_exact(self.shared.code, self.shared.dyn, self.shared.prior_static, shp, self.geom,
+                          laser_poses, self.cos_a, self.sin_a, r, m.keys, m.pq, m.tq, self._hmm(), self.times,
+                          self.now, self.rbpf.h_o, self.rbpf.h_f, log_eps, out)
+        return out
+
+    def expected_ranges(self, laser_poses=None) -> np.ndarray:
+        """Expected ranges (N, B) [m] of every particle's beams under its predicted map."""
+        from dyngrid.rbpf import kernels as K
+
+        lp = self.laser_poses() if laser_poses is None else np.ascontiguousarray(laser_poses, dtype=np.float64)
+        out = np.empty((lp.shape[0], self.angles.size))
+        m = self.maps
+        K.expected_ranges(self.shared.code, self.shared.dyn, np.array(self.shared.shape, dtype=np.int64),
+                          self.geom, lp, self.cos_a, self.sin_a, m.keys, m.pq, m.tq, self._hmm(), self.times,
+                          self.now, self.rbpf.occ_thresh, out)
+        return out
+
+    def particle_belief(self, i: int) -> np.ndarray:
+        """Predicted P(occupied) of every dynamic cell for particle ``i`` now (D,)."""
+        from dyngrid.rbpf.localmap import PQ_SCALE
+
+        sh = self.shared
+        vals = self._shared_now.copy()
+        keys, pq, tq = self.maps.keys[i], self.maps.pq[i], self.maps.tq[i]
+        live = keys >= 0
+        k = keys[live]
+        p = pq[live] / PQ_SCALE
+        dt = self.now - self.times[tq[live]]
+        vals[k] = sh.pi[k] + (p - sh.pi[k]) * np.exp(-sh.rate[k] * dt)
+        return vals
+
+    # ------------------------------------------------------------------ resampling
+    def resample_if_needed(self) -> tuple[bool, float]:
+        from dyngrid.pf.resample import neff, resample_indexes
+
+        ne = neff(self.weights)
+        if self.config.resample_ratio >= 1.0 or ne < self.config.resample_ratio * self.weights.size:
+            idx = resample_indexes(self.weights, self.rng, self.config.resampler)
+            self.particles[:] = self.particles[idx]
+            self.maps.resample(idx)
+            self.weights[:] = 1.0 / self.weights.size
+            self.resamples += 1
+            return True, ne
+        return False, ne
+
+    # ------------------------------------------------------------------ map update
+    def integrate(self, ranges) -> None:
+        """HMM correction of every particle's local map with the scan (step 4)."""
+        from dyngrid.rbpf import kernels as K
+
+        r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)[self.map_sel]
+        shp = np.array(self.shared.shape, dtype=np.int64)
+        m = self.maps
+        lp = self.laser_poses()
+        K.update_maps(self.shared.dyn, shp, self.geom, lp, self.cos_a[self.map_sel], self.sin_a[self.map_sel],
+                      r, m.keys, m.pq, m.tq, self._hmm(), self.times, self.step, self.rbpf.window,
+                      self.rbpf.h_o, self.rbpf.h_f, self.rbpf.store_eps, self.shared.horizon,
+                      (3 * m.capacity) // 8, self._counts)
+        self.cells_mean_history.append(float(self._counts.mean()))
+        self.cells_max = max(self.cells_max, int(self._counts.max()))
+        self.live_bytes_max = max(self.live_bytes_max, int(self._counts.sum()) * 8)
+
+    def update(self, odom, ranges, t: float | None = None) -> UpdateInfo:
+        """One scan at time ``t`` [s] with its odometry pose (filter update when the robot moved enough)."""
+        odom = np.asarray(odom, dtype=np.float64).reshape(3)
+        if not self.moved_enough(odom):
+            return UpdateInfo(False)
+        if t is None:
+            raise OptionError("RBPF-HMM needs the scan time: update(odom, ranges, t)")
+        self.now = float(t)
+        self.times[self.step & 0xFFFF] = self.now
+        self._shared_now = self.shared.shared_at(self.now)
+        if self._odom_last is not None:
+            self.predict(self._odom_last, odom)
+        self._odom_last = odom.copy()
+        lm = self.weight(ranges)
+        resampled, ne = self.resample_if_needed()
+        self.integrate(ranges)
+        self._estimate()
+        self.updates += 1
+        self.step += 1
+        return UpdateInfo(True, resampled, ne, lm)
+
+    # ------------------------------------------------------------------ outputs
+    def local_map_stats(self) -> dict:
+        h = self.cells_mean_history
+        return {
+            "local_map_cells_mean": float(np.mean(h)) if h else 0.0,
+            "local_map_cells_max": int(self.cells_max),
+            "local_map_bytes_max": int(self.maps.nbytes),
+            "local_map_live_bytes_max": int(self.live_bytes_max),
+            "local_map_capacity": int(self.maps.capacity),
+            "dynamic_cells": int(self.shared.num_dynamic),
+        }
+
+    def current_map(self, which: str = "best") -> GridMap:
+        """The up-to-date map: the best particle's belief (``"best"``) or the weighted mean (``"mean"``),
+        static cells from the prior, dynamic cells from the local maps over the shared belief."""
+        sh = self.shared
+        prob = np.asarray(sh.geom_map.prob, dtype=np.float64).copy()
+        flat = prob.ravel()
+        if which == "best":
+            rows = [int(np.argmax(self.weights))]
+            w = np.array([1.0])
+        elif which == "mean":
+            rows = list(range(self.weights.size))
+            w = self.weights
+        else:
+            raise OptionError(f"which must be best or mean, got {which!r}")
+        acc = np.zeros(sh.num_dynamic)
+        for wi, i in zip(w, rows):
+            acc += wi * self.particle_belief(i)
+        flat[sh.cell_index] = acc / w.sum()
+        return sh.geom_map.with_prob(flat.reshape(sh.shape).astype(np.float32))

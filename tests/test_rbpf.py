@@ -1,0 +1,194 @@
+"""RBPF-HMM: local-map hash tables against a dict, overlay ray casting against the exact caster on the
+materialised per-particle map, the HMM correction of the map update, and a planted-change tracking run."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from dyngrid.grid.gridmap import GridMap
+from dyngrid.grid.raycast import RayCaster
+from dyngrid.pf.mcl import MCLConfig
+from dyngrid.rbpf.filter import RBPFConfig, RBPFHMM, SharedBelief
+from dyngrid.rbpf.localmap import PQ_SCALE, LocalMaps, lm_compact, lm_delete, lm_put, lm_slot
+
+
+# ------------------------------------------------------------------------------------- hash tables
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.booleans(), st.integers(0, 300), st.floats(0, 1)), max_size=80))
+def test_local_map_matches_dict(ops):
+    lm = LocalMaps(2, 64)
+    ref = {}
+    for step, (put, k, p) in enumerate(ops):
+        if put and (k in ref or len(ref) < 48):
+            assert lm_put(lm.keys, lm.pq, lm.tq, 1, k, p, step) >= 0
+            ref[k] = (math.floor(p * PQ_SCALE + 0.5) / PQ_SCALE, step)
+        elif not put:
+            lm_delete(lm.keys, 1, k)
+            ref.pop(k, None)
+    for k in range(301):
+        got = lm.lookup(1, k)
+        if k in ref:
+            assert got is not None and abs(got[0] - ref[k][0]) < 1e-9 and got[1] == ref[k][1]
+        else:
+            assert got is None
+    assert lm.counts()[0] == 0 and lm.counts()[1] == len(ref)
+
+
+def test_compact_drops_expired_then_oldest():
+    lm = LocalMaps(1, 32)
+    times = np.zeros(65536)
+    for step in range(20):
+        times[step] = 10.0 * step
+        lm_put(lm.keys, lm.pq, lm.tq, 0, step, 0.5, step)
+    horizon = np.full(100, 1e9)
+    horizon[3] = 5.0  # cell 3 expired long ago
+    sk, sp, stt = np.empty(32, np.int32), np.empty(32, np.uint16), np.empty(32, np.uint16)
+    n = lm_compact(lm.keys, lm.pq, lm.tq, 0, 19, times, horizon, 10, sk, sp, stt)
+    assert n == 10
+    kept = sorted(k for k in range(20) if lm_slot(lm.keys, 0, k) >= 0)
+    assert kept == list(range(10, 20))  # the ten newest; cell 3 was expired anyway
+
+
+# ------------------------------------------------------------------------------------ the world
+def _world(seed=0, H=120, W=160):
+    rng = np.random.default_rng(seed)
+    prob = np.zeros((H, W), np.float32)
+    prob[:2, :] = prob[-2:, :] = prob[:, :2] = prob[:, -2:] = 1.0
+    for _ in range(12):
+        y, x = rng.integers(5, H - 10), rng.integers(5, W - 10)
+        prob[y:y + rng.integers(2, 6), x:x + rng.integers(2, 6)] = 1.0
+    qe = np.zeros((H, W))
+    qx = np.zeros((H, W))
+    qe[30:90, 40:120] = 2e-4
+    qx[30:90, 40:120] = 3e-4
+    return GridMap(prob, 0.1, (-1.0, 2.0, 0.0)), qe, qx
+
+
+def _filter(n=50, seed=1, beams=37, **kw):
+    g, qe, qx = _world()
+    cfg = RBPFConfig(**kw)
+    sh = SharedBelief(g, qe, qx, config=cfg)
+    ang = np.linspace(-math.pi / 2, math.pi / 2, beams)
+    f = RBPFHMM(sh, ang, 12.0, config=MCLConfig(particles=n), rbpf=cfg, rng=np.random.default_rng(seed))
+    return f, g
+
+
+def _materialise(f, i):
+    sh = f.shared
+    occ = sh.static_occ.copy().ravel()
+    occ[sh.cell_index] = f.particle_belief(i) > f.rbpf.occ_thresh
+    return occ.reshape(sh.shape)
+
+
+def test_overlay_cast_equals_exact_caster_on_materialised_map():
+    f, g = _filter(n=40)
+    rng = np.random.default_rng(5)
+    f.init_gaussian([7.0, 8.0, 0.3], np.diag([4.0, 4.0, 3.0]))
+    f.now = 100.0
+    f.times[0] = 95.0
+    f._shared_now = f.shared.shared_at(100.0)
+    # plant random local-map entries: some cells occupied for some particles only
+    for i in range(40):
+        for k in rng.choice(f.shared.num_dynamic, 300, replace=False):
+            lm_put(f.maps.keys, f.maps.pq, f.maps.tq, i, int(k), float(rng.random()), 0)
+    got = f.expected_ranges()
+    lp = f.laser_poses()
+    for i in range(40):
+        occ = _materialise(f, i)
+        rc = RayCaster(g.with_prob(occ.astype(np.float32)), threshold=0.5, max_range=12.0, method="exact")
+        ref = rc.cast(lp[i:i + 1], f.angles)[0]
+        np.testing.assert_allclose(got[i], ref, atol=1e-9)
+
+
+def test_map_update_applies_hit_and_miss_correction():
+    f, g = _filter(n=1, window=0.5, store_eps=0.0)
+    pose = np.array([2.0, 8.0, 0.0])  # laser looking along +x through the dynamic block x in [3, 11)
+    f.init_gaussian(pose, np.zeros((3, 3)) + 1e-30 * np.eye(3))
+    f.particles[:] = pose
+    f.now = 50.0
+    f.times[0] = 50.0
+    f._shared_now = f.shared.shared_at(50.0)
+    z = np.full(f.angles.size, 12.0)
+    mid = f.angles.size // 2  # bearing 0
+    z[mid] = 5.02  # end point + half a cell (5.07 m) in cell ix = (5.07 + 2 + 1)/0.1 -> 80
+    f.map_sel = np.array([mid])
+    f.integrate(z)
+    sh = f.shared
+    W = sh.shape[1]
+    iy = int((8.0 - 2.0) / 0.1)
+    h_o, h_f = f.rbpf.h_o, f.rbpf.h_f
+    def did(ix):
+        return int(np.searchsorted(sh.cell_index, iy * W + ix))
+    hit_ix = int((2.0 + 5.07 + 1.0) / 0.1)
+    p = sh.shared_at(50.0)[did(hit_ix)]
+    expect_hit = p * h_o / (p * h_o + (1 - p) * h_f)
+    assert f.maps.lookup(0, did(hit_ix))[0] == pytest.approx(expect_hit, abs=2e-5)
+    for ix in range(hit_ix - 4, hit_ix):  # the 0.5 m window before the end point: misses
+        q = sh.shared_at(50.0)[did(ix)]
+        expect = q * (1 - h_o) / (q * (1 - h_o) + (1 - q) * (1 - h_f))
+        assert f.maps.lookup(0, did(ix))[0] == pytest.approx(expect, abs=2e-5)
+    assert f.maps.lookup(0, did(hit_ix - 7)) is None  # before the window: untouched
+    assert f.maps.counts()[0] == 6  # 5 miss cells (window 0.5 m spans the cell of t0 too) + the hit
+
+
+def test_entries_expire_after_mixing_time():
+    f, _ = _filter(n=1, store_eps=0.0)
+    f.init_gaussian([2.0, 8.0, 0.0], 1e-12 * np.eye(3))
+    f.particles[:] = [2.0, 8.0, 0.0]
+    ranges = np.full(f.angles.size, 5.05)
+    f.update(np.zeros(3), ranges, t=0.0)
+    assert f.maps.counts()[0] > 0
+    tau = float(f.shared.horizon.min())  # rate 5e-4/s, eps 0.01: ~9210 s
+    from dyngrid.rbpf.kernels import expire_maps
+    f.step = 1
+    f.times[1] = tau * 1.01
+    cnt = np.zeros(1, np.int64)
+    expire_maps(f.maps.keys, f.maps.pq, f.maps.tq, 1, f.times, f.shared.horizon, 1000, cnt)
+    assert cnt[0] == 0
+
+
+def test_shared_belief_grid_mismatch_is_an_error():
+    g, qe, qx = _world()
+    from dyngrid.errors import InputError
+    with pytest.raises(InputError, match="shape"):
+        SharedBelief(g, qe[:-1], qx[:-1], source="dyn.npz")
+
+
+# --------------------------------------------------------------------------------- planted change
+def _scan(true_map, pose, angles, max_range=12.0):
+    rc = RayCaster(true_map, threshold=0.5, max_range=max_range, method="dda")
+    return rc.cast(np.asarray(pose, float)[None, :], angles)[0]
+
+
+@pytest.mark.parametrize("weight,tol", [("bz", 0.15), ("exact", 0.4)])
+def test_rbpf_learns_a_planted_car_and_keeps_tracking(weight, tol):
+    """A 2 m × 4 m box appears in the dynamic block that the prior map shows empty; RBPF-HMM must keep
+    tracking and its current map must show the box's visible side as occupied.  The exact hit/miss weight
+    is sharper and settles with a longitudinal bias of up to ~0.3 m in this feature-poor corridor (measured),
+    hence its looser tolerance."""
+    f, g = _filter(n=200, seed=3, beams=181, weight=weight)
+    truth = g.prob.copy()
+    truth[60:80, 70:110] = 1.0  # the planted car: y in [8, 10), x in [6, 10)
+    true_map = g.with_prob(truth)
+    f.init_gaussian([2.0, 6.5, 0.0], np.diag([0.05, 0.05, 0.01]))
+    rng = np.random.default_rng(11)
+    pose = np.array([2.0, 6.5, 0.0])  # drives along the car's lower side (y = 8), 1.5 m from it
+    odom = np.zeros(3)
+    errs = []
+    for k in range(40):
+        pose = pose + [0.15, 0.0, 0.0]
+        odom = odom + [0.15 * 1.02, 0.0, 0.0]  # 2 % odometry scale error
+        z = _scan(true_map, pose, f.angles) + rng.normal(0, 0.02, f.angles.size)
+        f.update(odom, np.clip(z, 0, 12.0), t=10.0 + k)
+        errs.append(math.hypot(*(f.mean[:2] - pose[:2])))
+    assert max(errs[5:]) < tol
+    m = f.current_map("mean")
+    # the car's lower side (row 60), seen from below, must now read occupied in the dynamic block
+    side = m.prob[60, 72:108]
+    assert np.mean(side > 0.6) >= 0.8, side
+    stats = f.local_map_stats()
+    assert 0 < stats["local_map_cells_mean"] <= f.maps.capacity
