@@ -1,8 +1,9 @@
 """Ground-truth occupancy maps rasterised from the world's geometry (not from the laser).
 
 A cell is occupied when the object overlaps its square (*conservative* rasterisation): filled polygons mark
-the cells whose centre lies inside (crossing-number test) plus every cell their edges pass through
-(Amanatides & Woo 1987 traversal, the supercover of the edge); bare segments mark the cells they pass
+the cells whose centre lies inside (crossing-number test) plus every cell their edges touch
+(Amanatides & Woo 1987 traversal, run also on copies shifted by ±1e-6 cells so that an edge lying on a grid
+line marks both sides); bare segments mark the cells they pass
 through; discs mark the cells whose square comes within the radius of the centre.  Every point of an object
 therefore lies in an occupied cell, which is what the laser's end points need.
 """
@@ -20,6 +21,26 @@ from dyngrid.grid.gridmap import GridMap
 
 @njit(**NJIT)
 def _mark_segment(x0, y0, x1, y1, ox, oy, res, out):
+    """Mark every cell the closed segment touches.
+
+    The traversal runs on the segment and on two copies moved by ±1e-6 cells across it, so that a segment
+    lying on a grid line (a wall face at a round coordinate) marks the cells on both sides: it touches
+    both closed squares.
+    """
+    dx = x1 - x0
+    dy = y1 - y0
+    n = math.sqrt(dx * dx + dy * dy)
+    if n > 0.0:
+        e = 1e-6 * res
+        nx = -dy / n * e
+        ny = dx / n * e
+        _traverse(x0 + nx, y0 + ny, x1 + nx, y1 + ny, ox, oy, res, out)
+        _traverse(x0 - nx, y0 - ny, x1 - nx, y1 - ny, ox, oy, res, out)
+    _traverse(x0, y0, x1, y1, ox, oy, res, out)
+
+
+@njit(**NJIT)
+def _traverse(x0, y0, x1, y1, ox, oy, res, out):
     """Mark every cell the segment passes through (grid traversal of Amanatides & Woo 1987)."""
     h, w = out.shape
     gx0 = (x0 - ox) / res
