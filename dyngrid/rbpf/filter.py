@@ -241,7 +241,7 @@ class RBPFHMM(MCL):
         if self.rbpf.weight == "bz":
             K.weigh_bz(self.shared.code, self.shared.dyn, shp, self.geom, laser_poses, self.cos_a, self.sin_a, r,
                        m.keys, m.pq, m.tq, self._hmm(), self.times, self.now, self.rbpf.occ_thresh,
-                       1.0 / self.rbpf.sigma ** 2, log_eps, out)
+                       1.0 / self.rbpf.sigma ** 2, -log_eps, out)
         else:
             K.weigh_exact(self.shared.code, self.shared.dyn, self.shared.prior_static, shp, self.geom,
                           laser_poses, self.cos_a, self.sin_a, r, m.keys, m.pq, m.tq, self._hmm(), self.times,

@@ -28,6 +28,7 @@ from numba import njit, prange
 from dyngrid.config import NJIT, NJIT_PARALLEL
 from dyngrid.grid.raycast import TIE_EPS
 from dyngrid.rbpf.localmap import PQ_SCALE, lm_compact, lm_delete, lm_put, lm_slot
+from dyngrid.sensors.robust import bz_logp
 
 _INF = np.inf
 
@@ -124,20 +125,11 @@ def cast_overlay(code, dyn, stride, H, W, gx, gy, c, s, max_t, keys, pq, tq, i, 
             return max_t
 
 
-@njit(**NJIT)
-def bz_cost(z, zhat, inv_sigma2, log_eps):
-    """Blake–Zisserman cost −log(exp(−d²/σ²) + ε) for residual ``d = z − ẑ`` (stable form)."""
-    d = z - zhat
-    a = -d * d * inv_sigma2
-    if a > log_eps:
-        return -(a + math.log1p(math.exp(log_eps - a)))
-    return -(log_eps + math.log1p(math.exp(a - log_eps)))
-
-
 @njit(**NJIT_PARALLEL)
 def weigh_bz(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, hmm, times, now_t,
-             occ_thresh, inv_sigma2, log_eps, out):
-    """Log-likelihood of the scan for every particle under its predicted map (BZ on range residuals).
+             occ_thresh, inv_sigma2, c_bz, out):
+    """Log-likelihood of the scan for every particle under its predicted map (BZ on range residuals,
+    :func:`dyngrid.sensors.robust.bz_logp` with ``c_bz = d_c²/σ²``).
 
     ``poses`` (N, 3) laser poses; ``ranges`` (B,) measured, capped at max range (a max-range reading is
     compared with the expected range truncated at max range).
@@ -161,7 +153,7 @@ def weigh_bz(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, 
             t = cast_overlay(code, dyn, stride, H, W, gx, gy, c, s, max_t, keys, pq, tq, i, pi, rate,
                              shared, times, now_t, occ_thresh)
             zhat = geom[3] if t >= max_t else min(t * geom[2], geom[3])
-            acc -= bz_cost(ranges[b], zhat, inv_sigma2, log_eps)
+            acc += bz_logp(ranges[b] - zhat, inv_sigma2, c_bz)
         out[i] = acc
 
 
