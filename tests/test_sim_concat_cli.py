@@ -64,6 +64,9 @@ def test_show_draws_a_day_and_single_maps(simdir, tmp_path):
     assert main(["show", str(simdir / "static.yaml"), str(simdir / "s01_0700.yaml"), "--out", str(png2),
                  "--titles", "empty", "7 am"]) == 0
     assert png2.stat().st_size > 1000
+    png3 = tmp_path / "routes.png"
+    assert main(["show", str(simdir / "manifest.json"), "--routes", "--columns", "1", "--out", str(png3)]) == 0
+    assert png3.read_bytes() != png.read_bytes()
 
 
 def test_simulate_world_file_and_bad_world_error(tmp_path, capsys):

@@ -13,6 +13,7 @@ def add_parser(subparsers):
     p.add_argument("--out", required=True, help="PNG file")
     p.add_argument("--columns", type=int, default=None, help="maps per row (default up to 6)")
     p.add_argument("--titles", nargs="+", default=None, help="one title per map")
+    p.add_argument("--routes", action="store_true", help="draw the robot's route of each simulated session")
     p.set_defaults(func=run)
     return p
 
@@ -24,7 +25,10 @@ def run(args) -> int:
     if npz:
         if len(args.inputs) != 1:
             raise OptionError("a .npz dynamic map is shown on its own")
-        from dyngrid.hmm.plot import show_dynamic
+        try:
+            from dyngrid.hmm.plot import show_dynamic
+        except ImportError as err:
+            raise OptionError(f"cannot draw a dynamic map: dyngrid.hmm.plot is not available ({err})") from None
 
         show_dynamic(npz[0], args.out)
     else:
@@ -32,6 +36,6 @@ def run(args) -> int:
             raise OptionError("--columns must be >= 1")
         from dyngrid.sim.show import show_maps
 
-        show_maps(args.inputs, args.out, titles=args.titles, columns=args.columns)
+        show_maps(args.inputs, args.out, titles=args.titles, columns=args.columns, routes=args.routes)
     print(f"wrote {args.out}")
     return 0

@@ -11,8 +11,9 @@ import numpy as np
 from dyngrid.errors import InputError
 
 
-def expand_inputs(paths) -> list[tuple[Path, str]]:
-    """Map files and titles from map YAMLs, ``manifest.json`` files or output directories (all sessions)."""
+def expand_inputs(paths) -> list[tuple[Path, str, list | None]]:
+    """Map files, titles and robot routes (or None) from map YAMLs, ``manifest.json`` files or output
+    directories (all sessions)."""
     out = []
     for p in map(Path, paths):
         man = p / "manifest.json" if p.is_dir() else p if p.name.endswith(".json") else None
@@ -25,17 +26,17 @@ def expand_inputs(paths) -> list[tuple[Path, str]]:
                     title = s["start"]
                     if "parked_cars" in s and m.get("spots"):
                         title += f" · {s['parked_cars']} cars"
-                    out.append((man.parent / s["map"], title))
+                    out.append((man.parent / s["map"], title, s.get("route")))
             except (json.JSONDecodeError, KeyError, TypeError) as err:
                 raise InputError(f"not a dyngrid simulator manifest ({err})", man) from None
         else:
-            out.append((p, p.stem))
+            out.append((p, p.stem, None))
     if not out:
         raise InputError("nothing to show")
     return out
 
 
-def show_maps(paths, out, titles=None, columns: int | None = None, dpi: int = 110):
+def show_maps(paths, out, titles=None, columns: int | None = None, dpi: int = 110, routes: bool = False):
     """Draw occupancy maps side by side into a PNG.
 
     Parameters
@@ -48,6 +49,8 @@ def show_maps(paths, out, titles=None, columns: int | None = None, dpi: int = 11
         One per map (default: session hour and parked cars, or the file name).
     columns : int, optional
         Maps per row (default: all in one row up to 6, else 6 per row).
+    routes : bool
+        Draw each session's robot route (from the manifest) over its map.
     """
     import matplotlib
 
@@ -60,8 +63,8 @@ def show_maps(paths, out, titles=None, columns: int | None = None, dpi: int = 11
     if titles is not None:
         if len(titles) != len(items):
             raise InputError(f"{len(titles)} titles for {len(items)} maps")
-        items = [(p, t) for (p, _), t in zip(items, titles)]
-    maps = [load_map(p) for p, _ in items]
+        items = [(p, t, r) for (p, _, r), t in zip(items, titles)]
+    maps = [load_map(p) for p, _, _ in items]
     n = len(maps)
     cols = columns or min(n, 6)
     rows = int(math.ceil(n / cols))
@@ -71,10 +74,14 @@ def show_maps(paths, out, titles=None, columns: int | None = None, dpi: int = 11
     fig, axes = plt.subplots(rows, cols, figsize=(cell_w * cols, cell_h * rows), squeeze=False)
     for ax in axes.ravel():
         ax.axis("off")
-    for ax, gm, (_, title) in zip(axes.ravel(), maps, items):
+    for ax, gm, (_, title, route) in zip(axes.ravel(), maps, items):
         img = np.where(np.isfinite(gm.prob), 1.0 - gm.prob, 0.8)
         ax.imshow(img, origin="lower", cmap="gray", vmin=0.0, vmax=1.0, extent=gm.extent,
                   interpolation="nearest")
+        if routes and route:
+            r = np.asarray(route, dtype=float)
+            ax.plot(r[:, 0], r[:, 1], "-", color="tab:red", lw=0.8)
+            ax.plot(r[:1, 0], r[:1, 1], "o", color="tab:red", ms=3)
         ax.set_title(title, fontsize=9)
     fig.tight_layout(pad=0.3)
     out = Path(out)
