@@ -87,3 +87,14 @@ def test_simulate_world_file_and_bad_world_error(tmp_path, capsys):
 def test_simulate_option_errors(tmp_path, capsys):
     assert main(["simulate", "parking-lot", "--out", str(tmp_path), "--sessions", "30"]) == 1
     assert "midnight" in capsys.readouterr().err
+    assert main(["simulate", "parking-lot", "--out", str(tmp_path), "--every", "0"]) == 1
+    assert "--every" in capsys.readouterr().err
+
+
+def test_reduced_day_preset(tmp_path):
+    assert main(["simulate", "parking-lot", "--reduced", "--out", str(tmp_path), "--quiet"]) == 0
+    man = json.loads((tmp_path / "manifest.json").read_text())
+    assert [s["start"] for s in man["sessions"]] == ["08:00", "13:00", "18:00"]
+    cars = [s["parked_cars"] for s in man["sessions"]]
+    assert cars[1] > 2 * max(cars[0], cars[2])  # empty-ish, full, emptying
+    assert all(250 <= s["scans"] <= 400 for s in man["sessions"])  # ~60 s at 5 Hz

@@ -76,3 +76,31 @@ def test_world_map_static_and_scheduled():
     assert at.occupied_mask().sum() > static.occupied_mask().sum()
     assert np.array_equal(after.prob, static.prob)
     assert np.all(static.occupied_mask() <= at.occupied_mask())
+
+
+def test_label_polygons_partitions_shared_edges():
+    from dyngrid.sim.raster import label_polygons
+
+    a = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
+    b = [[1.0, 0.0], [2.0, 0.0], [2.0, 1.0], [1.0, 1.0]]
+    lab = label_polygons([a, b], (0.0, 0.0, 2.0, 1.0), 0.1)
+    assert (lab == 0).sum() == 100 and (lab == 1).sum() == 100 and (lab == -1).sum() == 0
+    assert np.all(lab[:, :10] == 0) and np.all(lab[:, 10:] == 1)
+
+
+def test_manifest_regions_of_a_day(tmp_path):
+    from dyngrid.io.mapserver import load_map
+    from dyngrid.sim.day import parking_world, simulate_day
+    from dyngrid.sim.raster import manifest_regions
+
+    man = simulate_day(parking_world(sessions=1, start_hour=12, duration=10.0), tmp_path, seed=1)
+    reg = manifest_regions(tmp_path / "manifest.json")
+    static = load_map(tmp_path / "static.yaml")
+    assert np.array_equal(reg["static"], static.occupied_mask())
+    counts = np.bincount(reg["spot"][reg["spot"] >= 0], minlength=72)
+    assert np.all(counts == 25 * 50)  # 2.5 m x 5 m at 0.1 m
+    assert not np.any(reg["lane"] & (reg["spot"] >= 0))
+    # parked cars lie in spots: their cells of the session map (minus static) are in spot cells
+    sess = load_map(tmp_path / man["sessions"][0]["map"]).occupied_mask() & ~static.occupied_mask()
+    assert (reg["spot"][sess] >= 0).mean() > 0.97
+    assert not np.any(sess & reg["lane"])

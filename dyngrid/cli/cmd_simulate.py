@@ -15,7 +15,11 @@ def add_parser(subparsers):
                                     "entrance corner, leaving from 16:00). Reduced day for a demo: "
                                     "--sessions 3 --duration 60.")
     pl.add_argument("--out", required=True, help="output directory")
-    pl.add_argument("--sessions", type=int, default=12, help="number of hourly sessions (default 12)")
+    pl.add_argument("--reduced", action="store_true",
+                    help="the demo's reduced day: 3 sessions of 60 s at 8:00, 13:00 and 18:00 (sets "
+                         "--sessions 3 --start-hour 8 --every 5 --duration 60)")
+    pl.add_argument("--sessions", type=int, default=12, help="number of sessions (default 12)")
+    pl.add_argument("--every", type=float, default=1.0, help="hours between sessions (default 1)")
     pl.add_argument("--start-hour", type=float, default=7.0, help="hour of the first session (default 7)")
     pl.add_argument("--duration", type=float, default=180.0,
                     help="target session length [s] (default 180: ~850 scans at 5 Hz, ~130 m)")
@@ -41,16 +45,21 @@ def run(args) -> int:
     from dyngrid.errors import OptionError
 
     if args.what == "parking-lot":
+        if args.reduced:
+            args.sessions, args.start_hour, args.every, args.duration = 3, 8.0, 5.0, 60.0
         if args.sessions < 1:
             raise OptionError("--sessions must be >= 1")
-        if not (0 <= args.start_hour and args.start_hour + args.sessions - 1 < 24):
-            raise OptionError("the sessions (hourly from --start-hour) must all start before midnight")
+        if not args.every > 0:
+            raise OptionError("--every must be positive")
+        if not (0 <= args.start_hour and args.start_hour + (args.sessions - 1) * args.every < 24):
+            raise OptionError("the sessions (from --start-hour, --every hours) must all start before midnight")
         if not args.duration > 0 or not args.max_range > 0:
             raise OptionError("--duration and --max-range must be positive")
         from dyngrid.sim.parking import parking_lot_dict
         from dyngrid.sim.world import world_from_dict
 
-        doc = parking_lot_dict(args.sessions, args.start_hour, args.duration, args.max_range)
+        doc = parking_lot_dict(args.sessions, args.start_hour, args.duration, args.max_range,
+                               every=args.every)
         if args.write_world:
             import yaml
 

@@ -28,6 +28,10 @@ SIM_VERSION = "1.0"
 #: ipc_timestamp of midnight of the simulated day (2026-06-01 00:00:00 UTC) [s].
 EPOCH = 1780272000.0
 
+#: The lane polygons of the manifest keep this far [m] from the spot rows: parked cars may overhang their
+#: spot by up to ~0.2 m, so the lane polygons hold only cells no parked car ever covers.
+LANE_MARGIN = 0.5
+
 STREAM_PROCESS, STREAM_ROUTE, STREAM_PEOPLE, STREAM_LASER, STREAM_ODOM = 0, 1, 2, 3, 4
 
 
@@ -294,9 +298,10 @@ def simulate_day(world, out_dir, seed: int = 0, progress=None) -> dict:
             above = spots[:, 1][spots[:, 1] >= y - 1e-9]
             lo = below.max() if below.size else world.bounds[1]
             hi = above.min() if above.size else world.bounds[3]
-            lanes.append(_r(_rect_poly([float(ln[0, 0]), lo, float(ln[1, 0]), hi])))
+            lanes.append(_r(_rect_poly([float(ln[0, 0]), lo + LANE_MARGIN, float(ln[1, 0]),
+                                        hi - LANE_MARGIN])))
         cxv = float(park["connector"][0, 0])
-        half = float(spots[:, 0].min() - cxv)
+        half = float(spots[:, 0].min() - cxv) - LANE_MARGIN
         conn = _rect_poly([cxv - half, float(park["connector"][:, 1].min()) - 1.5, cxv + half,
                            float(park["connector"][:, 1].max()) + 1.5])
         manifest["spots"] = {
@@ -316,9 +321,9 @@ def simulate_day(world, out_dir, seed: int = 0, progress=None) -> dict:
 
 
 def parking_world(sessions: int = 12, start_hour: float = 7.0, duration: float = 180.0,
-                  max_range: float = 30.0):
+                  max_range: float = 30.0, every: float = 1.0):
     """The built-in parking-lot :class:`~dyngrid.sim.world.World` (see :mod:`dyngrid.sim.parking`)."""
     from dyngrid.sim.parking import parking_lot_dict
     from dyngrid.sim.world import world_from_dict
 
-    return world_from_dict(parking_lot_dict(sessions, start_hour, duration, max_range), None)
+    return world_from_dict(parking_lot_dict(sessions, start_hour, duration, max_range, every=every), None)

@@ -65,7 +65,7 @@ ROW_Y0 = {"A": 0.1, "B": 10.35, "C": 15.35, "D": 25.6, "E": 30.6, "F": 40.85}
 
 
 def parking_lot_dict(sessions: int = 12, start_hour: float = 7.0, duration: float = 180.0,
-                     max_range: float = 30.0, rate_hz: float = 5.0) -> dict:
+                     max_range: float = 30.0, rate_hz: float = 5.0, every: float = 1.0) -> dict:
     """The built-in parking-lot world as a world-file document (see :mod:`dyngrid.sim.world`).
 
     Parameters
@@ -80,11 +80,13 @@ def parking_lot_dict(sessions: int = 12, start_hour: float = 7.0, duration: floa
         Laser maximum range [m].
     rate_hz : float
         Scan rate [Hz].
+    every : float
+        Hours between session starts (1: hourly, as in the paper).
     """
     if sessions < 1:
         raise ValueError("need at least one session")
-    if not (0 <= start_hour and start_hour + sessions - 1 < 24):
-        raise ValueError(f"sessions from {start_hour} h hourly must end before midnight")
+    if not every > 0 or not (0 <= start_hour and start_hour + (sessions - 1) * every < 24):
+        raise ValueError(f"sessions from {start_hour} h every {every} h must start before midnight")
     rows = [{"name": k, "origin": [6.5, y0], "count": 12, "pitch": 2.5, "depth": 5.0}
             for k, y0 in ROW_Y0.items()]
     static = [
@@ -110,7 +112,7 @@ def parking_lot_dict(sessions: int = 12, start_hour: float = 7.0, duration: floa
         {"name": "tree-4", "circle": {"center": [37.05, 39.5], "radius": 0.35}},
         {"name": "tree-5", "circle": {"center": [1.4, 44.8], "radius": 0.35}},
     ]
-    hours = [start_hour + k for k in range(sessions)]
+    hours = [start_hour + k * every for k in range(sessions)]
     sess = [{"name": f"s{k + 1:02d}_{int(h):02d}{int(round((h % 1) * 60)):02d}",
              "start": f"{int(h):02d}:{int(round((h % 1) * 60)):02d}"} for k, h in enumerate(hours)]
     proc = ParkingProcess()

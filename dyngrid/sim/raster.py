@@ -81,8 +81,8 @@ def _traverse(x0, y0, x1, y1, ox, oy, res, out):
 
 
 @njit(**NJIT)
-def _fill_polygon(verts, ox, oy, res, out):
-    """Mark cells whose centre is inside the polygon ``verts (n, 2)`` and the cells its edges cross."""
+def _fill_polygon_centres(verts, ox, oy, res, out, value):
+    """Set ``out`` to ``value`` in the cells whose centre is inside ``verts (n, 2)`` (crossing number)."""
     h, w = out.shape
     n = verts.shape[0]
     xmin = verts[:, 0].min()
@@ -108,7 +108,14 @@ def _fill_polygon(verts, ox, oy, res, out):
                     if cx < xc:
                         inside = not inside
             if inside:
-                out[j, i] = 1
+                out[j, i] = value
+
+
+@njit(**NJIT)
+def _fill_polygon(verts, ox, oy, res, out):
+    """Mark cells whose centre is inside the polygon ``verts (n, 2)`` and the cells its edges touch."""
+    n = verts.shape[0]
+    _fill_polygon_centres(verts, ox, oy, res, out, 1)
     for k in range(n):
         _mark_segment(verts[k, 0], verts[k, 1], verts[(k + 1) % n, 0], verts[(k + 1) % n, 1], ox, oy, res,
                       out)
@@ -167,3 +174,55 @@ def world_map(world, t: float | None = None) -> GridMap:
         shapes += [o.shape for o, p in zip(world.semi_static, pres) if p]
     occ = rasterize_shapes(shapes, world.bounds, world.resolution)
     return GridMap(occ.astype(np.float32), world.resolution, (world.bounds[0], world.bounds[1], 0.0))
+
+
+def label_polygons(polygons, bounds, resolution: float) -> np.ndarray:
+    """Region labels ``(H, W)`` int32: the index of the polygon containing each cell *centre*, −1 for none.
+
+    Unlike the conservative occupancy rasterisation this partitions the grid (polygons sharing an edge,
+    such as neighbouring parking spots, get disjoint cells); a later polygon overwrites an earlier one.
+    """
+    h, w = grid_shape(bounds, resolution)
+    out = np.full((h, w), -1, dtype=np.int32)
+    for k, p in enumerate(polygons):
+        p = np.ascontiguousarray(p, dtype=np.float64)
+        if p.ndim != 2 or p.shape[0] < 3 or p.shape[1] != 2:
+            raise ValueError(f"polygon {k} must be (n >= 3, 2), got {p.shape}")
+        _fill_polygon_centres(p, float(bounds[0]), float(bounds[1]), float(resolution), out, k)
+    return out
+
+
+def manifest_regions(manifest) -> dict:
+    """Cell masks of a simulated day's regions, on the grid of its maps.
+
+    Parameters
+    ----------
+    manifest : dict or str or Path
+        A simulator ``manifest.json`` (parsed or its path).
+
+    Returns
+    -------
+    dict
+        ``"spot"``: int32 ``(H, W)`` spot index per cell (−1 outside every spot); ``"lane"``: bool, the
+        driving lanes and the cross lane; ``"static"``: bool, cells occupied by static structure (the static
+        map).  Row 0 is the bottom row, as in :class:`~dyngrid.grid.gridmap.GridMap`.
+    """
+    import json
+    from pathlib import Path
+
+    from dyngrid.sim.world import Shape
+
+    if not isinstance(manifest, dict):
+        manifest = json.loads(Path(manifest).read_text())
+    bounds, res = manifest["bounds"], manifest["resolution"]
+    shapes = []
+    for o in manifest["static_objects"]:
+        shapes.append(Shape(polygons=tuple(np.asarray(p, dtype=float) for p in o["polygons"]),
+                            segments=np.asarray(o["segments"], dtype=float).reshape(-1, 4),
+                            circles=np.asarray(o["circles"], dtype=float).reshape(-1, 3)))
+    out = {"static": rasterize_shapes(shapes, bounds, res)}
+    if "spots" in manifest:
+        out["spot"] = label_polygons(manifest["spots"]["polygons"], bounds, res)
+        lanes = list(manifest["lanes"]) + [manifest["connector"]]
+        out["lane"] = label_polygons(lanes, bounds, res) >= 0
+    return out
