@@ -10,14 +10,17 @@ Usage::
 
     python benchmarks/bench_raycast.py [--particles 2000] [--repeats 7] [--threads 2] [--json out.json]
 
-Prints a summary and writes JSON: median rays/s over the repeats per method and thread count, plus the
-mean ray length and the error of the approximate marcher against the exact result.
+Prints a summary and writes JSON: median rays/s over the repeats per method and thread count (wall clock),
+the same per CPU-second (``time.process_time``, summed over threads), the load average before and after
+(this 2-core machine is shared: under load the wall-clock figure drops, the per-CPU-second one much less),
+the mean ray length and the error of the approximate marcher against the exact result.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import sys
 import time
@@ -127,6 +130,7 @@ def main(argv=None) -> int:
               "beams": int(args.beams), "max_range_m": args.max_range, "repeats": args.repeats,
               "machine": {"cpu_count": numba.config.NUMBA_NUM_THREADS, "platform": platform.platform()},
               "methods": {}}
+    result["loadavg_before"] = os.getloadavg()
     ref = None
     for method in args.methods:
         rc = RayCaster(m, threshold=0.5, max_range=args.max_range, method=method)
@@ -135,13 +139,15 @@ def main(argv=None) -> int:
         entry = {}
         for nt in threads:
             set_threads(nt)
-            times = []
+            times, cpu = [], []
             for _ in range(args.repeats):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 rc.cast(poses, angles, out=out)
                 times.append(time.perf_counter() - t0)
+                cpu.append(time.process_time() - c0)
             med = float(np.median(times))
-            entry[str(nt)] = {"rays_per_s": rays / med, "median_s": med, "times_s": times}
+            entry[str(nt)] = {"rays_per_s": rays / med, "rays_per_cpu_s": rays / float(np.median(cpu)),
+                              "median_s": med, "times_s": times, "cpu_s": cpu}
         if method == "exact":
             ref = out.copy()
             result["mean_range_m"] = float(ref.mean())
@@ -152,15 +158,17 @@ def main(argv=None) -> int:
                                              "max": float(err.max()), "identical": bool((err == 0).all())}
         result["methods"][method] = entry
     set_threads(None)
+    result["loadavg_after"] = os.getloadavg()
 
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(result, indent=2))
     print(f"map: {result['map']}, free {result['free_fraction']:.0%}; {poses.shape[0]} poses x {args.beams} beams, "
-          f"max range {args.max_range} m, mean range {result.get('mean_range_m', float('nan')):.2f} m")
+          f"max range {args.max_range} m, mean range {result.get('mean_range_m', float('nan')):.2f} m; "
+          f"load average {result['loadavg_before'][0]:.1f} -> {result['loadavg_after'][0]:.1f}")
     for method, entry in result["methods"].items():
-        line = ", ".join(f"{nt} thr {e['rays_per_s'] / 1e6:6.2f} M rays/s" for nt, e in entry.items()
-                         if nt.isdigit())
+        line = ", ".join(f"{nt} thr {e['rays_per_s'] / 1e6:6.2f} M rays/s ({e['rays_per_cpu_s'] / 1e6:5.2f} M/CPU-s)"
+                         for nt, e in entry.items() if nt.isdigit())
         err = entry.get("abs_error_vs_exact_m")
         extra = "" if err is None else (" (identical to exact)" if err["identical"] else
                                         f" (|err| mean {err['mean']:.3f} m, p99 {err['p99']:.3f} m)")

@@ -45,7 +45,8 @@ from numba import njit, prange
 
 from dyngrid.config import NJIT, NJIT_PARALLEL
 from dyngrid.errors import InputError, OptionError
-from dyngrid.grid.raycast import _to_metres, cast_cells_exact, check_angles, check_poses, ray_direction
+from dyngrid.grid.raycast import (_to_metres, cast_cells_exact, cast_cells_exact_pair, check_angles, check_poses,
+                                  ray_direction)
 from dyngrid.sensors.robust import bz_logp, check_bz
 
 ROBUST = ("bz", "mixture")
@@ -210,6 +211,7 @@ def beam_loglik_fused(code, geom, prm, poses, z, cos_a, sin_a, out):
     """
     n = poses.shape[0]
     nb = z.shape[0]
+    half = (nb + 1) // 2
     inv = 1.0 / geom[2]
     max_t = geom[3] * inv
     flat = code.ravel()
@@ -220,10 +222,17 @@ def beam_loglik_fused(code, geom, prm, poses, z, cos_a, sin_a, out):
         ct = math.cos(poses[i, 2])
         st = math.sin(poses[i, 2])
         acc = 0.0
-        for j in range(nb):
-            c, s = ray_direction(ct, st, cos_a[j], sin_a[j])
-            zhat = _to_metres(cast_cells_exact(flat, stride, gx, gy, c, s, max_t), max_t, geom)
-            acc += beam_logp(z[j], zhat, prm)
+        # beams j and j + half traversed as a pair (see cast_cells_exact_pair)
+        for j in range(half):
+            k = j + half
+            c1, s1 = ray_direction(ct, st, cos_a[j], sin_a[j])
+            if k < nb:
+                c2, s2 = ray_direction(ct, st, cos_a[k], sin_a[k])
+                t1, t2 = cast_cells_exact_pair(flat, stride, gx, gy, c1, s1, c2, s2, max_t)
+                acc += beam_logp(z[k], _to_metres(t2, max_t, geom), prm)
+            else:
+                t1 = cast_cells_exact(flat, stride, gx, gy, c1, s1, max_t)
+            acc += beam_logp(z[j], _to_metres(t1, max_t, geom), prm)
         out[i] = acc
 
 
