@@ -220,6 +220,20 @@ def beam_cells(x: float, y: float, theta: float, z: float, max_range: float, mis
     return n, hit
 
 
+@njit(**NJIT)
+def beam_hit_cell(x: float, y: float, theta: float, z: float, max_range: float, ox: float, oy: float,
+                  inv_res: float, width: int, height: int) -> int:
+    """Flat index of the hit cell of one beam (``-1``: none), without walking the beam."""
+    if not (np.isfinite(z) and z > 0.0 and z < max_range and np.isfinite(x) and np.isfinite(y)
+            and np.isfinite(theta)):
+        return -1
+    hx = int(np.floor((x + z * np.cos(theta) - ox) * inv_res))
+    hy = int(np.floor((y + z * np.sin(theta) - oy) * inv_res))
+    if 0 <= hx < width and 0 <= hy < height:
+        return hy * width + hx
+    return -1
+
+
 @njit(**NJIT_PARALLEL)
 def _count_beams(poses, angles, ranges, max_range, miss_range, ox, oy, inv_res, width, height,
                  counts, hits):
@@ -255,8 +269,8 @@ def _scan_unique(pose, angles, z_row, max_range, miss_range, ox, oy, inv_res, wi
     n_beams = z_row.shape[0]
     # hits first, so a cell that is the end point of one beam and crossed by another counts as a hit
     for b in range(n_beams):
-        _, h = beam_cells(pose[0], pose[1], pose[2] + angles[b], z_row[b], max_range, miss_range,
-                          ox, oy, inv_res, width, height, buf, 0, False)
+        h = beam_hit_cell(pose[0], pose[1], pose[2] + angles[b], z_row[b], max_range, ox, oy, inv_res,
+                          width, height)
         if h >= 0:
             hitstamp[h] = tag
     n = 0

@@ -1,0 +1,265 @@
+"""The dynamic occupancy grid: per-cell entry/exit rates, the belief at the end of the data, and queries.
+
+File format (``.npz``, written with :meth:`DynamicGrid.save`, read with :func:`load_dynamic`), format 1:
+
+=================  ===============  ===========================================================
+key                shape / dtype    meaning
+=================  ===============  ===========================================================
+``format``         () int           format version (1)
+``entry_rate``     (H, W) float64   q_e, free → occupied [1/s]
+``exit_rate``      (H, W) float64   q_x, occupied → free [1/s]
+``occupancy``      (H, W) float64   belief P(occ) at ``last_time`` (end of the learning data)
+``stationary``     (H, W) float64   q_e / (q_e + q_x) (the belief itself for frozen cells)
+``observations``   (H, W) int64     hit/miss records the cell was learned from (0: prior only)
+``resolution``     () float64       cell side [m]
+``origin``         (3,) float64     x [m], y [m], yaw [rad] of cell (0, 0)'s lower-left corner
+``shape``          (2,) int64       (H, W)
+``last_time``      () float64       timestamp [s] at which ``occupancy`` holds
+``h_o``, ``h_f``   () float64       observation model P(hit | occ), P(hit | free)
+``method``         () str           "em" or "count"
+=================  ===============  ===========================================================
+
+Row 0 is the bottom row (smallest y), as :class:`~dyngrid.grid.GridMap`.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dyngrid.errors import InputError
+from dyngrid.grid.gridmap import GridMap
+from dyngrid.grid.traversal import GridGeometry
+from dyngrid.hmm import model
+
+FORMAT_VERSION = 1
+REQUIRED_KEYS = ("format", "entry_rate", "exit_rate", "occupancy", "stationary", "resolution", "origin",
+                 "shape", "last_time", "h_o", "h_f")
+GRID_KEYS = ("entry_rate", "exit_rate", "occupancy", "stationary")
+
+#: Default threshold of :meth:`DynamicGrid.dynamic_mask`: one full free→occupied→free cycle per ~28 h.
+DEFAULT_FLIP_RATE = 1e-5
+
+
+@dataclass
+class DynamicGrid:
+    """A learned dynamic occupancy grid (one continuous-time two-state HMM per cell).
+
+    Attributes
+    ----------
+    entry_rate, exit_rate : (H, W) float64
+        q_e, q_x [1/s].
+    occupancy : (H, W) float64
+        Belief P(occupied) at ``last_time``.
+    resolution : float
+        [m]
+    origin : tuple
+        (x [m], y [m], yaw [rad]).
+    last_time : float
+        [s]
+    h_o, h_f : float
+        Observation model.
+    observations : (H, W) int64 or None
+    method : str
+    source : str or None
+    """
+
+    entry_rate: np.ndarray
+    exit_rate: np.ndarray
+    occupancy: np.ndarray
+    resolution: float
+    origin: tuple
+    last_time: float
+    h_o: float = model.H_O
+    h_f: float = model.H_F
+    observations: np.ndarray | None = None
+    method: str = "em"
+    source: str | None = None
+
+    def __post_init__(self):
+        self.entry_rate = np.asarray(self.entry_rate, dtype=np.float64)
+        self.exit_rate = np.asarray(self.exit_rate, dtype=np.float64)
+        self.occupancy = np.asarray(self.occupancy, dtype=np.float64)
+        self.origin = tuple(float(v) for v in self.origin)
+        shape = self.entry_rate.shape
+        for name in ("exit_rate", "occupancy"):
+            if getattr(self, name).shape != shape:
+                raise InputError(f"shape {getattr(self, name).shape} differs from entry_rate's {shape}",
+                                 self.source, field=name)
+        if self.observations is None:
+            self.observations = np.zeros(shape, dtype=np.int64)
+
+    # ----------------------------------------------------------------------------------------- geometry
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.entry_rate.shape
+
+    @property
+    def geometry(self) -> GridGeometry:
+        h, w = self.shape
+        return GridGeometry(w, h, self.resolution, self.origin[0], self.origin[1])
+
+    def gridmap(self, prob) -> GridMap:
+        """A :class:`GridMap` with this grid's geometry and the given probabilities."""
+        return GridMap(np.asarray(prob, dtype=np.float32), self.resolution, self.origin)
+
+    # ------------------------------------------------------------------------------------------ queries
+    @property
+    def stationary(self) -> np.ndarray:
+        """Stationary occupancy ``q_e / (q_e + q_x)`` per cell; frozen cells (no rates) keep their belief."""
+        return model.stationary(self.entry_rate, self.exit_rate, fallback=self.occupancy)
+
+    def predict(self, cells=None, t: float | None = None) -> np.ndarray:
+        """Predicted occupancy at time ``t`` [s] (default ``last_time``): ``π + (p − π)·e^{−(q_e+q_x)(t − t_last)}``.
+
+        Parameters
+        ----------
+        cells : None, flat int array, or ``(ix, iy)`` tuple of arrays
+            Which cells (``None``: all, returned as ``(H, W)``).
+        t : float
+            Must be ``>= last_time``: the learned belief is only known forward in time.  For a session inside
+            the learning period (leave-one-out), start from :meth:`stationary_map` instead.
+        """
+        t = self.last_time if t is None else float(t)
+        if t < self.last_time - 1e-9:
+            raise ValueError(f"t = {t} lies before the end of the learning data ({self.last_time}); "
+                             "use stationary_map() as the prior there")
+        dt = max(0.0, t - self.last_time)
+        if cells is None:
+            return model.predict(self.occupancy, self.entry_rate, self.exit_rate, dt)
+        if isinstance(cells, tuple):
+            ix, iy = (np.asarray(a, dtype=np.int64) for a in cells)
+            flat = iy * self.shape[1] + ix
+        else:
+            flat = np.asarray(cells, dtype=np.int64)
+        return model.predict(self.occupancy.reshape(-1)[flat], self.entry_rate.reshape(-1)[flat],
+                             self.exit_rate.reshape(-1)[flat], dt)
+
+    def stationary_map(self) -> GridMap:
+        """The stationary occupancy as a :class:`GridMap` (cells never observed: their prior)."""
+        return self.gridmap(self.stationary)
+
+    def to_gridmap(self, t: float | None = None) -> GridMap:
+        """Predicted occupancy at ``t`` (default ``last_time``) as a :class:`GridMap`."""
+        return self.gridmap(self.predict(None, t))
+
+    def flip_rate(self) -> np.ndarray:
+        """Stationary rate of state changes per direction, ``q_e·q_x / (q_e + q_x)`` [1/s]
+        = 1 / (mean free holding time + mean occupied holding time)."""
+        s = self.entry_rate + self.exit_rate
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(s > 0, self.entry_rate * self.exit_rate / np.where(s > 0, s, 1.0), 0.0)
+
+    def dynamic_mask(self, rate_threshold: float = DEFAULT_FLIP_RATE, min_occupancy: float = 0.01) -> np.ndarray:
+        """Cells that are effectively dynamic: flip rate (:meth:`flip_rate`) above ``rate_threshold`` [1/s] and
+        stationary occupancy within ``[min_occupancy, 1 − min_occupancy]``.
+
+        Both rates must be non-negligible: a wall has a large entry rate (it is never seen free, so q_e stays
+        at its prior) but a tiny exit rate, and never changes in practice; a lane cell a pedestrian crossed
+        once flips, but is occupied a negligible fraction of the time.  Only these cells need per-particle
+        state in the RBPF-HMM.
+        """
+        pi = self.stationary
+        return ((self.flip_rate() > float(rate_threshold)) & (pi >= min_occupancy)
+                & (pi <= 1.0 - min_occupancy))
+
+    def holding_times(self) -> tuple[np.ndarray, np.ndarray]:
+        """Mean holding times [s]: ``(1/q_e, 1/q_x)`` (free, occupied); ``inf`` where a rate is 0."""
+        with np.errstate(divide="ignore"):
+            return 1.0 / self.entry_rate, 1.0 / self.exit_rate
+
+    def mixing_time(self, eps: float = 0.01) -> np.ndarray:
+        """Per-cell mixing time [s] for tolerance ``eps`` (``−ln ε / (q_e + q_x)``)."""
+        return model.mixing_time(self.entry_rate, self.exit_rate, eps)
+
+    def mixing_steps(self, dt: float, eps: float = 0.01) -> np.ndarray:
+        """Per-cell mixing time in steps of ``dt`` [s]: ``⌈ln ε / ln λ⌉``."""
+        return model.mixing_steps(self.entry_rate, self.exit_rate, dt, eps)
+
+    # ---------------------------------------------------------------------------------------------- I/O
+    def save(self, path: str | Path) -> None:
+        """Write the ``.npz`` file (format in the module docstring)."""
+        h, w = self.shape
+        with open(path, "wb") as f:
+            np.savez_compressed(
+                f, format=np.int64(FORMAT_VERSION), entry_rate=self.entry_rate, exit_rate=self.exit_rate,
+                occupancy=self.occupancy, stationary=self.stationary, observations=self.observations,
+                resolution=np.float64(self.resolution), origin=np.asarray(self.origin, dtype=np.float64),
+                shape=np.asarray([h, w], dtype=np.int64), last_time=np.float64(self.last_time),
+                h_o=np.float64(self.h_o), h_f=np.float64(self.h_f), method=np.str_(self.method))
+
+    @classmethod
+    def load(cls, path: str | Path) -> "DynamicGrid":
+        return load_dynamic(path)
+
+
+def load_dynamic(path: str | Path) -> DynamicGrid:
+    """Read and validate a dynamic grid ``.npz``; any defect raises :class:`InputError` naming file and key."""
+    path = str(path)
+    try:
+        npz = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise
+    except (zipfile.BadZipFile, EOFError, ValueError, OSError) as err:
+        raise InputError(f"not a readable .npz file (truncated or corrupt?): {err}", path) from None
+    with npz:
+        missing = [k for k in REQUIRED_KEYS if k not in npz.files]
+        if missing:
+            raise InputError(f"missing key(s) {', '.join(missing)} (not a dyngrid dynamic grid?)", path,
+                             field=missing[0])
+
+        def get(key):
+            try:
+                return npz[key]
+            except (zipfile.BadZipFile, EOFError, ValueError, OSError, KeyError) as err:
+                raise InputError(f"cannot read this array (truncated or corrupt file?): {err}", path,
+                                 field=key) from None
+
+        fmt = int(get("format"))
+        if fmt != FORMAT_VERSION:
+            raise InputError(f"format version {fmt} is not supported (this dyngrid reads {FORMAT_VERSION})",
+                             path, field="format")
+        shape = get("shape")
+        if shape.shape != (2,) or np.any(shape < 1):
+            raise InputError(f"shape must be two positive integers, got {shape.tolist()}", path, field="shape")
+        shape = (int(shape[0]), int(shape[1]))
+        arrays = {}
+        for key in GRID_KEYS + (("observations",) if "observations" in npz.files else ()):
+            a = get(key)
+            if a.shape != shape:
+                raise InputError(f"array has shape {a.shape}, the grid is {shape}", path, field=key)
+            if key != "observations" and not np.all(np.isfinite(a)):
+                raise InputError("array holds NaN or infinite values", path, field=key)
+            arrays[key] = a
+        for key in ("entry_rate", "exit_rate"):
+            if np.any(arrays[key] < 0):
+                raise InputError("rates must be >= 0", path, field=key)
+        for key in ("occupancy", "stationary"):
+            if np.any((arrays[key] < 0) | (arrays[key] > 1)):
+                raise InputError("probabilities must lie in [0, 1]", path, field=key)
+        res = float(get("resolution"))
+        if not (np.isfinite(res) and res > 0):
+            raise InputError(f"resolution must be positive, got {res}", path, field="resolution")
+        origin = get("origin")
+        if origin.shape != (3,) or not np.all(np.isfinite(origin)):
+            raise InputError("origin must be 3 finite numbers", path, field="origin")
+        h_o, h_f = float(get("h_o")), float(get("h_f"))
+        if not (0 < h_f < h_o < 1):
+            raise InputError(f"need 0 < h_f < h_o < 1, got {h_o}, {h_f}", path, field="h_o")
+        method = str(get("method")) if "method" in npz.files else "em"
+        return DynamicGrid(arrays["entry_rate"], arrays["exit_rate"], arrays["occupancy"], res, tuple(origin),
+                           float(get("last_time")), h_o, h_f, arrays.get("observations"), method, source=path)
+
+
+def from_learn_result(result, geometry: GridGeometry, options, origin=None) -> DynamicGrid:
+    """Wrap a :class:`~dyngrid.hmm.learn.LearnResult` on ``geometry`` as a :class:`DynamicGrid`
+    (``origin``: the static map's full origin, to keep its yaw)."""
+    sh = geometry.shape
+    if origin is None:
+        origin = (geometry.origin_x, geometry.origin_y, 0.0)
+    return DynamicGrid(result.entry_rate.reshape(sh), result.exit_rate.reshape(sh), result.occupancy.reshape(sh),
+                       geometry.resolution, tuple(origin), result.last_time,
+                       options.h_o, options.h_f, result.observed.reshape(sh), options.method)

@@ -1,0 +1,425 @@
+"""Learning each cell's entry and exit rates from its hit/miss sequence: counting and exact Baum–Welch EM.
+
+**EM (exact, continuous time).**  A cell is a two-state continuous-time Markov chain observed through the
+hit/miss channel at irregular times ``t_1 < … < t_K``.  The E-step is the scaled forward–backward recursion
+(Rabiner 1989) with the exact transition matrix ``P(Δ_k)`` of each interval; from the pairwise posteriors
+``ξ_k(i, j)`` it takes the expected *sufficient statistics of the continuous path*: the time spent free
+``T_0`` and occupied ``T_1`` and the numbers of entries ``N_01`` and exits ``N_10``.  Given the end states of
+an interval these are closed-form integrals of ``P`` (Hobolth & Jensen 2011, eqs. 2.5–2.6; for two states
+every ``P_xy(u) = π_y + (δ_xy − π_y)·e^{−su}``)::
+
+    E[T_m  | i, j] · P_ij = ∫₀^Δ P_im(u) P_mj(Δ−u) du
+    E[N_mn | i, j] · P_ij = q_mn ∫₀^Δ P_im(u) P_nj(Δ−u) du
+
+The M-step is the CTMC maximum a posteriori estimate with Gamma(α + 1, β) priors on both rates
+(``α = prior_rate·prior_time`` pseudo-transitions over ``β = prior_time`` pseudo-seconds)::
+
+    q_e = (E[N_01] + α) / (E[T_0] + β)        q_x = (E[N_10] + α) / (E[T_1] + β)
+
+and the initial belief is ``γ_1(occ)``.  Each iteration cannot decrease
+``log p(z | q) + α (log q_e + log q_x) − β (q_e + q_x)`` (tested).  Cells run their own EM loop until the
+objective rises by less than ``tol`` nats per iteration (``numba.prange`` over cells, in random order
+for load balance).
+
+**Counting (fast).**  Per session, a cell's hits and misses give a thresholded state (occupied when their
+log-likelihood ratio under ``h_o``/``h_f`` is positive) at the mean time of its observations; between
+consecutive observed sessions the time counts for the state, a change counts one transition and splits the
+gap in half.  The same pseudo-counts apply.  It cannot see changes within a session, so it agrees with EM
+where the place changes slowly compared to a session (the hourly parking-lot day).
+
+Cells never observed keep the static prior (``unobserved_occupancy``, ``unobserved_rate``).
+
+References
+----------
+L. Rabiner, "A tutorial on hidden Markov models and selected applications in speech recognition", 1989.
+A. Hobolth, J. L. Jensen, "Summary statistics for endpoint-conditioned continuous-time Markov chains",
+J. Appl. Probab. 48(4), 2011.  Design notes ``algorithms.md`` section 1.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from dyngrid.config import NJIT, NJIT_PARALLEL
+from dyngrid.errors import OptionError
+from dyngrid.hmm.model import H_F, H_O, filter_sequence, predict, stationary
+
+METHODS = ("em", "count")
+
+
+@dataclass(frozen=True)
+class LearnOptions:
+    """Options of rate learning.
+
+    Parameters
+    ----------
+    method : {"em", "count"}
+    h_o, h_f : float
+        P(hit | occupied), P(hit | free).
+    prior_rate : float
+        Prior mean of both rates [1/s] (default one change per day: a cell counts as dynamic only when
+        the data show it changing).
+    prior_time : float
+        Strength of the prior: pseudo-seconds ``β`` [s] (``α = prior_rate · prior_time`` pseudo-transitions).
+        A cell occupied for ``T`` seconds of data learns stationary occupancy ≈ ``1 − β/T``.
+    unobserved_occupancy : float or None
+        Belief of never-observed cells (``None``: the static map's value where it has one, else 0.5).
+    unobserved_rate : float
+        Total rate ``q_e + q_x`` [1/s] of never-observed cells (default 0: static).
+    max_iter, tol : int, float
+        EM stopping rule per cell: an iteration that raises the objective by less than ``tol`` nats.
+    """
+
+    method: str = "em"
+    h_o: float = H_O
+    h_f: float = H_F
+    prior_rate: float = 1.0 / 86400.0
+    prior_time: float = 60.0
+    unobserved_occupancy: float | None = None
+    unobserved_rate: float = 0.0
+    max_iter: int = 500
+    tol: float = 1e-4
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise OptionError(f"unknown learning method {self.method!r}; use one of {', '.join(METHODS)}")
+        if not (0.0 < self.h_f < self.h_o < 1.0):
+            raise OptionError(f"need 0 < h_f < h_o < 1, got h_o={self.h_o}, h_f={self.h_f}")
+        if not (self.prior_rate > 0 and self.prior_time > 0):
+            raise OptionError("prior_rate and prior_time must be positive")
+        if self.unobserved_occupancy is not None and not (0.0 <= self.unobserved_occupancy <= 1.0):
+            raise OptionError("unobserved_occupancy must lie in [0, 1]")
+        if not self.unobserved_rate >= 0:
+            raise OptionError("unobserved_rate must be >= 0")
+        if self.max_iter < 1 or not self.tol > 0:
+            raise OptionError("need max_iter >= 1 and tol > 0")
+
+
+@dataclass
+class LearnResult:
+    """Per-cell learned parameters, flat ``(C,)`` arrays (NaN-free; unobserved cells carry the prior)."""
+
+    entry_rate: np.ndarray
+    exit_rate: np.ndarray
+    initial: np.ndarray
+    occupancy: np.ndarray
+    observed: np.ndarray
+    loglik: np.ndarray
+    iterations: np.ndarray
+    last_time: float
+
+
+# -------------------------------------------------------------------------------------------- EM kernels
+@njit(**NJIT)
+def _integral(x: int, m: int, n: int, y: int, pi1: float, dt: float, e1: float, edt: float) -> float:
+    """∫₀^Δ P_xm(u) P_ny(Δ−u) du for the two-state chain (``e1 = (1 − e^{−sΔ})/s``, ``edt = Δ e^{−sΔ}``)."""
+    pm = pi1 if m == 1 else 1.0 - pi1
+    py = pi1 if y == 1 else 1.0 - pi1
+    bm = (1.0 if x == m else 0.0) - pm
+    by = (1.0 if n == y else 0.0) - py
+    return pm * py * dt + (pm * by + bm * py) * e1 + bm * by * edt
+
+
+@njit(**NJIT)
+def _trans(i: int, j: int, pi1: float, lam: float) -> float:
+    pj = pi1 if j == 1 else 1.0 - pi1
+    return pj + ((1.0 if i == j else 0.0) - pj) * lam
+
+
+@njit(**NJIT)
+def em_estep(times, hits, q_e, q_x, p0, h_o, h_f, fbuf, obuf):
+    """One E-step on one cell: forward–backward with exact interval transitions.
+
+    Returns ``(loglik, N01, N10, T0, T1, gamma1_occ)``.  Scratch (len ≥ K): ``fbuf`` receives the filtered
+    P(occ), ``obuf[k]`` the value ``1 − λ`` of the interval ending at observation ``k``.
+    """
+    K = times.shape[0]
+    s = q_e + q_x
+    pi1 = q_e / s
+    # ---------------- forward (scaled): f_k = P(occ | z_1..k)
+    loglik = 0.0
+    p = p0
+    for k in range(K):
+        if k > 0:
+            om = -math.expm1(-s * (times[k] - times[k - 1]))
+            obuf[k] = om
+            p = p + (pi1 - p) * om
+        if hits[k]:
+            lo = p * h_o
+            lf = (1.0 - p) * h_f
+        else:
+            lo = p * (1.0 - h_o)
+            lf = (1.0 - p) * (1.0 - h_f)
+        c = lo + lf
+        loglik += math.log(c)
+        p = lo / c
+        fbuf[k] = p
+    # ---------------- backward with expected path statistics
+    pi0 = 1.0 - pi1
+    n01 = 0.0
+    n10 = 0.0
+    t0 = 0.0
+    g0 = 1.0
+    g1 = 1.0
+    for k in range(K - 2, -1, -1):
+        dt = times[k + 1] - times[k]
+        om = obuf[k + 1]
+        lam = 1.0 - om
+        e1 = om / s
+        edt = dt * lam
+        if hits[k + 1]:
+            eo, ef = h_o, h_f
+        else:
+            eo, ef = 1.0 - h_o, 1.0 - h_f
+        f1 = fbuf[k]
+        f0 = 1.0 - f1
+        p00 = pi0 + pi1 * lam
+        p01 = pi1 * om
+        p10 = pi0 * om
+        p11 = pi1 + pi0 * lam
+        # w(i, j) = ξ(i, j) / P_ij, normalized so that Σ ξ = 1
+        a0 = ef * g0
+        a1 = eo * g1
+        w00 = f0 * a0
+        w01 = f0 * a1
+        w10 = f1 * a0
+        w11 = f1 * a1
+        z = w00 * p00 + w01 * p01 + w10 * p10 + w11 * p11
+        tf = (w00 * _integral(0, 0, 0, 0, pi1, dt, e1, edt) + w01 * _integral(0, 0, 0, 1, pi1, dt, e1, edt)
+              + w10 * _integral(1, 0, 0, 0, pi1, dt, e1, edt) + w11 * _integral(1, 0, 0, 1, pi1, dt, e1, edt)) / z
+        ne = (w00 * _integral(0, 0, 1, 0, pi1, dt, e1, edt) + w01 * _integral(0, 0, 1, 1, pi1, dt, e1, edt)
+              + w10 * _integral(1, 0, 1, 0, pi1, dt, e1, edt) + w11 * _integral(1, 0, 1, 1, pi1, dt, e1, edt)) / z
+        nx = (w00 * _integral(0, 1, 0, 0, pi1, dt, e1, edt) + w01 * _integral(0, 1, 0, 1, pi1, dt, e1, edt)
+              + w10 * _integral(1, 1, 0, 0, pi1, dt, e1, edt) + w11 * _integral(1, 1, 0, 1, pi1, dt, e1, edt)) / z
+        if tf < 0.0:
+            tf = 0.0
+        elif tf > dt:
+            tf = dt
+        t0 += tf
+        n01 += q_e * ne
+        n10 += q_x * nx
+        # g_k(i) ∝ Σ_j P_ij e_{k+1}(j) g_{k+1}(j)
+        ng0 = p00 * a0 + p01 * a1
+        ng1 = p10 * a0 + p11 * a1
+        tot = ng0 + ng1
+        g0 = ng0 / tot
+        g1 = ng1 / tot
+    t1 = (times[K - 1] - times[0]) - t0
+    if t1 < 0.0:
+        t1 = 0.0
+    # γ_1 ∝ f_1 ⊙ g_1, with f_1 the filtered belief at the first observation
+    f1 = fbuf[0]
+    gam = f1 * g1 / (f1 * g1 + (1.0 - f1) * g0)
+    return loglik, n01, n10, t0, t1, gam
+
+
+@njit(**NJIT)
+def em_cell(times, hits, q_e, q_x, p0, h_o, h_f, alpha, beta, max_iter, tol, fbuf, obuf):
+    """EM for one cell from ``(q_e, q_x, p0)``; returns ``(q_e, q_x, p0, p_last, objective, iterations)``.
+
+    Stops when an iteration raises the objective (log-likelihood + log prior) by less than ``tol`` nats.
+    """
+    it = 0
+    prev = -np.inf
+    for it in range(1, max_iter + 1):
+        ll, n01, n10, t0, t1, gam = em_estep(times, hits, q_e, q_x, p0, h_o, h_f, fbuf, obuf)
+        obj = ll + alpha * (math.log(q_e) + math.log(q_x)) - beta * (q_e + q_x)
+        if obj - prev < tol:
+            break
+        prev = obj
+        q_e = (n01 + alpha) / (t0 + beta)
+        q_x = (n10 + alpha) / (t1 + beta)
+        p0 = min(max(gam, 1e-12), 1.0 - 1e-12)
+    ll, n01, n10, t0, t1, gam = em_estep(times, hits, q_e, q_x, p0, h_o, h_f, fbuf, obuf)
+    obj = ll + alpha * (math.log(q_e) + math.log(q_x)) - beta * (q_e + q_x)
+    return q_e, q_x, p0, fbuf[times.shape[0] - 1], obj, it
+
+
+@njit(**NJIT_PARALLEL)
+def _em_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, q_e0, q_x0, p00, h_o, h_f, alpha, beta,
+              max_iter, tol, out_qe, out_qx, out_p0, out_plast, out_ll, out_it):
+    for j in prange(cell_ids.shape[0]):
+        c = cell_ids[j]
+        lo = offsets[c]
+        hi = offsets[c + 1]
+        K = hi - lo
+        times = np.empty(K, dtype=np.float64)
+        for k in range(K):
+            times[k] = scan_times[rec_scan[lo + k]]
+        fbuf = np.empty(K, dtype=np.float64)
+        obuf = np.empty(K, dtype=np.float64)
+        qe, qx, p0, pl, ll, it = em_cell(times, rec_hit[lo:hi], q_e0[j], q_x0[j], p00[j], h_o, h_f,
+                                         alpha, beta, max_iter, tol, fbuf, obuf)
+        out_qe[j] = qe
+        out_qx[j] = qx
+        out_p0[j] = p0
+        out_plast[j] = pl
+        out_ll[j] = ll
+        out_it[j] = it
+
+
+# ----------------------------------------------------------------------------------------- count kernel
+@njit(**NJIT_PARALLEL)
+def _count_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, scan_session, llr_hit, llr_miss,
+                 alpha, beta, out_qe, out_qx, out_first):
+    for j in prange(cell_ids.shape[0]):
+        c = cell_ids[j]
+        lo = offsets[c]
+        hi = offsets[c + 1]
+        n01 = 0.0
+        n10 = 0.0
+        t0 = 0.0
+        t1 = 0.0
+        prev_state = -1
+        prev_t = 0.0
+        first = -1
+        k = lo
+        while k < hi:
+            sess = scan_session[rec_scan[k]]
+            llr = 0.0
+            tsum = 0.0
+            n = 0
+            while k < hi and scan_session[rec_scan[k]] == sess:
+                llr += llr_hit if rec_hit[k] else llr_miss
+                tsum += scan_times[rec_scan[k]]
+                n += 1
+                k += 1
+            state = 1 if llr > 0.0 else 0
+            tm = tsum / n
+            if prev_state < 0:
+                first = state
+            else:
+                gap = tm - prev_t
+                if state == prev_state:
+                    if state == 1:
+                        t1 += gap
+                    else:
+                        t0 += gap
+                else:
+                    if prev_state == 0:
+                        n01 += 1.0
+                    else:
+                        n10 += 1.0
+                    t0 += 0.5 * gap
+                    t1 += 0.5 * gap
+            prev_state = state
+            prev_t = tm
+        out_qe[j] = (n01 + alpha) / (t0 + beta)
+        out_qx[j] = (n10 + alpha) / (t1 + beta)
+        out_first[j] = first
+
+
+@njit(**NJIT_PARALLEL)
+def _filter_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, q_e, q_x, p0, h_o, h_f, t_end, out):
+    """Belief of each cell at ``t_end``: forward filter over its records, then the closed-form prediction."""
+    for j in prange(cell_ids.shape[0]):
+        c = cell_ids[j]
+        lo = offsets[c]
+        hi = offsets[c + 1]
+        p = p0[j]
+        t = scan_times[rec_scan[lo]]
+        for k in range(lo, hi):
+            tk = scan_times[rec_scan[k]]
+            s = q_e[j] + q_x[j]
+            if tk > t and s > 0.0:
+                p = p + (q_e[j] / s - p) * (-math.expm1(-s * (tk - t)))
+            if rec_hit[k]:
+                a = p * h_o
+                b = (1.0 - p) * h_f
+            else:
+                a = p * (1.0 - h_o)
+                b = (1.0 - p) * (1.0 - h_f)
+            p = a / (a + b)
+            t = tk
+        s = q_e[j] + q_x[j]
+        if t_end > t and s > 0.0:
+            p = p + (q_e[j] / s - p) * (-math.expm1(-s * (t_end - t)))
+        out[j] = p
+
+
+# ------------------------------------------------------------------------------------------------ front
+def learn_rates(obs, options: LearnOptions | None = None, prior_occupancy=None) -> LearnResult:
+    """Learn ``(q_e, q_x)`` of every observed cell; unobserved cells get the static prior.
+
+    Parameters
+    ----------
+    obs : CellObservations
+    options : LearnOptions
+    prior_occupancy : (H, W) array, optional
+        Belief of never-observed cells where ``options.unobserved_occupancy`` is None (NaN → 0.5); usually the
+        static map.
+
+    Returns
+    -------
+    LearnResult
+        Flat per-cell arrays; ``occupancy`` is the belief at the end of the data (``last_time``).
+    """
+    opt = options or LearnOptions()
+    n_cells = obs.geometry.num_cells
+    counts = np.diff(obs.cell_offsets)
+    cell_ids = np.nonzero(counts > 0)[0].astype(np.int64)
+    # busy cells cluster along the robot's route: a fixed shuffle balances the threads' chunks
+    cell_ids = cell_ids[np.random.default_rng(0).permutation(cell_ids.size)]
+    alpha = opt.prior_rate * opt.prior_time
+    beta = opt.prior_time
+    last_time = float(obs.scan_times.max()) if obs.scan_times.size else 0.0
+    n = cell_ids.size
+    qe = np.empty(n)
+    qx = np.empty(n)
+    first = np.empty(n, dtype=np.int64)
+    args = (cell_ids, obs.cell_offsets, obs.scan, obs.hit, obs.scan_times)
+    llr_hit = math.log(opt.h_o / opt.h_f)
+    llr_miss = math.log((1.0 - opt.h_o) / (1.0 - opt.h_f))
+    _count_cells(*args, obs.scan_session, llr_hit, llr_miss, alpha, beta, qe, qx, first)
+    loglik = np.full(n, np.nan)
+    iters = np.zeros(n, dtype=np.int64)
+    if opt.method == "em":
+        p0 = np.where(first == 1, 0.9, 0.1)
+        out = [np.empty(n) for _ in range(5)]
+        _em_cells(*args, qe.copy(), qx.copy(), p0, opt.h_o, opt.h_f, alpha, beta, int(opt.max_iter),
+                  float(opt.tol), out[0], out[1], out[2], out[3], out[4], iters)
+        qe, qx, p_init, _, loglik = out
+    else:
+        p_init = stationary(qe, qx)
+    occ = np.empty(n)
+    _filter_cells(*args, qe, qx, p_init, opt.h_o, opt.h_f, last_time, occ)
+
+    # ---- assemble the full grid; never-observed cells keep the static prior
+    if opt.unobserved_occupancy is not None:
+        pu = np.full(n_cells, float(opt.unobserved_occupancy))
+    elif prior_occupancy is not None:
+        pu = np.asarray(prior_occupancy, dtype=float).reshape(-1)
+        if pu.size != n_cells:
+            raise OptionError(f"prior_occupancy has {pu.size} cells, the grid {n_cells}")
+        pu = np.where(np.isfinite(pu), pu, 0.5)
+    else:
+        pu = np.full(n_cells, 0.5)
+    entry = pu * opt.unobserved_rate
+    exit_ = (1.0 - pu) * opt.unobserved_rate
+    initial = pu.copy()
+    occupancy = pu.copy()
+    ll_full = np.full(n_cells, np.nan)
+    it_full = np.zeros(n_cells, dtype=np.int64)
+    entry[cell_ids] = qe
+    exit_[cell_ids] = qx
+    initial[cell_ids] = p_init
+    occupancy[cell_ids] = occ
+    ll_full[cell_ids] = loglik
+    it_full[cell_ids] = iters
+    return LearnResult(entry, exit_, initial, occupancy, counts.astype(np.int64), ll_full, it_full, last_time)
+
+
+def em_objective(times, hits, q_e, q_x, p0, h_o, h_f, alpha, beta) -> float:
+    """The quantity each EM iteration cannot decrease: log-likelihood plus the log Gamma prior terms."""
+    n = len(times)
+    ll = em_estep(np.asarray(times, float), np.asarray(hits, np.uint8), q_e, q_x, p0, h_o, h_f, np.empty(n),
+                  np.empty(n))[0]
+    return ll + alpha * (math.log(q_e) + math.log(q_x)) - beta * (q_e + q_x)
+
+
+__all__ = ["LearnOptions", "LearnResult", "learn_rates", "em_cell", "em_estep", "em_objective", "predict",
+           "filter_sequence"]

@@ -1,0 +1,136 @@
+"""Learning the rates: the E-step against a Van Loan oracle, EM monotonicity, planted-parameter recovery,
+counting vs EM, priors for rarely/never-seen cells."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from dyngrid.errors import OptionError
+from dyngrid.grid.traversal import GridGeometry
+from dyngrid.hmm.learn import LearnOptions, em_estep, em_objective, learn_rates
+from dyngrid.hmm.model import stationary
+from dyngrid.hmm.observations import CellObservations
+from naive_hmm import naive_estep, simulate_ctmc
+
+H_O, H_F = 0.9, 0.1
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 10_000), st.floats(1e-3, 0.5), st.floats(1e-3, 0.5), st.floats(0.02, 0.98),
+       st.integers(1, 30))
+def test_estep_matches_van_loan_oracle(seed, q_e, q_x, p0, n):
+    rng = np.random.default_rng(seed)
+    times = np.cumsum(rng.exponential(3.0, n)) + rng.uniform(0, 2)
+    hits = (rng.random(n) < 0.4).astype(np.uint8)
+    got = em_estep(times, hits, q_e, q_x, p0, H_O, H_F, np.empty(n), np.empty(n))
+    ref = naive_estep(times, hits, q_e, q_x, p0, H_O, H_F)
+    np.testing.assert_allclose(got, ref, rtol=1e-7, atol=1e-9)
+    # expected times add up to the observed span
+    assert abs(got[3] + got[4] - (times[-1] - times[0])) < 1e-8 * max(1.0, times[-1])
+
+
+def test_em_objective_never_decreases():
+    rng = np.random.default_rng(5)
+    alpha, beta = 0.2, 60.0
+    for trial in range(8):
+        qe_t, qx_t = rng.uniform(0.005, 0.1, 2)
+        times = np.cumsum(rng.exponential(4.0, 300))
+        _, hits = simulate_ctmc(rng, qe_t, qx_t, times, H_O, H_F)
+        q_e, q_x, p0 = 0.3, 0.01, 0.5
+        prev = -np.inf
+        for _ in range(25):
+            obj = em_objective(times, hits, q_e, q_x, p0, H_O, H_F, alpha, beta)
+            assert obj >= prev - 1e-9
+            prev = obj
+            _, n01, n10, t0, t1, gam = em_estep(times, hits, q_e, q_x, p0, H_O, H_F, np.empty(len(times)),
+                                                 np.empty(len(times)))
+            q_e, q_x = (n01 + alpha) / (t0 + beta), (n10 + alpha) / (t1 + beta)
+            p0 = min(max(gam, 1e-12), 1 - 1e-12)
+
+
+def planted(rng, q_e, q_x, n_obs, mean_gap, sessions=None):
+    """Records of cells with planted rates, observed at exponential gaps (or in sessions)."""
+    cells, times, hits, sess = [], [], [], []
+    for c, (a, b) in enumerate(zip(q_e, q_x)):
+        if sessions is None:
+            t = np.cumsum(rng.exponential(mean_gap, n_obs))
+            s = np.zeros(n_obs, np.int32)
+        else:
+            n_sess, per, length, gap = sessions
+            t = (np.arange(n_sess)[:, None] * gap + np.sort(rng.uniform(0, length, (n_sess, per)), axis=1)).ravel()
+            s = np.repeat(np.arange(n_sess, dtype=np.int32), per)
+        _, h = simulate_ctmc(rng, a, b, t, H_O, H_F)
+        cells.append(np.full(t.size, c))
+        times.append(t)
+        hits.append(h)
+        sess.append(s)
+    return (np.concatenate(cells), np.concatenate(times), np.concatenate(hits), np.concatenate(sess))
+
+
+def test_planted_rates_recovered_by_em_within_10_percent():
+    rng = np.random.default_rng(2024)
+    n_cells = 12
+    q_e = rng.uniform(1 / 200, 1 / 20, n_cells)
+    q_x = rng.uniform(1 / 200, 1 / 20, n_cells)
+    # the records of all cells interleave in time, as in a log
+    cells, times, hits, sess = planted(rng, q_e, q_x, n_obs=30_000, mean_gap=5.0)
+    geom = GridGeometry(4, 4, 0.1)  # 16 cells, 4 never observed
+    obs = CellObservations.from_sequences(geom, cells, times, hits, sess)
+    res = learn_rates(obs, LearnOptions(method="em", prior_rate=0.01, prior_time=10.0))
+    err_e = np.abs(res.entry_rate[:n_cells] / q_e - 1)
+    err_x = np.abs(res.exit_rate[:n_cells] / q_x - 1)
+    assert err_e.max() < 0.10 and err_x.max() < 0.10, (err_e, err_x)
+    # typical accuracy is much better than the bound
+    assert np.median(np.concatenate([err_e, err_x])) < 0.04
+    assert (res.observed[:n_cells] == 30_000).all() and (res.observed[n_cells:] == 0).all()
+    # unobserved cells: static prior (0.5, frozen)
+    assert (res.entry_rate[n_cells:] == 0).all() and (res.occupancy[n_cells:] == 0.5).all()
+
+
+def test_count_and_em_agree_on_sessions():
+    # slow changes (hours) observed in short sessions every 15 min: both estimators see the same transitions
+    rng = np.random.default_rng(7)
+    n_cells = 8
+    q_e = rng.uniform(1 / (12 * 3600), 1 / (4 * 3600), n_cells)
+    q_x = rng.uniform(1 / (12 * 3600), 1 / (4 * 3600), n_cells)
+    cells, times, hits, sess = planted(rng, q_e, q_x, 0, 0, sessions=(4000, 20, 60.0, 900.0))
+    obs = CellObservations.from_sequences(GridGeometry(n_cells, 1, 0.1), cells, times, hits, sess)
+    opt = dict(prior_rate=1 / 3600, prior_time=600.0)
+    em = learn_rates(obs, LearnOptions(method="em", **opt))
+    ct = learn_rates(obs, LearnOptions(method="count", **opt))
+    for a, b in ((em.entry_rate, ct.entry_rate), (em.exit_rate, ct.exit_rate)):
+        assert np.abs(a / b - 1).max() < 0.10
+    pi_em = stationary(em.entry_rate, em.exit_rate)
+    pi_ct = stationary(ct.entry_rate, ct.exit_rate)
+    assert np.abs(pi_em - pi_ct).max() < 0.03
+    # and both near the planted stationary occupancy (sampling error of ~150 cycles)
+    assert np.abs(pi_em - stationary(q_e, q_x)).max() < 0.1
+
+
+def test_rarely_seen_cells_keep_sane_rates_and_walls_lanes():
+    geom = GridGeometry(3, 1, 0.1)
+    day = np.arange(12) * 3600.0
+    # cell 0: a wall, hit in 12 hourly sessions of 20 scans; cell 1: a lane, missed; cell 2: seen once
+    t = np.concatenate([(day[:, None] + np.arange(20)[None, :] * 0.5).ravel()] * 2 + [np.array([1000.0])])
+    cells = np.concatenate([np.zeros(240), np.ones(240), [2]]).astype(int)
+    hits = np.concatenate([np.ones(240), np.zeros(240), [1]]).astype(np.uint8)
+    sess = np.concatenate([np.repeat(np.arange(12), 20)] * 2 + [np.array([0])])
+    obs = CellObservations.from_sequences(geom, cells, t, hits, sess)
+    for method in ("em", "count"):
+        res = learn_rates(obs, LearnOptions(method=method))
+        pi = stationary(res.entry_rate, res.exit_rate)
+        assert pi[0] > 0.95 and pi[1] < 0.05, (method, pi)
+        # one observation: rates stay at the prior mean (1/86400 s⁻¹) within a factor of 2
+        assert 0.5 / 86400 < res.entry_rate[2] < 2 / 86400 and 0.5 / 86400 < res.exit_rate[2] < 2 / 86400
+        assert np.all(np.isfinite(res.occupancy)) and res.occupancy[0] > 0.9 and res.occupancy[1] < 0.1
+
+
+def test_options_validated():
+    with pytest.raises(OptionError):
+        LearnOptions(method="magic")
+    with pytest.raises(OptionError):
+        LearnOptions(h_o=0.1, h_f=0.9)
+    with pytest.raises(OptionError):
+        LearnOptions(prior_time=0)
