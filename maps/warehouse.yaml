@@ -15,8 +15,8 @@ static:
   - {name: rack-1, rectangle: {center: [10.0, 4.0], size: [14.0, 1.2]}}
   - {name: rack-2, rectangle: {center: [10.0, 10.0], size: [14.0, 1.2]}}
   - {name: rack-3, rectangle: {center: [10.0, 16.0], size: [14.0, 1.2]}}
-  - {name: pillar-1, circle: {center: [20.0, 7.0], radius: 0.25}}
-  - {name: pillar-2, circle: {center: [20.0, 13.0], radius: 0.25}}
+  - {name: pillar-1, circle: {center: [22.5, 4.0], radius: 0.25}}
+  - {name: pillar-2, circle: {center: [22.5, 16.0], radius: 0.25}}
   - {name: office, polygon: [[24.0, 15.0], [29.0, 15.0], [29.0, 19.0], [24.0, 19.0]]}
   - {name: guard-rail, polyline: {points: [[22.0, 1.0], [28.0, 1.0]]}}
 semi_static:
@@ -24,7 +24,7 @@ semi_static:
   - {name: pallet-2, rectangle: {center: [25.5, 6.0], size: [1.2, 1.0]}, present: [["09:00", "15:00"]]}
   - {name: pallet-3, rectangle: {center: [24.0, 10.0], size: [1.2, 1.0], yaw: 0.3},
      present: [["08:00", "09:30"], ["12:00", "18:00"]]}
-  - {name: cart-1, rectangle: {center: [15.0, 7.0], size: [2.0, 0.8]}, present: [["10:00", "13:00"]]}
+  - {name: cart-1, rectangle: {center: [12.0, 8.4], size: [2.0, 0.8]}, present: [["10:00", "13:00"]]}
   - {name: bin-1, circle: {center: [27.0, 3.0], radius: 0.4}, present: [[0, 86400]]}
 dynamic:
   - {name: forklift, rectangle: {size: [2.5, 1.2]},

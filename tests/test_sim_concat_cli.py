@@ -76,6 +76,9 @@ def test_simulate_world_file_and_bad_world_error(tmp_path, capsys):
     man = json.loads((out / "manifest.json").read_text())
     assert [s["name"] for s in man["sessions"]] == ["morning", "midday", "afternoon"]
     assert min(s["endpoints_on_occupied"] for s in man["sessions"]) > 0.99
+    # schedules are half-open [t0, t1): pallet-2 (09:00-15:00) is gone at 15:00
+    assert [s["semi_static_names"] for s in man["sessions"]] == [
+        ["pallet-1", "pallet-3", "bin-1"], ["pallet-2", "cart-1", "bin-1"], ["pallet-3", "bin-1"]]
     bad = tmp_path / "bad.yaml"
     bad.write_text((ROOT / "maps" / "warehouse.yaml").read_text().replace(
         'present: [["07:00", "10:30"]]', 'present: [["10:30", "07:00"]]'))

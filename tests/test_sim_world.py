@@ -117,3 +117,16 @@ def test_parking_lot_layout_is_about_37_by_46_m_with_60_to_100_spots():
     for ln in w.parking["lanes"]:
         y = ln[0, 1]
         assert np.all((spots[:, 3] <= y - 2.0) | (spots[:, 1] >= y + 2.0))
+
+
+def test_route_through_an_object_is_an_error(tmp_path):
+    from dyngrid.sim.day import simulate_day
+
+    text = GOOD.replace("robot: {route: [[1, 1], [9, 1]]}", "robot: {route: [[1, 1], [9, 1], [9, 9], [1, 9]]}")
+    p = write(tmp_path, text.replace('sessions: [{start: "08:30"}]',
+                                     'sessions: [{start: "07:00"}, {start: "08:30", route: [[1, 5], [9, 5]]}]'))
+    w = load_world(p)
+    with pytest.raises(InputError) as ei:
+        simulate_day(w, tmp_path / "out")
+    msg = str(ei.value)
+    assert "crate" in msg and "s02" in msg and "sessions[1].route" in msg and str(p) in msg

@@ -113,6 +113,7 @@ def simulate_session(world, k: int, seed: int) -> SessionResult:
     s = world.sessions[k]
     route = s.route if s.route is not None else world.robot.route
     speed = s.speed or world.robot.speed
+    check_route(world, k, route)
     t_rel, poses, tv, rv = follow_route(route, speed, world.robot.turn_rate, world.laser.rate_hz)
     t_day = s.start + t_rel
     laser = world.laser
@@ -126,6 +127,36 @@ def simulate_session(world, k: int, seed: int) -> SessionResult:
     odom = simulate_odometry(poses, world.odometry, _rng(seed, STREAM_ODOM, k))
     return SessionResult(s.name, s.start, EPOCH + t_day, poses, odom, tv, rv, ranges, exact, labels, ids,
                          speed, np.asarray(route, dtype=float))
+
+
+def check_route(world, k: int, route, clearance: float = 0.05):
+    """Raise :class:`InputError` if the route of session ``k`` runs into a static or present semi-static
+    object: each leg, and two copies of it shifted ``clearance`` [m] sideways, is cast as a ray with the
+    renderer (dynamic objects are ignored: they move out of the way)."""
+    from dyngrid.errors import InputError
+    from dyngrid.sim.render import fixed_scene, render, session_scene
+
+    s = world.sessions[k]
+    route = np.asarray(route, dtype=float)
+    full = session_scene(world, s.start, np.zeros(0))
+    scene = fixed_scene(full.segs, full.circles, 3)
+    ids_of = np.concatenate([full.seg_ids, full.circle_ids])
+    objs = world.objects()
+    for j in range(len(route) - 1):
+        a, b = route[j], route[j + 1]
+        length = float(np.hypot(*(b - a)))
+        if length < 1e-9:
+            continue
+        th = float(np.arctan2(b[1] - a[1], b[0] - a[0]))
+        nrm = np.array([-np.sin(th), np.cos(th)]) * clearance
+        poses = np.array([[*(a + o), th] for o in (0.0 * nrm, nrm, -nrm)])
+        _, ids = render(poses, np.zeros(1), scene, length)
+        hit = np.nonzero(ids[:, 0] >= 0)[0]
+        if hit.size:
+            name = objs[int(ids_of[ids[hit[0], 0]])].name
+            raise InputError(f"session {s.name}: the route leg from {a.round(3).tolist()} to "
+                             f"{b.round(3).tolist()} runs into {name!r}", world.source,
+                             field=f"sessions[{k}].route" if s.route is not None else "robot.route")
 
 
 def write_session_log(path, res: SessionResult, laser, comment: str = ""):
@@ -257,6 +288,8 @@ def simulate_day(world, out_dir, seed: int = 0, progress=None) -> dict:
             "scans": int(len(res.timestamps)), "speed_mps": round(float(res.speed), 4),
             "log": f"{base}.log", "map": f"{base}.yaml", "labels": f"{base}.labels.npy",
             "parked_cars": len(present), "semi_static_present": int(world.semi_static_present(s.start).sum()),
+            "semi_static_names": [] if park is not None else
+            [o.name for o, p in zip(world.semi_static, world.semi_static_present(s.start)) if p],
             "dynamic_objects": dyn_names,
             "occupied_spots": [int(v) for v in np.nonzero(occ)[0]],
             "beam_labels": {n: int(c) for n, c in zip(("no_return", "static", "semi_static", "dynamic",
@@ -268,8 +301,10 @@ def simulate_day(world, out_dir, seed: int = 0, progress=None) -> dict:
         }
         sessions.append(entry)
         if progress is not None:
+            what = (f"{len(present)} parked cars" if park is not None
+                    else f"{entry['semi_static_present']} semi-static objects")
             progress(f"{base} {hhmm(s.start)}: {entry['scans']} scans, {entry['odometry']['distance_m']:.0f} m, "
-                     f"{len(present)} parked cars, end points on occupied cells {frac:.3f}")
+                     f"{what}, end points on occupied cells {frac:.3f}")
 
     from dyngrid import __version__
 

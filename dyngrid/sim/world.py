@@ -531,11 +531,11 @@ def world_from_dict(doc: dict, path: str | Path | None = None) -> World:
         n = _name(d, ctx, w, seen)
         w = f"{w} ({n})"
         kind, par = _shape(d, ctx, w, placed=False)
-        path = d["path"]
-        if not isinstance(path, (list, tuple)) or len(path) < 2:
+        ppath = d["path"]
+        if not isinstance(ppath, (list, tuple)) or len(ppath) < 2:
             raise ctx.err("path must list at least 2 [t, x, y] points", d, w + ".path")
         rows = []
-        for j, p in enumerate(path):
+        for j, p in enumerate(ppath):
             fj = f"{w}.path[{j}]"
             if not isinstance(p, (list, tuple)) or len(p) != 3:
                 raise ctx.err(f"a path point is [t, x, y], got {p!r}", d, fj)
