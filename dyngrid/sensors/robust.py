@@ -29,9 +29,11 @@ from dyngrid.errors import OptionError
 def bz_logp(d, inv_sigma2, c):
     """``log(exp(−d²/σ²) + exp(−c))`` for residual ``d`` [m], ``inv_sigma2 = 1/σ²`` [1/m²], ``c = d_c²/σ²``."""
     s = d * d * inv_sigma2
-    if s < c:
-        return -s + math.log1p(math.exp(s - c))
-    return -c + math.log1p(math.exp(c - s))
+    g = s - c
+    # log1p(exp(−40)) = 4e-18: below the resolution of any sum of beams, so skip the two calls
+    if g < 0.0:
+        return -s if g < -40.0 else -s + math.log1p(math.exp(g))
+    return -c if g > 40.0 else -c + math.log1p(math.exp(-g))
 
 
 def bz_log_likelihood(residual, sigma: float, d_c: float = 1.0) -> np.ndarray:
