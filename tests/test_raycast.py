@@ -255,3 +255,49 @@ def test_unknown_cells_policy():
     m = GridMap(prob, 1.0)
     assert RayCaster(m, max_range=20.0).cast_rays(0.5, 1.5, 0.0) == 20.0
     assert RayCaster(m, max_range=20.0, unknown_occupied=True).cast_rays(0.5, 1.5, 0.0) == pytest.approx(5.5)
+
+
+def test_scalar_kernels_callable_from_other_kernels():
+    """cast_ray_exact / cast_ray_dda / the pair kernel inside a user @njit loop agree with RayCaster.cast."""
+    from numba import njit
+
+    from dyngrid.grid.raycast import cast_cells_exact_pair, cast_ray_dda, cast_ray_exact
+
+    @njit
+    def user_kernel(code, occ, geom, xs, ys, cs, ss, out):
+        inv = 1.0 / geom[2]
+        flat = code.ravel()
+        for i in range(xs.shape[0]):
+            out[i, 0] = cast_ray_exact(code, geom, xs[i], ys[i], cs[i], ss[i])
+            out[i, 1] = cast_ray_dda(occ, geom, xs[i], ys[i], cs[i], ss[i])
+            t1, t2 = cast_cells_exact_pair(flat, code.shape[1], (xs[i] - geom[0]) * inv, (ys[i] - geom[1]) * inv,
+                                           cs[i], ss[i], -ss[i], cs[i], geom[3] * inv)
+            out[i, 2] = min(t1 * geom[2], geom[3])
+            out[i, 3] = min(t2 * geom[2], geom[3])
+
+    rng = np.random.default_rng(31)
+    m = random_map(rng, 30, 25, 0.08, 0.1, (1.0, -2.0, 0.0))
+    rc = RayCaster(m, max_range=2.5)
+    n = 200
+    poses = random_poses(rng, m, n)
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    out = np.empty((n, 4))
+    user_kernel(rc.code, rc.occ, rc.geom, poses[:, 0], poses[:, 1], c, s, out)
+    ref = rc.cast(poses, np.array([0.0]))[:, 0]
+    ref90 = rc.cast(poses, np.array([math.pi / 2]))[:, 0]
+    np.testing.assert_allclose(out[:, 0], ref, atol=1e-12)
+    np.testing.assert_array_equal(out[:, 0], out[:, 1])
+    np.testing.assert_allclose(out[:, 2], ref, atol=1e-12)
+    np.testing.assert_allclose(out[:, 3], ref90, atol=1e-9)
+
+
+def test_own_occupancy_mask():
+    """RayCaster(occupied=...) casts in a caller's occupancy (e.g. a particle's predicted map)."""
+    prob = np.zeros((10, 10), np.float32)
+    m = GridMap(prob, 0.5)
+    occ = np.zeros((10, 10), bool)
+    occ[:, 7] = True
+    rc = RayCaster(m, max_range=10.0, occupied=occ)
+    assert rc.cast_rays(0.25, 2.0, 0.0) == pytest.approx(3.25)
+    with pytest.raises(InputError):
+        RayCaster(m, occupied=np.zeros((3, 3), bool))
