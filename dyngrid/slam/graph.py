@@ -39,6 +39,8 @@ from dyngrid.slam.scgp import TrajectoryNoise, consistency_matrix, scgp
 class GraphSlamOptions:
     """Options of :func:`graph_slam` (lengths [m], angles [rad])."""
 
+    incremental: bool = True          # match every scan to the local map (False: odometry only)
+    loop_closing: bool = True
     keyframe_dist: float = 0.5
     keyframe_angle: float = 0.5
     use_range: float = 15.0           # readings beyond are not matched
@@ -187,7 +189,9 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
         t0 = time.perf_counter()
         guess = oplus(P, ominus(odo[k - 1], odo[k]))
         pts = pts_scan[k]
-        if len(pts) >= 10:
+        if not opt.incremental:
+            P = guess
+        elif len(pts) >= 10:
             m = match(table, pts, guess, window=opt.inc_window)
             if m.score >= opt.inc_min_score:
                 P = m.pose
@@ -221,7 +225,7 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
         L = np.array(length)
         travel = L[cur] - L
         dist = np.hypot(X[:, 0] - P[0], X[:, 1] - P[1])
-        cand = np.nonzero((travel >= opt.loop_min_travel)
+        cand = np.nonzero(opt.loop_closing & (travel >= opt.loop_min_travel)
                           & (dist <= opt.loop_radius + opt.loop_radius_growth * travel))[0]
         new_h = 0
         if cand.size:

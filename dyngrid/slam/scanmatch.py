@@ -318,7 +318,8 @@ class LookupTable:
             if sel.size:
                 nsub = np.ceil(ln[sel] / (0.5 * resolution)).astype(np.int64)
                 rep = np.repeat(sel, nsub)
-                frac = np.concatenate([np.arange(m) / m for m in nsub])
+                start = np.repeat(np.cumsum(nsub) - nsub, nsub)
+                frac = (np.arange(rep.size) - start) / np.repeat(nsub, nsub)
                 pts = np.vstack([pts, pts[rep] + frac[:, None] * seg[rep]])
         lo = np.floor((pts.min(axis=0) - margin) / resolution) * resolution
         hi = pts.max(axis=0) + margin

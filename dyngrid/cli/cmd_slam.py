@@ -1,0 +1,91 @@
+"""``dyngrid slam LOG --method {graph,rbpf} --out TRAJ.tum``: SLAM over a CARMEN log."""
+
+from __future__ import annotations
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser(
+        "slam", help="graph SLAM (SCGP loop closing) or RBPF grid SLAM over a CARMEN log",
+        description="SLAM over a CARMEN log with raw odometry. graph: correlative scan matching (Olson 2009), "
+                    "loop closures verified by single-cluster spectral partitioning, sparse LM back end. "
+                    "rbpf: GMapping-style Rao-Blackwellized particle filter with scan-matched proposal. "
+                    "Writes the robot pose of every scan as a TUM trajectory.")
+    p.add_argument("log", help="CARMEN log (.log, .gz, .bz2)")
+    p.add_argument("--method", choices=("graph", "rbpf"), default="graph", help="SLAM method (default graph)")
+    p.add_argument("--out", required=True, help="output trajectory (TUM: t x y z qx qy qz qw)")
+    p.add_argument("--corrected-log", default=None, help="write the log with the SLAM poses (CARMEN)")
+    p.add_argument("--map-out", default=None, help="write an occupancy map (map_server YAML + PGM)")
+    p.add_argument("--map-resolution", type=float, default=0.05, help="cell size of --map-out [m]")
+    p.add_argument("--png", default=None, help="picture of the map and trajectory (PNG)")
+    p.add_argument("--stats", default=None, help="write counts, timings and options as JSON")
+    p.add_argument("--max-scans", type=int, default=None, help="use only the first N scans")
+    p.add_argument("--particles", type=int, default=30, help="rbpf: number of particles (default 30)")
+    p.add_argument("--seed", type=int, default=0, help="rbpf: random seed (default 0)")
+    p.add_argument("--no-refine", action="store_true", help="graph: skip the final re-matching on the map")
+    p.add_argument("--lenient", action="store_true", help="skip (and count) malformed log lines")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    import json
+    import sys
+    import time
+    from dataclasses import replace
+
+    import numpy as np
+
+    from dyngrid.errors import OptionError
+    from dyngrid.io.carmen import read_scanlog, write_scanlog
+    from dyngrid.io.tum import write_tum
+
+    if args.max_scans is not None and args.max_scans < 2:
+        raise OptionError("--max-scans must be at least 2")
+    if args.particles < 1:
+        raise OptionError("--particles must be at least 1")
+    if args.map_out and not args.map_out.endswith((".yaml", ".yml")):
+        raise OptionError(f"--map-out must name a .yaml file, got {args.map_out}")
+    t0 = time.perf_counter()
+    log = read_scanlog(args.log, lenient=args.lenient)
+    if args.max_scans is not None:
+        log = log.subset(slice(0, args.max_scans))
+    print(f"dyngrid slam: {len(log)} scans, method {args.method}", file=sys.stderr)
+    if args.method == "graph":
+        from dyngrid.slam.graph import GraphSlamOptions, graph_slam
+
+        opt = GraphSlamOptions(final_refine=not args.no_refine)
+        res = graph_slam(log, opt)
+        poses, stats, options = res.poses, res.stats, opt.as_dict()
+        stats_line = (f"nodes {stats['nodes']}, hypotheses {stats['hypotheses']}, accepted {stats['accepted']}, "
+                      f"rejected {stats['rejected']}")
+    else:
+        from dyngrid.slam.rbpf import RBPFOptions, rbpf_slam
+
+        opt = RBPFOptions(particles=args.particles)
+        res = rbpf_slam(log, opt, seed=args.seed)
+        poses, stats, options = res.poses, res.stats, opt.as_dict()
+        stats_line = f"updates {stats['updates']}, resamplings {stats['resamplings']}"
+    write_tum(args.out, log.timestamps, poses, header=f"dyngrid slam --method {args.method} {args.log}")
+    corrected = replace(log, pose=np.asarray(poses, dtype=float))
+    if args.corrected_log:
+        write_scanlog(args.corrected_log, corrected)
+    gm = None
+    if args.map_out or args.png:
+        from dyngrid.mapping.occupancy import MappingOptions, build_occupancy_map
+
+        gm = build_occupancy_map(corrected, "pose", MappingOptions(resolution=args.map_resolution))
+        if args.map_out:
+            from dyngrid.io.mapserver import save_map
+
+            save_map(gm, args.map_out)
+    if args.png:
+        from dyngrid.slam.plot import plot_slam
+
+        plot_slam(args.png, gm, poses, log.odom, title=f"{args.method} SLAM: {args.log}")
+    stats = dict(stats, t_wall=time.perf_counter() - t0)
+    if args.stats:
+        with open(args.stats, "w") as fh:
+            json.dump({"method": args.method, "log": args.log, "scans": len(log), "stats": stats,
+                       "options": options}, fh, indent=2, default=float)
+    print(f"dyngrid slam: {stats_line}; {stats['t_wall']:.1f} s; wrote {args.out}", file=sys.stderr)
+    return 0
