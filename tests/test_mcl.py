@@ -9,10 +9,8 @@ import numpy as np
 import pytest
 
 from dyngrid.errors import OptionError
-from dyngrid.geometry import ominus, oplus, wrap_angle
-from dyngrid.grid.gridmap import GridMap
+from dyngrid.geometry import wrap_angle
 from dyngrid.grid.raycast import RayCaster
-from dyngrid.io.scanlog import LaserConfig, ScanLog
 from dyngrid.motion.odometry import OdometryMotionConfig
 from dyngrid.pf.mcl import MCL, MCLConfig, select_beams
 from dyngrid.pf.methods import RejectionWeigher, get_method, make_localizer, method_names
@@ -20,57 +18,9 @@ from dyngrid.pf.runner import match_reference, run_localizer
 
 import naive_pf
 
-RES = 0.1
-MAX_RANGE = 10.0
-
-
-def world_map() -> GridMap:
-    """12 m × 10 m room, asymmetric furniture; everything else free."""
-    p = np.zeros((100, 120), np.float32)
-    p[:2, :] = p[-2:, :] = p[:, :2] = p[:, -2:] = 1.0
-    p[20:35, 30:38] = 1.0      # box
-    p[60:64, 10:50] = 1.0      # long shelf
-    p[70:90, 85:88] = 1.0      # partition
-    p[15:20, 80:100] = 1.0     # table
-    return GridMap(p, RES, (0.0, 0.0, 0.0))
-
-
-def simulate(gridmap, n_steps=120, seed=0, noise=0.02, obstacle=None):
-    """A loop through the room; returns (log, true poses).  ``obstacle``: cell slice set occupied in the
-    world rendering only (not in the map)."""
-    rng = np.random.default_rng(seed)
-    world = gridmap.prob.copy()
-    if obstacle is not None:
-        world[obstacle] = 1.0
-    caster = RayCaster(gridmap.with_prob(world), max_range=MAX_RANGE)
-    corners = np.array([[2.0, 2.0], [10.0, 2.5], [10.0, 5.0], [6.0, 8.0], [2.5, 7.5], [2.0, 2.0]])
-    seg = np.linalg.norm(np.diff(corners, axis=0), axis=1)
-    s = np.linspace(0, seg.sum(), n_steps)
-    cum = np.r_[0, np.cumsum(seg)]
-    k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
-    f = (s - cum[k]) / seg[k]
-    xy = corners[k] + f[:, None] * (corners[k + 1] - corners[k])
-    d = corners[k + 1] - corners[k]
-    th = np.arctan2(d[:, 1], d[:, 0])
-    truth = np.column_stack([xy, th])
-    # odometry: true increments with 5 % scale error and small noise
-    odom = np.zeros_like(truth)
-    odom[0] = [0.0, 0.0, 0.3]
-    for i in range(1, n_steps):
-        inc = ominus(truth[i - 1], truth[i])
-        inc = inc * [1.05, 1.05, 1.03] + rng.normal(0, [0.01, 0.01, 0.01])
-        odom[i] = oplus(odom[i - 1], inc)
-    angles = np.linspace(-math.pi / 2, math.pi / 2, 181)
-    ranges = np.empty((n_steps, angles.size))
-    for i in range(n_steps):
-        r = caster.cast(truth[i:i + 1], angles)[0]
-        r = np.where(r < MAX_RANGE, r + rng.normal(0, noise, r.size), MAX_RANGE)
-        ranges[i] = np.clip(r, 0.0, MAX_RANGE)
-    laser = LaserConfig(angles.size, -math.pi / 2, math.pi / 180, MAX_RANGE, (0.0, 0.0, 0.0))
-    t = 100.0 + 0.5 * np.arange(n_steps)
-    log = ScanLog(timestamps=t, ranges=ranges, odom=odom, pose=odom.copy(), laser=laser,
-                  logger_timestamps=t - 100.0, true_pose=truth, source="synthetic")
-    return log, truth
+MAX_RANGE = naive_pf.MAX_RANGE
+world_map = naive_pf.world_map
+simulate = naive_pf.simulate
 
 
 @pytest.fixture(scope="module")

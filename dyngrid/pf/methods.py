@@ -53,12 +53,20 @@ def get_method(name: str) -> Callable:
 
 
 def default_sensor(gridmap, laser, options: dict | None = None):
-    """The Blake–Zisserman beam model of :mod:`dyngrid.sensors.beam` on ``gridmap`` for ``laser``."""
-    from dyngrid.sensors.beam import BeamModel
+    """The Blake–Zisserman beam model of :mod:`dyngrid.sensors.beam` on ``gridmap`` for ``laser``.
+
+    ``options``: ``max_range`` [m] (default the laser's), ``threshold`` (occupied for ray casting when
+    P(occ) > threshold, default 0.6 as in the paper) and any :class:`~dyngrid.sensors.beam.BeamModelConfig`
+    field (``sigma_hit``, ``d_c``, ``max_range_policy``, ...).
+    """
+    from dyngrid.grid.raycast import RayCaster
+    from dyngrid.sensors.beam import BeamModel, BeamModelConfig
 
     opts = dict(options or {})
-    opts.setdefault("max_range", laser.max_range)
-    return BeamModel(gridmap, **opts)
+    max_range = float(opts.pop("max_range", laser.max_range))
+    threshold = float(opts.pop("threshold", 0.6))
+    caster = RayCaster(gridmap, threshold=threshold, max_range=max_range)
+    return BeamModel(BeamModelConfig(**opts), caster)
 
 
 class RejectionWeigher:
@@ -68,9 +76,10 @@ class RejectionWeigher:
     ----------
     sensor : beam model
         Needs ``log_likelihood(laser_poses, ranges, angles, beam_mask)``; when it also has
-        ``log_likelihood_expected(expected, ranges, beam_mask)`` the expected ranges are cast only once.
+        ``log_likelihood_from_expected(expected, ranges, beam_mask)`` (as
+        :class:`~dyngrid.sensors.beam.BeamModel`) the expected ranges are cast only once.
     caster : RayCaster
-        Expected ranges on the empty-place map (``sensor.caster`` when it has one).
+        Expected ranges on the empty-place map (``sensor.raycaster`` when it has one).
     delta : float
         Margin δ [m]: a beam is "short" for a particle when ``z < ẑ − δ`` (default 3σ of the sensor, or
         0.5 m when it has no ``sigma``).
@@ -82,7 +91,7 @@ class RejectionWeigher:
         if not (0.0 <= reject_prob <= 1.0):
             raise OptionError(f"reject_prob must lie in [0, 1], got {reject_prob!r}")
         if delta is None:
-            sigma = getattr(sensor, "sigma", None)
+            sigma = getattr(getattr(sensor, "config", None), "sigma_hit", getattr(sensor, "sigma", None))
             delta = 3.0 * float(sigma) if sigma is not None else 0.5
         if not (delta >= 0.0):
             raise OptionError(f"rejection margin delta must be >= 0 m, got {delta!r}")
@@ -105,8 +114,8 @@ class RejectionWeigher:
         mask = self.beam_mask(expected, ranges, weights)
         self.last_mask = mask
         self.rejected_fraction.append(1.0 - float(mask.mean()))
-        if hasattr(self.sensor, "log_likelihood_expected"):
-            return self.sensor.log_likelihood_expected(expected, ranges, beam_mask=mask)
+        if hasattr(self.sensor, "log_likelihood_from_expected"):
+            return self.sensor.log_likelihood_from_expected(expected, ranges, beam_mask=mask)
         return self.sensor.log_likelihood(laser_poses, ranges, angles, beam_mask=mask)
 
 
@@ -123,7 +132,7 @@ def _rejection_factory(gridmap, laser, *, angles, config, motion, rng, sensor=No
 
     options = dict(options or {})
     sensor = sensor if sensor is not None else default_sensor(gridmap, laser, options.get("sensor"))
-    caster = getattr(sensor, "caster", None)
+    caster = getattr(sensor, "raycaster", None)
     if caster is None:
         from dyngrid.grid.raycast import RayCaster
 

@@ -52,39 +52,49 @@ class RunResult:
     extra: dict = field(default_factory=dict)
 
 
-def match_reference(log, ref_times, ref_poses, tol: float = 0.01) -> np.ndarray:
+def match_reference(log, ref_times, ref_poses, tol: float = 0.01, ref_ranges=None) -> np.ndarray:
     """Reference pose per scan of ``log`` (NaN rows where none within ``tol`` [s]).
 
     ``ref_times`` are matched against the log's ``timestamps`` (ipc) and its ``logger_timestamps`` (the
     clock of CARMEN corrected logs, printed with 6 significant digits); the clock giving more matches wins.
+    Each reference pose goes to one scan: the nearest in time, or — when ``ref_ranges`` (the reference's own
+    scans, e.g. those of a corrected log) are given — the scan within ``tol`` whose ranges agree best.  The
+    latter matters on real logs: after 1000 s six significant digits leave 10 ms, and the raw Intel log
+    has bursts of scans a millisecond apart (and timestamps that are not monotonic).
     """
     ref_times = np.asarray(ref_times, dtype=float)
     ref_poses = np.asarray(ref_poses, dtype=float)
     if ref_times.size == 0:
         raise InputError("reference has no poses")
-    order = np.argsort(ref_times, kind="stable")
-    rt, rp = ref_times[order], ref_poses[order]
+    if ref_ranges is not None:
+        ref_ranges = np.asarray(ref_ranges, dtype=float)
+        if ref_ranges.ndim != 2 or ref_ranges.shape[1] != log.ranges.shape[1]:
+            ref_ranges = None  # different laser: fall back to time only
     best = None
     for clock in (log.timestamps, log.logger_timestamps):
         if clock is None:
             continue
         clock = np.asarray(clock, dtype=float)
-        j = np.clip(np.searchsorted(rt, clock), 1, max(rt.size - 1, 1))
-        j0 = np.where(rt.size > 1, j - 1, 0)
-        j1 = np.where(rt.size > 1, j, 0)
-        pick = np.where(np.abs(rt[j0] - clock) <= np.abs(rt[j1] - clock), j0, j1)
-        ok = np.abs(rt[pick] - clock) <= tol
-        # each reference pose is used once: the scan nearest to it
+        order = np.argsort(clock, kind="stable")
+        cs = clock[order]
+        lo = np.searchsorted(cs, ref_times - tol, side="left")
+        hi = np.searchsorted(cs, ref_times + tol, side="right")
         out = np.full((clock.size, 3), np.nan)
-        d = np.abs(rt[pick] - clock)
-        best_scan = {}
-        for s in np.flatnonzero(ok):
-            r = int(pick[s])
-            if r not in best_scan or d[s] < d[best_scan[r]]:
-                best_scan[r] = s
-        for r, s in best_scan.items():
-            out[s] = rp[r]
-        n = len(best_scan)
+        taken = np.zeros(clock.size, dtype=bool)
+        n = 0
+        for r in np.flatnonzero(hi > lo):
+            cand = order[lo[r]:hi[r]]
+            cand = cand[~taken[cand]]
+            if cand.size == 0:
+                continue
+            if ref_ranges is not None and cand.size > 1:
+                score = np.max(np.abs(log.ranges[cand] - ref_ranges[r][None, :]), axis=1)
+                s = int(cand[np.argmin(score)])
+            else:
+                s = int(cand[np.argmin(np.abs(clock[cand] - ref_times[r]))])
+            out[s] = ref_poses[r]
+            taken[s] = True
+            n += 1
         if best is None or n > best[0]:
             best = (n, out)
     if best is None or best[0] == 0:
@@ -252,4 +262,4 @@ def load_reference(path, log, tol: float = 0.01, lenient: bool = False) -> np.nd
     if ref.true_pose is not None and np.isfinite(ref.true_pose).all(axis=1).any():
         have = np.isfinite(ref.true_pose).all(axis=1)
         return match_reference(log, ref.timestamps[have], ref.true_pose[have], tol)
-    return match_reference(log, ref.timestamps, ref.pose, tol)
+    return match_reference(log, ref.timestamps, ref.pose, tol, ref_ranges=ref.ranges)

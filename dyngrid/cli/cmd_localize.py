@@ -1,0 +1,184 @@
+"""``dyngrid localize``: MCL and its static baselines over a CARMEN log, writing a TUM trajectory and stats."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "localize a CARMEN log on a map (MCL and the static baselines)"
+
+DESCRIPTION = """\
+Run a particle-filter localizer over LOG on MAP.yaml and write the estimated trajectory (TUM, one pose per
+scan, ipc timestamps) and a statistics JSON (update times, convergence, and with a reference the errors).
+
+Methods: mcl (MCL with the Blake-Zisserman beam model; MCL-S / MCL-GT are mcl on the static or the
+ground-truth map), static-robust (the same on the empty-place map), static-rejection (only beams that are
+not shorter than expected under the particle set; Fox et al. 1999's distance filter per scan).
+
+Reference (--reference REF): a TUM file, a CARMEN log with TRUEPOS lines, or a CARMEN log with corrected
+poses (e.g. intel-corrected.log.gz: joined on the raw log's logger timestamps). Without it, TRUEPOS lines
+in LOG serve. Tracking without --init starts at the first scan that has a reference pose, from that pose.
+"""
+
+
+def _triple(text: str, name: str, n: int = 3):
+    from dyngrid.errors import OptionError
+
+    parts = [p for p in text.replace(" ", "").split(",") if p != ""]
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise OptionError(f"{name} must be {n} comma-separated numbers, got {text!r}") from None
+    if len(vals) != n or not all(v == v and abs(v) != float("inf") for v in vals):
+        raise OptionError(f"{name} must be {n} comma-separated finite numbers, got {text!r}")
+    return vals
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("localize", help=HELP, description=DESCRIPTION,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("log", help="CARMEN log (.log, .gz, .bz2) with odometry and laser scans")
+    p.add_argument("--map", required=True, help="ROS map_server YAML")
+    p.add_argument("--method", default="mcl",
+                   help="mcl, static-rejection or static-robust (default mcl)")
+    p.add_argument("--mode", choices=("tracking", "global"), default="tracking")
+    p.add_argument("--particles", type=int, default=500)
+    p.add_argument("--beams", type=int, default=None, help="beams per scan, evenly spread (default all)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--init", default=None, metavar="X,Y,THETA", help="initial pose for tracking [m, m, rad]")
+    p.add_argument("--init-cov", default="1,1,0.5", metavar="VX,VY,VTH",
+                   help="diagonal of the initial covariance for tracking (default 1,1,0.5, the paper's)")
+    p.add_argument("--reference", default=None, metavar="REF")
+    p.add_argument("--out", required=True, metavar="TRAJ.tum")
+    p.add_argument("--stats", required=True, metavar="STATS.json")
+    p.add_argument("--alphas", default="0.2,0.2,0.2,0.2", metavar="A1,A2,A3,A4",
+                   help="odometry motion noise alpha1..alpha4 (PR Table 5.6; default AMCL's 0.2)")
+    p.add_argument("--update-min-d", type=float, default=0.1, help="update after this translation [m] (0.1)")
+    p.add_argument("--update-min-a", type=float, default=0.1, help="... or this rotation [rad] (0.1); "
+                   "both 0 = every scan")
+    p.add_argument("--resample-ratio", type=float, default=0.5, help="resample when N_eff < ratio*N (0.5)")
+    p.add_argument("--sigma", type=float, default=None, help="beam model sigma_hit [m] (default 0.2)")
+    p.add_argument("--crossover", type=float, default=None,
+                   help="Blake-Zisserman crossover d_c [m] (the paper's 1 m)")
+    p.add_argument("--max-range", type=float, default=None,
+                   help="readings at or beyond this [m] are no-return (default: the log's)")
+    p.add_argument("--max-range-policy", choices=("skip", "compare"), default="skip",
+                   help="no-return readings: skip them (default) or compare them with the expected range")
+    p.add_argument("--reject-prob", type=float, default=0.5,
+                   help="static-rejection: reject beams short with probability above this (0.5)")
+    p.add_argument("--reject-delta", type=float, default=None,
+                   help="static-rejection: 'short' means z < expected - delta [m] (default 3 sigma)")
+    p.add_argument("--stop", type=int, default=None, help="process scans up to this index only")
+    p.add_argument("--lenient", action="store_true", help="skip (and count) malformed log lines")
+    p.add_argument("--plot", default=None, metavar="PNG", help="also draw map, estimate and reference")
+    p.add_argument("--progress", action="store_true", help="show a progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    from dyngrid.errors import OptionError
+    from dyngrid.io.carmen import read_scanlog
+    from dyngrid.io.mapserver import load_map
+    from dyngrid.io.tum import write_tum
+    from dyngrid.motion.odometry import OdometryMotionConfig
+    from dyngrid.pf.mcl import MCLConfig, select_beams
+    from dyngrid.pf.methods import get_method
+    from dyngrid.pf.runner import load_reference, run_localizer
+
+    factory = get_method(args.method)  # unknown names fail before any file is read
+    if args.particles < 1:
+        raise OptionError(f"--particles must be >= 1, got {args.particles}")
+    if args.beams is not None and args.beams < 1:
+        raise OptionError(f"--beams must be >= 1, got {args.beams}")
+    init = _triple(args.init, "--init") if args.init is not None else None
+    init_cov = _triple(args.init_cov, "--init-cov")
+    alphas = _triple(args.alphas, "--alphas", 4)
+    motion = OdometryMotionConfig(*alphas)
+    config = MCLConfig(particles=args.particles, resample_ratio=args.resample_ratio,
+                       update_min_d=args.update_min_d, update_min_a=args.update_min_a,
+                       init_cov=tuple(init_cov))
+
+    gridmap = load_map(args.map)
+    log = read_scanlog(args.log, lenient=args.lenient, max_range=args.max_range)
+    if args.reference is not None:
+        reference = load_reference(args.reference, log, lenient=args.lenient)
+    elif log.true_pose is not None and np.isfinite(log.true_pose).all(axis=1).any():
+        reference = log.true_pose
+    else:
+        reference = None
+
+    start = 0
+    if args.mode == "tracking" and init is None:
+        if reference is None:
+            raise OptionError("tracking needs --init X,Y,THETA, a --reference, or TRUEPOS lines in the log")
+        have = np.flatnonzero(np.isfinite(reference).all(axis=1))
+        start = int(have[0])
+        init = reference[start].tolist()
+
+    idx = select_beams(log.num_beams, args.beams)
+    sensor_opts = {"max_range_policy": args.max_range_policy, "max_range": log.laser.max_range}
+    if args.sigma is not None:
+        sensor_opts["sigma_hit"] = args.sigma
+    if args.crossover is not None:
+        sensor_opts["d_c"] = args.crossover
+    options = {"sensor": sensor_opts, "reject_prob": args.reject_prob, "reject_delta": args.reject_delta}
+    rng = np.random.default_rng(args.seed)
+    loc = factory(gridmap, log.laser, angles=log.laser.angles[idx], config=config, motion=motion, rng=rng,
+                  options=options)
+    res = run_localizer(loc, log, mode=args.mode, init_pose=init, reference=reference, start=start,
+                        stop=args.stop, beam_index=idx, progress=args.progress)
+
+    write_tum(args.out, res.timestamps, res.poses,
+              header=f"dyngrid localize {args.method} {args.mode} on {args.map}: {Path(args.log).name}")
+    stats = dict(res.stats)
+    stats["config"] = {
+        "log": str(args.log), "map": str(args.map), "method": args.method, "mode": args.mode,
+        "particles": args.particles, "beams": int(idx.size), "seed": args.seed, "init": init,
+        "init_cov": init_cov, "start_scan": start, "reference": args.reference,
+        "motion": {"alpha1": motion.alpha1, "alpha2": motion.alpha2, "alpha3": motion.alpha3,
+                   "alpha4": motion.alpha4, "min_trans": motion.min_trans},
+        "update_min_d": config.update_min_d, "update_min_a": config.update_min_a,
+        "resample_ratio": config.resample_ratio, "resampler": config.resampler,
+        "sensor": _sensor_description(loc), "max_range": log.laser.max_range,
+    }
+    if hasattr(loc.weigher, "rejected_fraction") and loc.weigher.rejected_fraction:
+        stats["rejected_beam_fraction_mean"] = float(np.mean(loc.weigher.rejected_fraction))
+    with open(args.stats, "w") as fh:
+        json.dump(stats, fh, indent=2)
+    if args.plot:
+        from dyngrid.pf.plot import plot_trajectory
+
+        plot_trajectory(gridmap, res.poses, None if reference is None else reference[res.scan_index],
+                        args.plot, title=f"{args.method} {args.mode}, {args.particles} particles")
+    summary = [f"{stats['updates']} updates", f"median {stats['update_ms_median']:.1f} ms/update"]
+    if args.mode == "global":
+        summary.append("converged" if stats["converged"] else "not converged")
+    if stats.get("rmse_m") is not None:
+        summary.append(f"RMSE {stats['rmse_m']:.3f} m")
+    if "success" in stats:
+        summary.append("success" if stats["success"] else "FAILURE")
+    print(f"{args.out}: " + ", ".join(summary))
+    return 0
+
+
+def _sensor_description(loc) -> dict:
+    s = getattr(loc.weigher, "sensor", None)
+    if s is None:
+        return {}
+    out = {"type": type(s).__name__}
+    cfg = getattr(s, "config", None)
+    if cfg is not None and hasattr(cfg, "to_dict"):
+        out.update(cfg.to_dict())
+    rc = getattr(s, "raycaster", None)
+    if rc is not None:
+        out["raycast_threshold"] = float(rc.threshold)
+        out["raycast_max_range"] = float(rc.max_range)
+    w = loc.weigher
+    if hasattr(w, "reject_prob"):
+        out["reject_prob"] = w.reject_prob
+        out["reject_delta"] = w.delta
+    return out
