@@ -8,7 +8,10 @@ uniform headings; each pose casts 180 beams over 180° (1° apart), max range 12
 
 Usage::
 
-    python benchmarks/bench_raycast.py [--particles 2000] [--repeats 7] [--threads 2] [--json out.json]
+    python benchmarks/bench_raycast.py [--particles 2000] [--repeats 7] [--threads 1 2] [--map MAP.yaml]
+                                       [--json out.json]
+
+``--map`` takes a ROS map_server YAML instead (e.g. one built by ``dyngrid map`` from the Intel data).
 
 Prints a summary and writes JSON: median rays/s over the repeats per method and thread count (wall clock),
 the same per CPU-second (``time.process_time``, summed over threads), the load average before and after
@@ -92,12 +95,12 @@ def indoor_map(seed: int = 7, size: int = 800, resolution: float = 0.05) -> Grid
 
 
 def free_poses(gridmap: GridMap, n: int, seed: int = 1, clearance: float = 0.3) -> np.ndarray:
-    """``n`` poses uniformly over cells at least ``clearance`` [m] from obstacles, uniform headings."""
+    """``n`` poses uniformly over known free cells at least ``clearance`` [m] from obstacles, uniform headings."""
     from dyngrid.grid.distance import distance_field
 
     rng = np.random.default_rng(seed)
     d = distance_field(gridmap, threshold=0.5)
-    iy, ix = np.nonzero(d >= clearance)
+    iy, ix = np.nonzero((d >= clearance) & gridmap.free_mask())
     k = rng.integers(0, ix.size, n)
     xy = gridmap.cell_to_world(ix[k], iy[k]) + rng.uniform(-0.5, 0.5, (n, 2)) * gridmap.resolution
     return np.column_stack([xy, rng.uniform(-np.pi, np.pi, n)])
@@ -112,6 +115,7 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, nargs="*", default=None,
                     help="thread counts to measure (default: 1 and all cores)")
     ap.add_argument("--methods", nargs="*", default=["exact", "dda", "march"])
+    ap.add_argument("--map", default=None, help="map_server YAML instead of the procedural map")
     ap.add_argument("--json", default="benchmarks/results/bench_raycast.json")
     args = ap.parse_args(argv)
 
@@ -120,20 +124,27 @@ def main(argv=None) -> int:
     from dyngrid.config import set_threads
     from dyngrid.grid.raycast import RayCaster
 
-    m = indoor_map()
+    if args.map:
+        from dyngrid.io.mapserver import load_map
+
+        m = load_map(args.map)
+        map_name = f"{args.map} ({m.width}x{m.height} @ {m.resolution} m)"
+    else:
+        m = indoor_map()
+        map_name = "procedural indoor 800x800 @ 0.05 m (bench_raycast.indoor_map)"
     poses = free_poses(m, args.particles)
     angles = np.linspace(-np.pi / 2, np.pi / 2, args.beams)
     threads = args.threads or sorted({1, numba.config.NUMBA_NUM_THREADS})
     rays = poses.shape[0] * angles.shape[0]
-    result = {"benchmark": "raycast", "map": "procedural indoor 800x800 @ 0.05 m (bench_raycast.indoor_map)",
-              "free_fraction": float(1.0 - m.prob.mean()), "particles": int(poses.shape[0]),
+    result = {"benchmark": "raycast", "map": map_name,
+              "free_fraction": float(m.free_mask().mean()), "particles": int(poses.shape[0]),
               "beams": int(args.beams), "max_range_m": args.max_range, "repeats": args.repeats,
               "machine": {"cpu_count": numba.config.NUMBA_NUM_THREADS, "platform": platform.platform()},
               "methods": {}}
     result["loadavg_before"] = os.getloadavg()
     ref = None
     for method in args.methods:
-        rc = RayCaster(m, threshold=0.5, max_range=args.max_range, method=method)
+        rc = RayCaster(m, threshold=0.6, max_range=args.max_range, method=method)
         out = rc.cast(poses[:4], angles)  # compile / load cache
         out = np.empty((poses.shape[0], angles.shape[0]))
         entry = {}
