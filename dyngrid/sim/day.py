@@ -9,6 +9,19 @@ Output directory layout::
                                         (0 no return, 1 static, 2 semi-static, 3 dynamic, 4 dropout, 5 spurious)
     manifest.json                       sessions, hours, files, parked cars, per-spot occupancy, polygons, seed
 
+Manifest keys: ``seed``, ``simulator_version``, ``epoch`` (ipc time of midnight), ``bounds``, ``resolution``,
+``laser``, ``odometry``, ``static_objects`` (name, kind, polygons / segments / circles), and per session
+(``sessions[i]``): ``name``, ``start`` ("HH:MM"), ``start_s``, ``timestamp0``, ``duration_s``, ``scans``,
+``speed_mps``, ``log`` / ``map`` / ``labels`` file names, ``parked_cars``, ``occupied_spots`` (indices),
+``semi_static_present`` / ``semi_static_names``, ``dynamic_objects``, ``beam_labels`` (counts),
+``endpoints_on_occupied`` and ``endpoints_within_one_cell`` (fraction of static / semi-static end points,
+from the true pose and the noisy ranges, in an occupied cell of the session map, or within one cell of one),
+``odometry`` (distance driven, end-point dead-reckoning error), ``route`` (waypoints).  Parking worlds add
+``spots`` (``names``, ``polygons``, ``occupancy`` sessions × spots 0/1, ``occupied_fraction`` per spot),
+``entrance``, ``lanes`` and ``connector`` (polygons kept 0.5 m clear of the rows) and ``cars`` (spot, t0, t1,
+centre, yaw, size of every parked car of the day).  :func:`dyngrid.sim.raster.manifest_regions` turns the
+polygons into cell masks on the maps' grid.
+
 Randomness: every stream is ``numpy.random.default_rng([seed, stream, session])``, so a session does not
 depend on how many sessions are generated (a reduced day is a prefix of the full one), and the same seed
 gives byte-identical files.
