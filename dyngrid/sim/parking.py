@@ -30,7 +30,6 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from dyngrid.errors import InputError
 
 LOT_VERSION = 1
 
