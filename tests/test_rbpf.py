@@ -95,6 +95,7 @@ def test_overlay_cast_equals_exact_caster_on_materialised_map():
     for i in range(40):
         for k in rng.choice(f.shared.num_dynamic, 300, replace=False):
             lm_put(f.maps.keys, f.maps.pq, f.maps.tq, i, int(k), float(rng.random()), 0)
+    f._refresh()  # stop cells and touched flags from the planted local maps
     got = f.expected_ranges()
     lp = f.laser_poses()
     for i in range(40):
@@ -105,34 +106,41 @@ def test_overlay_cast_equals_exact_caster_on_materialised_map():
 
 
 def test_map_update_applies_hit_and_miss_correction():
-    f, g = _filter(n=1, window=0.5, store_eps=0.0)
+    """A beam along +x through the dynamic block: cells the particle believed occupied on its way (a car
+    that left) get a miss, the cell behind the end point a hit; free cells on the way are not stored."""
+    f, g = _filter(n=1, store_eps=0.0)
     pose = np.array([2.0, 8.0, 0.0])  # laser looking along +x through the dynamic block x in [3, 11)
-    f.init_gaussian(pose, np.zeros((3, 3)) + 1e-30 * np.eye(3))
+    f.init_gaussian(pose, 1e-12 * np.eye(3))
     f.particles[:] = pose
-    f.now = 50.0
-    f.times[0] = 50.0
-    f._shared_now = f.shared.shared_at(50.0)
-    z = np.full(f.angles.size, 12.0)
-    mid = f.angles.size // 2  # bearing 0
-    z[mid] = 5.02  # end point + half a cell (5.07 m) in cell ix = (5.07 + 2 + 1)/0.1 -> 80
-    f.map_sel = np.array([mid])
-    f.integrate(z)
+    f._set_time(50.0)
     sh = f.shared
     W = sh.shape[1]
     iy = int((8.0 - 2.0) / 0.1)
-    h_o, h_f = f.rbpf.h_o, f.rbpf.h_f
+
     def did(ix):
         return int(np.searchsorted(sh.cell_index, iy * W + ix))
+
+    car = [did(ix) for ix in (45, 46, 47)]  # x = 3.5 .. 3.8 m: believed occupied by this particle
+    for k in car:
+        lm_put(f.maps.keys, f.maps.pq, f.maps.tq, 0, k, 0.9, 0)
+    f._refresh()
+    z = np.full(f.angles.size, 12.0)
+    mid = f.angles.size // 2  # bearing 0
+    z[mid] = 5.02  # end point + half a cell (5.07 m) in cell ix = (2 + 5.07 + 1)/0.1 -> 80
+    f.upd_beam[:] = False
+    f.upd_beam[mid] = True
+    f.integrate(z)
+    h_o, h_f = f.rbpf.h_o, f.rbpf.h_f
     hit_ix = int((2.0 + 5.07 + 1.0) / 0.1)
     p = sh.shared_at(50.0)[did(hit_ix)]
     expect_hit = p * h_o / (p * h_o + (1 - p) * h_f)
     assert f.maps.lookup(0, did(hit_ix))[0] == pytest.approx(expect_hit, abs=2e-5)
-    for ix in range(hit_ix - 4, hit_ix):  # the 0.5 m window before the end point: misses
-        q = sh.shared_at(50.0)[did(ix)]
-        expect = q * (1 - h_o) / (q * (1 - h_o) + (1 - q) * (1 - h_f))
-        assert f.maps.lookup(0, did(ix))[0] == pytest.approx(expect, abs=2e-5)
-    assert f.maps.lookup(0, did(hit_ix - 7)) is None  # before the window: untouched
-    assert f.maps.counts()[0] == 6  # 5 miss cells (window 0.5 m spans the cell of t0 too) + the hit
+    q = 0.9
+    expect_miss = q * (1 - h_o) / (q * (1 - h_o) + (1 - q) * (1 - h_f))
+    for k in car:
+        assert f.maps.lookup(0, k)[0] == pytest.approx(expect_miss, abs=5e-5)  # 1/65535 quantisation
+    assert f.maps.lookup(0, did(60)) is None  # a free cell on the way: nothing stored
+    assert f.maps.counts()[0] == 4
 
 
 def test_entries_expire_after_mixing_time():
@@ -164,12 +172,10 @@ def _scan(true_map, pose, angles, max_range=12.0):
     return rc.cast(np.asarray(pose, float)[None, :], angles)[0]
 
 
-@pytest.mark.parametrize("weight,tol", [("bz", 0.15), ("exact", 0.4)])
+@pytest.mark.parametrize("weight,tol", [("bz", 0.15), ("exact", 0.15)])
 def test_rbpf_learns_a_planted_car_and_keeps_tracking(weight, tol):
     """A 2 m × 4 m box appears in the dynamic block that the prior map shows empty; RBPF-HMM must keep
-    tracking and its current map must show the box's visible side as occupied.  The exact hit/miss weight
-    is sharper and settles with a longitudinal bias of up to ~0.3 m in this feature-poor corridor (measured),
-    hence its looser tolerance."""
+    tracking and its current map must show the box's visible side as occupied."""
     f, g = _filter(n=200, seed=3, beams=181, weight=weight)
     truth = g.prob.copy()
     truth[60:80, 70:110] = 1.0  # the planted car: y in [8, 10), x in [6, 10)

@@ -88,7 +88,7 @@ class RBPFConfig:
     memory_budget: float = 24e6
     rate_threshold: float = 1e-6
     prior: str = "map"
-    prior_clip: float = 0.05
+    prior_clip: float = 0.02
     map_beams: int | None = None
 
     def __post_init__(self):
@@ -102,23 +102,6 @@ class RBPFConfig:
             raise OptionError("need 0 < h_f < h_o < 1")
         if not (self.sigma > 0 and self.d_c > 0 and self.window >= 0 and 0 < self.mix_eps < 1):
             raise OptionError("sigma, d_c must be > 0, window >= 0, mix_eps in (0, 1)")
-
-
-def overlay_code(maybe_occupied: np.ndarray) -> np.ndarray:
-    """The overlay caster's grid (H+2, W+2) uint8: 0 on cells that may be occupied (static occupied or
-    dynamic), 255 on the one-cell frame, else ``1 + r`` with ``r = floor(D − √2)`` the conservative free
-    radius [cells] (``D`` the centre distance to the nearest such cell: no point of one lies within ``r`` of
-    any point of the cell), clipped to 253."""
-    from dyngrid.grid.distance import distance_field_cells
-
-    m = np.asarray(maybe_occupied, dtype=bool)
-    d = distance_field_cells(m)
-    r = np.clip(np.floor(np.minimum(d, 300.0) - math.sqrt(2.0) - 1e-6), 0, 253).astype(np.int64)
-    code = np.full((m.shape[0] + 2, m.shape[1] + 2), 255, dtype=np.uint8)
-    inner = (1 + r).astype(np.uint8)
-    inner[m] = 0
-    code[1:-1, 1:-1] = inner
-    return code
 
 
 class SharedBelief:
@@ -158,12 +141,12 @@ class SharedBelief:
         static_occ = (np.nan_to_num(prior, nan=0.0) > config.occ_thresh) & ~dynamic
         self.static_occ = static_occ
         H, W = self.shape
-        self.code = overlay_code(static_occ | dynamic).ravel()
         dyn = np.full((H + 2, W + 2), -1, dtype=np.int32)
         dyn[1:-1, 1:-1][dynamic] = np.arange(self.num_dynamic, dtype=np.int32)
         self.dyn = dyn.ravel()
         # static cells' belief for the exact likelihood (unknown → 0.5)
         self.prior_static = np.where(np.isfinite(prior), prior, 0.5)
+        self.shape_arr = np.array(self.shape, dtype=np.int64)
         self.pi = np.ascontiguousarray(pi.ravel()[self.cell_index])
         self.rate = np.ascontiguousarray(rate.ravel()[self.cell_index])
         if config.prior == "map":
@@ -189,12 +172,17 @@ class RBPFHMM(MCL):
     """The RBPF-HMM localizer (an :class:`~dyngrid.pf.mcl.MCL` whose particles carry local maps).
 
     ``update(odom, ranges, t)`` needs the scan time ``t`` [s] (the HMM prediction runs in continuous time).
+    With the BZ weight, weighting and map update share one traversal per beam
+    (:func:`dyngrid.rbpf.kernels.rbpf_step`): the update is applied before resampling, which is the same as
+    after it, since a particle's map update depends only on its own pose and map and resampling copies both.
     """
 
     def __init__(self, shared: SharedBelief, angles, max_range: float, laser_offset=(0.0, 0.0, 0.0),
                  motion: OdometryMotionConfig = OdometryMotionConfig(), config: MCLConfig = MCLConfig(),
                  rbpf: RBPFConfig = RBPFConfig(), rng: np.random.Generator | None = None,
                  free_map: GridMap | None = None):
+        import numba
+
         from dyngrid.rbpf.localmap import LocalMaps
 
         super().__init__(free_map if free_map is not None else shared.geom_map, self._weigh, angles,
@@ -212,40 +200,71 @@ class RBPFHMM(MCL):
         self.maps = LocalMaps(config.particles, cap)
         self.cos_a = np.cos(self.angles)
         self.sin_a = np.sin(self.angles)
+        self.upd_beam = np.ones(self.angles.size, dtype=np.bool_)
         if rbpf.map_beams is not None and rbpf.map_beams < self.angles.size:
+            self.upd_beam[:] = False
             sel = np.unique(np.round(np.linspace(0, self.angles.size - 1, rbpf.map_beams)).astype(np.int64))
-        else:
-            sel = np.arange(self.angles.size)
-        self.map_sel = sel
+            self.upd_beam[sel] = True
         self.times = np.zeros(65536)
         self.step = 0
         self.now = 0.0
         self._shared_now = shared.p_ref.copy()
         self._counts = np.zeros(config.particles, np.int64)
+        H, W = shared.shape
+        self.code = np.empty((H + 2, W + 2), dtype=np.uint8)
+        self._mask = np.empty((H, W), dtype=np.bool_)
+        self._dist = np.empty((H, W), dtype=np.int32)
+        self.touched = np.zeros(shared.num_dynamic, dtype=np.uint8)
+        self._n_chunks = max(1, numba.get_num_threads())
         self.cells_mean_history: list[float] = []
         self.cells_max = 0
         self.live_bytes_max = 0
+        self._refresh()
 
-    # ------------------------------------------------------------------ weighting
+    # ------------------------------------------------------------------ grids
     def _hmm(self):
         return (self.shared.pi, self.shared.rate, self._shared_now)
 
-    def _weigh(self, laser_poses, ranges, angles, weights):
+    def _refresh(self) -> None:
+        """Rebuild the stop-cell code and the touched flags from the shared belief and all local maps."""
+        from dyngrid.rbpf import kernels as K
+
+        sh = self.shared
+        K.maybe_occupied(sh.static_occ, sh.cell_index, sh.pi, self._shared_now, self.maps.keys, self.maps.pq,
+                         self.rbpf.occ_thresh, self.touched, self._mask)
+        K.free_radius_code(self._mask, self._dist, self.code)
+
+    def _step(self, laser_poses, ranges, weigh: bool, update: bool) -> np.ndarray:
         from dyngrid.rbpf import kernels as K
 
         r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
-        out = np.empty(laser_poses.shape[0])
-        shp = np.array(self.shared.shape, dtype=np.int64)
-        log_eps = -(self.rbpf.d_c ** 2) / (self.rbpf.sigma ** 2)
+        out = np.zeros(laser_poses.shape[0])
         m = self.maps
+        sig2 = self.rbpf.sigma ** 2
+        K.rbpf_step(self.code.ravel(), self.shared.dyn, self.shared.shape_arr, self.geom, laser_poses, self.cos_a,
+                    self.sin_a, r, m.keys, m.pq, m.tq, self.touched, self._hmm(), self.times, self.now,
+                    self.rbpf.occ_thresh, 1.0 / sig2, self.rbpf.d_c ** 2 / sig2, weigh, update, self.upd_beam,
+                    self.step, self.rbpf.h_o, self.rbpf.h_f, self.rbpf.store_eps, self.shared.horizon,
+                    self._n_chunks, out, self._counts)
+        if update:
+            self.cells_mean_history.append(float(self._counts.mean()))
+            self.cells_max = max(self.cells_max, int(self._counts.max()))
+            self.live_bytes_max = max(self.live_bytes_max, int(self._counts.sum()) * 8)
+        return out
+
+    def _weigh(self, laser_poses, ranges, angles, weights):
+        """Scan log-likelihood of every particle under its predicted map (no map update)."""
+        from dyngrid.rbpf import kernels as K
+
         if self.rbpf.weight == "bz":
-            K.weigh_bz(self.shared.code, self.shared.dyn, shp, self.geom, laser_poses, self.cos_a, self.sin_a, r,
-                       m.keys, m.pq, m.tq, self._hmm(), self.times, self.now, self.rbpf.occ_thresh,
-                       1.0 / self.rbpf.sigma ** 2, -log_eps, out)
-        else:
-            K.weigh_exact(self.shared.code, self.shared.dyn, self.shared.prior_static, shp, self.geom,
-                          laser_poses, self.cos_a, self.sin_a, r, m.keys, m.pq, m.tq, self._hmm(), self.times,
-                          self.now, self.rbpf.h_o, self.rbpf.h_f, log_eps, out)
+            return self._step(laser_poses, ranges, True, False)
+        r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
+        out = np.empty(laser_poses.shape[0])
+        m = self.maps
+        log_eps = -(self.rbpf.d_c ** 2) / (self.rbpf.sigma ** 2)
+        K.weigh_exact(self.shared.dyn, self.shared.prior_static, self.shared.shape_arr, self.geom, laser_poses,
+                      self.cos_a, self.sin_a, r, m.keys, m.pq, m.tq, self.touched, self._hmm(), self.times,
+                      self.now, self.rbpf.h_o, self.rbpf.h_f, log_eps, out)
         return out
 
     def expected_ranges(self, laser_poses=None) -> np.ndarray:
@@ -255,9 +274,9 @@ class RBPFHMM(MCL):
         lp = self.laser_poses() if laser_poses is None else np.ascontiguousarray(laser_poses, dtype=np.float64)
         out = np.empty((lp.shape[0], self.angles.size))
         m = self.maps
-        K.expected_ranges(self.shared.code, self.shared.dyn, np.array(self.shared.shape, dtype=np.int64),
-                          self.geom, lp, self.cos_a, self.sin_a, m.keys, m.pq, m.tq, self._hmm(), self.times,
-                          self.now, self.rbpf.occ_thresh, out)
+        K.expected_ranges(self.code.ravel(), self.shared.dyn, self.shared.shape_arr, self.geom, lp, self.cos_a,
+                          self.sin_a, m.keys, m.pq, m.tq, self.touched, self._hmm(), self.times, self.now,
+                          self.rbpf.occ_thresh, out)
         return out
 
     def particle_belief(self, i: int) -> np.ndarray:
@@ -288,43 +307,47 @@ class RBPFHMM(MCL):
             return True, ne
         return False, ne
 
-    # ------------------------------------------------------------------ map update
+    # ------------------------------------------------------------------ the update
     def integrate(self, ranges) -> None:
-        """HMM correction of every particle's local map with the scan (step 4)."""
-        from dyngrid.rbpf import kernels as K
+        """HMM correction of every particle's local map with the scan, from its own pose (no weighting)."""
+        self._step(self.laser_poses(), ranges, False, True)
+        self._refresh()
 
-        r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)[self.map_sel]
-        shp = np.array(self.shared.shape, dtype=np.int64)
-        m = self.maps
-        lp = self.laser_poses()
-        K.update_maps(self.shared.dyn, shp, self.geom, lp, self.cos_a[self.map_sel], self.sin_a[self.map_sel],
-                      r, m.keys, m.pq, m.tq, self._hmm(), self.times, self.step, self.rbpf.window,
-                      self.rbpf.h_o, self.rbpf.h_f, self.rbpf.store_eps, self.shared.horizon,
-                      (3 * m.capacity) // 8, self._counts)
-        self.cells_mean_history.append(float(self._counts.mean()))
-        self.cells_max = max(self.cells_max, int(self._counts.max()))
-        self.live_bytes_max = max(self.live_bytes_max, int(self._counts.sum()) * 8)
+    def _set_time(self, t: float) -> None:
+        self.now = float(t)
+        self.times[self.step & 0xFFFF] = self.now
+        self._shared_now = self.shared.shared_at(self.now)
 
     def update(self, odom, ranges, t: float | None = None) -> UpdateInfo:
         """One scan at time ``t`` [s] with its odometry pose (filter update when the robot moved enough)."""
+        from dyngrid.pf.mcl import _normalise_log_kernel
+
         odom = np.asarray(odom, dtype=np.float64).reshape(3)
         if not self.moved_enough(odom):
             return UpdateInfo(False)
         if t is None:
             raise OptionError("RBPF-HMM needs the scan time: update(odom, ranges, t)")
-        self.now = float(t)
-        self.times[self.step & 0xFFFF] = self.now
-        self._shared_now = self.shared.shared_at(self.now)
+        self._set_time(t)
         if self._odom_last is not None:
             self.predict(self._odom_last, odom)
         self._odom_last = odom.copy()
-        lm = self.weight(ranges)
+        lp = self.laser_poses()
+        if self.rbpf.weight == "bz":
+            loglik = self._step(lp, ranges, True, True)  # weight from the map before this scan, then update
+        else:
+            loglik = self._weigh(lp, ranges, self.angles, self.weights)
+            self._step(lp, ranges, False, True)
+        with np.errstate(divide="ignore"):
+            lw = np.log(self.weights)
+        lm = _normalise_log_kernel(lw, loglik, self.weights)
+        if not math.isfinite(lm):
+            self.weights[:] = 1.0 / self.weights.size
         resampled, ne = self.resample_if_needed()
-        self.integrate(ranges)
+        self._refresh()
         self._estimate()
         self.updates += 1
         self.step += 1
-        return UpdateInfo(True, resampled, ne, lm)
+        return UpdateInfo(True, resampled, ne, float(lm))
 
     # ------------------------------------------------------------------ outputs
     def local_map_stats(self) -> dict:
@@ -338,22 +361,29 @@ class RBPFHMM(MCL):
             "dynamic_cells": int(self.shared.num_dynamic),
         }
 
-    def current_map(self, which: str = "best") -> GridMap:
-        """The up-to-date map: the best particle's belief (``"best"``) or the weighted mean (``"mean"``),
-        static cells from the prior, dynamic cells from the local maps over the shared belief."""
+    def current_map(self, which: str = "mean") -> GridMap:
+        """The up-to-date map: the weighted mean belief over particles (``"mean"``) or the particle with the
+        largest weight (``"best"``); static cells from the prior, dynamic cells from the local maps over the
+        shared belief."""
+        from dyngrid.rbpf.localmap import PQ_SCALE
+
         sh = self.shared
         prob = np.asarray(sh.geom_map.prob, dtype=np.float64).copy()
         flat = prob.ravel()
         if which == "best":
-            rows = [int(np.argmax(self.weights))]
-            w = np.array([1.0])
+            w = np.zeros(self.weights.size)
+            w[int(np.argmax(self.weights))] = 1.0
         elif which == "mean":
-            rows = list(range(self.weights.size))
-            w = self.weights
+            w = self.weights / self.weights.sum()
         else:
             raise OptionError(f"which must be best or mean, got {which!r}")
-        acc = np.zeros(sh.num_dynamic)
-        for wi, i in zip(w, rows):
-            acc += wi * self.particle_belief(i)
-        flat[sh.cell_index] = acc / w.sum()
+        keys, pq, tq = self.maps.keys, self.maps.pq, self.maps.tq
+        live = keys >= 0
+        rows = np.nonzero(live)[0]
+        k = keys[live]
+        p = pq[live] / PQ_SCALE
+        pred = sh.pi[k] + (p - sh.pi[k]) * np.exp(-sh.rate[k] * (self.now - self.times[tq[live]]))
+        acc = self._shared_now.copy()
+        np.add.at(acc, k, w[rows] * (pred - self._shared_now[k]))
+        flat[sh.cell_index] = acc
         return sh.geom_map.with_prob(flat.reshape(sh.shape).astype(np.float32))

@@ -1,21 +1,24 @@
-"""numba kernels of the RBPF-HMM: ray casting through a particle's predicted map, weighting, map update.
+"""numba kernels of the RBPF-HMM: ray casting through each particle's predicted map, weighting, map update.
 
-The grids (all with the one-cell frame of :func:`dyngrid.grid.raycast.ray_code`, flattened):
+Grids (one-cell frame as :func:`dyngrid.grid.raycast.ray_code`, flattened row-major with stride ``W + 2``):
 
-* ``code`` uint8: :func:`dyngrid.rbpf.filter.overlay_code` of the *potentially occupied* cells = static
-  occupied ∪ dynamic cells (0 there, 255 on the frame, else 1 + the conservative free radius), so the exact
-  sphere tracing skips free space and stops at every cell that may be occupied;
-* ``dyn``  int32: the dynamic-cell id ``k`` of each cell, −1 for static cells and the frame.
+* ``code`` uint8: 0 on cells that *may be occupied for some particle* — static occupied cells, dynamic cells
+  whose shared belief or stationary occupancy exceeds the threshold, and dynamic cells some particle's local
+  map holds above it — 255 on the frame, else ``1 + r`` with ``r`` a conservative free radius [cells]
+  (:func:`free_radius_code`).  It is rebuilt after every map update, so rays jump over all free space,
+  including free dynamic cells, and stop only where a particle might see an obstacle;
+* ``dyn``  int32: dynamic-cell id ``k`` of each cell, −1 for static cells and the frame;
+* ``touched`` uint8 (D,): 1 where some particle holds an entry for the cell (else its belief is the shared
+  one for every particle and no hash probe is needed).
 
-A cell where the traversal stops is *occupied for particle i* when it is static (``dyn < 0``), or when its
-predicted belief exceeds the occupancy threshold (0.6 in the paper): the particle's local-map entry
-``(p_s, t_s)`` moved forward to now, ``π + (p_s − π)·exp(−(q_e + q_x)(t − t_s))`` (algorithms.md §1), else
-the shared belief ``shared[k]`` (the prior moved forward, the same for all particles).  Free dynamic cells are
-passed with Amanatides–Woo steps, exactly as :func:`dyngrid.grid.raycast.cast_cells_exact` does in free space
-near obstacles, so on a materialised per-particle map the ranges are identical (tested).
+A stop cell is *occupied for particle i* when it is static (``dyn < 0``) or its predicted belief exceeds
+``occ_thresh`` (0.6 in the paper): the particle's entry ``(p_s, t_s)`` moved forward to now,
+``π + (p_s − π)·exp(−(q_e + q_x)(t − t_s))`` (algorithms.md §1), else the shared belief.  The traversal is
+Amanatides–Woo with the jumps of :func:`dyngrid.grid.raycast.cast_cells_exact`; on a materialised
+per-particle map the expected ranges are identical to the grid caster's (tested).
 
 ``geom`` = float64 ``[origin_x, origin_y, resolution, max_range]``; ``hmm`` = ``(pi, rate, shared)`` float64
-(D,) arrays: stationary occupancy, ``q_e + q_x`` [1/s], and the shared belief now.
+(D,) arrays: stationary occupancy, ``q_e + q_x`` [1/s], the shared belief now.
 """
 
 from __future__ import annotations
@@ -36,6 +39,98 @@ _INF = np.inf
 JUMP_MIN = 2
 
 
+# ------------------------------------------------------------------------------------------ the grid
+@njit(**NJIT)
+def chessboard_distance(mask, out):
+    """Chessboard (L∞) distance [cells] from each cell centre to the nearest ``mask`` cell centre
+    (two-pass transform, Rosenfeld & Pfaltz 1966); ``out`` int32 (H, W), 30000 where there is none."""
+    H, W = mask.shape
+    big = 30000
+    for y in range(H):
+        for x in range(W):
+            if mask[y, x]:
+                out[y, x] = 0
+                continue
+            d = big
+            if y > 0:
+                if out[y - 1, x] + 1 < d:
+                    d = out[y - 1, x] + 1
+                if x > 0 and out[y - 1, x - 1] + 1 < d:
+                    d = out[y - 1, x - 1] + 1
+                if x < W - 1 and out[y - 1, x + 1] + 1 < d:
+                    d = out[y - 1, x + 1] + 1
+            if x > 0 and out[y, x - 1] + 1 < d:
+                d = out[y, x - 1] + 1
+            out[y, x] = d
+    for y in range(H - 1, -1, -1):
+        for x in range(W - 1, -1, -1):
+            d = out[y, x]
+            if d == 0:
+                continue
+            if y < H - 1:
+                if out[y + 1, x] + 1 < d:
+                    d = out[y + 1, x] + 1
+                if x < W - 1 and out[y + 1, x + 1] + 1 < d:
+                    d = out[y + 1, x + 1] + 1
+                if x > 0 and out[y + 1, x - 1] + 1 < d:
+                    d = out[y + 1, x - 1] + 1
+            if x < W - 1 and out[y, x + 1] + 1 < d:
+                d = out[y, x + 1] + 1
+            out[y, x] = d
+
+
+@njit(**NJIT)
+def free_radius_code(mask, dist, code):
+    """Fill ``code`` (H+2, W+2): 0 on ``mask``, 255 on the frame, else ``1 + min(D∞ − 2, 253)``.
+
+    With ``D∞`` the chessboard distance between cell centres, every point of the cell is at L∞ distance
+    ≥ ``D∞ − 1`` from every point of a mask cell; a jump of Euclidean length ``D∞ − 2`` moves less than that
+    in L∞, so it never enters a mask cell.
+    """
+    chessboard_distance(mask, dist)
+    H, W = mask.shape
+    code[:, :] = 255
+    for y in range(H):
+        for x in range(W):
+            if mask[y, x]:
+                code[y + 1, x + 1] = 0
+            else:
+                r = dist[y, x] - 2
+                if r < 0:
+                    r = 0
+                elif r > 253:
+                    r = 253
+                code[y + 1, x + 1] = 1 + r
+
+
+@njit(**NJIT_PARALLEL)
+def maybe_occupied(static_occ, cell_index, pi, shared, keys, pq, occ_thresh, touched, mask):
+    """``mask`` (H, W) bool = static occupied ∪ dynamic cells possibly occupied for some particle;
+    ``touched`` (D,) = 1 where some particle holds an entry."""
+    H, W = static_occ.shape
+    D = cell_index.size
+    mask[:, :] = static_occ
+    touched[:] = 0
+    flat = mask.ravel()
+    occ_q = occ_thresh * PQ_SCALE
+    hot = np.zeros(D, np.uint8)
+    for k in range(D):
+        if shared[k] > occ_thresh or pi[k] > occ_thresh:
+            hot[k] = 1
+    # benign races: every writer writes 1
+    for i in prange(keys.shape[0]):
+        for s in range(keys.shape[1]):
+            k = keys[i, s]
+            if k >= 0:
+                touched[k] = 1
+                if pq[i, s] > occ_q:
+                    hot[k] = 1
+    for k in range(D):
+        if hot[k]:
+            flat[cell_index[k]] = True
+
+
+# ------------------------------------------------------------------------------------------ beliefs
 @njit(**NJIT)
 def cell_belief(keys, pq, tq, i, k, pi, rate, shared, times, now_t):
     """Predicted P(occupied) of dynamic cell ``k`` for particle ``i`` at ``now_t`` [s]."""
@@ -48,19 +143,32 @@ def cell_belief(keys, pq, tq, i, k, pi, rate, shared, times, now_t):
 
 
 @njit(**NJIT)
-def cast_overlay(code, dyn, stride, H, W, gx, gy, c, s, max_t, keys, pq, tq, i, pi, rate, shared, times,
-                 now_t, occ_thresh):
-    """Ray parameter [cells] of the first cell occupied for particle ``i`` (or ``max_t``)."""
+def _belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t):
+    if touched[k] == 0:
+        return shared[k]
+    return cell_belief(keys, pq, tq, i, k, pi, rate, shared, times, now_t)
+
+
+# ------------------------------------------------------------------------------------------ tracing
+@njit(**NJIT)
+def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, end_idx, record,
+               keys, pq, tq, touched, i, pi, rate, shared, times, now_t, occ_thresh,
+               buf_k, buf_h, stamp, slot_of, nbuf, serial):
+    """Trace one beam of particle ``i``.
+
+    Returns the ray parameter [cells] of the first cell occupied for the particle (``max_t`` if none).
+    With ``record``, the dynamic stop cells crossed before the end cell ``end_idx`` (flat index) are
+    appended to the particle's observation buffer as misses (deduplicated by ``stamp``/``slot_of``), and the
+    trace goes on up to ``t_end``; the trace never passes a static obstacle.  Returns ``(t_hit, nbuf,
+    t_static)``, ``t_static`` the parameter of the static obstacle that ended the trace (``max_t`` if none).
+    """
+    t_hit = max_t
+    found = False
     if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
-        return max_t
+        return t_hit, nbuf, max_t
     ix = int(gx)
     iy = int(gy)
     idx = (iy + 1) * stride + ix + 1
-    v = code[idx]
-    if v == 0:
-        k = dyn[idx]
-        if k < 0 or cell_belief(keys, pq, tq, i, k, pi, rate, shared, times, now_t) > occ_thresh:
-            return 0.0
     stepx = 1 if c > 0.0 else (-1 if c < 0.0 else 0)
     stepy = 1 if s > 0.0 else (-1 if s < 0.0 else 0)
     invx = 1.0 / c if stepx != 0 else 0.0
@@ -73,15 +181,34 @@ def cast_overlay(code, dyn, stride, H, W, gx, gy, c, s, max_t, keys, pq, tq, i, 
     tx = (bx - gx) * invx if stepx != 0 else _INF
     ty = (by - gy) * invy if stepy != 0 else _INF
     t = 0.0
+    v = code[idx]
     while True:
+        if v == 0:
+            k = dyn[idx]
+            if k < 0:  # static obstacle: the beam ends here for this particle
+                if not found:
+                    t_hit = t
+                return t_hit, nbuf, t
+            if not found and _belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t) > occ_thresh:
+                t_hit = t
+                found = True
+            if record and idx != end_idx and t < t_end:
+                if stamp[k] != serial:
+                    stamp[k] = serial
+                    slot_of[k] = nbuf
+                    buf_k[nbuf] = k
+                    buf_h[nbuf] = 0
+                    nbuf += 1
+        if found and (not record or t >= t_end):
+            return t_hit, nbuf, max_t
         if v > JUMP_MIN and v != 255:
             t += v - 1
             if t >= max_t:
-                return max_t
+                return t_hit, nbuf, max_t
             px = gx + t * c
             py = gy + t * s
             if not (px >= 0.0 and px < W and py >= 0.0 and py < H):
-                return max_t
+                return t_hit, nbuf, max_t
             ix = int(px)
             iy = int(py)
             idx = (iy + 1) * stride + ix + 1
@@ -92,10 +219,6 @@ def cast_overlay(code, dyn, stride, H, W, gx, gy, c, s, max_t, keys, pq, tq, i, 
             if stepy != 0:
                 ty = (by - gy) * invy
             v = code[idx]
-            if v == 0:
-                k = dyn[idx]
-                if k < 0 or cell_belief(keys, pq, tq, i, k, pi, rate, shared, times, now_t) > occ_thresh:
-                    return t
             continue
         if tx < ty - TIE_EPS:
             t = tx
@@ -115,52 +238,167 @@ def cast_overlay(code, dyn, stride, H, W, gx, gy, c, s, max_t, keys, pq, tq, i, 
             tx = (bx - gx) * invx
             ty = (by - gy) * invy
         if t >= max_t:
-            return max_t
+            return t_hit, nbuf, max_t
         v = code[idx]
-        if v == 0:
-            k = dyn[idx]
-            if k < 0 or cell_belief(keys, pq, tq, i, k, pi, rate, shared, times, now_t) > occ_thresh:
-                return t
-        elif v == 255:
-            return max_t
+        if v == 255:
+            return t_hit, nbuf, max_t
+
+
+@njit(**NJIT)
+def _apply_observations(keys, pq, tq, i, buf_k, buf_h, nbuf, pi, rate, shared, times, step, h_o, h_f,
+                        store_eps, horizon, scratch_k, scratch_p, scratch_t):
+    """HMM correction (Bayes, P(hit|o) = h_o, P(hit|f) = h_f) of the particle's observed cells; a result
+    within ``store_eps`` of the shared belief is not stored.  Rows over 3/4 full are compacted first."""
+    C = keys.shape[1]
+    limit = (3 * C) // 4
+    now_t = times[step & 0xFFFF]
+    used = 0
+    for sl in range(C):
+        if keys[i, sl] != -1:
+            used += 1
+    for j in range(nbuf):
+        k = buf_k[j]
+        p = cell_belief(keys, pq, tq, i, k, pi, rate, shared, times, now_t)
+        if buf_h[j]:
+            p = p * h_o / (p * h_o + (1.0 - p) * h_f)
+        else:
+            p = p * (1.0 - h_o) / (p * (1.0 - h_o) + (1.0 - p) * (1.0 - h_f))
+        if abs(p - shared[k]) <= store_eps:
+            lm_delete(keys, i, k)
+            continue
+        if used >= limit:
+            used = lm_compact(keys, pq, tq, i, step, times, horizon, limit // 2, scratch_k, scratch_p, scratch_t)
+        if lm_slot(keys, i, k) < 0:
+            used += 1
+        lm_put(keys, pq, tq, i, k, p, step)
 
 
 @njit(**NJIT_PARALLEL)
-def weigh_bz(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, hmm, times, now_t,
-             occ_thresh, inv_sigma2, c_bz, out):
-    """Log-likelihood of the scan for every particle under its predicted map (BZ on range residuals,
-    :func:`dyngrid.sensors.robust.bz_logp` with ``c_bz = d_c²/σ²``).
+def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, touched, hmm, times, now_t,
+              occ_thresh, inv_sigma2, c_bz, weigh, update, upd_beam, step, h_o, h_f, store_eps, horizon,
+              n_chunks, out_ll, counts):
+    """Weight and/or map update of every particle in one traversal per beam.
 
-    ``poses`` (N, 3) laser poses; ``ranges`` (B,) measured, capped at max range (a max-range reading is
-    compared with the expected range truncated at max range).
+    ``weigh``: ``out_ll[i] = Σ_b log BZ(z_b − ẑ_b)`` under the particle's predicted map
+    (:func:`dyngrid.sensors.robust.bz_logp`, ``c_bz = d_c²/σ²``; a max-range reading is compared with the
+    expected range truncated at max range).  ``update``: for the beams with ``upd_beam[b]``, the dynamic
+    stop cells crossed before the end point get a miss and the end cell — the cell half a cell beyond the
+    measured end point, which lies on the obstacle's surface — a hit (max-range readings: misses only);
+    each observed cell once per scan, a hit winning; then the HMM correction (:func:`_apply_observations`).
+    The weight is computed from the map *before* this scan's update.  ``counts[i]``: live entries after.
     """
     H, W = shape[0], shape[1]
     stride = W + 2
     pi, rate, shared = hmm
     inv = 1.0 / geom[2]
     max_t = geom[3] * inv
+    N = poses.shape[0]
+    D = pi.size
+    C = keys.shape[1]
+    B = cos_a.size
+    for ch in prange(n_chunks):
+        lo = (N * ch) // n_chunks
+        hi = (N * (ch + 1)) // n_chunks
+        stamp = np.full(D, -1, np.int64)
+        slot_of = np.zeros(D, np.int64)
+        cap = D + 1  # each dynamic cell at most once per particle and scan
+        buf_k = np.empty(cap, np.int64)
+        buf_h = np.empty(cap, np.uint8)
+        sk = np.empty(C, np.int32)
+        sp = np.empty(C, np.uint16)
+        st_ = np.empty(C, np.uint16)
+        for i in range(lo, hi):
+            ct = math.cos(poses[i, 2])
+            stn = math.sin(poses[i, 2])
+            gx = (poses[i, 0] - geom[0]) * inv
+            gy = (poses[i, 1] - geom[1]) * inv
+            acc = 0.0
+            nbuf = 0
+            for b in range(B):
+                c = ct * cos_a[b] - stn * sin_a[b]
+                s = stn * cos_a[b] + ct * sin_a[b]
+                z = ranges[b]
+                rec = update and upd_beam[b]
+                t_end = max_t
+                end_idx = -1
+                end_k = -1
+                if rec:
+                    hit = z < geom[3]
+                    t_end = z * inv + (0.5 if hit else 0.0)
+                    if hit:
+                        ex = gx + t_end * c
+                        ey = gy + t_end * s
+                        if ex >= 0.0 and ex < W and ey >= 0.0 and ey < H:
+                            end_idx = (int(ey) + 1) * stride + int(ex) + 1
+                            end_k = dyn[end_idx]
+                if not weigh and not rec:
+                    continue
+                t, nbuf, t_static = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, end_idx, rec,
+                                     keys, pq, tq, touched, i, pi, rate, shared, times, now_t, occ_thresh,
+                                     buf_k, buf_h, stamp, slot_of, nbuf, i + N * step)
+                if weigh:
+                    zhat = geom[3] if t >= max_t else min(t * geom[2], geom[3])
+                    acc += bz_logp(z - zhat, inv_sigma2, c_bz)
+                if end_k >= 0 and t_static > t_end - 1.0:
+                    # the end cell is observed unless a static obstacle blocks the particle's ray before it
+                    serial = i + N * step
+                    if stamp[end_k] != serial:
+                        stamp[end_k] = serial
+                        slot_of[end_k] = nbuf
+                        buf_k[nbuf] = end_k
+                        buf_h[nbuf] = 1
+                        nbuf += 1
+                    else:
+                        buf_h[slot_of[end_k]] = 1
+            if update and nbuf > 0:
+                _apply_observations(keys, pq, tq, i, buf_k, buf_h, nbuf, pi, rate, shared, times, step, h_o,
+                                    h_f, store_eps, horizon, sk, sp, st_)
+            if weigh:
+                out_ll[i] = acc
+            if update:
+                n = 0
+                for sl in range(C):
+                    if keys[i, sl] >= 0:
+                        n += 1
+                counts[i] = n
+
+
+@njit(**NJIT_PARALLEL)
+def expected_ranges(code, dyn, shape, geom, poses, cos_a, sin_a, keys, pq, tq, touched, hmm, times, now_t,
+                    occ_thresh, out):
+    """Expected range [m] of every beam of every particle under its predicted map, into ``out`` (N, B)."""
+    H, W = shape[0], shape[1]
+    stride = W + 2
+    pi, rate, shared = hmm
+    inv = 1.0 / geom[2]
+    max_t = geom[3] * inv
+    dummy_k = np.empty(1, np.int64)
+    dummy_h = np.empty(1, np.uint8)
+    dummy_s = np.empty(1, np.int64)
     for i in prange(poses.shape[0]):
-        x = poses[i, 0]
-        y = poses[i, 1]
         ct = math.cos(poses[i, 2])
         st = math.sin(poses[i, 2])
-        gx = (x - geom[0]) * inv
-        gy = (y - geom[1]) * inv
-        acc = 0.0
+        gx = (poses[i, 0] - geom[0]) * inv
+        gy = (poses[i, 1] - geom[1]) * inv
         for b in range(cos_a.size):
             c = ct * cos_a[b] - st * sin_a[b]
             s = st * cos_a[b] + ct * sin_a[b]
-            t = cast_overlay(code, dyn, stride, H, W, gx, gy, c, s, max_t, keys, pq, tq, i, pi, rate,
-                             shared, times, now_t, occ_thresh)
-            zhat = geom[3] if t >= max_t else min(t * geom[2], geom[3])
-            acc += bz_logp(ranges[b] - zhat, inv_sigma2, c_bz)
-        out[i] = acc
+            t, _, _ = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, max_t, -1, False, keys, pq, tq,
+                              touched, i, pi, rate, shared, times, now_t, occ_thresh, dummy_k, dummy_h,
+                              dummy_s, dummy_s, 0, -2)
+            out[i, b] = geom[3] if t >= max_t else min(t * geom[2], geom[3])
 
 
+# ------------------------------------------------------------------------------ the exact likelihood
 @njit(**NJIT)
-def _beam_exact_ll(code, dyn, prior, stride, H, W, gx, gy, c, s, t_end, hit, keys, pq, tq, i, pi, rate,
+def _beam_exact_ll(dyn, prior, stride, H, W, gx, gy, c, s, t_end, hit, keys, pq, tq, touched, i, pi, rate,
                    shared, times, now_t, h_o, h_f):
-    """Σ log P(miss) over the cells before the end point + log P(hit) at it, relative to a perfect fit."""
+    """Σ log P(miss) over the cells before the end point + log P(hit) at it, relative to a perfect fit
+    (P(miss | free) = 1 − h_f per crossed cell, h_o at the end).
+
+    To tolerate range noise and the discretisation, the hit is scored with the most occupied cell within
+    one cell of the end point along the beam, and those cells are not scored as misses.
+    """
     ll = 0.0
     ix = int(math.floor(gx))
     iy = int(math.floor(gy))
@@ -172,25 +410,28 @@ def _beam_exact_ll(code, dyn, prior, stride, H, W, gx, gy, c, s, t_end, hit, key
     by = iy + (1.0 if stepy > 0 else 0.0)
     tx = (bx - gx) * invx if stepx != 0 else _INF
     ty = (by - gy) * invy if stepy != 0 else _INF
-    t = 0.0
     lm_f = math.log(1.0 - h_f)
+    t = 0.0
+    p_end = -1.0
     while True:
         t_next = tx if tx < ty else ty
         if ix < 0 or ix >= W or iy < 0 or iy >= H:
-            return ll
+            break
         idx = (iy + 1) * stride + ix + 1
         k = dyn[idx]
         if k >= 0:
-            p = cell_belief(keys, pq, tq, i, k, pi, rate, shared, times, now_t)
+            p = _belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t)
         else:
-            p = 1.0 if code[idx] == 0 else prior[iy, ix]
-        last = t_next >= t_end
-        if last and hit:
-            ll += math.log(p * h_o + (1.0 - p) * h_f) - math.log(h_o)
-            return ll
-        ll += math.log(p * (1.0 - h_o) + (1.0 - p) * (1.0 - h_f)) - lm_f
-        if last:
-            return ll
+            p = prior[iy, ix]
+        if hit and t_next >= t_end - 1.0:
+            if t > t_end + 1.0:
+                break
+            if p > p_end:
+                p_end = p
+        else:
+            if not hit and t >= t_end:
+                break
+            ll += math.log(p * (1.0 - h_o) + (1.0 - p) * (1.0 - h_f)) - lm_f
         if tx < ty:
             t = tx
             ix += stepx
@@ -201,16 +442,21 @@ def _beam_exact_ll(code, dyn, prior, stride, H, W, gx, gy, c, s, t_end, hit, key
             iy += stepy
             by += stepy
             ty = (by - gy) * invy
+    if hit:
+        if p_end < 0.0:
+            p_end = 0.0
+        ll += math.log(p_end * h_o + (1.0 - p_end) * h_f) - math.log(h_o)
+    return ll
 
 
 @njit(**NJIT_PARALLEL)
-def weigh_exact(code, dyn, prior, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, hmm, times,
+def weigh_exact(dyn, prior, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, touched, hmm, times,
                 now_t, h_o, h_f, log_eps, out):
     """Marginal log-likelihood of the scan under each particle's map belief, hit/miss model (§2).
 
-    Per beam: Σ over traversed cells of log P(miss | belief) and log P(hit | belief) at the end cell (none
-    for a max-range reading), relative to a perfectly explained beam, then floored like Blake–Zisserman:
-    ``log(exp(ll) + ε)``, so one unexplained beam costs at most ``−log ε``.
+    Per beam (:func:`_beam_exact_ll`): Σ over traversed cells of log P(miss | belief) and log P(hit | belief)
+    at the end point (none for a max-range reading), relative to a perfectly explained beam, then floored like Blake–Zisserman: ``log(exp(ll) + ε)``, so one unexplained beam costs at most
+    ``−log ε``.
     """
     H, W = shape[0], shape[1]
     stride = W + 2
@@ -226,102 +472,12 @@ def weigh_exact(code, dyn, prior, shape, geom, poses, cos_a, sin_a, ranges, keys
             c = ct * cos_a[b] - st * sin_a[b]
             s = st * cos_a[b] + ct * sin_a[b]
             hit = ranges[b] < geom[3]
-            t_end = ranges[b] * inv + (0.5 if hit else 0.0)  # as update_maps: hit cell behind the surface
-            ll = _beam_exact_ll(code, dyn, prior, stride, H, W, gx, gy, c, s, t_end, hit, keys, pq, tq, i,
+            t_end = ranges[b] * inv
+            ll = _beam_exact_ll(dyn, prior, stride, H, W, gx, gy, c, s, t_end, hit, keys, pq, tq, touched, i,
                                 pi, rate, shared, times, now_t, h_o, h_f)
             m = ll if ll > log_eps else log_eps
             acc += m + math.log1p(math.exp(-abs(ll - log_eps)))
         out[i] = acc
-
-
-@njit(**NJIT_PARALLEL)
-def update_maps(dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, hmm, times, step, window,
-                h_o, h_f, store_eps, horizon, keep_max, counts):
-    """HMM correction of each particle's dynamic cells with the scan, from the particle's own pose.
-
-    For every beam: the dynamic cells crossed in the last ``window`` [m] before the end point get a miss,
-    the end cell a hit (the cell half a cell beyond the measured end point, which lies on the obstacle's
-    surface) (max-range readings: misses only, over the last ``window`` before max range).
-    Correction (Bayes with P(hit|o) = h_o, P(hit|f) = h_f) applies to the predicted belief; the result is
-    stored when it differs from the shared belief by more than ``store_eps``, else the entry is dropped.
-    Rows over 3/4 full are compacted first (:func:`lm_compact`).  ``counts`` (N,) receives live entries.
-    """
-    H, W = shape[0], shape[1]
-    stride = W + 2
-    pi, rate, shared = hmm
-    inv = 1.0 / geom[2]
-    now_t = times[step & 0xFFFF]
-    C = keys.shape[1]
-    limit = (3 * C) // 4
-    for i in prange(poses.shape[0]):
-        sk = np.empty(C, np.int32)
-        sp = np.empty(C, np.uint16)
-        st_ = np.empty(C, np.uint16)
-        used = 0
-        for sl in range(C):
-            if keys[i, sl] != -1:
-                used += 1
-        ct = math.cos(poses[i, 2])
-        stn = math.sin(poses[i, 2])
-        gx0 = (poses[i, 0] - geom[0]) * inv
-        gy0 = (poses[i, 1] - geom[1]) * inv
-        for b in range(cos_a.size):
-            c = ct * cos_a[b] - stn * sin_a[b]
-            s = stn * cos_a[b] + ct * sin_a[b]
-            z = ranges[b]
-            hit = z < geom[3]
-            # the end point lies on the obstacle's surface: the hit cell is the one half a cell behind it
-            t_end = z * inv + (0.5 if hit else 0.0)
-            t0 = t_end - window * inv
-            if t0 < 0.0:
-                t0 = 0.0
-            gx = gx0 + t0 * c
-            gy = gy0 + t0 * s
-            ix = int(math.floor(gx))
-            iy = int(math.floor(gy))
-            stepx = 1 if c > 0.0 else (-1 if c < 0.0 else 0)
-            stepy = 1 if s > 0.0 else (-1 if s < 0.0 else 0)
-            invx = 1.0 / c if stepx != 0 else 0.0
-            invy = 1.0 / s if stepy != 0 else 0.0
-            bx = ix + (1.0 if stepx > 0 else 0.0)
-            by = iy + (1.0 if stepy > 0 else 0.0)
-            tx = t0 + (bx - gx) * invx if stepx != 0 else _INF
-            ty = t0 + (by - gy) * invy if stepy != 0 else _INF
-            while True:
-                if ix < 0 or ix >= W or iy < 0 or iy >= H:
-                    break
-                t_next = tx if tx < ty else ty
-                last = t_next >= t_end
-                k = dyn[(iy + 1) * stride + ix + 1]
-                if k >= 0:
-                    p = cell_belief(keys, pq, tq, i, k, pi, rate, shared, times, now_t)
-                    if last and hit:
-                        p = p * h_o / (p * h_o + (1.0 - p) * h_f)
-                    else:
-                        p = p * (1.0 - h_o) / (p * (1.0 - h_o) + (1.0 - p) * (1.0 - h_f))
-                    if abs(p - shared[k]) <= store_eps:
-                        lm_delete(keys, i, k)
-                    else:
-                        if used >= limit:
-                            used = lm_compact(keys, pq, tq, i, step, times, horizon, limit // 2, sk, sp, st_)
-                        if lm_slot(keys, i, k) < 0:
-                            used += 1
-                        lm_put(keys, pq, tq, i, k, p, step)
-                if last:
-                    break
-                if tx < ty:
-                    ix += stepx
-                    bx += stepx
-                    tx = t0 + (bx - gx) * invx
-                else:
-                    iy += stepy
-                    by += stepy
-                    ty = t0 + (by - gy) * invy
-        n = 0
-        for sl in range(C):
-            if keys[i, sl] >= 0:
-                n += 1
-        counts[i] = n
 
 
 @njit(**NJIT_PARALLEL)
@@ -333,25 +489,3 @@ def expire_maps(keys, pq, tq, step, times, horizon, keep_max, counts):
         sp = np.empty(C, np.uint16)
         st_ = np.empty(C, np.uint16)
         counts[i] = lm_compact(keys, pq, tq, i, step, times, horizon, keep_max, sk, sp, st_)
-
-
-@njit(**NJIT_PARALLEL)
-def expected_ranges(code, dyn, shape, geom, poses, cos_a, sin_a, keys, pq, tq, hmm, times, now_t,
-                    occ_thresh, out):
-    """Expected range [m] of every beam of every particle under its predicted map, into ``out`` (N, B)."""
-    H, W = shape[0], shape[1]
-    stride = W + 2
-    pi, rate, shared = hmm
-    inv = 1.0 / geom[2]
-    max_t = geom[3] * inv
-    for i in prange(poses.shape[0]):
-        ct = math.cos(poses[i, 2])
-        st = math.sin(poses[i, 2])
-        gx = (poses[i, 0] - geom[0]) * inv
-        gy = (poses[i, 1] - geom[1]) * inv
-        for b in range(cos_a.size):
-            c = ct * cos_a[b] - st * sin_a[b]
-            s = st * cos_a[b] + ct * sin_a[b]
-            t = cast_overlay(code, dyn, stride, H, W, gx, gy, c, s, max_t, keys, pq, tq, i, pi, rate,
-                             shared, times, now_t, occ_thresh)
-            out[i, b] = geom[3] if t >= max_t else min(t * geom[2], geom[3])

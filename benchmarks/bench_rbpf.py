@@ -1,0 +1,138 @@
+"""RBPF-HMM vs MCL update cost and local-map memory, side by side in one run.
+
+Setting: the simulated parking lot (``dyngrid simulate parking-lot``, 0.1 m grid), the MCL-S-like prior map
+(the ground-truth map of a midday session unless ``--map``), a dynamic grid (``--dynamic DYN.npz`` learned with
+``dyngrid learn``; without it, every parking-spot cell gets entry/exit rates of 1/(3 h), which exercises
+the same code), and real scans of one session.  Both filters get the same particles, scans and odometry;
+each timed update is the full ``update()`` (motion, weighting, resampling, and for RBPF-HMM the map update).
+
+Writes JSON (``--out``, default ``benchmarks/results/bench_rbpf.json``) and prints medians.
+
+    python benchmarks/bench_rbpf.py [--data DAY_DIR] [--updates 15]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _day(data: str | None) -> Path:
+    if data:
+        return Path(data)
+    d = Path(tempfile.mkdtemp(prefix="bench_rbpf_"))
+    subprocess.run([sys.executable, "-m", "dyngrid", "simulate", "parking-lot", "--out", str(d), "--seed", "1",
+                    "--quiet"], check=True)
+    return d
+
+
+def _spot_rates(manifest: dict, gridmap, rate: float):
+    from matplotlib.path import Path as MPath
+
+    H, W = gridmap.shape
+    xy = gridmap.cell_to_world(*np.meshgrid(np.arange(W), np.arange(H)))
+    pts = xy.reshape(-1, 2)
+    inside = np.zeros(H * W, bool)
+    for poly in manifest["spots"]["polygons"]:
+        inside |= MPath(np.asarray(poly)).contains_points(pts)
+    qe = np.where(inside, rate, 0.0).reshape(H, W)
+    return qe, qe.copy()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", help="day directory of 'dyngrid simulate parking-lot' (default: simulate one)")
+    ap.add_argument("--map", help="prior map YAML (default: the midday session's ground-truth map)")
+    ap.add_argument("--dynamic", help="learned dynamic grid .npz (default: synthetic spot rates)")
+    ap.add_argument("--session", type=int, default=5, help="session index whose scans are used")
+    ap.add_argument("--updates", type=int, default=15, help="timed updates per setting")
+    ap.add_argument("--out", default="benchmarks/results/bench_rbpf.json")
+    a = ap.parse_args(argv)
+
+    from dyngrid.config import set_threads
+    from dyngrid.grid.raycast import RayCaster
+    from dyngrid.io.carmen import read_scanlog
+    from dyngrid.io.mapserver import load_map
+    from dyngrid.pf.mcl import MCL, MCLConfig
+    from dyngrid.rbpf.filter import RBPFConfig, RBPFHMM, SharedBelief
+    from dyngrid.sensors.beam import BeamModel, BeamModelConfig
+
+    threads = set_threads()
+    day = _day(a.data)
+    man = json.loads((day / "manifest.json").read_text())
+    sess = man["sessions"][a.session]
+    prior = load_map(a.map or day / man["sessions"][len(man["sessions"]) // 2]["map"])
+    log = read_scanlog(day / sess["log"])
+    if a.dynamic:
+        from dyngrid.hmm.dynamic_grid import load_dynamic
+
+        dg = load_dynamic(a.dynamic)
+        qe, qx = dg.entry_rate, dg.exit_rate
+        dyn_src = a.dynamic
+    else:
+        qe, qx = _spot_rates(man, prior, 1.0 / 10800.0)
+        dyn_src = "synthetic: parking-spot cells, entry = exit = 1/(3 h)"
+    angles = log.laser.angles
+    maxr = log.laser.max_range
+    results = {"machine": {"cpus": os.cpu_count(), "numba_threads": threads, "platform": platform.platform(),
+                           "python": platform.python_version()},
+               "map": {"shape": list(prior.shape), "resolution": prior.resolution},
+               "dynamic": dyn_src, "beams": int(angles.size), "settings": []}
+
+    rbcfg = RBPFConfig()
+    shared = SharedBelief(prior, qe, qx, config=rbcfg)
+    results["dynamic_cells"] = shared.num_dynamic
+    sensor = BeamModel(BeamModelConfig(), RayCaster(prior, threshold=0.6, max_range=maxr))
+    step = max(1, len(log) // (a.updates + 3))
+    for mode, n in (("tracking", 500), ("global", 10_000)):
+        cfg = MCLConfig(particles=n, update_min_d=0.0, update_min_a=0.0)
+        mcl = MCL(prior, sensor, angles, log.laser.offset, config=cfg, rng=np.random.default_rng(7))
+        rb = RBPFHMM(shared, angles, maxr, log.laser.offset, config=cfg, rbpf=rbcfg,
+                     rng=np.random.default_rng(7))
+        for f in (mcl, rb):
+            if mode == "tracking":
+                f.init_gaussian(log.true_pose[0], np.diag([1.0, 1.0, 0.5]))
+            else:
+                f.init_uniform()
+        t_m, t_r = [], []
+        for k in range(a.updates + 2):
+            i = k * step
+            for f, acc in ((mcl, t_m), (rb, t_r)):
+                tic = time.perf_counter()
+                if f is rb:
+                    f.update(log.odom[i], log.ranges[i], t=float(log.timestamps[i]))
+                else:
+                    f.update(log.odom[i], log.ranges[i])
+                if k >= 2:  # the first two include compilation / cache loading
+                    acc.append((time.perf_counter() - tic) * 1e3)
+        st = rb.local_map_stats()
+        row = {"mode": mode, "particles": n, "mcl_update_ms_median": float(np.median(t_m)),
+               "rbpf_update_ms_median": float(np.median(t_r)),
+               "ratio_rbpf_over_mcl": float(np.median(t_r) / np.median(t_m)), **st,
+               "full_grid_rbpf_bytes": int(n * prior.shape[0] * prior.shape[1] * 8)}
+        results["settings"].append(row)
+        print(f"{mode:8s} N={n:6d}: MCL {row['mcl_update_ms_median']:7.1f} ms  RBPF-HMM "
+              f"{row['rbpf_update_ms_median']:7.1f} ms  (x{row['ratio_rbpf_over_mcl']:.2f})  local maps "
+              f"{st['local_map_bytes_max'] / 1e6:.1f} MB allocated, {st['local_map_live_bytes_max'] / 1e6:.2f} MB "
+              f"live, {st['local_map_cells_mean']:.0f} cells mean / {st['local_map_cells_max']} max per particle")
+    results["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=2))
+    print(f"peak RSS {results['peak_rss_mb']:.0f} MB; wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
