@@ -121,3 +121,18 @@ def test_help_is_cheap():
     with pytest.raises(SystemExit) as e:
         main(["localize", "--help"])
     assert e.value.code == 0
+
+
+def test_bench_commands_write_json(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    assert main(["bench", "resample", "--repeats", "3", "--json", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert [row["n"] for row in r["rows"]][:3] == [1000, 3000, 10000]
+    assert all(row["kernel_cpu_ms_median"] >= 0 for row in r["rows"])  # figures only: no timing asserts
+    out = tmp_path / "f.json"
+    assert main(["bench", "filter", "--synthetic", "--no-amcl", "--particles", "300", "--beams", "60",
+                 "--scans", "4", "--json", str(out)]) == 0
+    f = json.loads(out.read_text())
+    assert f["particles"] == 300 and f["beams"] == 60 and f["scans_timed"] == 4
+    assert f["dyngrid"]["update_ms_median"] > 0 and f["dyngrid"]["final_error_m"] < 0.5
+    assert "office" in capsys.readouterr().out
