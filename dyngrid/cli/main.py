@@ -27,6 +27,7 @@ COMMANDS = [
     "dyngrid.cli.cmd_simulate", "dyngrid.cli.cmd_sessions", "dyngrid.cli.cmd_show",
     "dyngrid.cli.cmd_slam",
     "dyngrid.cli.cmd_learn",
+    "dyngrid.cli.cmd_experiment",
 ]
 
 

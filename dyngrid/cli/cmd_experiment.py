@@ -1,0 +1,95 @@
+"""``dyngrid experiment``: the experiments of Tipaldi et al. 2013 (Sec. 6) on a day of sessions, resumable."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "run the paper's experiments (global, tracking, rejection, experience, memory) on a day of sessions"
+
+DESCRIPTION = """\
+Run the localization experiments of Tipaldi, Meyer-Delius & Burgard (IJRR 2013, Sec. 6) on a day directory
+(a manifest.json with sessions, as written by 'dyngrid simulate parking-lot'), write one row per run to
+OUT/<experiment>/runs.csv as each run finishes, and the tables and figures in the paper's layout to OUT/.
+
+  global      Table 1, Fig. 7: MCL-GT, RBPF-HMM, MCL-S; 10,000 particles, random start
+  tracking    Table 2, Fig. 9: MCL-GT, RBPF-HMM, MCL-S, MCL-TM; 500 particles, N(true pose, diag(1,1,0.5))
+  rejection   Fig. 12: Static + Rejection, Static + Robust, MCL-S, RBPF-HMM in the tracking setting
+  experience  Fig. 13: experience maps (one MCL per other session) and RBPF-HMM on the tracking runs
+  memory      RBPF-HMM local maps at 10,000 and 500 particles against a full grid per particle
+  all         all five, then the report;  report: only rewrite the report from the rows there are
+
+Maps and leave-one-out dynamic grids are built once under OUT/cache. An interrupted experiment started again
+with the same command skips its finished runs; --runs may be raised later to add runs.
+"""
+
+CHOICES = ("global", "tracking", "rejection", "experience", "memory", "all", "report")
+
+
+def _list(text):
+    return tuple(p for p in text.replace(" ", "").split(",") if p)
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("experiment", help=HELP, description=DESCRIPTION,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("which", choices=CHOICES, help="experiment to run")
+    p.add_argument("--data", help="day directory with manifest.json (not needed for 'report')")
+    p.add_argument("--out", required=True, metavar="RESULTS", help="results directory")
+    p.add_argument("--runs", type=int, default=None, help="runs per session (default 100; memory 3)")
+    p.add_argument("--methods", type=_list, default=None, metavar="M1,M2",
+                   help="methods (mcl-gt, mcl-s, mcl-tm, rbpf-hmm, static-rejection, static-robust, experience); "
+                        "default: the paper's for the experiment")
+    p.add_argument("--particles", type=int, default=None,
+                   help="particles in every mode (default 10,000 global, 500 tracking)")
+    p.add_argument("--sessions", type=_list, default=None, metavar="S1,S2", help="only these sessions")
+    p.add_argument("--steps", type=int, default=None, help="filter updates per tracking run (default 100)")
+    p.add_argument("--global-steps", type=int, default=None,
+                   help="at most this many filter updates per global run (default 150)")
+    p.add_argument("--beams", type=int, default=None, help="beams per scan, evenly spread (default all)")
+    p.add_argument("--seed", type=int, default=None, help="base seed mixed into every run seed (default 0)")
+    p.add_argument("--learn", choices=("em", "count"), default=None,
+                   help="estimator of the leave-one-out dynamic grids (default em)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=int, default=None, help="local processes (default: number of cores)")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="Dask scheduler, e.g. tcp://10.0.0.1:8786 (workers need the day and OUT/cache at "
+                        "the same paths)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-report", action="store_true", help="do not rewrite the report afterwards")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from dyngrid.errors import OptionError
+    from dyngrid.experiments.plan import plan_experiment, run_experiment
+    from dyngrid.experiments.protocol import EXPERIMENTS
+    from dyngrid.experiments.report import write_report
+
+    out = Path(args.out)
+    if args.which == "report":
+        path = write_report(out)
+        print(f"{path}")
+        return 0
+    if args.data is None:
+        raise OptionError("--data DIR (the day directory) is required")
+    if args.runs is not None and args.runs < 1:
+        raise OptionError(f"--runs must be >= 1, got {args.runs}")
+    if args.workers is not None and args.workers < 1:
+        raise OptionError(f"--workers must be >= 1, got {args.workers}")
+    names = EXPERIMENTS if args.which == "all" else (args.which,)
+    overrides = {"runs": args.runs, "methods": args.methods, "sessions": args.sessions,
+                 "particles_global": args.particles, "particles_tracking": args.particles,
+                 "tracking_steps": args.steps, "global_steps": args.global_steps, "beams": args.beams,
+                 "base_seed": args.seed, "learn_method": args.learn}
+    # everything is checked (methods available, options valid, config consistent) before any run starts
+    plans = [plan_experiment(n, args.data, out, overrides, progress=print) for n in names]
+    for plan in plans:
+        summary = run_experiment(plan, workers=args.workers, scheduler=args.scheduler,
+                                 progress=not args.no_progress, command=["dyngrid", "experiment", args.which])
+        print(f"{plan.spec.name}: {summary['done']} runs done now, {summary['skipped']} were finished before, "
+              f"{summary['total']} in all -> {plan.csv}")
+    if not args.no_report:
+        print(write_report(out))
+    return 0

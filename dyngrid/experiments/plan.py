@@ -1,0 +1,119 @@
+"""From an experiment name and a day to a checked plan, and from a plan to rows on disk.
+
+:func:`plan_experiment` resolves the spec (paper defaults + overrides), checks that every method can run,
+prepares the day (cached) and lists the tasks; :func:`run_experiment` writes ``config.json`` (the resolved
+configuration, next to the rows) and executes the tasks (:func:`dyngrid.experiments.execute.execute`).
+
+Results of different settings never mix in one ``runs.csv``: when ``config.json`` exists, every field of
+the spec but ``runs``, ``methods`` and ``sessions`` (which only add or select rows) must be the same.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from dyngrid.errors import OptionError
+from dyngrid.experiments.prepare import PreparedDay, prepare_day
+from dyngrid.experiments.protocol import ExperimentSpec, default_spec
+from dyngrid.experiments.runs import Task, check_method, make_tasks
+
+#: Fields that may change between parts of one experiment.
+EXTENSIBLE = ("runs", "methods", "sessions")
+
+
+@dataclass
+class Plan:
+    spec: ExperimentSpec
+    day: PreparedDay
+    tasks: list
+    dir: Path
+
+    @property
+    def csv(self) -> Path:
+        return self.dir / "runs.csv"
+
+
+def needs(spec: ExperimentSpec) -> set:
+    """Artifacts of :func:`~dyngrid.experiments.prepare.prepare_day` the methods of ``spec`` read."""
+    m = set(spec.methods)
+    out = set()
+    if m & {"mcl-s", "mcl-tm", "rbpf-hmm"}:
+        out.add("mcl_s")
+    if m & {"mcl-gt", "experience"}:
+        out.add("gt")
+    if "rbpf-hmm" in m:
+        out.add("dynamic")
+    return out
+
+
+def resolve_spec(name: str, overrides: dict | None = None) -> ExperimentSpec:
+    """The paper's spec of ``name`` with the non-None ``overrides`` applied (validated)."""
+    spec = default_spec(name)
+    ov = dict(overrides or {})
+    for k in ("methods", "sessions"):
+        if ov.get(k) is not None:
+            ov[k] = tuple(ov[k])
+    return spec.with_options(**ov)
+
+
+def plan_experiment(name: str, data_dir, results_dir, overrides: dict | None = None, progress=None) -> Plan:
+    """Resolve, check and prepare experiment ``name`` on the day ``data_dir``."""
+    spec = resolve_spec(name, overrides)
+    for m in spec.methods:
+        check_method(m)
+    results_dir = Path(results_dir)
+    d = results_dir / spec.name
+    _check_config(d / "config.json", spec)
+    need = needs(spec)
+    sessions = spec.sessions if "experience" not in spec.methods else None
+    day = prepare_day(data_dir, results_dir, need=need, learn_method=spec.learn_method, sessions=sessions,
+                      progress=progress)
+    return Plan(spec, day, make_tasks(spec, day), d)
+
+
+def _check_config(path: Path, spec: ExperimentSpec) -> None:
+    if not path.exists():
+        return
+    try:
+        old = json.loads(path.read_text())["experiment"]
+    except (ValueError, KeyError, TypeError):
+        raise OptionError(f"{path} is unreadable; move the directory away or use another --out") from None
+    new = spec.to_dict()
+    diff = [k for k in new if k not in EXTENSIBLE and old.get(k) != new[k]]
+    if diff:
+        k = diff[0]
+        raise OptionError(f"{path.parent} holds results made with {k}={old.get(k)!r}, not {new[k]!r}; "
+                          "use another --out (rows of different settings must not mix)")
+
+
+def write_config(plan: Plan, command=None) -> Path:
+    """``<experiment>/config.json``: resolved spec, day (paths, manifest hash), dyngrid version, command."""
+    from dyngrid import __version__
+
+    plan.dir.mkdir(parents=True, exist_ok=True)
+    path = plan.dir / "config.json"
+    doc = {"experiment": plan.spec.to_dict(), "day": plan.day.to_dict(), "dyngrid_version": __version__,
+           "command": list(command) if command else None,
+           "written": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "tasks": len(plan.tasks),
+           "seed_rule": "sha256(f'{base_seed}/{session}/{run}')[:8] little-endian & (2**63-1); "
+                        "start stream default_rng([seed, 0]), filter stream default_rng([seed, 1])"}
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(doc, indent=1) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def run_experiment(plan: Plan, *, workers=None, scheduler=None, client=None, progress=True, command=None) -> dict:
+    """Write the configuration, then run the unfinished tasks of ``plan`` (see :func:`execute`)."""
+    from dyngrid.experiments.execute import execute
+
+    write_config(plan, command)
+    return execute(plan.tasks, plan.csv, workers=workers, scheduler=scheduler, client=client,
+                   progress=progress, desc=plan.spec.name)
+
+
+__all__ = ["Plan", "Task", "needs", "resolve_spec", "plan_experiment", "run_experiment", "write_config"]

@@ -1,0 +1,315 @@
+"""Preparation of a day: the maps and dynamic grids every experiment needs, built once and cached.
+
+A *day* is a directory with a ``manifest.json`` in the layout of the simulator (:mod:`dyngrid.sim.day`)::
+
+    {"resolution": 0.1, "static_map": "static.yaml",
+     "sessions": [{"name": "s01_0700", "log": "s01_0700.log", "map": "s01_0700.yaml"}, ...]}
+
+Only ``sessions[*].name`` and ``sessions[*].log`` are required (logs need TRUEPOS lines or corrected poses);
+``map`` (a session's ground-truth map) and ``static_map`` (the empty place) are optional — without a
+session map MCL-GT's map is mapped from that session's TRUEPOS, without ``static_map`` the static baselines
+cannot run.  Real sessions in this layout work the same.
+
+Built under ``RESULTS/cache/`` (Tipaldi et al. 2013, Sec. 6.2):
+
+``all_sessions.log``, ``mcl_s.yaml``
+    MCL-S: every session concatenated into one run (:func:`dyngrid.sim.concat.concat_logs`) and mapped with
+    known poses (log-odds, *Probabilistic Robotics* Table 9.1) on the static map's grid; also the prior m0
+    of RBPF-HMM.
+``gt/<session>.yaml``
+    MCL-GT maps mapped from TRUEPOS, only for sessions whose manifest entry has no ``map``.
+``dynamic/<session>.npz``
+    The dynamic grid learned leave-one-out on the *other* sessions (Baum–Welch EM by default).
+
+``cache/prepare.json`` records each finished artifact with the SHA-256 of the manifest it was built from;
+an artifact counts as present only when recorded (a killed preparation leaves no half-written map behind),
+and a cache built from another day is refused rather than silently reused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from dyngrid.errors import InputError, OptionError
+
+CACHE_FORMAT = 1
+
+
+@dataclass(frozen=True)
+class DaySession:
+    """One session of a day: its name, log, ground-truth map (if any) and start [s since midnight or 0]."""
+
+    name: str
+    log: str
+    gt_map: str | None
+    start_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class PreparedDay:
+    """Paths of everything the runs of a day read (plain strings: it travels to workers by pickle)."""
+
+    data_dir: str
+    manifest_sha256: str
+    sessions: tuple
+    static_map: str | None
+    mcl_s_map: str | None
+    gt_maps: tuple  # ((session, yaml), ...)
+    dynamic: tuple  # ((session, npz), ...)
+    resolution: float
+
+    def session(self, name: str) -> DaySession:
+        for s in self.sessions:
+            if s.name == name:
+                return s
+        raise OptionError(f"no session {name!r} in {self.data_dir}; sessions: "
+                          f"{', '.join(s.name for s in self.sessions)}")
+
+    @property
+    def session_names(self) -> tuple:
+        return tuple(s.name for s in self.sessions)
+
+    def gt_map(self, name: str) -> str:
+        for k, v in self.gt_maps:
+            if k == name:
+                return v
+        raise OptionError(f"no ground-truth map of session {name!r} was prepared")
+
+    def dynamic_grid(self, name: str) -> str:
+        for k, v in self.dynamic:
+            if k == name:
+                return v
+        raise OptionError(f"no leave-one-out dynamic grid of session {name!r} was prepared "
+                          "(prepare with need={'dynamic'})")
+
+    def to_dict(self) -> dict:
+        return {"data_dir": self.data_dir, "manifest_sha256": self.manifest_sha256,
+                "sessions": [vars(s) for s in self.sessions], "static_map": self.static_map,
+                "mcl_s_map": self.mcl_s_map, "gt_maps": dict(self.gt_maps), "dynamic": dict(self.dynamic),
+                "resolution": self.resolution}
+
+
+def read_day(data_dir) -> tuple[dict, tuple, str]:
+    """``(manifest, sessions, sha256)`` of a day directory; bad manifests raise :class:`InputError`."""
+    d = Path(data_dir)
+    man = d / "manifest.json"
+    if not d.is_dir():
+        raise InputError("the day directory does not exist", d)
+    if not man.exists():
+        raise InputError("no manifest.json here (a day directory needs one: see dyngrid simulate parking-lot)", d)
+    raw = man.read_bytes()
+    try:
+        doc = json.loads(raw)
+    except ValueError as err:
+        raise InputError(f"not valid JSON: {err}", man) from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("sessions"), list) or not doc["sessions"]:
+        raise InputError("needs a non-empty list 'sessions'", man, field="sessions")
+    sessions, seen = [], set()
+    for i, s in enumerate(doc["sessions"]):
+        if not isinstance(s, dict) or "name" not in s or "log" not in s:
+            raise InputError("each session needs 'name' and 'log'", man, field=f"sessions[{i}]")
+        name = str(s["name"])
+        if name in seen or "/" in name or not name:
+            raise InputError(f"session name {name!r} is empty, repeated or contains '/'", man,
+                             field=f"sessions[{i}].name")
+        seen.add(name)
+        log = d / s["log"]
+        if not log.exists():
+            raise InputError(f"the log {log} of session {name} does not exist", man, field=f"sessions[{i}].log")
+        gt = s.get("map")
+        if gt is not None:
+            gt = d / gt
+            if not gt.exists():
+                raise InputError(f"the map {gt} of session {name} does not exist", man,
+                                 field=f"sessions[{i}].map")
+            gt = str(gt)
+        sessions.append(DaySession(name, str(log), gt, float(s.get("start_s", 0.0))))
+    if "static_map" in doc and doc["static_map"] is not None and not (d / doc["static_map"]).exists():
+        raise InputError(f"the static map {d / doc['static_map']} does not exist", man, field="static_map")
+    return doc, tuple(sessions), hashlib.sha256(raw).hexdigest()
+
+
+class _Record:
+    """``cache/prepare.json``: finished artifacts, written atomically after each one."""
+
+    def __init__(self, cache: Path, sha: str, data_dir: str):
+        self.path = cache / "prepare.json"
+        self.sha = sha
+        if self.path.exists():
+            try:
+                doc = json.loads(self.path.read_text())
+            except ValueError:
+                raise InputError("the cache record is corrupt; delete the cache directory", self.path) from None
+            if doc.get("manifest_sha256") != sha:
+                raise OptionError(f"{cache} was prepared from another day ({doc.get('data_dir')}); use another "
+                                  "--out or delete that cache directory")
+            self.doc = doc
+        else:
+            self.doc = {"format": CACHE_FORMAT, "manifest_sha256": sha, "data_dir": data_dir, "artifacts": {}}
+
+    def has(self, key: str, path: Path) -> bool:
+        return key in self.doc["artifacts"] and path.exists()
+
+    def add(self, key: str, path: Path, **info) -> None:
+        self.doc["artifacts"][key] = {"path": str(path), **info}
+        tmp = self.path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(self.doc, indent=1) + "\n")
+        os.replace(tmp, self.path)
+
+
+def _mapping_options(resolution: float, max_range: float):
+    from dyngrid.mapping.occupancy import MappingOptions
+
+    return MappingOptions(resolution=resolution, max_range=max_range)
+
+
+def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn_method: str = "em",
+                sessions=None, progress=None) -> PreparedDay:
+    """Build (or find in the cache) what the experiments of a day need.
+
+    Parameters
+    ----------
+    data_dir : str or Path
+        Day directory with ``manifest.json``.
+    results_dir : str or Path
+        ``RESULTS``; the cache goes to ``RESULTS/cache``.
+    need : iterable of {"mcl_s", "gt", "dynamic"}
+        What to build: the MCL-S map, MCL-GT maps of sessions without one, leave-one-out dynamic grids.
+    learn_method : {"em", "count"}
+        Estimator of the dynamic grids.
+    sessions : iterable of str, optional
+        Build per-session artifacts (GT maps, dynamic grids) only for these (the learning always uses all
+        other sessions of the day).
+    progress : callable, optional
+        Called with one line of text per artifact built.
+
+    Returns
+    -------
+    PreparedDay
+    """
+    need = set(need)
+    bad = need - {"mcl_s", "gt", "dynamic"}
+    if bad:
+        raise OptionError(f"unknown artifacts {sorted(bad)}")
+    if learn_method not in ("em", "count"):
+        raise OptionError(f"learn_method must be em or count, got {learn_method!r}")
+    say = progress or (lambda _msg: None)
+    doc, day, sha = read_day(data_dir)
+    names = [s.name for s in day]
+    wanted = names if sessions is None else list(sessions)
+    for w in wanted:
+        if w not in names:
+            raise OptionError(f"no session {w!r} in {data_dir}; sessions: {', '.join(names)}")
+    if "dynamic" in need and len(day) < 2:
+        raise InputError("leave-one-out learning needs at least two sessions", Path(data_dir) / "manifest.json")
+    cache = Path(results_dir) / "cache"
+    cache.mkdir(parents=True, exist_ok=True)
+    rec = _Record(cache, sha, str(Path(data_dir).resolve()))
+    data = Path(data_dir)
+    static_map = str(data / doc["static_map"]) if doc.get("static_map") else None
+
+    logs: dict = {}
+
+    def log_of(s: DaySession):
+        from dyngrid.io.carmen import read_scanlog
+
+        if s.name not in logs:
+            logs[s.name] = read_scanlog(s.log)
+        return logs[s.name]
+
+    def geometry():
+        from dyngrid.grid.traversal import GridGeometry
+        from dyngrid.io.mapserver import load_map
+
+        if static_map is not None:
+            return GridGeometry.of(load_map(static_map)), load_map(static_map)
+        if mcl_s is not None:
+            return GridGeometry.of(load_map(mcl_s)), None
+        return None, None
+
+    # ---------------------------------------------------------------- MCL-S: all sessions as one run
+    mcl_s = None
+    mcl_s_path = cache / "mcl_s.yaml"
+    if "mcl_s" in need or "dynamic" in need:
+        if not rec.has("mcl_s", mcl_s_path):
+            from dyngrid.io.carmen import read_scanlog
+            from dyngrid.io.mapserver import save_map
+            from dyngrid.mapping.occupancy import build_occupancy_map
+            from dyngrid.sim.concat import concat_logs
+
+            joined = cache / "all_sessions.log"
+            concat_logs([s.log for s in day], joined)
+            log = read_scanlog(joined)
+            geom, _ = geometry()
+            res = float(doc.get("resolution", geom.resolution if geom is not None else 0.1))
+            gm = build_occupancy_map(log, poses="true_pose" if log.true_pose is not None else "pose",
+                                     options=_mapping_options(res, log.laser.max_range), geometry=geom)
+            save_map(gm, mcl_s_path, mode="scale")
+            rec.add("mcl_s", mcl_s_path, sessions=names, scans=len(log))
+            say(f"MCL-S map: {len(day)} sessions as one run ({len(log)} scans) -> {mcl_s_path}")
+        mcl_s = str(mcl_s_path)
+
+    # ---------------------------------------------------------------- MCL-GT maps
+    gt_maps = []
+    for s in day:
+        if s.gt_map is not None:
+            gt_maps.append((s.name, s.gt_map))
+            continue
+        p = cache / "gt" / f"{s.name}.yaml"
+        if "gt" in need and s.name in wanted and not rec.has(f"gt/{s.name}", p):
+            from dyngrid.io.mapserver import save_map
+            from dyngrid.mapping.occupancy import build_occupancy_map
+
+            p.parent.mkdir(exist_ok=True)
+            log = log_of(s)
+            geom, _ = geometry()
+            res = float(doc.get("resolution", geom.resolution if geom is not None else 0.1))
+            gm = build_occupancy_map(log, poses="true_pose" if log.true_pose is not None else "pose",
+                                     options=_mapping_options(res, log.laser.max_range), geometry=geom)
+            save_map(gm, p, mode="scale")
+            rec.add(f"gt/{s.name}", p)
+            say(f"MCL-GT map of {s.name} mapped from its poses -> {p}")
+        if rec.has(f"gt/{s.name}", p):
+            gt_maps.append((s.name, str(p)))
+
+    # ---------------------------------------------------------------- leave-one-out dynamic grids
+    dynamic = []
+    if "dynamic" in need:
+        (cache / "dynamic").mkdir(exist_ok=True)
+    for s in day:
+        p = cache / "dynamic" / f"{s.name}.npz"
+        if "dynamic" in need and s.name in wanted and not rec.has(f"dynamic/{s.name}", p):
+            import time
+
+            from dyngrid.grid.traversal import GridGeometry
+            from dyngrid.hmm.dynamic_grid import from_learn_result
+            from dyngrid.hmm.learn import LearnOptions, learn_rates
+            from dyngrid.hmm.observations import collect_observations
+            from dyngrid.io.mapserver import load_map
+
+            tic = time.perf_counter()
+            base = load_map(static_map) if static_map is not None else load_map(mcl_s)
+            geom = GridGeometry.of(load_map(mcl_s))
+            if GridGeometry.of(base) != geom:  # the prior must lie on the learning grid
+                base = load_map(mcl_s)
+            others = [log_of(o) for o in day if o.name != s.name]
+            opt = LearnOptions(method=learn_method)
+            obs = collect_observations(others, geom, poses="auto")
+            result = learn_rates(obs, opt, prior_occupancy=base.prob)
+            dg = from_learn_result(result, geom, opt, origin=base.origin)
+            tmp = p.with_name(p.stem + ".tmp.npz")
+            dg.save(tmp)
+            os.replace(tmp, p)
+            rec.add(f"dynamic/{s.name}", p, learned_on=[o.name for o in day if o.name != s.name],
+                    method=learn_method)
+            say(f"dynamic grid without {s.name}: learned ({learn_method}) on {len(others)} sessions in "
+                f"{time.perf_counter() - tic:.1f} s -> {p}")
+        if rec.has(f"dynamic/{s.name}", p):
+            dynamic.append((s.name, str(p)))
+
+    return PreparedDay(str(Path(data_dir)), sha, day, static_map, mcl_s, tuple(gt_maps), tuple(dynamic),
+                       float(doc.get("resolution", 0.1)))

@@ -1,0 +1,212 @@
+"""The experiment protocol of Tipaldi, Meyer-Delius & Burgard (IJRR 2013), Sec. 6, as frozen data.
+
+From the paper (and ``design/algorithms.md`` §5):
+
+* 12 sessions of one place; 100 runs per session with random initial poses; the *same seed* for every method
+  (it draws the initial pose and drives every random choice of the filter);
+* global localization with 10,000 particles, position tracking with 500;
+* all methods: occupancy threshold 0.6, Blake–Zisserman crossover d_c = 1 m, the same motion model;
+* convergence: det of the translational covariance < 0.5 and angular variance < 0.3 held for ≥ 0.2 m of
+  travel; success: within 1 m and 0.5 rad of the ground truth;
+* tracking: particles from N(true pose, diag(1, 1, 0.5)), 100 steps, success when the *mean* error is within
+  1 m / 0.5 rad; the experience-map comparison also with the tight pair 0.2 m / 0.1 rad (Fig. 13).
+
+Choices the paper leaves open (stated here, written next to every result in ``config.json``):
+
+* a *step* is one filter update (the filter updates after 0.1 m or 0.1 rad of odometry, as
+  :class:`dyngrid.pf.mcl.MCLConfig`); a tracking run covers 100 of them (about 10 m of travel);
+* a global run starts at a random scan of the session and lasts at most ``global_steps`` updates (default
+  150, about 15 m of travel: the simulated sessions are about 130 m long); success: converged, and the
+  estimate at the end of the run within the thresholds (the paper: "we assume the filter to have converged
+  ... we then compare the estimated pose with the ground truth"); the error at the scan where convergence
+  was confirmed is kept in the row too (with 180 beams the particle set often collapses within the first
+  updates, so that moment alone says little);
+* Error² is the squared position error [m²] over the scans after convergence (global) or over the run
+  (tracking), σ² its variance; tables pool the scans of all successful runs of a session.
+
+Seeds: :func:`run_seed` hashes ``(base_seed, session, run)`` — never the method or the experiment — so
+tracking, rejection and experience runs of the same session and run index start from the same pose, as in
+the paper ("we performed the same 100 runs that were used in the position tracking experiment").
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field, replace
+
+from dyngrid.errors import OptionError
+
+#: Experiments of Sec. 6 (``all`` on the command line runs them in this order).
+EXPERIMENTS = ("global", "tracking", "rejection", "experience", "memory")
+MODES = ("global", "tracking")
+
+#: Methods the harness knows: what each means is in :mod:`dyngrid.experiments.runs`.
+METHODS = ("mcl-gt", "mcl-s", "mcl-tm", "rbpf-hmm", "static-rejection", "static-robust", "experience")
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """Success thresholds: position error < ``max_error_m`` [m] and heading error < ``max_error_rad`` [rad]."""
+
+    max_error_m: float
+    max_error_rad: float
+
+    def __post_init__(self):
+        if not (self.max_error_m > 0 and self.max_error_rad > 0):
+            raise OptionError(f"thresholds must be positive, got {self.max_error_m} m / {self.max_error_rad} rad")
+
+
+#: The paper's success test (Sec. 6.2) and the tight pair of Fig. 13.
+LOOSE = Thresholds(1.0, 0.5)
+TIGHT = Thresholds(0.2, 0.1)
+
+
+@dataclass(frozen=True)
+class ExperimentSpec:
+    """Everything that decides the rows of one experiment.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`EXPERIMENTS`.
+    modes : tuple of str
+        ``("global",)``, ``("tracking",)`` or both (memory).
+    methods : tuple of str
+        Names from :data:`METHODS`.
+    runs : int
+        Runs per session (paper: 100).
+    sessions : tuple of str or None
+        Session names to run (None: all of the day).
+    particles_global, particles_tracking : int
+        Particles per mode (paper: 10,000 and 500).
+    tracking_steps : int
+        Filter updates per tracking run (paper: 100 steps).
+    global_steps : int or None
+        At most this many filter updates per global run (None: to the end of the session).
+    init_cov : tuple
+        Diagonal of the tracking initial covariance [m², m², rad²] (paper: 1, 1, 0.5).
+    loose, tight : Thresholds
+        Success thresholds (1 m / 0.5 rad; 0.2 m / 0.1 rad for Fig. 13).
+    max_det_xy, max_var_theta, min_travel_m : float
+        Convergence test [m⁴], [rad²], [m] (paper: 0.5, 0.3, 0.2).
+    occ_thresh, sigma, d_c : float
+        Occupancy threshold for ray casting, BZ σ [m] and crossover [m] (paper: 0.6, —, 1 m), all methods.
+    beams : int or None
+        Beams per scan used by the filters, evenly spread (None: all).
+    alphas : tuple
+        Odometry motion noise α1..α4 (*Probabilistic Robotics* Table 5.6).
+    update_min_d, update_min_a : float
+        Filter update after this odometric translation [m] or rotation [rad].
+    resample_ratio : float
+        Resample when N_eff < ratio · N.
+    base_seed : int
+        Mixed into every run seed (:func:`run_seed`).
+    learn_method : {"em", "count"}
+        Estimator of the leave-one-out dynamic grids.
+    """
+
+    name: str
+    modes: tuple = ("tracking",)
+    methods: tuple = ()
+    runs: int = 100
+    sessions: tuple | None = None
+    particles_global: int = 10_000
+    particles_tracking: int = 500
+    tracking_steps: int = 100
+    global_steps: int | None = 150
+    init_cov: tuple = (1.0, 1.0, 0.5)
+    loose: Thresholds = LOOSE
+    tight: Thresholds = TIGHT
+    max_det_xy: float = 0.5
+    max_var_theta: float = 0.3
+    min_travel_m: float = 0.2
+    occ_thresh: float = 0.6
+    sigma: float = 0.2
+    d_c: float = 1.0
+    beams: int | None = None
+    alphas: tuple = (0.2, 0.2, 0.2, 0.2)
+    update_min_d: float = 0.1
+    update_min_a: float = 0.1
+    resample_ratio: float = 0.5
+    base_seed: int = 0
+    learn_method: str = "em"
+    extra: dict = field(default_factory=dict, hash=False, compare=False)
+
+    def __post_init__(self):
+        if self.name not in EXPERIMENTS:
+            raise OptionError(f"unknown experiment {self.name!r}; valid: {', '.join(EXPERIMENTS)}")
+        bad = [m for m in self.modes if m not in MODES]
+        if bad or not self.modes:
+            raise OptionError(f"modes must be a non-empty subset of {MODES}, got {self.modes!r}")
+        bad = [m for m in self.methods if m not in METHODS]
+        if bad:
+            raise OptionError(f"unknown method {bad[0]!r}; valid: {', '.join(METHODS)}")
+        if not self.methods:
+            raise OptionError("an experiment needs at least one method")
+        if len(set(self.methods)) != len(self.methods):
+            raise OptionError(f"methods listed twice: {self.methods!r}")
+        for k in ("runs", "particles_global", "particles_tracking", "tracking_steps"):
+            v = getattr(self, k)
+            if not (isinstance(v, int) and v >= 1):
+                raise OptionError(f"{k} must be an integer >= 1, got {v!r}")
+        if self.global_steps is not None and not (isinstance(self.global_steps, int) and self.global_steps >= 1):
+            raise OptionError(f"global_steps must be an integer >= 1 or None, got {self.global_steps!r}")
+        if self.beams is not None and not (isinstance(self.beams, int) and self.beams >= 1):
+            raise OptionError(f"beams must be an integer >= 1 or None, got {self.beams!r}")
+        if len(self.init_cov) != 3 or not all(v > 0 for v in self.init_cov):
+            raise OptionError(f"init_cov must be 3 positive variances, got {self.init_cov!r}")
+        if not (0.0 < self.occ_thresh < 1.0 and self.sigma > 0 and self.d_c > 0):
+            raise OptionError("need 0 < occ_thresh < 1, sigma > 0, d_c > 0")
+        if self.learn_method not in ("em", "count"):
+            raise OptionError(f"learn_method must be em or count, got {self.learn_method!r}")
+        if self.sessions is not None and not self.sessions:
+            raise OptionError("sessions must be None (all) or a non-empty list")
+
+    def particles(self, mode: str) -> int:
+        """Particle count of ``mode``."""
+        return self.particles_global if mode == "global" else self.particles_tracking
+
+    def to_dict(self) -> dict:
+        """JSON-ready dictionary (tuples as lists)."""
+        d = asdict(self)
+        d.pop("extra")
+        return json.loads(json.dumps(d))
+
+    def with_options(self, **kw) -> "ExperimentSpec":
+        """A copy with the given fields replaced (``None`` values are ignored)."""
+        return replace(self, **{k: v for k, v in kw.items() if v is not None})
+
+
+def default_spec(name: str) -> ExperimentSpec:
+    """The paper's setting of experiment ``name``.
+
+    ``global`` (Table 1, Fig. 7): MCL-GT, RBPF-HMM, MCL-S (the paper merges MCL-TM into MCL-S here: it runs
+    MCL-S until convergence), 10,000 particles.  ``tracking`` (Table 2, Fig. 9): MCL-GT, RBPF-HMM, MCL-S,
+    MCL-TM, 500 particles.  ``rejection`` (Fig. 12): Static + Rejection, Static + Robust, MCL-S, RBPF-HMM in the
+    tracking setting.  ``experience`` (Fig. 13): experience maps and RBPF-HMM, the tracking runs.
+    ``memory``: RBPF-HMM's local maps in both settings (3 runs per session).
+    """
+    if name == "global":
+        return ExperimentSpec("global", ("global",), ("mcl-gt", "rbpf-hmm", "mcl-s"))
+    if name == "tracking":
+        return ExperimentSpec("tracking", ("tracking",), ("mcl-gt", "rbpf-hmm", "mcl-s", "mcl-tm"))
+    if name == "rejection":
+        return ExperimentSpec("rejection", ("tracking",), ("static-rejection", "static-robust", "mcl-s", "rbpf-hmm"))
+    if name == "experience":
+        return ExperimentSpec("experience", ("tracking",), ("experience", "rbpf-hmm"))
+    if name == "memory":
+        return ExperimentSpec("memory", ("global", "tracking"), ("rbpf-hmm",), runs=3)
+    raise OptionError(f"unknown experiment {name!r}; valid: {', '.join(EXPERIMENTS)}")
+
+
+def run_seed(base_seed: int, session: str, run: int) -> int:
+    """Seed of run ``run`` of ``session``: the first 8 bytes of SHA-256 of ``"base/session/run"`` (63 bits).
+
+    Independent of the method and the experiment, stable across Python versions and machines (unlike
+    ``hash()``), so every method and every worker of a cluster sees the same random start.
+    """
+    if run < 0:
+        raise OptionError(f"run index must be >= 0, got {run}")
+    digest = hashlib.sha256(f"{int(base_seed)}/{session}/{int(run)}".encode()).digest()
+    return int.from_bytes(digest[:8], "little") & ((1 << 63) - 1)

@@ -1,0 +1,453 @@
+"""One run of one method: :func:`run_one` turns a :class:`Task` into a flat result row.
+
+Methods (Tipaldi et al. 2013, Sec. 6; ``design/algorithms.md`` §4), all with the same motion model, the same
+Blake–Zisserman beam model (occupancy threshold 0.6, crossover 1 m), the same particle count and seed:
+
+=====================  ======================================================================================
+``mcl-gt``             registry ``mcl`` on the session's own ground-truth map (upper bound)
+``mcl-s``              registry ``mcl`` on the MCL-S map (all sessions as one run)
+``mcl-tm``             registry ``mcl-tm`` (temporary maps) on the MCL-S map
+``rbpf-hmm``           registry ``rbpf-hmm`` with the leave-one-out dynamic grid, prior m0 = the MCL-S map
+``static-rejection``   registry ``static-rejection`` on the empty-place map
+``static-robust``      registry ``static-robust`` on the empty-place map
+``experience``         experience maps (Churchill & Newman 2012) as the paper ran them (Sec. 6.4): one
+                       registry-``mcl`` localizer per *other* session on that session's map, all started like
+                       the tracking run; the row counts how many succeed at both threshold pairs — "lost for
+                       N" means fewer than N succeed, so Fig. 13's curve over N comes from these counts.
+=====================  ======================================================================================
+
+A method whose registry entry does not exist (yet) raises :class:`MethodUnavailable` naming it; no row is
+ever made up.
+
+Random start: the run's seed (:func:`dyngrid.experiments.protocol.run_seed`) seeds two independent streams,
+``default_rng([seed, 0])`` for the start (a uniformly drawn scan of the session with a ground-truth pose and
+enough filter updates after it) and ``default_rng([seed, 1])`` for the filter (initial particles, motion
+noise, resampling).  The start depends only on the session, the run index and the mode, so every method
+gets the same one.
+
+Workers keep the logs, maps, ray casters and dynamic grids they have loaded (keyed by path) for the next task.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import resource
+import socket
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from dyngrid.errors import OptionError
+from dyngrid.experiments.protocol import ExperimentSpec, run_seed
+from dyngrid.experiments.prepare import PreparedDay
+
+#: The registry name (dyngrid.pf.methods) each harness method needs.
+REGISTRY_NAME = {"mcl-gt": "mcl", "mcl-s": "mcl", "mcl-tm": "mcl-tm", "rbpf-hmm": "rbpf-hmm",
+                 "static-rejection": "static-rejection", "static-robust": "static-robust", "experience": "mcl"}
+
+#: Row columns, in CSV order, with their types (for reading the CSV back).
+COLUMNS = {
+    "experiment": str, "session": str, "method": str, "mode": str, "run": int, "seed": int,
+    "particles": int, "beams": int, "start_scan": int, "stop_scan": int, "scans": int, "updates": int,
+    "resamples": int, "converged": bool, "convergence_time_s": float, "convergence_confirmed_s": float,
+    "success": bool, "failure": bool, "success_tight": bool,
+    "error_m": float, "error_rad": float, "err2_mean": float, "err2_var": float, "err_n": int,
+    "final_error_m": float, "final_error_rad": float, "conv_error_m": float, "conv_error_rad": float,
+    "experiences": int, "exp_ok_loose": int, "exp_ok_tight": int,
+    "local_map_cells_mean": float, "local_map_cells_max": int, "local_map_bytes_max": int, "dynamic_cells": int,
+    "update_ms_median": float, "update_ms_p90": float, "wall_s": float, "peak_rss_mb": float, "host": str,
+}
+#: Columns that measure the machine, not the algorithm: excluded when comparing rows of two executions.
+TIMING_COLUMNS = ("update_ms_median", "update_ms_p90", "wall_s", "peak_rss_mb", "host")
+
+
+class MethodUnavailable(OptionError):
+    """The localizer a method needs is not registered in :mod:`dyngrid.pf.methods`."""
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run: (experiment, session, method, mode, run index, seed) plus the resolved spec and day."""
+
+    experiment: str
+    session: str
+    method: str
+    mode: str
+    run: int
+    seed: int
+    spec: ExperimentSpec
+    day: PreparedDay
+
+    @property
+    def key(self) -> tuple:
+        """Identity of the row in ``runs.csv`` (finished keys are skipped on restart)."""
+        return (self.session, self.method, self.mode, self.run)
+
+
+def make_tasks(spec: ExperimentSpec, day: PreparedDay) -> list[Task]:
+    """All tasks of an experiment, ordered run-major (run 0 of every session and method first), so a partial
+    experiment already covers every session and method evenly."""
+    sessions = spec.sessions if spec.sessions is not None else day.session_names
+    for s in sessions:
+        day.session(s)
+    out = []
+    for run in range(spec.runs):
+        for s in sessions:
+            seed = run_seed(spec.base_seed, s, run)
+            for mode in spec.modes:
+                for m in spec.methods:
+                    out.append(Task(spec.name, s, m, mode, run, seed, spec, day))
+    return out
+
+
+def _library_fallback(method: str):
+    """Import check of the library class a method can be built from when the registry lacks it."""
+    try:
+        if method == "mcl-tm":
+            from dyngrid.baselines.temporary import TemporaryMapMCL  # noqa: F401
+        elif method == "rbpf-hmm":
+            from dyngrid.rbpf.filter import RBPFHMM  # noqa: F401
+        else:
+            return False
+    except ImportError:
+        return False
+    return True
+
+
+def available(method: str) -> bool:
+    """Whether ``method`` can run: its localizer is registered (:mod:`dyngrid.pf.methods`), or for
+    ``mcl-tm`` / ``rbpf-hmm`` the library class exists (:mod:`dyngrid.baselines.temporary`,
+    :mod:`dyngrid.rbpf.filter`)."""
+    from dyngrid.pf.methods import method_names
+
+    if method not in REGISTRY_NAME:
+        return False
+    return REGISTRY_NAME[method] in method_names() or _library_fallback(method)
+
+
+def check_method(method: str) -> None:
+    """Raise :class:`MethodUnavailable` when ``method`` cannot run in this dyngrid."""
+    from dyngrid.pf.methods import method_names
+
+    if method not in REGISTRY_NAME:
+        raise OptionError(f"unknown method {method!r}; valid: {', '.join(REGISTRY_NAME)}")
+    if not available(method):
+        raise MethodUnavailable(f"method {method} is not available in this dyngrid: the localizer registry "
+                                f"(dyngrid.pf.methods) has no {REGISTRY_NAME[method]!r} "
+                                f"(registered: {', '.join(method_names())})")
+
+
+class _Timed:
+    """Feeds scan times to a localizer whose ``update(odom, ranges, t)`` needs them (RBPF-HMM's HMM
+    prediction runs in continuous time) when the runner calls ``update(odom, ranges)``: the runner calls it
+    once per scan, in order, from ``start``; everything else is delegated."""
+
+    def __init__(self, loc, timestamps, start: int):
+        self._loc = loc
+        self._t = np.asarray(timestamps, dtype=np.float64)
+        self._i = int(start)
+
+    def update(self, odom, ranges, t=None):
+        if t is None:
+            t = float(self._t[self._i])
+        self._i += 1
+        return self._loc.update(odom, ranges, t)
+
+    def __getattr__(self, name):
+        return getattr(self._loc, name)
+
+
+# ------------------------------------------------------------------------------------------ worker caches
+_CACHE: dict = {}
+
+
+def _cached(kind: str, key, make):
+    k = (kind, key)
+    if k not in _CACHE:
+        if len(_CACHE) > 64:
+            _CACHE.clear()
+        _CACHE[k] = make()
+    return _CACHE[k]
+
+
+def _log(path: str):
+    from dyngrid.io.carmen import read_scanlog
+
+    return _cached("log", path, lambda: read_scanlog(path))
+
+
+def _map(path: str):
+    from dyngrid.io.mapserver import load_map
+
+    return _cached("map", path, lambda: load_map(path))
+
+
+def _sensor(path: str, spec: ExperimentSpec, max_range: float):
+    """The BZ beam model of every method on the map at ``path`` (cached per map and parameters)."""
+    from dyngrid.grid.raycast import RayCaster
+    from dyngrid.sensors.beam import BeamModel, BeamModelConfig
+
+    def make():
+        rc = RayCaster(_map(path), threshold=spec.occ_thresh, max_range=max_range)
+        return BeamModel(BeamModelConfig(robust="bz", sigma_hit=spec.sigma, d_c=spec.d_c), rc)
+
+    return _cached("sensor", (path, spec.occ_thresh, spec.sigma, spec.d_c, max_range), make)
+
+
+def _dynamic(path: str):
+    from dyngrid.hmm.dynamic_grid import load_dynamic
+
+    return _cached("dynamic", path, lambda: load_dynamic(path))
+
+
+# ------------------------------------------------------------------------------------------ start selection
+def update_schedule(odom, start: int, stop: int, min_d: float, min_a: float, limit: int | None = None):
+    """Scan indexes in ``[start, stop)`` at which an MCL filter updates (:meth:`dyngrid.pf.mcl.MCL.moved_enough`:
+    the first scan, then whenever the odometry moved ``≥ min_d`` [m] or turned ``≥ min_a`` [rad] since the
+    last update); at most ``limit`` of them."""
+    odom = np.asarray(odom, dtype=np.float64)
+    out = []
+    last = None
+    for i in range(int(start), int(stop)):
+        o = odom[i]
+        if (last is None or math.hypot(o[0] - last[0], o[1] - last[1]) >= min_d
+                or abs(math.remainder(o[2] - last[2], 2.0 * math.pi)) >= min_a):
+            out.append(i)
+            last = o
+            if limit is not None and len(out) >= limit:
+                break
+    return np.array(out, dtype=np.int64)
+
+
+def choose_start(log, reference, mode: str, spec: ExperimentSpec, rng: np.random.Generator,
+                 max_draws: int = 1000) -> tuple[int, int]:
+    """``(start, stop)`` scan range of a run: a start drawn uniformly among the scans with a reference pose,
+    redrawn until ``tracking_steps`` (tracking) or ``global_steps`` (global) filter updates fit before the
+    session ends; ``stop`` is one past the scan of the last of them (global without a step limit: the end)."""
+    have = np.flatnonzero(np.all(np.isfinite(reference), axis=1))
+    if have.size == 0:
+        raise OptionError(f"{log.source}: no scan has a ground-truth pose")
+    steps = spec.tracking_steps if mode == "tracking" else spec.global_steps
+    n = len(log)
+    for _ in range(max_draws):
+        start = int(have[rng.integers(0, have.size)])
+        if steps is None:
+            return start, n
+        sched = update_schedule(log.odom, start, n, spec.update_min_d, spec.update_min_a, limit=steps)
+        if sched.size >= steps:
+            return start, int(sched[steps - 1]) + 1
+    raise OptionError(f"{log.source}: the session is too short for runs of {steps} filter updates "
+                      f"(mode {mode}); lower the step count")
+
+
+# ------------------------------------------------------------------------------------------ scoring
+def _err_stats(d, use) -> dict:
+    """Mean position error, squared error mean / variance and their count over the scans ``use``."""
+    if not use.any():
+        return {"err2_mean": None, "err2_var": None, "err_n": 0}
+    e2 = d[use] ** 2
+    return {"err2_mean": float(e2.mean()), "err2_var": float(e2.var()), "err_n": int(e2.size)}
+
+
+def score(result, mode: str, spec: ExperimentSpec) -> dict:
+    """Row fields of a :class:`~dyngrid.pf.runner.RunResult` under the paper's tests.
+
+    Tracking: success when the mean position / heading error over the run is below the thresholds (Sec. 6.3:
+    "compute the mean error with respect to the ground truth"); Error² over all scans of the run.
+    Global: success when the filter converged and its estimate at the end of the run is within the thresholds
+    (as :func:`dyngrid.pf.runner.run_localizer`); Error² over the scans after convergence was confirmed.  The
+    error at the confirmation scan is kept as ``conv_error_*``: with 180 beams and the BZ model the particle
+    set often collapses at the first updates, so that moment says little about where the filter settles.
+    """
+    st = result.stats
+    d, a = result.errors_m, result.errors_rad
+    have = np.isfinite(d) & np.isfinite(a)
+    tt = result.timestamps - result.timestamps[0]
+    row = {"converged": bool(st["converged"]), "convergence_time_s": st.get("convergence_time"),
+           "convergence_confirmed_s": st.get("convergence_confirmed_time"),
+           "final_error_m": st.get("final_error_m"), "final_error_rad": st.get("final_error_rad"),
+           "conv_error_m": None, "conv_error_rad": None}
+    lo, ti = spec.loose, spec.tight
+    if mode == "tracking":
+        use = have
+        if use.any():
+            em, ea = float(np.mean(d[use])), float(np.mean(a[use]))
+            ok = em < lo.max_error_m and ea < lo.max_error_rad
+            ok_t = em < ti.max_error_m and ea < ti.max_error_rad
+        else:
+            em = ea = None
+            ok = ok_t = False
+    else:
+        use = np.zeros_like(have)
+        em = ea = None
+        ok = ok_t = False
+        if st["converged"] and st.get("convergence_confirmed_time") is not None:
+            after = have & (tt >= st["convergence_confirmed_time"] - 1e-9)
+            if after.any():
+                k = int(np.flatnonzero(after)[0])
+                row["conv_error_m"], row["conv_error_rad"] = float(d[k]), float(a[k])
+                last = int(np.flatnonzero(have)[-1])
+                ok = d[last] < lo.max_error_m and a[last] < lo.max_error_rad
+                ok_t = d[last] < ti.max_error_m and a[last] < ti.max_error_rad
+                use = after
+                em, ea = float(np.mean(d[use])), float(np.mean(a[use]))
+    row.update({"success": bool(ok), "failure": not bool(ok), "success_tight": bool(ok_t),
+                "error_m": em, "error_rad": ea})
+    row.update(_err_stats(d, use))
+    return row
+
+
+# ------------------------------------------------------------------------------------------ one run
+def _common(task: Task):
+    from dyngrid.motion.odometry import OdometryMotionConfig
+    from dyngrid.pf.mcl import MCLConfig, select_beams
+    from dyngrid.pf.stats import ConvergenceCriteria
+
+    spec = task.spec
+    s = task.day.session(task.session)
+    log = _log(s.log)
+    if log.true_pose is None:
+        raise OptionError(f"{s.log}: the session has no TRUEPOS ground truth to score against")
+    idx = select_beams(log.num_beams, spec.beams)
+    config = MCLConfig(particles=spec.particles(task.mode), resample_ratio=spec.resample_ratio,
+                       update_min_d=spec.update_min_d, update_min_a=spec.update_min_a,
+                       init_cov=tuple(spec.init_cov))
+    motion = OdometryMotionConfig(*spec.alphas)
+    criteria = ConvergenceCriteria(spec.max_det_xy, spec.max_var_theta, spec.min_travel_m)
+    return log, idx, config, motion, criteria
+
+
+def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion, rng, start: int):
+    """Build the localizer of ``method`` on the map at ``map_path`` (registry first, then the library class)."""
+    import inspect
+
+    from dyngrid.pf.methods import get_method, method_names
+
+    check_method(method)
+    spec = task.spec
+    gm = _map(map_path)
+    angles = log.laser.angles[idx]
+    max_range = float(log.laser.max_range)
+    reg = REGISTRY_NAME[method]
+    if reg in method_names():
+        if method == "rbpf-hmm":
+            sensor = None
+            options = {"dynamic": _dynamic(task.day.dynamic_grid(task.session)),
+                       "dynamic_path": task.day.dynamic_grid(task.session),
+                       "rbpf": {"occ_thresh": spec.occ_thresh, "sigma": spec.sigma, "d_c": spec.d_c}}
+        else:
+            sensor, options = _sensor(map_path, spec, max_range), {}
+        loc = get_method(reg)(gm, log.laser, angles=angles, config=config, motion=motion, rng=rng,
+                              sensor=sensor, options=options)
+    elif method == "mcl-tm":
+        from dyngrid.baselines.temporary import TemporaryMapConfig, TemporaryMapMCL
+        from dyngrid.grid.raycast import RayCaster
+        from dyngrid.sensors.beam import BeamModel, BeamModelConfig
+
+        static_sensor = _sensor(map_path, spec, max_range)
+
+        def factory(m):
+            if m is gm:
+                return static_sensor
+            return BeamModel(BeamModelConfig(robust="bz", sigma_hit=spec.sigma, d_c=spec.d_c),
+                             RayCaster(m, threshold=spec.occ_thresh, max_range=max_range))
+
+        loc = TemporaryMapMCL(gm, factory, angles, max_range, log.laser.offset, motion, config,
+                              TemporaryMapConfig(occ_thresh=spec.occ_thresh), rng)
+    elif method == "rbpf-hmm":
+        from dyngrid.rbpf.filter import RBPFHMM, RBPFConfig, SharedBelief
+
+        dg = _dynamic(task.day.dynamic_grid(task.session))
+        rb = RBPFConfig(occ_thresh=spec.occ_thresh, sigma=spec.sigma, d_c=spec.d_c)
+        # a fresh SharedBelief per run: it remembers the time of its first use (t_ref)
+        shared = SharedBelief(gm, dg.entry_rate, dg.exit_rate, dg.stationary, config=rb,
+                              source=task.day.dynamic_grid(task.session))
+        loc = RBPFHMM(shared, angles, max_range, log.laser.offset, motion, config, rb, rng)
+    else:  # pragma: no cover - check_method already refused it
+        raise MethodUnavailable(f"method {method} is not available")
+    try:
+        needs_t = "t" in inspect.signature(loc.update).parameters
+    except (TypeError, ValueError):
+        needs_t = False
+    return _Timed(loc, log.timestamps, start) if needs_t else loc
+
+
+def _map_of(task: Task, method: str) -> str:
+    day = task.day
+    if method == "mcl-gt":
+        return day.gt_map(task.session)
+    if method in ("mcl-s", "mcl-tm", "rbpf-hmm"):
+        if day.mcl_s_map is None:
+            raise OptionError(f"{method} needs the MCL-S map; prepare the day with it")
+        return day.mcl_s_map
+    if method in ("static-rejection", "static-robust"):
+        if day.static_map is None:
+            raise OptionError(f"{method} needs the map of the empty place: the manifest of {day.data_dir} has "
+                              "no static_map")
+        return day.static_map
+    raise OptionError(f"no map rule for method {method!r}")
+
+
+def run_one(task: Task) -> dict:
+    """Run ``task`` and return its row (see :data:`COLUMNS`; missing values are ``None``).
+
+    Raises
+    ------
+    MethodUnavailable
+        The method's localizer is not registered.
+    """
+    from dyngrid.pf.runner import run_localizer
+
+    tic = time.perf_counter()
+    check_method(task.method)
+    spec = task.spec
+    log, idx, config, motion, criteria = _common(task)
+    ref = np.asarray(log.true_pose, dtype=np.float64)
+    start, stop = choose_start(log, ref, task.mode, spec, np.random.default_rng([task.seed, 0]))
+    init_cov = np.diag(np.asarray(spec.init_cov, dtype=np.float64))
+    row = {c: None for c in COLUMNS}
+    row.update({"experiment": task.experiment, "session": task.session, "method": task.method,
+                "mode": task.mode, "run": task.run, "seed": task.seed, "particles": config.particles,
+                "beams": int(idx.size), "start_scan": start, "stop_scan": stop, "scans": stop - start})
+
+    def go(loc):
+        return run_localizer(loc, log, mode=task.mode, init_pose=ref[start], init_cov=init_cov, reference=ref,
+                             start=start, stop=stop, beam_index=idx, criteria=criteria,
+                             max_error_m=spec.loose.max_error_m, max_error_rad=spec.loose.max_error_rad)
+
+    if task.method == "experience":
+        from dyngrid.baselines.experience import ExperienceLocalizer
+
+        others = [s for s in task.day.session_names if s != task.session]
+        if not others:
+            raise OptionError("experience maps need at least one other session")
+        # one MCL per experience (each earlier session's map), every one with the run's seed
+        locs = [_localizer(task, "experience", task.day.gt_map(o), log, idx, config, motion,
+                           np.random.default_rng([task.seed, 1]), start) for o in others]
+        exp = ExperienceLocalizer(locs, others)
+        res = go(exp)
+        r = ref[start:stop]
+        ok_l = exp.successes(r, spec.loose.max_error_m, spec.loose.max_error_rad)
+        ok_t = exp.successes(r, spec.tight.max_error_m, spec.tight.max_error_rad)
+        row.update({"experiences": len(others), "exp_ok_loose": int(ok_l.sum()), "exp_ok_tight": int(ok_t.sum()),
+                    "updates": res.stats["updates"], "resamples": res.stats["resamples"],
+                    "update_ms_median": res.stats["update_ms_median"],
+                    "update_ms_p90": res.stats["update_ms_p90"]})
+    else:
+        loc = _localizer(task, task.method, _map_of(task, task.method), log, idx, config, motion,
+                         np.random.default_rng([task.seed, 1]), start)
+        res = go(loc)
+        row.update(score(res, task.mode, spec))
+        row.update({"updates": res.stats["updates"], "resamples": res.stats["resamples"],
+                    "update_ms_median": res.stats["update_ms_median"],
+                    "update_ms_p90": res.stats["update_ms_p90"]})
+        if hasattr(loc, "local_map_stats"):
+            lm = loc.local_map_stats()
+            for k in ("local_map_cells_mean", "local_map_cells_max", "local_map_bytes_max", "dynamic_cells"):
+                row[k] = lm.get(k)
+    row["wall_s"] = time.perf_counter() - tic
+    row["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    row["host"] = f"{socket.gethostname()}:{os.getpid()}"
+    return row

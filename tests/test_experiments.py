@@ -1,0 +1,429 @@
+"""Experiment harness: protocol, seeds, scoring, CSV resume, pool / Dask identity, kill-and-restart, reports.
+
+The integration tests run reduced experiments on a tiny simulated day (3 sessions of ~20 s) with few
+particles; the paper-sized settings are only checked as data (they take hours, see experiments/README.md).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import naive_experiments as naive
+from dyngrid.errors import InputError, OptionError
+from dyngrid.experiments import execute as ex
+from dyngrid.experiments import paper, report
+from dyngrid.experiments.plan import plan_experiment, resolve_spec, run_experiment
+from dyngrid.experiments.protocol import LOOSE, TIGHT, ExperimentSpec, default_spec, run_seed
+from dyngrid.experiments.runs import COLUMNS, MethodUnavailable, Task, check_method, make_tasks, score, update_schedule
+from dyngrid.pf.runner import RunResult
+
+REPO = Path(__file__).resolve().parents[1]
+PY = sys.executable
+
+#: the reduced setting of the integration tests
+SMALL = {"runs": 2, "particles_global": 60, "particles_tracking": 30, "tracking_steps": 6, "global_steps": 8}
+
+
+@pytest.fixture(scope="module")
+def tiny_day(tmp_path_factory):
+    """Three sessions of the built-in parking lot, about 20 s each."""
+    from dyngrid.sim.day import parking_world, simulate_day
+
+    d = tmp_path_factory.mktemp("day")
+    simulate_day(parking_world(sessions=3, duration=20.0), d, seed=3)
+    return d
+
+
+# ------------------------------------------------------------------------------------------ protocol
+def test_paper_defaults():
+    g, t = default_spec("global"), default_spec("tracking")
+    assert (g.particles("global"), t.particles("tracking")) == (10_000, 500)
+    assert g.runs == t.runs == 100
+    assert t.tracking_steps == 100 and t.init_cov == (1.0, 1.0, 0.5)
+    assert (LOOSE.max_error_m, LOOSE.max_error_rad, TIGHT.max_error_m, TIGHT.max_error_rad) == (1.0, 0.5, 0.2, 0.1)
+    assert (g.max_det_xy, g.max_var_theta, g.min_travel_m, g.occ_thresh, g.d_c) == (0.5, 0.3, 0.2, 0.6, 1.0)
+    assert set(default_spec("tracking").methods) == {"mcl-gt", "rbpf-hmm", "mcl-s", "mcl-tm"}
+    assert set(default_spec("rejection").methods) == {"static-rejection", "static-robust", "mcl-s", "rbpf-hmm"}
+    assert default_spec("memory").modes == ("global", "tracking")
+
+
+def test_spec_validation():
+    with pytest.raises(OptionError, match="unknown method 'amcl'"):
+        ExperimentSpec("tracking", methods=("amcl",))
+    with pytest.raises(OptionError, match="unknown experiment"):
+        default_spec("slam")
+    with pytest.raises(OptionError, match="runs must be"):
+        resolve_spec("tracking", {"runs": 0})
+    with pytest.raises(OptionError, match="listed twice"):
+        resolve_spec("tracking", {"methods": ["mcl-s", "mcl-s"]})
+
+
+@given(st.integers(0, 2**31), st.text(min_size=1, max_size=12), st.integers(0, 10**6))
+@settings(max_examples=50, deadline=None)
+def test_run_seed_is_stable_and_63_bit(base, session, run):
+    s = run_seed(base, session, run)
+    assert s == run_seed(base, session, run)
+    assert 0 <= s < 2**63
+    assert s != run_seed(base, session, run + 1)
+
+
+def test_run_seed_known_value():
+    # sha256("0/s01/0")[:8] little-endian, masked to 63 bits: fixed across machines and Python versions
+    import hashlib
+
+    want = int.from_bytes(hashlib.sha256(b"0/s01/0").digest()[:8], "little") & (2**63 - 1)
+    assert run_seed(0, "s01", 0) == want
+
+
+def test_same_seed_for_every_method_and_experiment():
+    from dyngrid.experiments.prepare import DaySession, PreparedDay
+
+    day = PreparedDay("d", "x", (DaySession("a", "a.log", None), DaySession("b", "b.log", None)), None, None,
+                      (), (), 0.1)
+    spec = resolve_spec("rejection", {"runs": 3})
+    tasks = make_tasks(spec, day)
+    assert len(tasks) == 3 * 2 * 4
+    by = {}
+    for t in tasks:
+        by.setdefault((t.session, t.run), set()).add(t.seed)
+    assert all(len(v) == 1 for v in by.values())
+    tr = {(t.session, t.run): t.seed for t in make_tasks(resolve_spec("tracking", {"runs": 3}), day)}
+    assert all(tr[k] == next(iter(v)) for k, v in by.items())
+    # run-major order: the first block covers every session and method once
+    assert {(t.session, t.method) for t in tasks[:8]} == {(s, m) for s in "ab" for m in spec.methods}
+
+
+def test_unknown_or_missing_method_is_named():
+    with pytest.raises(OptionError, match="unknown method"):
+        check_method("nope")
+    from dyngrid.pf import methods
+
+    saved = dict(methods._REGISTRY)
+    try:
+        methods._REGISTRY.pop("static-robust")
+        with pytest.raises(MethodUnavailable, match="method static-robust is not available"):
+            check_method("static-robust")
+    finally:
+        methods._REGISTRY.clear()
+        methods._REGISTRY.update(saved)
+
+
+# ------------------------------------------------------------------------------------------ schedule, score
+@given(st.lists(st.tuples(st.floats(-0.2, 0.2), st.floats(-0.2, 0.2), st.floats(-0.3, 0.3)), min_size=1,
+                max_size=60), st.floats(0.0, 0.3), st.floats(0.0, 0.3))
+@settings(max_examples=60, deadline=None)
+def test_update_schedule_matches_oracle(steps, min_d, min_a):
+    odom = np.cumsum(np.array(steps), axis=0)
+    odom[:, 2] = np.pi - np.mod(np.pi - odom[:, 2], 2 * np.pi)
+    got = update_schedule(odom, 0, len(odom), min_d, min_a).tolist()
+    assert got == naive.update_schedule(odom, 0, len(odom), min_d, min_a)
+
+
+def _result(d, a, converged=True, confirmed=0.0, dt=0.2):
+    n = len(d)
+    t = 100.0 + dt * np.arange(n)
+    have = np.isfinite(d)
+    last = int(np.flatnonzero(have)[-1])
+    stats = {"converged": converged, "convergence_time": 0.0 if converged else None,
+             "convergence_confirmed_time": confirmed if converged else None,
+             "final_error_m": float(d[last]), "final_error_rad": float(a[last])}
+    return RunResult(t, np.zeros((n, 3)), stats, np.arange(n), np.asarray(d, float), np.asarray(a, float))
+
+
+def test_score_tracking_mean_error_rule():
+    spec = default_spec("tracking")
+    d = np.array([0.1, 0.3, 1.5, 0.2])  # mean 0.525 < 1 m although one scan is 1.5 m off
+    a = np.array([0.01, 0.02, 0.03, 0.04])
+    r = score(_result(d, a), "tracking", spec)
+    assert r["success"] and not r["failure"] and not r["success_tight"]
+    assert r["error_m"] == pytest.approx(d.mean(), abs=1e-12)
+    assert r["err2_mean"] == pytest.approx(np.mean(d**2), abs=1e-12)
+    assert r["err2_var"] == pytest.approx(np.var(d**2), abs=1e-12)
+    assert r["err_n"] == 4
+    r = score(_result(d / 10, a), "tracking", spec)
+    assert r["success_tight"]  # mean 0.0525 m, 0.025 rad
+    r = score(_result(d, a + 0.6), "tracking", spec)
+    assert r["failure"]  # heading mean ≥ 0.5 rad
+
+
+def test_score_global_after_convergence():
+    spec = default_spec("global")
+    d = np.array([5.0, 4.0, 0.5, 0.3, np.nan, 0.1])
+    a = np.array([1.0, 1.0, 0.05, 0.02, np.nan, 0.01])
+    r = score(_result(d, a, confirmed=0.4), "global", spec)  # confirmed at scan 2
+    assert r["success"] and r["success_tight"]
+    assert r["conv_error_m"] == 0.5
+    use = np.array([0.5, 0.3, 0.1])
+    assert r["err2_mean"] == pytest.approx(np.mean(use**2), abs=1e-12) and r["err_n"] == 3
+    r = score(_result(d, a, converged=False), "global", spec)
+    assert r["failure"] and r["err_n"] == 0 and r["err2_mean"] is None
+    d2 = d.copy()
+    d2[-1] = 1.2  # final estimate 1.2 m off: failure even though converged
+    assert score(_result(d2, a, confirmed=0.4), "global", spec)["failure"]
+
+
+@given(st.lists(st.lists(st.floats(0, 5), min_size=1, max_size=20), min_size=1, max_size=8))
+@settings(max_examples=60, deadline=None)
+def test_pooled_equals_concatenation(runs):
+    rows = []
+    for s in runs:
+        e2 = np.asarray(s) ** 2
+        rows.append({"err_n": e2.size, "err2_mean": float(e2.mean()), "err2_var": float(e2.var())})
+    m, v, n = report.pooled(rows)
+    mo, vo, no = naive.pooled_squared_errors(runs)
+    assert n == no
+    assert m == pytest.approx(mo, rel=1e-9, abs=1e-12)
+    assert v == pytest.approx(vo, rel=1e-7, abs=1e-9)
+
+
+def test_experience_curve():
+    rows = [{"method": "experience", "experiences": 4, "exp_ok_loose": k, "exp_ok_tight": max(k - 2, 0)}
+            for k in (4, 3, 3, 1, 0, 2)]
+    ns, fail, n = report.experience_curve(rows, "loose")
+    assert n == 6 and ns.tolist() == [1, 2, 3, 4]
+    ok = [r["exp_ok_loose"] for r in rows]
+    assert fail.tolist() == [naive.experience_failure(ok, k) for k in ns]
+    _, fail_t, _ = report.experience_curve(rows, "tight")
+    assert np.all(fail_t >= fail)
+
+
+# ------------------------------------------------------------------------------------------ CSV
+_row_values = st.fixed_dictionaries({
+    "session": st.sampled_from(["s01", "s02"]), "method": st.sampled_from(["mcl-s", "rbpf-hmm"]),
+    "mode": st.sampled_from(["global", "tracking"]), "run": st.integers(0, 10**6),
+    "seed": st.integers(0, 2**63 - 1), "success": st.booleans(),
+    "error_m": st.one_of(st.none(), st.floats(allow_nan=False, allow_infinity=False)),
+    "host": st.text(alphabet="ab,\"\n x", min_size=1, max_size=6)})
+
+
+@given(st.lists(_row_values, min_size=1, max_size=5, unique_by=lambda r: (r["session"], r["method"], r["mode"],
+                                                                         r["run"])))
+@settings(max_examples=40, deadline=None)
+def test_csv_round_trip_exact(tmp_path_factory, rows):
+    p = tmp_path_factory.mktemp("csv") / "runs.csv"
+    log = ex.RowLog(p)
+    full = []
+    for r in rows:
+        row = {c: None for c in COLUMNS}
+        row.update(r)
+        log.append(row)
+        full.append(row)
+    back = ex.read_rows(p)
+    assert back == full  # floats round-trip exactly (repr), None stays None
+
+
+def test_rowlog_recovers_partial_line_and_refuses_other_header(tmp_path):
+    p = tmp_path / "runs.csv"
+    log = ex.RowLog(p)
+    row = {c: None for c in COLUMNS}
+    row.update({"session": "s", "method": "m", "mode": "tracking", "run": 0})
+    log.append(row)
+    with pytest.raises(OptionError, match="already"):
+        log.append(row)
+    with open(p, "a") as fh:
+        fh.write("tracking,s,m,tracking,1,12")  # a kill in the middle of a write
+    again = ex.RowLog(p)
+    assert again.done == {("s", "m", "tracking", 0)}
+    assert p.read_text().endswith("\n") and len(p.read_text().splitlines()) == 2
+    q = tmp_path / "other.csv"
+    q.write_text("a,b,c\n1,2,3\n")
+    with pytest.raises(InputError, match="columns"):
+        ex.RowLog(q)
+
+
+# ------------------------------------------------------------------------------------------ integration
+def _rows(path):
+    return sorted((ex.comparable(r) for r in ex.read_rows(path)), key=ex.row_key)
+
+
+def test_prepare_is_cached_and_checked(tiny_day, tmp_path):
+    from dyngrid.experiments.prepare import prepare_day
+    from dyngrid.io.mapserver import load_map
+
+    day = prepare_day(tiny_day, tmp_path, need=("mcl_s", "gt"))
+    m = tmp_path / "cache" / "mcl_s.yaml"
+    assert m.exists() and day.mcl_s_map == str(m)
+    gm, st_map = load_map(m), load_map(tiny_day / "static.yaml")
+    assert gm.same_grid(st_map)  # on the static map's grid (the dynamic grids need the same one)
+    # planted truth: beams the simulator says hit static structure end on (or next to) occupied MCL-S cells
+    from dyngrid.io.carmen import read_scanlog
+    from dyngrid.sim.day import endpoint_fraction
+
+    log = read_scanlog(tiny_day / "s01_0700.log")
+    static_hits = np.load(tiny_day / "s01_0700.labels.npy") == 1
+    assert static_hits.sum() > 1000
+    frac = endpoint_fraction(log.ranges, log.laser_poses("true_pose"), log.laser.angles, gm, static_hits, 1)
+    assert frac > 0.95
+    t0 = m.stat().st_mtime_ns
+    again = prepare_day(tiny_day, tmp_path, need=("mcl_s", "gt"))
+    assert again == day and m.stat().st_mtime_ns == t0  # idempotent: nothing rebuilt
+    manifest = json.loads((tiny_day / "manifest.json").read_text())
+    other = tmp_path / "otherday"
+    other.mkdir()
+    for f in tiny_day.iterdir():
+        (other / f.name).symlink_to(f)
+    (other / "manifest.json").unlink()
+    manifest["seed"] = 999
+    (other / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(OptionError, match="another day"):
+        prepare_day(other, tmp_path, need=("mcl_s",))
+
+
+METHODS_NOW = ("mcl-gt", "mcl-s", "static-robust", "static-rejection", "experience")
+
+
+def test_pool_dask_and_inprocess_give_identical_rows(tiny_day, tmp_path):
+    from dask.distributed import Client, LocalCluster
+
+    ov = dict(SMALL, methods=METHODS_NOW)
+    a = plan_experiment("tracking", tiny_day, tmp_path / "a", ov)
+    run_experiment(a, workers=1, progress=False)
+    b = plan_experiment("tracking", tiny_day, tmp_path / "b", ov)
+    run_experiment(b, workers=2, progress=False)
+    c = plan_experiment("tracking", tiny_day, tmp_path / "c", ov)
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cl, \
+            Client(cl) as client:
+        run_experiment(c, client=client, progress=False)
+    ra, rb, rc = _rows(a.csv), _rows(b.csv), _rows(c.csv)
+    assert len(ra) == 3 * 2 * len(METHODS_NOW)
+    assert ra == rb == rc
+    # every run did the protocol's number of filter updates per localizer
+    for r in ra:
+        assert r["updates"] == SMALL["tracking_steps"]
+        assert r["scans"] >= SMALL["tracking_steps"]
+        if r["method"] == "experience":
+            assert r["experiences"] == 2 and 0 <= r["exp_ok_tight"] <= r["exp_ok_loose"] <= 2
+        else:
+            assert r["failure"] == (not r["success"])
+    # the same (session, run) starts at the same scan for every method
+    starts = {}
+    for r in ra:
+        starts.setdefault((r["session"], r["run"]), set()).add((r["start_scan"], r["stop_scan"], r["seed"]))
+    assert all(len(v) == 1 for v in starts.values())
+    cfg = json.loads((tmp_path / "a" / "tracking" / "config.json").read_text())
+    assert cfg["experiment"]["particles_tracking"] == 30 and cfg["day"]["manifest_sha256"]
+
+
+def test_kill_and_restart_loses_and_repeats_nothing(tiny_day, tmp_path):
+    ov = dict(SMALL, runs=3, methods=("mcl-gt", "mcl-s"), sessions=("s01_0700", "s02_0800"))
+    ref = plan_experiment("tracking", tiny_day, tmp_path / "ref", ov)
+    run_experiment(ref, workers=1, progress=False)
+    out = tmp_path / "killed"
+    cmd = [PY, "-m", "dyngrid", "experiment", "tracking", "--data", str(tiny_day), "--out", str(out),
+           "--runs", "3", "--particles", "30", "--steps", "6", "--methods", "mcl-gt,mcl-s",
+           "--sessions", "s01_0700,s02_0800", "--workers", "1", "--no-progress", "--no-report"]
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    csv = out / "tracking" / "runs.csv"
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.time() + 240
+    while time.time() < deadline and proc.poll() is None:
+        if csv.exists() and len(csv.read_text().splitlines()) >= 1 + 3:
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, f"finished before it could be killed: {proc.stderr.read().decode()[-500:]}"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    before = ex.read_rows(csv)
+    assert 3 <= len(before) < 12
+    r = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert f"{12 - len(before)} runs done now, {len(before)} were finished before" in r.stdout
+    after = ex.read_rows(csv)
+    assert len(after) == 12 and len({ex.row_key(x) for x in after}) == 12
+    assert [ex.comparable(x) for x in after[:len(before)]] == [ex.comparable(x) for x in before]
+    assert _rows(csv) == _rows(ref.csv)
+    # a third start has nothing left to do
+    r = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    assert "0 runs done now, 12 were finished before" in r.stdout
+
+
+def test_global_reduced_and_report(tiny_day, tmp_path):
+    ov = dict(SMALL, methods=("mcl-gt", "mcl-s"))
+    g = plan_experiment("global", tiny_day, tmp_path, ov)
+    run_experiment(g, workers=1, progress=False)
+    rows = ex.read_rows(g.csv)
+    assert len(rows) == 12 and all(r["mode"] == "global" and r["particles"] == 60 for r in rows)
+    assert all(r["updates"] == SMALL["global_steps"] for r in rows)
+    t = plan_experiment("rejection", tiny_day, tmp_path, dict(SMALL, methods=("static-robust", "mcl-s")))
+    run_experiment(t, workers=1, progress=False)
+    md = report.write_report(tmp_path).read_text()
+    assert "Global localization (Table 1)" in md and "Outlier rejection (Fig. 12)" in md
+    for f in ("table1.md", "table1.csv", "fig7.png", "fig12.png", "fig12.csv"):
+        assert (tmp_path / f).stat().st_size > 0
+    # table1.csv equals a direct computation from the rows
+    import csv as _csv
+
+    with open(tmp_path / "table1.csv") as fh:
+        tab = list(_csv.DictReader(fh))
+    for rec in tab:
+        if rec["session"] == "Average":
+            continue
+        rs = [r for r in rows if r["session"] == rec["session"] and r["method"] == rec["method"]]
+        assert float(rec["success"]) == pytest.approx(np.mean([r["success"] for r in rs]))
+        succ = [r for r in rs if r["success"]]
+        if succ:
+            m, v, _ = report.pooled(succ)
+            assert float(rec["err2"]) == pytest.approx(m) and float(rec["var2"]) == pytest.approx(v)
+        else:
+            assert rec["err2"] == ""
+    avg = [rec for rec in tab if rec["session"] == "Average" and rec["method"] == "mcl-gt"][0]
+    assert float(avg["paper_success"]) == paper.TABLE1["Average"]["mcl-gt"][0]
+
+
+def test_cli_errors(tiny_day, tmp_path):
+    from dyngrid.cli.main import main
+
+    assert main(["experiment", "tracking", "--data", str(tiny_day), "--out", str(tmp_path),
+                 "--methods", "mcl-x"]) == 1
+    assert main(["experiment", "tracking", "--out", str(tmp_path)]) == 1
+    assert main(["experiment", "tracking", "--data", str(tmp_path / "none"), "--out", str(tmp_path)]) == 1
+    (tmp_path / "tracking").mkdir()
+    old = resolve_spec("tracking", dict(SMALL, particles_tracking=7, methods=("mcl-s",))).to_dict()
+    (tmp_path / "tracking" / "config.json").write_text(json.dumps({"experiment": old}))
+    with pytest.raises(OptionError, match="particles_tracking=7"):
+        plan_experiment("tracking", tiny_day, tmp_path, dict(SMALL, methods=("mcl-s",)))
+
+
+def test_paper_tables_are_the_seed_numbers():
+    assert paper.TABLE1["Average"]["rbpf-hmm"] == (0.52, 0.11, 0.18)
+    assert paper.TABLE2["Average"]["mcl-tm"] == (0.07, 0.41, 0.25)
+    assert len([k for k in paper.TABLE1 if k != "Average"]) == 12
+    # the averages are (close to) the means of the sessions where the paper's rounding allows
+    fail = [paper.TABLE2[f"{i:02d}"]["mcl-s"][0] for i in range(1, 13)]
+    assert abs(np.mean(fail) - paper.TABLE2["Average"]["mcl-s"][0]) < 0.01
+
+
+# ------------------------------------------------------------------------------------------ slow: all
+@pytest.mark.slow
+def test_every_experiment_reduced_with_rbpf_and_mcl_tm(tiny_day, tmp_path):
+    """Every experiment with its paper methods (RBPF-HMM, MCL-TM included), on the pool and on Dask."""
+    from dask.distributed import Client, LocalCluster
+
+    for name in ("global", "tracking", "rejection", "experience", "memory"):
+        spec = default_spec(name)
+        ov = dict(SMALL, runs=1 if name != "memory" else 1, methods=spec.methods)
+        a = plan_experiment(name, tiny_day, tmp_path / "pool", ov)
+        run_experiment(a, workers=2, progress=False)
+        b = plan_experiment(name, tiny_day, tmp_path / "dask", ov)
+        with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cl, \
+                Client(cl) as client:
+            run_experiment(b, client=client, progress=False)
+        assert _rows(a.csv) == _rows(b.csv)
+        assert len(_rows(a.csv)) == 3 * len(spec.methods) * len(spec.modes)
+    md = report.write_report(tmp_path / "pool").read_text()
+    for part in ("Table 1", "Table 2", "Fig. 12", "Fig. 13", "Memory"):
+        assert part in md
+    mem = ex.read_rows(tmp_path / "pool" / "memory" / "runs.csv")
+    assert all(r["local_map_bytes_max"] is not None and r["local_map_bytes_max"] > 0 for r in mem)
