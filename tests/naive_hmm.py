@@ -31,7 +31,8 @@ def emission(hit, h_o, h_f):
 
 
 def naive_estep(times, hits, q_e, q_x, p0, h_o, h_f):
-    """(loglik, N01, N10, T0, T1, gamma_1(occ)) by plain forward–backward and Van Loan integrals."""
+    """(loglik, N01, N10, T0, T1, gamma_1(occ), Σγ(occ), Σγ(occ)·hit, Σγ(free)·hit) by plain
+    forward–backward and Van Loan integrals."""
     Q = generator(q_e, q_x)
     K = len(times)
     f = np.zeros((K, 2))
@@ -47,8 +48,11 @@ def naive_estep(times, hits, q_e, q_x, p0, h_o, h_f):
     for k in range(K - 2, -1, -1):
         P = expm(Q * (times[k + 1] - times[k]))
         g[k] = P @ (emission(hits[k + 1], h_o, h_f) * g[k + 1]) / c[k + 1]
-    gamma1 = f[0] * g[0]
-    gamma1 /= gamma1.sum()
+    gam = f * g
+    gam /= gam.sum(axis=1, keepdims=True)
+    hit = np.asarray(hits, bool)
+    gsums = (gam[:, 1].sum(), gam[hit, 1].sum(), gam[hit, 0].sum())
+    gamma1 = gam[0]
     N01 = N10 = T0 = T1 = 0.0
     for k in range(K - 1):
         dt = times[k + 1] - times[k]
@@ -71,7 +75,7 @@ def naive_estep(times, hits, q_e, q_x, p0, h_o, h_f):
         T1 += np.sum(xi * integral(E11) / P)
         N01 += np.sum(xi * q_e * integral(E01) / P)
         N10 += np.sum(xi * q_x * integral(E10) / P)
-    return float(np.log(c).sum()), N01, N10, T0, T1, float(gamma1[1])
+    return (float(np.log(c).sum()), N01, N10, T0, T1, float(gamma1[1])) + tuple(float(v) for v in gsums)
 
 
 def simulate_ctmc(rng, q_e, q_x, times, h_o, h_f, p_start=None):

@@ -44,7 +44,7 @@ def test_em_objective_never_decreases():
             obj = em_objective(times, hits, q_e, q_x, p0, H_O, H_F, alpha, beta)
             assert obj >= prev - 1e-9
             prev = obj
-            _, n01, n10, t0, t1, gam = em_estep(times, hits, q_e, q_x, p0, H_O, H_F, np.empty(len(times)),
+            _, n01, n10, t0, t1, gam, *_ = em_estep(times, hits, q_e, q_x, p0, H_O, H_F, np.empty(len(times)),
                                                  np.empty(len(times)))
             q_e, q_x = (n01 + alpha) / (t0 + beta), (n10 + alpha) / (t1 + beta)
             p0 = min(max(gam, 1e-12), 1 - 1e-12)
@@ -134,3 +134,28 @@ def test_options_validated():
         LearnOptions(h_o=0.1, h_f=0.9)
     with pytest.raises(OptionError):
         LearnOptions(prior_time=0)
+
+
+def test_learned_observation_model_recovers_a_weak_sensor():
+    # a cell that returns hits only 60 % of the time while occupied (a partly covered cell), slow changes
+    rng = np.random.default_rng(9)
+    q_e, q_x = 1 / 600.0, 1 / 900.0
+    times = np.cumsum(rng.exponential(2.0, 40_000))
+    pi = q_e / (q_e + q_x)
+    state = int(rng.random() < pi)
+    states = np.empty(times.size, np.uint8)
+    nxt = times[0] + rng.exponential(1 / (q_e if state == 0 else q_x))
+    for k, t in enumerate(times):
+        while nxt <= t:
+            state = 1 - state
+            nxt += rng.exponential(1 / (q_e if state == 0 else q_x))
+        states[k] = state
+    hits = (rng.random(times.size) < np.where(states == 1, 0.6, 0.05)).astype(np.uint8)
+    obs = CellObservations.from_sequences(GridGeometry(1, 1, 0.1), np.zeros(times.size, int), times, hits)
+    res = learn_rates(obs, LearnOptions(method="em", learn_observation=True, observation_prior=5.0,
+                                        prior_rate=1e-3, prior_time=10.0))
+    assert abs(res.hit_occupied[0] - 0.6) < 0.03 and abs(res.hit_free[0] - 0.05) < 0.02
+    assert abs(res.entry_rate[0] / q_e - 1) < 0.15 and abs(res.exit_rate[0] / q_x - 1) < 0.15
+    # with the shared 0.9 / 0.1 model the same data look like a cell flickering much faster
+    fixed = learn_rates(obs, LearnOptions(method="em", prior_rate=1e-3, prior_time=10.0))
+    assert fixed.exit_rate[0] > 2 * q_x

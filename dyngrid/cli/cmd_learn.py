@@ -24,6 +24,8 @@ def add_parser(subparsers):
     p.add_argument("--prior-rate", type=float, default=1.0 / 86400.0,
                    help="prior mean of both rates [1/s] (default 1/86400: one change a day)")
     p.add_argument("--prior-time", type=float, default=60.0, help="prior strength, pseudo-seconds (default 60)")
+    p.add_argument("--learn-observation", action="store_true",
+                   help="EM: also learn each cell's P(hit|occ), P(hit|free) (stored as hit_occupied, hit_free)")
     p.add_argument("--unobserved", type=float, default=None,
                    help="belief of never-observed cells (default: the static map's, else 0.5)")
     p.add_argument("--max-range", type=float, default=None, help="no-return threshold [m] (default: the laser's)")
@@ -90,7 +92,8 @@ def run(args) -> int:
     from dyngrid.io.mapserver import load_map
 
     opt = LearnOptions(method=args.method, h_o=args.h_o, h_f=args.h_f, prior_rate=args.prior_rate,
-                       prior_time=args.prior_time, unobserved_occupancy=args.unobserved)
+                       prior_time=args.prior_time, unobserved_occupancy=args.unobserved,
+                       learn_observation=args.learn_observation)
     static = load_map(args.map)
     geom = GridGeometry.of(static)
     paths = _expand_logs(args.logs)

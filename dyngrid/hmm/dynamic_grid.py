@@ -17,6 +17,8 @@ key                shape / dtype    meaning
 ``last_time``      () float64       timestamp [s] at which ``occupancy`` holds
 ``h_o``, ``h_f``   () float64       observation model P(hit | occ), P(hit | free)
 ``method``         () str           "em" or "count"
+``hit_occupied``   (H, W) float64   optional: per-cell P(hit | occ) when EM learned it
+``hit_free``       (H, W) float64   optional: per-cell P(hit | free) when EM learned it
 =================  ===============  ===========================================================
 
 Row 0 is the bottom row (smallest y), as :class:`~dyngrid.grid.GridMap`.
@@ -78,6 +80,8 @@ class DynamicGrid:
     observations: np.ndarray | None = None
     method: str = "em"
     source: str | None = None
+    hit_occupied: np.ndarray | None = None
+    hit_free: np.ndarray | None = None
 
     def __post_init__(self):
         self.entry_rate = np.asarray(self.entry_rate, dtype=np.float64)
@@ -91,6 +95,13 @@ class DynamicGrid:
                                  self.source, field=name)
         if self.observations is None:
             self.observations = np.zeros(shape, dtype=np.int64)
+        for name in ("hit_occupied", "hit_free"):
+            a = getattr(self, name)
+            if a is not None:
+                a = np.asarray(a, dtype=np.float64)
+                if a.shape != shape:
+                    raise InputError(f"shape {a.shape} differs from entry_rate's {shape}", self.source, field=name)
+                setattr(self, name, a)
 
     # ----------------------------------------------------------------------------------------- geometry
     @property
@@ -183,13 +194,16 @@ class DynamicGrid:
     def save(self, path: str | Path) -> None:
         """Write the ``.npz`` file (format in the module docstring)."""
         h, w = self.shape
+        extra = {}
+        if self.hit_occupied is not None and self.hit_free is not None:
+            extra = dict(hit_occupied=self.hit_occupied, hit_free=self.hit_free)
         with open(path, "wb") as f:
             np.savez_compressed(
                 f, format=np.int64(FORMAT_VERSION), entry_rate=self.entry_rate, exit_rate=self.exit_rate,
                 occupancy=self.occupancy, stationary=self.stationary, observations=self.observations,
                 resolution=np.float64(self.resolution), origin=np.asarray(self.origin, dtype=np.float64),
                 shape=np.asarray([h, w], dtype=np.int64), last_time=np.float64(self.last_time),
-                h_o=np.float64(self.h_o), h_f=np.float64(self.h_f), method=np.str_(self.method))
+                h_o=np.float64(self.h_o), h_f=np.float64(self.h_f), method=np.str_(self.method), **extra)
 
     @classmethod
     def load(cls, path: str | Path) -> "DynamicGrid":
@@ -227,7 +241,8 @@ def load_dynamic(path: str | Path) -> DynamicGrid:
             raise InputError(f"shape must be two positive integers, got {shape.tolist()}", path, field="shape")
         shape = (int(shape[0]), int(shape[1]))
         arrays = {}
-        for key in GRID_KEYS + (("observations",) if "observations" in npz.files else ()):
+        optional = tuple(k for k in ("observations", "hit_occupied", "hit_free") if k in npz.files)
+        for key in GRID_KEYS + optional:
             a = get(key)
             if a.shape != shape:
                 raise InputError(f"array has shape {a.shape}, the grid is {shape}", path, field=key)
@@ -237,8 +252,8 @@ def load_dynamic(path: str | Path) -> DynamicGrid:
         for key in ("entry_rate", "exit_rate"):
             if np.any(arrays[key] < 0):
                 raise InputError("rates must be >= 0", path, field=key)
-        for key in ("occupancy", "stationary"):
-            if np.any((arrays[key] < 0) | (arrays[key] > 1)):
+        for key in ("occupancy", "stationary", "hit_occupied", "hit_free"):
+            if key in arrays and np.any((arrays[key] < 0) | (arrays[key] > 1)):
                 raise InputError("probabilities must lie in [0, 1]", path, field=key)
         res = float(get("resolution"))
         if not (np.isfinite(res) and res > 0):
@@ -251,7 +266,8 @@ def load_dynamic(path: str | Path) -> DynamicGrid:
             raise InputError(f"need 0 < h_f < h_o < 1, got {h_o}, {h_f}", path, field="h_o")
         method = str(get("method")) if "method" in npz.files else "em"
         return DynamicGrid(arrays["entry_rate"], arrays["exit_rate"], arrays["occupancy"], res, tuple(origin),
-                           float(get("last_time")), h_o, h_f, arrays.get("observations"), method, source=path)
+                           float(get("last_time")), h_o, h_f, arrays.get("observations"), method, source=path,
+                           hit_occupied=arrays.get("hit_occupied"), hit_free=arrays.get("hit_free"))
 
 
 def from_learn_result(result, geometry: GridGeometry, options, origin=None) -> DynamicGrid:
@@ -260,6 +276,9 @@ def from_learn_result(result, geometry: GridGeometry, options, origin=None) -> D
     sh = geometry.shape
     if origin is None:
         origin = (geometry.origin_x, geometry.origin_y, 0.0)
+    learned_h = options.method == "em" and options.learn_observation and result.hit_occupied is not None
     return DynamicGrid(result.entry_rate.reshape(sh), result.exit_rate.reshape(sh), result.occupancy.reshape(sh),
                        geometry.resolution, tuple(origin), result.last_time,
-                       options.h_o, options.h_f, result.observed.reshape(sh), options.method)
+                       options.h_o, options.h_f, result.observed.reshape(sh), options.method,
+                       hit_occupied=result.hit_occupied.reshape(sh) if learned_h else None,
+                       hit_free=result.hit_free.reshape(sh) if learned_h else None)

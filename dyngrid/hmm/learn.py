@@ -72,6 +72,11 @@ class LearnOptions:
         Total rate ``q_e + q_x`` [1/s] of never-observed cells (default 0: static).
     max_iter, tol : int, float
         EM stopping rule per cell: an iteration that raises the objective by less than ``tol`` nats.
+    learn_observation : bool
+        EM only: also learn each cell's own ``P(hit | occ)``, ``P(hit | free)`` (Baum–Welch emission update)
+        with Beta priors of ``observation_prior`` pseudo-observations centred on ``h_o``, ``h_f``.  Cells a
+        car or a wall only partly covers return hits on some beams and misses on others while occupied; with
+        the shared 0.9/0.1 model EM explains that as rapid switching.
     """
 
     method: str = "em"
@@ -83,6 +88,8 @@ class LearnOptions:
     unobserved_rate: float = 0.0
     max_iter: int = 500
     tol: float = 1e-4
+    learn_observation: bool = False
+    observation_prior: float = 20.0
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -95,6 +102,8 @@ class LearnOptions:
             raise OptionError("unobserved_occupancy must lie in [0, 1]")
         if not self.unobserved_rate >= 0:
             raise OptionError("unobserved_rate must be >= 0")
+        if not self.observation_prior > 0:
+            raise OptionError("observation_prior must be positive")
         if self.max_iter < 1 or not self.tol > 0:
             raise OptionError("need max_iter >= 1 and tol > 0")
 
@@ -111,31 +120,20 @@ class LearnResult:
     loglik: np.ndarray
     iterations: np.ndarray
     last_time: float
+    hit_occupied: np.ndarray | None = None
+    hit_free: np.ndarray | None = None
 
 
 # -------------------------------------------------------------------------------------------- EM kernels
 @njit(**NJIT)
-def _integral(x: int, m: int, n: int, y: int, pi1: float, dt: float, e1: float, edt: float) -> float:
-    """∫₀^Δ P_xm(u) P_ny(Δ−u) du for the two-state chain (``e1 = (1 − e^{−sΔ})/s``, ``edt = Δ e^{−sΔ}``)."""
-    pm = pi1 if m == 1 else 1.0 - pi1
-    py = pi1 if y == 1 else 1.0 - pi1
-    bm = (1.0 if x == m else 0.0) - pm
-    by = (1.0 if n == y else 0.0) - py
-    return pm * py * dt + (pm * by + bm * py) * e1 + bm * by * edt
-
-
-@njit(**NJIT)
-def _trans(i: int, j: int, pi1: float, lam: float) -> float:
-    pj = pi1 if j == 1 else 1.0 - pi1
-    return pj + ((1.0 if i == j else 0.0) - pj) * lam
-
-
-@njit(**NJIT)
 def em_estep(times, hits, q_e, q_x, p0, h_o, h_f, fbuf, obuf):
     """One E-step on one cell: forward–backward with exact interval transitions.
 
-    Returns ``(loglik, N01, N10, T0, T1, gamma1_occ)``.  Scratch (len ≥ K): ``fbuf`` receives the filtered
-    P(occ), ``obuf[k]`` the value ``1 − λ`` of the interval ending at observation ``k``.
+    Returns ``(loglik, N01, N10, T0, T1, gamma1_occ, G_occ, G_occ_hit, G_free_hit)``: the last three are the
+    expected numbers of observations made in the occupied state, of hits among them, and of hits made in
+    the free state (Σ_k γ_k(occ), Σ_k γ_k(occ)·hit_k, Σ_k γ_k(free)·hit_k), for learning the observation
+    model.  Scratch (len ≥ K): ``fbuf`` receives the filtered P(occ), ``obuf[k]`` the value ``1 − λ`` of the
+    interval ending at observation ``k``.
     """
     K = times.shape[0]
     s = q_e + q_x
@@ -165,6 +163,9 @@ def em_estep(times, hits, q_e, q_x, p0, h_o, h_f, fbuf, obuf):
     t0 = 0.0
     g0 = 1.0
     g1 = 1.0
+    g_occ = fbuf[K - 1]
+    g_occ_hit = fbuf[K - 1] if hits[K - 1] else 0.0
+    g_free_hit = (1.0 - fbuf[K - 1]) if hits[K - 1] else 0.0
     for k in range(K - 2, -1, -1):
         dt = times[k + 1] - times[k]
         om = obuf[k + 1]
@@ -181,20 +182,21 @@ def em_estep(times, hits, q_e, q_x, p0, h_o, h_f, fbuf, obuf):
         p01 = pi1 * om
         p10 = pi0 * om
         p11 = pi1 + pi0 * lam
-        # w(i, j) = ξ(i, j) / P_ij, normalized so that Σ ξ = 1
+        # w(i, j) = f_k(i)·a_j with a_j = e_{k+1}(j)·g_{k+1}(j) is ξ(i, j) / P_ij up to the normalizer z.
+        # The sums Σ_ij w(i, j)·∫P_im P_nj of the path statistics factor into sums over i and over j
+        # (with B_xy = δ_xy − π_y): Σ_i f_i B_i0 = f0 − π0, Σ_i f_i B_i1 = f1 − π1,
+        # Σ_j a_j π_j = A, Σ_j a_j B_0j = π1 (a0 − a1), Σ_j a_j B_1j = π0 (a1 − a0).
         a0 = ef * g0
         a1 = eo * g1
-        w00 = f0 * a0
-        w01 = f0 * a1
-        w10 = f1 * a0
-        w11 = f1 * a1
-        z = w00 * p00 + w01 * p01 + w10 * p10 + w11 * p11
-        tf = (w00 * _integral(0, 0, 0, 0, pi1, dt, e1, edt) + w01 * _integral(0, 0, 0, 1, pi1, dt, e1, edt)
-              + w10 * _integral(1, 0, 0, 0, pi1, dt, e1, edt) + w11 * _integral(1, 0, 0, 1, pi1, dt, e1, edt)) / z
-        ne = (w00 * _integral(0, 0, 1, 0, pi1, dt, e1, edt) + w01 * _integral(0, 0, 1, 1, pi1, dt, e1, edt)
-              + w10 * _integral(1, 0, 1, 0, pi1, dt, e1, edt) + w11 * _integral(1, 0, 1, 1, pi1, dt, e1, edt)) / z
-        nx = (w00 * _integral(0, 1, 0, 0, pi1, dt, e1, edt) + w01 * _integral(0, 1, 0, 1, pi1, dt, e1, edt)
-              + w10 * _integral(1, 1, 0, 0, pi1, dt, e1, edt) + w11 * _integral(1, 1, 0, 1, pi1, dt, e1, edt)) / z
+        z = f0 * (a0 * p00 + a1 * p01) + f1 * (a0 * p10 + a1 * p11)
+        A = a0 * pi0 + a1 * pi1
+        ab0 = pi1 * (a0 - a1)
+        ab1 = pi0 * (a1 - a0)
+        fb0 = f0 - pi0
+        fb1 = f1 - pi1
+        tf = (pi0 * dt * A + pi0 * e1 * ab0 + e1 * fb0 * A + edt * fb0 * ab0) / z
+        ne = (pi0 * dt * A + pi0 * e1 * ab1 + e1 * fb0 * A + edt * fb0 * ab1) / z
+        nx = (pi1 * dt * A + pi1 * e1 * ab0 + e1 * fb1 * A + edt * fb1 * ab0) / z
         if tf < 0.0:
             tf = 0.0
         elif tf > dt:
@@ -208,40 +210,74 @@ def em_estep(times, hits, q_e, q_x, p0, h_o, h_f, fbuf, obuf):
         tot = ng0 + ng1
         g0 = ng0 / tot
         g1 = ng1 / tot
+        gk = f1 * g1 / (f1 * g1 + f0 * g0)
+        g_occ += gk
+        if hits[k]:
+            g_occ_hit += gk
+            g_free_hit += 1.0 - gk
     t1 = (times[K - 1] - times[0]) - t0
     if t1 < 0.0:
         t1 = 0.0
     # γ_1 ∝ f_1 ⊙ g_1, with f_1 the filtered belief at the first observation
     f1 = fbuf[0]
     gam = f1 * g1 / (f1 * g1 + (1.0 - f1) * g0)
-    return loglik, n01, n10, t0, t1, gam
+    return loglik, n01, n10, t0, t1, gam, g_occ, g_occ_hit, g_free_hit
 
 
 @njit(**NJIT)
-def em_cell(times, hits, q_e, q_x, p0, h_o, h_f, alpha, beta, max_iter, tol, fbuf, obuf):
-    """EM for one cell from ``(q_e, q_x, p0)``; returns ``(q_e, q_x, p0, p_last, objective, iterations)``.
+def _objective(ll, q_e, q_x, h_o, h_f, alpha, beta, kappa, h_o0, h_f0):
+    """Log-likelihood + log Gamma priors of the rates (+ log Beta priors of the observation model)."""
+    obj = ll + alpha * (math.log(q_e) + math.log(q_x)) - beta * (q_e + q_x)
+    if kappa > 0.0:
+        obj += kappa * (h_o0 * math.log(h_o) + (1.0 - h_o0) * math.log(1.0 - h_o))
+        obj += kappa * (h_f0 * math.log(h_f) + (1.0 - h_f0) * math.log(1.0 - h_f))
+    return obj
 
-    Stops when an iteration raises the objective (log-likelihood + log prior) by less than ``tol`` nats.
+
+@njit(**NJIT)
+def em_cell(times, hits, q_e, q_x, p0, h_o, h_f, alpha, beta, max_iter, tol, fbuf, obuf, kappa=0.0):
+    """EM for one cell from ``(q_e, q_x, p0)``.
+
+    With ``kappa > 0`` the cell's own observation model is learned too, with Beta priors of ``kappa``
+    pseudo-observations centred on the given ``h_o``, ``h_f`` (``h_o`` kept ≥ ``h_f`` + 0.1 so the states keep
+    their meaning).  Stops when an iteration raises the objective by less than ``tol`` nats.
+
+    Returns ``(q_e, q_x, p0, h_o, h_f, p_last, objective, iterations)``.
     """
+    h_o0 = h_o
+    h_f0 = h_f
     it = 0
     prev = -np.inf
+    K = times.shape[0]
+    n_hit = 0.0
+    for k in range(K):
+        if hits[k]:
+            n_hit += 1.0
     for it in range(1, max_iter + 1):
-        ll, n01, n10, t0, t1, gam = em_estep(times, hits, q_e, q_x, p0, h_o, h_f, fbuf, obuf)
-        obj = ll + alpha * (math.log(q_e) + math.log(q_x)) - beta * (q_e + q_x)
+        ll, n01, n10, t0, t1, gam, g_occ, g_oh, g_fh = em_estep(times, hits, q_e, q_x, p0, h_o, h_f, fbuf,
+                                                                 obuf)
+        obj = _objective(ll, q_e, q_x, h_o, h_f, alpha, beta, kappa, h_o0, h_f0)
         if obj - prev < tol:
             break
         prev = obj
         q_e = (n01 + alpha) / (t0 + beta)
         q_x = (n10 + alpha) / (t1 + beta)
         p0 = min(max(gam, 1e-12), 1.0 - 1e-12)
-    ll, n01, n10, t0, t1, gam = em_estep(times, hits, q_e, q_x, p0, h_o, h_f, fbuf, obuf)
-    obj = ll + alpha * (math.log(q_e) + math.log(q_x)) - beta * (q_e + q_x)
-    return q_e, q_x, p0, fbuf[times.shape[0] - 1], obj, it
+        if kappa > 0.0:
+            ho = (g_oh + kappa * h_o0) / (g_occ + kappa)
+            hf = (g_fh + kappa * h_f0) / ((K - g_occ) + kappa)
+            hf = min(max(hf, 1e-3), 0.889)
+            ho = min(max(ho, hf + 0.1), 0.999)
+            h_o = ho
+            h_f = hf
+    ll, n01, n10, t0, t1, gam, g_occ, g_oh, g_fh = em_estep(times, hits, q_e, q_x, p0, h_o, h_f, fbuf, obuf)
+    obj = _objective(ll, q_e, q_x, h_o, h_f, alpha, beta, kappa, h_o0, h_f0)
+    return q_e, q_x, p0, h_o, h_f, fbuf[K - 1], obj, it
 
 
 @njit(**NJIT_PARALLEL)
 def _em_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, q_e0, q_x0, p00, h_o, h_f, alpha, beta,
-              max_iter, tol, out_qe, out_qx, out_p0, out_plast, out_ll, out_it):
+              max_iter, tol, kappa, out_qe, out_qx, out_p0, out_ho, out_hf, out_plast, out_ll, out_it):
     for j in prange(cell_ids.shape[0]):
         c = cell_ids[j]
         lo = offsets[c]
@@ -252,11 +288,13 @@ def _em_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, q_e0, q_x0, p00,
             times[k] = scan_times[rec_scan[lo + k]]
         fbuf = np.empty(K, dtype=np.float64)
         obuf = np.empty(K, dtype=np.float64)
-        qe, qx, p0, pl, ll, it = em_cell(times, rec_hit[lo:hi], q_e0[j], q_x0[j], p00[j], h_o, h_f,
-                                         alpha, beta, max_iter, tol, fbuf, obuf)
+        qe, qx, p0, ho, hf, pl, ll, it = em_cell(times, rec_hit[lo:hi], q_e0[j], q_x0[j], p00[j], h_o, h_f,
+                                                 alpha, beta, max_iter, tol, fbuf, obuf, kappa)
         out_qe[j] = qe
         out_qx[j] = qx
         out_p0[j] = p0
+        out_ho[j] = ho
+        out_hf[j] = hf
         out_plast[j] = pl
         out_ll[j] = ll
         out_it[j] = it
@@ -315,6 +353,7 @@ def _count_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, scan_session,
 
 @njit(**NJIT_PARALLEL)
 def _filter_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, q_e, q_x, p0, h_o, h_f, t_end, out):
+    # h_o, h_f: per-cell arrays
     """Belief of each cell at ``t_end``: forward filter over its records, then the closed-form prediction."""
     for j in prange(cell_ids.shape[0]):
         c = cell_ids[j]
@@ -328,11 +367,11 @@ def _filter_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, q_e, q_x, p0
             if tk > t and s > 0.0:
                 p = p + (q_e[j] / s - p) * (-math.expm1(-s * (tk - t)))
             if rec_hit[k]:
-                a = p * h_o
-                b = (1.0 - p) * h_f
+                a = p * h_o[j]
+                b = (1.0 - p) * h_f[j]
             else:
-                a = p * (1.0 - h_o)
-                b = (1.0 - p) * (1.0 - h_f)
+                a = p * (1.0 - h_o[j])
+                b = (1.0 - p) * (1.0 - h_f[j])
             p = a / (a + b)
             t = tk
         s = q_e[j] + q_x[j]
@@ -377,16 +416,19 @@ def learn_rates(obs, options: LearnOptions | None = None, prior_occupancy=None) 
     _count_cells(*args, obs.scan_session, llr_hit, llr_miss, alpha, beta, qe, qx, first)
     loglik = np.full(n, np.nan)
     iters = np.zeros(n, dtype=np.int64)
+    ho = np.full(n, opt.h_o)
+    hf = np.full(n, opt.h_f)
     if opt.method == "em":
         p0 = np.where(first == 1, 0.9, 0.1)
-        out = [np.empty(n) for _ in range(5)]
+        out = [np.empty(n) for _ in range(7)]
+        kappa = float(opt.observation_prior) if opt.learn_observation else 0.0
         _em_cells(*args, qe.copy(), qx.copy(), p0, opt.h_o, opt.h_f, alpha, beta, int(opt.max_iter),
-                  float(opt.tol), out[0], out[1], out[2], out[3], out[4], iters)
-        qe, qx, p_init, _, loglik = out
+                  float(opt.tol), kappa, *out, iters)
+        qe, qx, p_init, ho, hf, _, loglik = out
     else:
         p_init = stationary(qe, qx)
     occ = np.empty(n)
-    _filter_cells(*args, qe, qx, p_init, opt.h_o, opt.h_f, last_time, occ)
+    _filter_cells(*args, qe, qx, p_init, ho, hf, last_time, occ)
 
     # ---- assemble the full grid; never-observed cells keep the static prior
     if opt.unobserved_occupancy is not None:
@@ -410,11 +452,17 @@ def learn_rates(obs, options: LearnOptions | None = None, prior_occupancy=None) 
     occupancy[cell_ids] = occ
     ll_full[cell_ids] = loglik
     it_full[cell_ids] = iters
-    return LearnResult(entry, exit_, initial, occupancy, counts.astype(np.int64), ll_full, it_full, last_time)
+    ho_full = np.full(n_cells, opt.h_o)
+    hf_full = np.full(n_cells, opt.h_f)
+    ho_full[cell_ids] = ho
+    hf_full[cell_ids] = hf
+    return LearnResult(entry, exit_, initial, occupancy, counts.astype(np.int64), ll_full, it_full, last_time,
+                       ho_full, hf_full)
 
 
 def em_objective(times, hits, q_e, q_x, p0, h_o, h_f, alpha, beta) -> float:
-    """The quantity each EM iteration cannot decrease: log-likelihood plus the log Gamma prior terms."""
+    """The quantity each EM iteration (fixed observation model) cannot decrease: log-likelihood plus the log
+    Gamma prior terms."""
     n = len(times)
     ll = em_estep(np.asarray(times, float), np.asarray(hits, np.uint8), q_e, q_x, p0, h_o, h_f, np.empty(n),
                   np.empty(n))[0]

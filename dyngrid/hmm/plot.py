@@ -35,8 +35,7 @@ def show_dynamic(npz_path, out_png, title: str | None = None, dynamic_threshold:
     ext = dg.gridmap(dg.occupancy).extent
     aspect = h / max(w, 1)
     fig, axes = plt.subplots(1, 3, figsize=(15, 1.2 + 4.6 * aspect), dpi=110)
-    grey = plt.get_cmap("gray_r").copy()
-    grey.set_bad("0.75")
+    grey = plt.get_cmap("gray_r").with_extremes(bad="0.75")
     im0 = axes[0].imshow(pi, cmap=grey, vmin=0, vmax=1, origin="lower", extent=ext, interpolation="nearest")
     mask = dg.dynamic_mask(DEFAULT_FLIP_RATE if dynamic_threshold is None else dynamic_threshold)
     if mask.any():
@@ -47,8 +46,7 @@ def show_dynamic(npz_path, out_png, title: str | None = None, dynamic_threshold:
     vals = np.concatenate([free_h[np.isfinite(free_h)], occ_h[np.isfinite(occ_h)]])
     lo = max(float(np.nanmin(vals)) if vals.size else 1e-3, 1e-3)
     hi = max(float(np.nanmax(vals)) if vals.size else 1.0, lo * 10)
-    cmap = plt.get_cmap("viridis").copy()
-    cmap.set_bad("0.75")
+    cmap = plt.get_cmap("viridis").with_extremes(bad="0.75")
     for ax, arr, name in ((axes[1], free_h, "mean free holding time 1/q_e [h]"),
                           (axes[2], occ_h, "mean occupied holding time 1/q_x [h]")):
         im = ax.imshow(arr, cmap=cmap, norm=LogNorm(lo, hi), origin="lower", extent=ext, interpolation="nearest")
