@@ -195,3 +195,57 @@ def test_match_reference_uses_logger_clock(sim):
     have = np.all(np.isfinite(ref), axis=1)
     np.testing.assert_array_equal(np.flatnonzero(have), sel)
     np.testing.assert_array_equal(ref[sel], truth[sel])
+
+
+def test_likelihood_scale_tempers_the_weights(gm):
+    ll = np.array([0.0, -2.0, -4.0, -8.0])
+    mcl = MCL(gm, lambda *a: ll, np.zeros(1),
+              config=MCLConfig(particles=4, resample_ratio=0.0, likelihood_scale=0.25),
+              rng=np.random.default_rng(0))
+    mcl.init_gaussian([5, 5, 0])
+    mcl.update([0, 0, 0], [1.0])
+    want = np.exp(0.25 * ll)
+    np.testing.assert_allclose(mcl.weights, want / want.sum(), rtol=1e-12)
+    with pytest.raises(OptionError):
+        MCLConfig(likelihood_scale=0.0)
+
+
+# ----------------------------------------------------------------------------- real data (slow)
+INTEL_TRACKING = ["--method", "mcl", "--mode", "tracking", "--particles", "500", "--beams", "60",
+                  "--alphas", "0.2,0.05,0.02,0.05", "--init-cov", "0.01,0.01,0.01", "--seed", "1"]
+
+
+@pytest.fixture(scope="module")
+def intel_map(shared_data, tmp_path_factory):
+    from dyngrid.io.carmen import read_scanlog
+    from dyngrid.io.mapserver import save_map
+    from dyngrid.mapping.occupancy import MappingOptions, build_occupancy_map
+
+    corrected = read_scanlog(shared_data / "intel-lab" / "intel-corrected.log.gz")
+    gm = build_occupancy_map(corrected, "pose", MappingOptions(resolution=0.05))
+    path = tmp_path_factory.mktemp("intel") / "intel.yaml"
+    save_map(gm, path)
+    return path
+
+
+def _localize_intel(shared_data, intel_map, tmp_path, args):
+    import json
+
+    from dyngrid.cli.main import main
+
+    d = shared_data / "intel-lab"
+    rc = main(["localize", str(d / "intel.clf.bz2"), "--map", str(intel_map), "--reference",
+               str(d / "intel-corrected.log.gz"), "--out", str(tmp_path / "t.tum"), "--stats",
+               str(tmp_path / "s.json"), *args])
+    assert rc == 0
+    return json.loads((tmp_path / "s.json").read_text())
+
+
+@pytest.mark.slow
+@pytest.mark.data
+def test_intel_tracking_within_30cm_rms(shared_data, intel_map, tmp_path):
+    """Issue 2: tracking the raw Intel log with 500 particles from the first corrected pose stays within
+    0.3 m RMS of the 910 corrected poses and never diverges (no corrected pose 1 m / 0.5 rad away)."""
+    st = _localize_intel(shared_data, intel_map, tmp_path, INTEL_TRACKING)
+    assert st["reference_poses"] == 910
+    assert st["rmse_m"] <= 0.3 and not st["diverged"] and st["success"]

@@ -56,6 +56,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--update-min-a", type=float, default=0.1, help="... or this rotation [rad] (0.1); "
                    "both 0 = every scan")
     p.add_argument("--resample-ratio", type=float, default=0.5, help="resample when N_eff < ratio*N (0.5)")
+    p.add_argument("--likelihood-scale", type=float, default=1.0,
+                   help="temper the scan likelihood: p(z|x)^s, 0 < s <= 1 (default 1 = plain MCL)")
     p.add_argument("--sigma", type=float, default=None, help="beam model sigma_hit [m] (default 0.2)")
     p.add_argument("--crossover", type=float, default=None,
                    help="Blake-Zisserman crossover d_c [m] (the paper's 1 m)")
@@ -67,6 +69,8 @@ def add_parser(subparsers) -> None:
                    help="static-rejection: reject beams short with probability above this (0.5)")
     p.add_argument("--reject-delta", type=float, default=None,
                    help="static-rejection: 'short' means z < expected - delta [m] (default 3 sigma)")
+    p.add_argument("--start", type=int, default=None,
+                   help="first scan to process (default 0; tracking without --init: the first with a reference)")
     p.add_argument("--stop", type=int, default=None, help="process scans up to this index only")
     p.add_argument("--lenient", action="store_true", help="skip (and count) malformed log lines")
     p.add_argument("--plot", default=None, metavar="PNG", help="also draw map, estimate and reference")
@@ -100,7 +104,7 @@ def run(args) -> int:
     motion = OdometryMotionConfig(*alphas)
     config = MCLConfig(particles=args.particles, resample_ratio=args.resample_ratio,
                        update_min_d=args.update_min_d, update_min_a=args.update_min_a,
-                       init_cov=tuple(init_cov))
+                       init_cov=tuple(init_cov), likelihood_scale=args.likelihood_scale)
 
     gridmap = load_map(args.map)
     log = read_scanlog(args.log, lenient=args.lenient, max_range=args.max_range)
@@ -111,11 +115,16 @@ def run(args) -> int:
     else:
         reference = None
 
-    start = 0
+    start = 0 if args.start is None else int(args.start)
+    if not (0 <= start < len(log)):
+        raise OptionError(f"--start must lie in [0, {len(log)}), got {start}")
     if args.mode == "tracking" and init is None:
         if reference is None:
             raise OptionError("tracking needs --init X,Y,THETA, a --reference, or TRUEPOS lines in the log")
         have = np.flatnonzero(np.isfinite(reference).all(axis=1))
+        have = have[have >= start]
+        if have.size == 0:
+            raise OptionError(f"no reference pose at or after scan {start} to start tracking from")
         start = int(have[0])
         init = reference[start].tolist()
 
@@ -143,6 +152,7 @@ def run(args) -> int:
                    "alpha4": motion.alpha4, "min_trans": motion.min_trans},
         "update_min_d": config.update_min_d, "update_min_a": config.update_min_a,
         "resample_ratio": config.resample_ratio, "resampler": config.resampler,
+        "likelihood_scale": config.likelihood_scale,
         "sensor": _sensor_description(loc), "max_range": log.laser.max_range,
     }
     if hasattr(loc.weigher, "rejected_fraction") and loc.weigher.rejected_fraction:

@@ -52,6 +52,10 @@ class MCLConfig:
         ... or this much rotation [rad] (dyngrid default 0.1 rad; AMCL π/6).  Both 0: every scan.
     init_cov : tuple of 3 floats
         Diagonal of the Gaussian initial covariance for tracking [m², m², rad²] (the paper: 1, 1, 0.5).
+    likelihood_scale : float
+        Exponent s ∈ (0, 1] of the scan likelihood, ``w ∝ w · p(z|x)^s`` (1 = Table 8.2).  Beams of one scan
+        are not independent and the map is imperfect, so the product over beams is over-confident; s < 1
+        tempers it (GMapping's ``ogain`` plays the same role).  A departure from the book, off by default.
     """
 
     particles: int = 500
@@ -60,8 +64,11 @@ class MCLConfig:
     update_min_d: float = 0.1
     update_min_a: float = 0.1
     init_cov: tuple = (1.0, 1.0, 0.5)
+    likelihood_scale: float = 1.0
 
     def __post_init__(self):
+        if not (0.0 < self.likelihood_scale <= 1.0):
+            raise OptionError(f"likelihood_scale must lie in (0, 1], got {self.likelihood_scale!r}")
         if not (isinstance(self.particles, (int, np.integer)) and self.particles >= 1):
             raise OptionError(f"particles must be a positive integer, got {self.particles!r}")
         if not (0.0 <= self.resample_ratio <= 1.0):
@@ -234,6 +241,8 @@ class MCL:
                             dtype=np.float64)
         if loglik.shape != self.weights.shape:
             raise OptionError(f"sensor returned shape {loglik.shape}, expected {self.weights.shape}")
+        if self.config.likelihood_scale != 1.0:
+            loglik = loglik * self.config.likelihood_scale
         with np.errstate(divide="ignore"):
             lw = np.log(self.weights)
         lm = _normalise_log_kernel(lw, loglik, self.weights)
