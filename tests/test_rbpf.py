@@ -198,3 +198,19 @@ def test_rbpf_learns_a_planted_car_and_keeps_tracking(weight, tol):
     assert np.mean(side > 0.6) >= 0.8, side
     stats = f.local_map_stats()
     assert 0 < stats["local_map_cells_mean"] <= f.maps.capacity
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 40), st.integers(1, 40), st.floats(0.0, 0.5), st.integers(0, 10_000))
+def test_squared_distance_matches_scipy(h, w, density, seed):
+    from scipy.ndimage import distance_transform_edt
+
+    from dyngrid.rbpf.kernels import squared_distance
+    mask = np.random.default_rng(seed).random((h, w)) < density
+    g = np.empty((h, w), np.int64)
+    d2 = np.empty((h, w))
+    squared_distance(mask, g, d2)
+    if mask.any():
+        np.testing.assert_allclose(d2, distance_transform_edt(~mask) ** 2, atol=1e-9)
+    else:
+        assert np.all(d2 >= 1e12)

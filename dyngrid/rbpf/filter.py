@@ -52,8 +52,6 @@ class RBPFConfig:
         Scan likelihood: ray cast + BZ (paper), or the marginal hit/miss likelihood.
     h_o, h_f : float
         P(hit | occupied), P(hit | free) of the cell observation model.
-    window : float
-        Cells within this distance before a beam's end point are updated as misses [m].
     store_eps : float
         A corrected belief within this of the shared belief is not stored.
     mix_eps : float
@@ -73,6 +71,9 @@ class RBPFConfig:
         says 0 or 1, and a belief of exactly 0 or 1 could never be corrected by observations.
     map_beams : int or None
         Beams used for the map update (evenly spread over those given); None: all.
+    max_misses : int
+        Per beam, at most this many cells the particle believed occupied but the beam went through get a
+        miss (the nearest ones; the beam's own end cell gets the hit).
     """
 
     occ_thresh: float = 0.6
@@ -81,7 +82,6 @@ class RBPFConfig:
     weight: str = "bz"
     h_o: float = 0.9
     h_f: float = 0.1
-    window: float = 1.0
     store_eps: float = 0.05
     mix_eps: float = 0.01
     capacity: int | None = None
@@ -90,6 +90,7 @@ class RBPFConfig:
     prior: str = "map"
     prior_clip: float = 0.02
     map_beams: int | None = None
+    max_misses: int = 3
 
     def __post_init__(self):
         if self.weight not in WEIGHTS:
@@ -100,8 +101,8 @@ class RBPFConfig:
             raise OptionError("occ_thresh must lie in (0, 1)")
         if not (0.0 < self.h_f < self.h_o < 1.0):
             raise OptionError("need 0 < h_f < h_o < 1")
-        if not (self.sigma > 0 and self.d_c > 0 and self.window >= 0 and 0 < self.mix_eps < 1):
-            raise OptionError("sigma, d_c must be > 0, window >= 0, mix_eps in (0, 1)")
+        if not (self.sigma > 0 and self.d_c > 0 and 0 < self.mix_eps < 1 and self.max_misses >= 0):
+            raise OptionError("sigma, d_c must be > 0, mix_eps in (0, 1), max_misses >= 0")
 
 
 class SharedBelief:
@@ -213,7 +214,8 @@ class RBPFHMM(MCL):
         H, W = shared.shape
         self.code = np.empty((H + 2, W + 2), dtype=np.uint8)
         self._mask = np.empty((H, W), dtype=np.bool_)
-        self._dist = np.empty((H, W), dtype=np.int32)
+        self._g = np.empty((H, W), dtype=np.int64)
+        self._d2 = np.empty((H, W), dtype=np.float64)
         self.touched = np.zeros(shared.num_dynamic, dtype=np.uint8)
         self._n_chunks = max(1, numba.get_num_threads())
         self.cells_mean_history: list[float] = []
@@ -232,7 +234,7 @@ class RBPFHMM(MCL):
         sh = self.shared
         K.maybe_occupied(sh.static_occ, sh.cell_index, sh.pi, self._shared_now, self.maps.keys, self.maps.pq,
                          self.rbpf.occ_thresh, self.touched, self._mask)
-        K.free_radius_code(self._mask, self._dist, self.code)
+        K.free_radius_code(self._mask, self._g, self._d2, self.code)
 
     def _step(self, laser_poses, ranges, weigh: bool, update: bool) -> np.ndarray:
         from dyngrid.rbpf import kernels as K
@@ -244,8 +246,8 @@ class RBPFHMM(MCL):
         K.rbpf_step(self.code.ravel(), self.shared.dyn, self.shared.shape_arr, self.geom, laser_poses, self.cos_a,
                     self.sin_a, r, m.keys, m.pq, m.tq, self.touched, self._hmm(), self.times, self.now,
                     self.rbpf.occ_thresh, 1.0 / sig2, self.rbpf.d_c ** 2 / sig2, weigh, update, self.upd_beam,
-                    self.step, self.rbpf.h_o, self.rbpf.h_f, self.rbpf.store_eps, self.shared.horizon,
-                    self._n_chunks, out, self._counts)
+                    self.rbpf.max_misses, self.step, self.rbpf.h_o, self.rbpf.h_f, self.rbpf.store_eps,
+                    self.shared.horizon, self._n_chunks, out, self._counts)
         if update:
             self.cells_mean_history.append(float(self._counts.mean()))
             self.cells_max = max(self.cells_max, int(self._counts.max()))

@@ -41,61 +41,74 @@ JUMP_MIN = 2
 
 # ------------------------------------------------------------------------------------------ the grid
 @njit(**NJIT)
-def chessboard_distance(mask, out):
-    """Chessboard (L∞) distance [cells] from each cell centre to the nearest ``mask`` cell centre
-    (two-pass transform, Rosenfeld & Pfaltz 1966); ``out`` int32 (H, W), 30000 where there is none."""
+def squared_distance(mask, g, out):
+    """Exact squared Euclidean distance [cells²] from each cell centre to the nearest ``mask`` cell centre
+    (Felzenszwalb & Huttenlocher 2012, "Distance transforms of sampled functions", two 1-D passes);
+    ``g`` int64 (H, W) scratch, ``out`` float64 (H, W); 1e12 where there is no mask cell."""
     H, W = mask.shape
-    big = 30000
-    for y in range(H):
+    inf = 1 << 40
+    for x in range(W):  # pass 1: distance along each column
+        d = inf
+        for y in range(H):
+            d = 0 if mask[y, x] else (d + 1 if d < inf else inf)
+            g[y, x] = d
+        d = inf
+        for y in range(H - 1, -1, -1):
+            d = 0 if mask[y, x] else (d + 1 if d < inf else inf)
+            if d < g[y, x]:
+                g[y, x] = d
+    v = np.empty(W, np.int64)
+    z = np.empty(W + 1, np.float64)
+    for y in range(H):  # pass 2: lower envelope of the parabolas (x - q)² + g(q)² along each row
+        k = -1
+        for q in range(W):
+            gq = g[y, q]
+            if gq >= inf:
+                continue
+            fq = float(gq * gq)
+            while k >= 0:
+                p = v[k]
+                fp = float(g[y, p] * g[y, p])
+                sx = ((fq + q * q) - (fp + p * p)) / (2.0 * (q - p))
+                if sx <= z[k]:
+                    k -= 1
+                else:
+                    break
+            k += 1
+            v[k] = q
+            z[k] = -1e300 if k == 0 else ((fq + q * q) - (float(g[y, v[k - 1]] ** 2) + v[k - 1] * v[k - 1])) / (
+                2.0 * (q - v[k - 1]))
+            z[k + 1] = 1e300
+        if k < 0:
+            for x in range(W):
+                out[y, x] = 1e12
+            continue
+        j = 0
         for x in range(W):
-            if mask[y, x]:
-                out[y, x] = 0
-                continue
-            d = big
-            if y > 0:
-                if out[y - 1, x] + 1 < d:
-                    d = out[y - 1, x] + 1
-                if x > 0 and out[y - 1, x - 1] + 1 < d:
-                    d = out[y - 1, x - 1] + 1
-                if x < W - 1 and out[y - 1, x + 1] + 1 < d:
-                    d = out[y - 1, x + 1] + 1
-            if x > 0 and out[y, x - 1] + 1 < d:
-                d = out[y, x - 1] + 1
-            out[y, x] = d
-    for y in range(H - 1, -1, -1):
-        for x in range(W - 1, -1, -1):
-            d = out[y, x]
-            if d == 0:
-                continue
-            if y < H - 1:
-                if out[y + 1, x] + 1 < d:
-                    d = out[y + 1, x] + 1
-                if x < W - 1 and out[y + 1, x + 1] + 1 < d:
-                    d = out[y + 1, x + 1] + 1
-                if x > 0 and out[y + 1, x - 1] + 1 < d:
-                    d = out[y + 1, x - 1] + 1
-            if x < W - 1 and out[y, x + 1] + 1 < d:
-                d = out[y, x + 1] + 1
-            out[y, x] = d
+            while z[j + 1] < x:
+                j += 1
+            p = v[j]
+            out[y, x] = (x - p) * (x - p) + float(g[y, p] * g[y, p])
 
 
 @njit(**NJIT)
-def free_radius_code(mask, dist, code):
-    """Fill ``code`` (H+2, W+2): 0 on ``mask``, 255 on the frame, else ``1 + min(D∞ − 2, 253)``.
+def free_radius_code(mask, g, d2, code):
+    """Fill ``code`` (H+2, W+2): 0 on ``mask``, 255 on the frame, else ``1 + min(⌊D − √2⌋, 253)``.
 
-    With ``D∞`` the chessboard distance between cell centres, every point of the cell is at L∞ distance
-    ≥ ``D∞ − 1`` from every point of a mask cell; a jump of Euclidean length ``D∞ − 2`` moves less than that
-    in L∞, so it never enters a mask cell.
+    ``D`` is the exact Euclidean distance between cell centres to the nearest mask cell: every point of the
+    cell is farther than ``D − √2`` from every point of a mask cell, so a jump of that length [cells] never
+    enters one (the free radius of :func:`dyngrid.grid.distance.skip_field`).
     """
-    chessboard_distance(mask, dist)
+    squared_distance(mask, g, d2)
     H, W = mask.shape
     code[:, :] = 255
+    s2 = math.sqrt(2.0)
     for y in range(H):
         for x in range(W):
             if mask[y, x]:
                 code[y + 1, x + 1] = 0
             else:
-                r = dist[y, x] - 2
+                r = int(math.floor(math.sqrt(d2[y, x]) - s2 - 1e-6))
                 if r < 0:
                     r = 0
                 elif r > 253:
@@ -103,7 +116,7 @@ def free_radius_code(mask, dist, code):
                 code[y + 1, x + 1] = 1 + r
 
 
-@njit(**NJIT_PARALLEL)
+@njit(**NJIT)
 def maybe_occupied(static_occ, cell_index, pi, shared, keys, pq, occ_thresh, touched, mask):
     """``mask`` (H, W) bool = static occupied ∪ dynamic cells possibly occupied for some particle;
     ``touched`` (D,) = 1 where some particle holds an entry."""
@@ -117,8 +130,7 @@ def maybe_occupied(static_occ, cell_index, pi, shared, keys, pq, occ_thresh, tou
     for k in range(D):
         if shared[k] > occ_thresh or pi[k] > occ_thresh:
             hot[k] = 1
-    # benign races: every writer writes 1
-    for i in prange(keys.shape[0]):
+    for i in range(keys.shape[0]):
         for s in range(keys.shape[1]):
             k = keys[i, s]
             if k >= 0:
@@ -151,19 +163,21 @@ def _belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t):
 
 # ------------------------------------------------------------------------------------------ tracing
 @njit(**NJIT)
-def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, end_idx, record,
+def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, end_idx, record, max_misses,
                keys, pq, tq, touched, i, pi, rate, shared, times, now_t, occ_thresh,
                buf_k, buf_h, stamp, slot_of, nbuf, serial):
     """Trace one beam of particle ``i``.
 
     Returns the ray parameter [cells] of the first cell occupied for the particle (``max_t`` if none).
-    With ``record``, the dynamic stop cells crossed before the end cell ``end_idx`` (flat index) are
+    With ``record``, the first ``max_misses`` dynamic cells *occupied for the particle* that the beam crosses
+    before the end cell ``end_idx`` (flat index) — obstacles it expected where the beam went through — are
     appended to the particle's observation buffer as misses (deduplicated by ``stamp``/``slot_of``), and the
-    trace goes on up to ``t_end``; the trace never passes a static obstacle.  Returns ``(t_hit, nbuf,
+    trace goes on up to ``t_end`` or until they are found; it never passes a static obstacle.  Returns ``(t_hit, nbuf,
     t_static)``, ``t_static`` the parameter of the static obstacle that ended the trace (``max_t`` if none).
     """
     t_hit = max_t
     found = False
+    misses = 0
     if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
         return t_hit, nbuf, max_t
     ix = int(gx)
@@ -189,17 +203,20 @@ def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, end_idx, rec
                 if not found:
                     t_hit = t
                 return t_hit, nbuf, t
-            if not found and _belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t) > occ_thresh:
+            occ = _belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t) > occ_thresh
+            if occ and not found:
                 t_hit = t
                 found = True
-            if record and idx != end_idx and t < t_end:
+            if occ and record and misses < max_misses and idx != end_idx and t < t_end:
+                # the particle expected an obstacle here, the beam went through: a miss
+                misses += 1
                 if stamp[k] != serial:
                     stamp[k] = serial
                     slot_of[k] = nbuf
                     buf_k[nbuf] = k
                     buf_h[nbuf] = 0
                     nbuf += 1
-        if found and (not record or t >= t_end):
+        if found and (not record or t >= t_end or misses >= max_misses):
             return t_hit, nbuf, max_t
         if v > JUMP_MIN and v != 255:
             t += v - 1
@@ -275,14 +292,14 @@ def _apply_observations(keys, pq, tq, i, buf_k, buf_h, nbuf, pi, rate, shared, t
 
 @njit(**NJIT_PARALLEL)
 def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, touched, hmm, times, now_t,
-              occ_thresh, inv_sigma2, c_bz, weigh, update, upd_beam, step, h_o, h_f, store_eps, horizon,
-              n_chunks, out_ll, counts):
+              occ_thresh, inv_sigma2, c_bz, weigh, update, upd_beam, max_misses, step, h_o, h_f, store_eps,
+              horizon, n_chunks, out_ll, counts):
     """Weight and/or map update of every particle in one traversal per beam.
 
     ``weigh``: ``out_ll[i] = Σ_b log BZ(z_b − ẑ_b)`` under the particle's predicted map
     (:func:`dyngrid.sensors.robust.bz_logp`, ``c_bz = d_c²/σ²``; a max-range reading is compared with the
-    expected range truncated at max range).  ``update``: for the beams with ``upd_beam[b]``, the dynamic
-    stop cells crossed before the end point get a miss and the end cell — the cell half a cell beyond the
+    expected range truncated at max range).  ``update``: for the beams with ``upd_beam[b]``, the first
+    ``max_misses`` cells the particle believed occupied on the way get a miss and the end cell — the cell half a cell beyond the
     measured end point, which lies on the obstacle's surface — a hit (max-range readings: misses only);
     each observed cell once per scan, a hit winning; then the HMM correction (:func:`_apply_observations`).
     The weight is computed from the map *before* this scan's update.  ``counts[i]``: live entries after.
@@ -334,13 +351,14 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
                 if not weigh and not rec:
                     continue
                 t, nbuf, t_static = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, end_idx, rec,
-                                     keys, pq, tq, touched, i, pi, rate, shared, times, now_t, occ_thresh,
+                                               max_misses, keys, pq, tq, touched, i, pi, rate, shared, times, now_t, occ_thresh,
                                      buf_k, buf_h, stamp, slot_of, nbuf, i + N * step)
                 if weigh:
                     zhat = geom[3] if t >= max_t else min(t * geom[2], geom[3])
                     acc += bz_logp(z - zhat, inv_sigma2, c_bz)
                 if end_k >= 0 and t_static > t_end - 1.0:
                     # the end cell is observed unless a static obstacle blocks the particle's ray before it
+                    # (a trace that stopped early, after its misses, is taken as unblocked)
                     serial = i + N * step
                     if stamp[end_k] != serial:
                         stamp[end_k] = serial
@@ -383,7 +401,7 @@ def expected_ranges(code, dyn, shape, geom, poses, cos_a, sin_a, keys, pq, tq, t
         for b in range(cos_a.size):
             c = ct * cos_a[b] - st * sin_a[b]
             s = st * cos_a[b] + ct * sin_a[b]
-            t, _, _ = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, max_t, -1, False, keys, pq, tq,
+            t, _, _ = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, max_t, -1, False, 0, keys, pq, tq,
                               touched, i, pi, rate, shared, times, now_t, occ_thresh, dummy_k, dummy_h,
                               dummy_s, dummy_s, 0, -2)
             out[i, b] = geom[3] if t >= max_t else min(t * geom[2], geom[3])

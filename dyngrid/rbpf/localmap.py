@@ -29,11 +29,19 @@ BYTES_PER_SLOT = 4 + 2 + 2
 
 
 @njit(**NJIT)
+def _hash(k, mask):
+    """Multiplicative (Fibonacci) hash of a cell id with an xor-shift, so neighbouring cells spread out."""
+    h = (np.int64(k) * 2654435761) & 0xFFFFFFFF
+    h ^= h >> 15
+    return h & mask
+
+
+@njit(**NJIT)
 def lm_slot(keys, i, k):
     """Slot of cell ``k`` in row ``i`` of ``keys``, or −1 when absent."""
     C = keys.shape[1]
     mask = C - 1
-    h = ((k * 2654435761) >> 7) & mask
+    h = _hash(k, mask)
     for _ in range(C):
         kk = keys[i, h]
         if kk == k:
@@ -52,7 +60,7 @@ def lm_put(keys, pq, tq, i, k, p, step):
     """
     C = keys.shape[1]
     mask = C - 1
-    h = ((k * 2654435761) >> 7) & mask
+    h = _hash(k, mask)
     first_tomb = -1
     for _ in range(C):
         kk = keys[i, h]
@@ -124,7 +132,7 @@ def lm_compact(keys, pq, tq, i, now_step, times, horizon, keep_max, scratch_k, s
 def _put_raw(keys, pq, tq, i, k, pqv, tqv):
     C = keys.shape[1]
     mask = C - 1
-    h = ((k * 2654435761) >> 7) & mask
+    h = _hash(k, mask)
     while keys[i, h] != EMPTY:
         h = (h + 1) & mask
     keys[i, h] = k
