@@ -87,7 +87,7 @@ class LearnOptions:
     unobserved_occupancy: float | None = None
     unobserved_rate: float = 0.0
     max_iter: int = 500
-    tol: float = 1e-4
+    tol: float = 1e-3
     learn_observation: bool = False
     observation_prior: float = 20.0
 
@@ -249,15 +249,13 @@ def em_cell(times, hits, q_e, q_x, p0, h_o, h_f, alpha, beta, max_iter, tol, fbu
     it = 0
     prev = -np.inf
     K = times.shape[0]
-    n_hit = 0.0
-    for k in range(K):
-        if hits[k]:
-            n_hit += 1.0
+    converged = False
     for it in range(1, max_iter + 1):
         ll, n01, n10, t0, t1, gam, g_occ, g_oh, g_fh = em_estep(times, hits, q_e, q_x, p0, h_o, h_f, fbuf,
                                                                  obuf)
         obj = _objective(ll, q_e, q_x, h_o, h_f, alpha, beta, kappa, h_o0, h_f0)
         if obj - prev < tol:
+            converged = True
             break
         prev = obj
         q_e = (n01 + alpha) / (t0 + beta)
@@ -270,8 +268,11 @@ def em_cell(times, hits, q_e, q_x, p0, h_o, h_f, alpha, beta, max_iter, tol, fbu
             ho = min(max(ho, hf + 0.1), 0.999)
             h_o = ho
             h_f = hf
-    ll, n01, n10, t0, t1, gam, g_occ, g_oh, g_fh = em_estep(times, hits, q_e, q_x, p0, h_o, h_f, fbuf, obuf)
-    obj = _objective(ll, q_e, q_x, h_o, h_f, alpha, beta, kappa, h_o0, h_f0)
+    if not converged:
+        # max_iter reached: evaluate the last update
+        ll = em_estep(times, hits, q_e, q_x, p0, h_o, h_f, fbuf, obuf)[0]
+        obj = _objective(ll, q_e, q_x, h_o, h_f, alpha, beta, kappa, h_o0, h_f0)
+    # on a normal stop the parameters are those of the last E-step (the one that showed convergence)
     return q_e, q_x, p0, h_o, h_f, fbuf[K - 1], obj, it
 
 
