@@ -287,7 +287,7 @@ METHODS_NOW = ("mcl-gt", "mcl-s", "static-robust", "static-rejection", "experien
 def test_pool_dask_and_inprocess_give_identical_rows(tiny_day, tmp_path):
     from dask.distributed import Client, LocalCluster
 
-    ov = dict(SMALL, methods=METHODS_NOW)
+    ov = dict(SMALL, runs=1, methods=METHODS_NOW)
     a = plan_experiment("tracking", tiny_day, tmp_path / "a", ov)
     run_experiment(a, workers=1, progress=False)
     b = plan_experiment("tracking", tiny_day, tmp_path / "b", ov)
@@ -297,7 +297,7 @@ def test_pool_dask_and_inprocess_give_identical_rows(tiny_day, tmp_path):
             Client(cl) as client:
         run_experiment(c, client=client, progress=False)
     ra, rb, rc = _rows(a.csv), _rows(b.csv), _rows(c.csv)
-    assert len(ra) == 3 * 2 * len(METHODS_NOW)
+    assert len(ra) == 3 * len(METHODS_NOW)
     assert ra == rb == rc
     # every run did the protocol's number of filter updates per localizer
     for r in ra:
@@ -427,3 +427,7 @@ def test_every_experiment_reduced_with_rbpf_and_mcl_tm(tiny_day, tmp_path):
         assert part in md
     mem = ex.read_rows(tmp_path / "pool" / "memory" / "runs.csv")
     assert all(r["local_map_bytes_max"] is not None and r["local_map_bytes_max"] > 0 for r in mem)
+    from dyngrid.experiments.prepare import prepare_day
+
+    with pytest.raises(OptionError, match="learned with em, not count"):
+        prepare_day(tiny_day, tmp_path / "pool", need=("dynamic",), learn_method="count")

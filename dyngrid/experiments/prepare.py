@@ -309,6 +309,10 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
             say(f"dynamic grid without {s.name}: learned ({learn_method}) on {len(others)} sessions in "
                 f"{time.perf_counter() - tic:.1f} s -> {p}")
         if rec.has(f"dynamic/{s.name}", p):
+            made = rec.doc["artifacts"][f"dynamic/{s.name}"].get("method")
+            if "dynamic" in need and made is not None and made != learn_method:
+                raise OptionError(f"the cached dynamic grid {p} was learned with {made}, not {learn_method}; "
+                                  "use another --out (or --learn " + made + ")")
             dynamic.append((s.name, str(p)))
 
     return PreparedDay(str(Path(data_dir)), sha, day, static_map, mcl_s, tuple(gt_maps), tuple(dynamic),

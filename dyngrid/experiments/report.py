@@ -229,6 +229,7 @@ def _fig13(results, rows, tracking_rows):
             rb_fail = 1.0 - float(np.mean([bool(r.get(col)) for r in rb]))
         if ns.size:
             ax.plot(ns, 100 * fail, "o-", label="Experience map")
+            ax.set_xticks(ns)
         if rb_fail is not None:
             ax.axhline(100 * rb_fail, color="C3", ls="--", label="RBPF-HMM")
         ax.set_ylabel("failure [%]")
