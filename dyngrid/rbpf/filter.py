@@ -70,7 +70,8 @@ class RBPFConfig:
         Prior-map beliefs of dynamic cells are clipped to ``[prior_clip, 1 − prior_clip]``: a trinary map
         says 0 or 1, and a belief of exactly 0 or 1 could never be corrected by observations.
     map_beams : int or None
-        Beams used for the map update (evenly spread over those given); None: all.
+        Beams used for the map update (evenly spread over those given; default 60, like AMCL's max_beams);
+        None: all.
     max_misses : int
         Per beam, at most this many cells the particle believed occupied but the beam went through get a
         miss (the nearest ones; the beam's own end cell gets the hit).
@@ -89,7 +90,7 @@ class RBPFConfig:
     rate_threshold: float = 1e-6
     prior: str = "map"
     prior_clip: float = 0.02
-    map_beams: int | None = None
+    map_beams: int | None = 60
     max_misses: int = 3
 
     def __post_init__(self):

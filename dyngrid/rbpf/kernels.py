@@ -150,8 +150,10 @@ def cell_belief(keys, pq, tq, i, k, pi, rate, shared, times, now_t):
     if s < 0:
         return shared[k]
     p = pq[i, s] / PQ_SCALE
-    dt = now_t - times[tq[i, s]]
-    return pi[k] + (p - pi[k]) * math.exp(-rate[k] * dt)
+    x = rate[k] * (now_t - times[tq[i, s]])
+    # exp(-x) to 2nd order when x is small (rates of 1/hours over a session): error below x³/6 < 2e-10
+    lam = 1.0 - x + 0.5 * x * x if x < 1e-3 else math.exp(-x)
+    return pi[k] + (p - pi[k]) * lam
 
 
 @njit(**NJIT)
@@ -300,7 +302,7 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
     (:func:`dyngrid.sensors.robust.bz_logp`, ``c_bz = d_c²/σ²``; a max-range reading is compared with the
     expected range truncated at max range).  ``update``: for the beams with ``upd_beam[b]``, the first
     ``max_misses`` cells the particle believed occupied on the way get a miss and the end cell — the cell half a cell beyond the
-    measured end point, which lies on the obstacle's surface — a hit (max-range readings: misses only);
+    measured end point, which lies on the obstacle's surface — a hit (max-range readings update nothing);
     each observed cell once per scan, a hit winning; then the HMM correction (:func:`_apply_observations`).
     The weight is computed from the map *before* this scan's update.  ``counts[i]``: live entries after.
     """
@@ -335,7 +337,8 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
                 c = ct * cos_a[b] - stn * sin_a[b]
                 s = stn * cos_a[b] + ct * sin_a[b]
                 z = ranges[b]
-                rec = update and upd_beam[b]
+                # no-return readings say little about a particle's cells and would trace to the border
+                rec = update and upd_beam[b] and z < geom[3]
                 t_end = max_t
                 end_idx = -1
                 end_k = -1
