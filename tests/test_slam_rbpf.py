@@ -1,0 +1,100 @@
+"""RBPF grid SLAM: copy-on-write tile maps against dense oracles, matcher, planted loop, reproducibility."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from naive_slam import loop_log  # noqa: E402
+
+from dyngrid.metrics.ate import ate  # noqa: E402
+from dyngrid.slam.rbpf import (RBPFOptions, TileMaps, _hill_climb, _scan_cells,  # noqa: E402
+                               rbpf_slam)
+
+ANG = np.radians(np.arange(-90.0, 90.0, 1.0))
+
+
+def _dense_apply(grid, cells, delta, lmin, lmax):
+    for c in cells:  # one at a time: the same cell can occur twice in a scan
+        iy, ix = divmod(int(c), grid.shape[1])
+        grid[iy, ix] = np.clip(grid[iy, ix] + delta, lmin, lmax)
+
+
+def test_tile_maps_match_dense_oracle_through_resampling():
+    rng = np.random.default_rng(0)
+    ang = ANG[::4]
+    opt = RBPFOptions(resolution=0.1, tile=8)
+    W = H = 200
+    maps = TileMaps(4, (-10.0, -10.0), W, H, opt.resolution, opt.tile)
+    dense = [np.zeros((H, W), np.float32) for _ in range(4)]
+    buf = np.empty(ANG.size * 400, dtype=np.int64)
+    for step in range(12):
+        for p in range(4):
+            pose = np.array([rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-3, 3)])
+            r = rng.uniform(0.5, 8.0, ang.size)
+            r[rng.random(ang.size) < 0.1] = 30.0  # no-return beams
+            maps.integrate(p, pose, ang, r, 30.0, opt, buf)
+            nm, hits = _scan_cells(pose, ang, r, 30.0, -10.0, -10.0, 1 / opt.resolution, W, H, buf)
+            _dense_apply(dense[p], buf[:nm].copy(), opt.l_free, opt.l_min, opt.l_max)
+            _dense_apply(dense[p], hits, opt.l_occ, opt.l_min, opt.l_max)
+        if step % 3 == 2:
+            idx = rng.integers(0, 4, 4)
+            maps.resample(idx)
+            dense = [dense[i].copy() for i in idx]
+        for p in range(4):
+            np.testing.assert_allclose(maps.full(p), dense[p], atol=1e-5)
+    # reference counts are consistent: every tile referenced exactly refcount times
+    used = maps.directory[maps.directory >= 0]
+    counts = np.bincount(used, minlength=maps.refcount.size)
+    np.testing.assert_array_equal(counts, maps.refcount)
+    # sharing saves memory: fewer tiles than one private copy per particle
+    assert maps.tiles_in_use() <= used.size
+
+
+def test_hill_climb_recovers_planted_offset():
+    opt = RBPFOptions(resolution=0.05, tile=16)
+    maps = TileMaps(1, (-10.0, -10.0), 400, 400, opt.resolution, opt.tile)
+    buf = np.empty(ANG.size * 800, dtype=np.int64)
+    log, truth = loop_log(seed=1, laps=1)
+    angles = log.laser.angles
+    # a map from exact poses of the first 40 scans (shifted into the grid)
+    for k in range(0, 40, 2):
+        pose = truth[k] - [10.0, 6.0, 0.0]
+        maps.integrate(0, pose, angles, log.ranges[k], 30.0, opt, buf)
+    from dyngrid.slam.scanmatch import scan_points
+    rng = np.random.default_rng(2)
+    errs = []
+    for k in range(1, 40, 4):
+        true = truth[k] - [10.0, 6.0, 0.0]
+        start = true + [rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(-0.05, 0.05)]
+        pts = scan_points(log.ranges[k], angles, 30.0)[::2]
+        xs, best, _ = _hill_climb(maps.pool, maps.directory[0], maps.tile, maps.width, maps.height,
+                                  maps.origin[0], maps.origin[1], opt.resolution, pts, start, opt.sigma,
+                                  opt.occ_logodds, opt.kernel, 0.05, 0.05, 6)
+        errs.append(np.hypot(*(xs[:2] - true[:2])))
+    assert np.median(errs) < 0.03
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return loop_log(seed=0)
+
+
+def test_rbpf_planted_loop_and_reproducible(sim):
+    log, truth = sim
+    opt = RBPFOptions(particles=4)
+    res = rbpf_slam(log, opt, seed=3)
+    a = ate(log.timestamps, res.poses, log.timestamps, truth)
+    a_odom = ate(log.timestamps, log.odom, log.timestamps, truth)
+    assert a_odom.rmse > 0.5
+    assert a.rmse < 0.1, a.rmse
+    assert res.stats["updates"] == len(res.update_scans) - 1
+    gm = res.gridmap()
+    assert gm.occupied_mask().sum() > 500
+    again = rbpf_slam(log.subset(slice(0, 120)), opt, seed=3)
+    again2 = rbpf_slam(log.subset(slice(0, 120)), opt, seed=3)
+    np.testing.assert_array_equal(again.poses, again2.poses)
+    other = rbpf_slam(log.subset(slice(0, 120)), opt, seed=4)
+    assert not np.array_equal(other.poses, again.poses)
