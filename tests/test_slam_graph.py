@@ -14,14 +14,8 @@ from dyngrid.geometry import ominus  # noqa: E402
 from dyngrid.metrics.ate import ate  # noqa: E402
 from dyngrid.slam.graph import GraphSlamOptions, graph_slam  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
-def _data_dir():
-    for d in (Path("/work/shared/data"), ROOT.parent / "shared" / "data"):
-        if d.is_dir():
-            return d
-    return None
 
 
 @pytest.fixture(scope="module")
@@ -91,10 +85,8 @@ def test_cli_slam_and_evaluate(tmp_path, sim):
 @pytest.mark.slow
 @pytest.mark.data
 @pytest.mark.parametrize("name,limit", [("intel-lab/intel", 0.031), ("fr079/fr079", 0.056)])
-def test_real_data_relation_error(name, limit):
-    d = _data_dir()
-    if d is None:
-        pytest.skip("shared data not found")
+def test_real_data_relation_error(name, limit, shared_data):
+    d = shared_data
     from dyngrid.io.carmen import read_scanlog
     from dyngrid.io.relations import read_relations
     from dyngrid.metrics.relations import relation_error

@@ -98,3 +98,38 @@ def test_rbpf_planted_loop_and_reproducible(sim):
     np.testing.assert_array_equal(again.poses, again2.poses)
     other = rbpf_slam(log.subset(slice(0, 120)), opt, seed=4)
     assert not np.array_equal(other.poses, again.poses)
+
+
+def test_cli_slam_rbpf(tmp_path, sim):
+    from dyngrid.cli.main import main
+    from dyngrid.io.carmen import write_scanlog
+    from dyngrid.io.tum import read_tum
+
+    log, truth = sim
+    logp = tmp_path / "sim.log"
+    write_scanlog(logp, log.subset(slice(0, 60)))
+    out = tmp_path / "r.tum"
+    assert main(["slam", str(logp), "--method", "rbpf", "--particles", "3", "--out", str(out),
+                 "--stats", str(tmp_path / "s.json")]) == 0
+    t, p = read_tum(out)
+    assert len(t) == 60 and np.all(np.isfinite(p))
+    assert main(["slam", str(logp), "--method", "rbpf", "--particles", "0", "--out", str(out)]) == 1
+
+
+
+
+@pytest.mark.slow
+@pytest.mark.data
+@pytest.mark.parametrize("name,limit", [("intel-lab/intel", 0.070), ("fr079/fr079", 0.061)])
+def test_real_data_rbpf_at_least_gmapping(name, limit, shared_data):
+    """Kümmerle et al. 2009 report GMapping at 0.070 m (Intel) and 0.061 m (fr079); 30 particles."""
+    d = shared_data
+    from dyngrid.io.carmen import read_scanlog
+    from dyngrid.io.relations import read_relations
+    from dyngrid.metrics.relations import relation_error
+
+    log = read_scanlog(d / f"{name}.clf.bz2")
+    res = rbpf_slam(log, RBPFOptions(particles=30), seed=0)
+    err = relation_error(log.timestamps, res.poses, read_relations(d / f"{name}.relations"))
+    assert err.trans_mean <= limit
+    assert res.stats["t_total"] < float(log.timestamps[-1] - log.timestamps[0])
