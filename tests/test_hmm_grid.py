@@ -243,3 +243,28 @@ def test_cli_learn_bad_input(tmp_path: Path, capsys):
     bad.write_bytes((tmp_path / "x.npz").read_bytes()[:100])
     with pytest.raises(InputError, match="bad.npz"):
         show_dynamic(bad, tmp_path / "bad.png")
+
+
+def test_without_sessions_equals_tracing_the_rest_again():
+    from dyngrid.hmm.learn import LearnOptions, learn_rates
+
+    logs = [session_log(k, 1e6 + 3600.0 * k, k in (1, 2)) for k in range(4)]
+    for k, log in enumerate(logs):
+        log.source = f"/d/s{k}.log"
+    g = GridGeometry(70, 50, 0.1, -0.5, -0.5)
+    full = collect_observations(logs, g)
+    direct = collect_observations([logs[0], logs[2], logs[3]], g)
+    loo = full.without(["s1.log"])
+    np.testing.assert_array_equal(loo.cell_offsets, direct.cell_offsets)
+    np.testing.assert_array_equal(loo.hit, direct.hit)
+    np.testing.assert_array_equal(loo.scan_times[loo.scan], direct.scan_times[direct.scan])
+    assert loo.last_time == direct.last_time
+    # dropping the last session moves the end of the data
+    assert full.without([3]).last_time == logs[2].timestamps[-1]
+    for method in ("em", "count"):
+        a = learn_rates(loo, LearnOptions(method=method))
+        b = learn_rates(direct, LearnOptions(method=method))
+        np.testing.assert_allclose(a.entry_rate, b.entry_rate, rtol=1e-12)
+        np.testing.assert_allclose(a.occupancy, b.occupancy, rtol=1e-12)
+    with pytest.raises(Exception, match="no session"):
+        full.without(["s9"])

@@ -406,7 +406,7 @@ def learn_rates(obs, options: LearnOptions | None = None, prior_occupancy=None) 
     cell_ids = cell_ids[np.random.default_rng(0).permutation(cell_ids.size)]
     alpha = opt.prior_rate * opt.prior_time
     beta = opt.prior_time
-    last_time = float(obs.scan_times.max()) if obs.scan_times.size else 0.0
+    last_time = obs.last_time
     n = cell_ids.size
     qe = np.empty(n)
     qx = np.empty(n)

@@ -80,6 +80,40 @@ class CellObservations:
         s = self.scan[sl]
         return self.scan_times[s], self.hit[sl], self.scan_session[s]
 
+    @property
+    def last_time(self) -> float:
+        """End of the data [s]: the last scan of the last session kept."""
+        if self.sessions:
+            return float(max(s.t_end for s in self.sessions))
+        return float(self.scan_times[self.scan].max()) if self.scan.size else 0.0
+
+    def without(self, sessions) -> "CellObservations":
+        """The same records minus those of some sessions (leave-one-out without ray tracing again).
+
+        ``sessions``: session indices or names (``Session.name``, its file name or stem).  Learning on the
+        result equals learning on the remaining logs traced afresh.
+        """
+        drop = set()
+        for item in sessions:
+            for k, s in enumerate(self.sessions):
+                name = str(s.name)
+                base = name.replace("\\", "/").rsplit("/", 1)[-1]
+                if item == k or item in (name, base, base.split(".")[0]):
+                    drop.add(k)
+                    break
+            else:
+                raise OptionError(f"no session {item!r} among {[s.name for s in self.sessions]}")
+        if not drop:
+            return self
+        keep_scan = ~np.isin(self.scan_session, np.fromiter(drop, dtype=np.int32))
+        keep = keep_scan[self.scan]
+        cs = np.zeros(keep.size + 1, dtype=np.int64)
+        np.cumsum(keep, out=cs[1:])
+        offsets = cs[self.cell_offsets]  # kept records before each cell's start
+        infos = [s for k, s in enumerate(self.sessions) if k not in drop]
+        return CellObservations(self.geometry, offsets, self.scan[keep], self.hit[keep], self.scan_times,
+                                self.scan_session, infos)
+
     @classmethod
     def from_sequences(cls, geometry: GridGeometry, cells, times, hits, sessions=None) -> "CellObservations":
         """Build from explicit records (for planted-parameter tests and synthetic data): one scan per record.
