@@ -301,3 +301,16 @@ def test_own_occupancy_mask():
     assert rc.cast_rays(0.25, 2.0, 0.0) == pytest.approx(3.25)
     with pytest.raises(InputError):
         RayCaster(m, occupied=np.zeros((3, 3), bool))
+
+
+@pytest.mark.parametrize("bearing", [5e-324, -5e-324, 1e-310, math.pi / 2 + 5e-324])
+@pytest.mark.parametrize("method", ["exact", "dda"])
+def test_subnormal_direction_terminates(bearing, method):
+    """A start on a grid line with a subnormal direction component once gave 0·inf = NaN and never ended."""
+    prob = np.zeros((12, 3), np.float32)
+    prob[6, :] = 1.0
+    m = GridMap(prob, 0.1, (0.5, -1.0, 0.0))
+    x, y = 0.5 + 0.1 * 1.3, -1.0  # on the map's bottom edge (a grid line)
+    got = RayCaster(m, max_range=5.0, method=method).cast([[x, y, bearing]], [0.0])[0, 0]
+    ref = naive_cast(m.occupied_mask(0.6), m.origin, 0.1, 5.0, x, y, math.cos(bearing), math.sin(bearing))
+    assert abs(got - ref) <= ATOL
