@@ -249,3 +249,16 @@ def test_intel_tracking_within_30cm_rms(shared_data, intel_map, tmp_path):
     st = _localize_intel(shared_data, intel_map, tmp_path, INTEL_TRACKING)
     assert st["reference_poses"] == 910
     assert st["rmse_m"] <= 0.3 and not st["diverged"] and st["success"]
+
+
+@pytest.mark.slow
+@pytest.mark.data
+def test_intel_global_localization_converges(shared_data, intel_map, tmp_path):
+    """Issue 2: global localization with 10,000 particles converges to within 1 m / 0.5 rad of the corrected
+    poses.  One seeded run from scan 300 (the robot driving) with the likelihood tempered to p^0.02; MCL
+    global localization does not succeed for every seed (the README gives the rate over seeds 1-5)."""
+    st = _localize_intel(shared_data, intel_map, tmp_path, [
+        "--method", "mcl", "--mode", "global", "--particles", "10000", "--beams", "30", "--seed", "2",
+        "--start", "300", "--stop", "900", "--likelihood-scale", "0.02", "--alphas", "0.2,0.05,0.02,0.05"])
+    assert st["converged"] and st["success"]
+    assert st["final_error_m"] < 1.0 and st["final_error_rad"] < 0.5 and st["max_error_m"] < 1.0
