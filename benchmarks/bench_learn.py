@@ -17,6 +17,7 @@ shared), and checks the learned map against the simulator's truth from ``manifes
 Usage::
 
     python benchmarks/bench_learn.py [--data DIR] [--seed 0] [--methods em,count] [--json OUT.json]
+                                     [--h-o 0.9 --h-f 0.1] [--png FIG.png]
 
 Without ``--data`` it simulates the day first (``dyngrid simulate parking-lot``, 12 sessions) into a temporary
 directory.  Writes JSON (default ``benchmarks/results/bench_learn.json``) and prints a summary.
@@ -120,6 +121,8 @@ def main(argv=None) -> int:
     ap.add_argument("--methods", default="em,count")
     ap.add_argument("--json", default=str(Path(__file__).resolve().parent / "results" / "bench_learn.json"))
     ap.add_argument("--png", default=None, help="draw the EM result to this PNG")
+    ap.add_argument("--h-o", type=float, default=0.9, help="P(hit | occupied) of the learner (default 0.9)")
+    ap.add_argument("--h-f", type=float, default=0.1, help="P(hit | free) of the learner (default 0.1)")
     args = ap.parse_args(argv)
 
     from dyngrid.grid.traversal import GridGeometry
@@ -129,7 +132,10 @@ def main(argv=None) -> int:
     from dyngrid.io.carmen import read_scanlog
     from dyngrid.io.mapserver import load_map
 
-    report = {"machine": {"cpus": os.cpu_count(), "load_avg_start": os.getloadavg()}}
+    report = {"machine": {"cpus": os.cpu_count(), "load_avg_start": os.getloadavg()},
+              "command": " ".join(["python", "benchmarks/bench_learn.py"] + list(argv if argv is not None
+                                                                                 else sys.argv[1:])),
+              "options": {"h_o": args.h_o, "h_f": args.h_f, "seed": args.seed}}
     if args.data is None:
         tmp = tempfile.mkdtemp(prefix="dyngrid-lot-")
         from dyngrid.cli.main import main as cli
@@ -156,7 +162,7 @@ def main(argv=None) -> int:
                   records=obs.num_records, cells=geom.num_cells, resolution=geom.resolution,
                   read_s={"wall": w_read, "cpu": c_read}, trace_s={"wall": w_tr, "cpu": c_tr})
     for method in args.methods.split(","):
-        opt = LearnOptions(method=method)
+        opt = LearnOptions(method=method, h_o=args.h_o, h_f=args.h_f)
         res, w, c = timed(learn_rates, obs, opt, static.prob)
         dg = from_learn_result(res, geom, opt, origin=static.origin)
         seen = res.observed > 0
