@@ -63,7 +63,9 @@ class RBPFConfig:
     memory_budget : float
         Bytes for all local maps together when ``capacity`` is None.
     rate_threshold : float
-        Cells with entry + exit rate above this [1/s] are dynamic (per-particle state).
+        Cells whose stationary flip rate ``q_e·q_x/(q_e + q_x)`` exceeds this [1/s] and whose stationary
+        occupancy lies in [0.01, 0.99] are dynamic (per-particle state), as
+        :meth:`dyngrid.hmm.dynamic_grid.DynamicGrid.dynamic_mask` (default: one cycle per ~28 h).
     prior : {"map", "stationary"}
         Shared belief at the start: the prior map m0 (the paper: the MCL-S map) or the stationary map.
     prior_clip : float
@@ -87,7 +89,7 @@ class RBPFConfig:
     mix_eps: float = 0.01
     capacity: int | None = None
     memory_budget: float = 24e6
-    rate_threshold: float = 1e-6
+    rate_threshold: float = 1e-5
     prior: str = "map"
     prior_clip: float = 0.02
     map_beams: int | None = 60
@@ -117,10 +119,12 @@ class SharedBelief:
         Learned rates of the dynamic grid (same grid as ``prior_map``).
     stationary : (H, W) array, optional
         Stationary occupancy (default ``q_e / (q_e + q_x)``).
+    dynamic : (H, W) bool array, optional
+        Which cells are dynamic (default: the flip-rate rule of :class:`RBPFConfig`).
     """
 
     def __init__(self, prior_map: GridMap, entry_rate, exit_rate, stationary=None,
-                 config: RBPFConfig = RBPFConfig(), source: str | None = None):
+                 config: RBPFConfig = RBPFConfig(), source: str | None = None, dynamic=None):
         qe = np.asarray(entry_rate, dtype=np.float64)
         qx = np.asarray(exit_rate, dtype=np.float64)
         if qe.shape != prior_map.shape or qx.shape != prior_map.shape:
@@ -133,9 +137,18 @@ class SharedBelief:
             pi = np.where(rate > 0, qe / np.where(rate > 0, rate, 1.0), 0.0)
         if stationary is not None:
             pi = np.where(np.isfinite(stationary), np.asarray(stationary, dtype=np.float64), pi)
+        self.num_cells = int(qe.size)
         self.shape = prior_map.shape
         self.geom_map = prior_map
-        dynamic = rate > config.rate_threshold
+        if dynamic is None:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                flip = np.where(rate > 0, qe * qx / np.where(rate > 0, rate, 1.0), 0.0)
+            dynamic = (flip > config.rate_threshold) & (pi >= 0.01) & (pi <= 0.99)
+        else:
+            dynamic = np.asarray(dynamic, dtype=bool)
+            if dynamic.shape != prior_map.shape:
+                raise InputError(f"dynamic mask has shape {dynamic.shape}, the map {prior_map.shape}", source,
+                                 field="dynamic")
         self.dynamic = dynamic
         self.cell_index = np.flatnonzero(dynamic.ravel())  # dynamic id -> flat (iy*W+ix)
         self.num_dynamic = int(self.cell_index.size)
