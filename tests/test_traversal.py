@@ -106,6 +106,10 @@ def test_walk_examples():
     assert cells.tolist() == [0, 1]
     # entirely outside
     assert run_walk((-3.0, -1.0), (20.0, -2.0), 10, 10, True).size == 0
+    # degenerate segments on the grid's edge and corner (found by hypothesis): no runaway walk
+    assert run_walk((20.0, 0.0), (20.0, 0.0), 20, 17, False).tolist() == [19]
+    assert len(run_walk((20.0, 2.5), (20.0, 9.5), 20, 17, True)) <= 8
+    assert len(run_walk((3.5, 17.0), (9.5, 17.0), 20, 17, True)) <= 7
     # diagonal 45° from a cell centre: 4-connected, 2 cells per diagonal step except at the start
     cells = run_walk((0.5, 0.5), (3.5, 3.5), 10, 10, False)
     assert len(cells) == 6 and cells[0] == 0

@@ -178,10 +178,16 @@ def walk_cells(gx0: float, gy0: float, gx1: float, gy1: float, width: int, heigh
             go_x = True
         else:
             go_x = t_mx <= t_my
+        # a step that cannot approach the end cell only happens for segments lying on the grid's edge
+        # (the start cell was pulled into the grid): the walk is over
         if go_x:
+            if (ix_end - ix) * step_x <= 0:
+                break
             ix += step_x
             t_mx += t_dx
         else:
+            if (iy_end - iy) * step_y <= 0:
+                break
             iy += step_y
             t_my += t_dy
     return n
