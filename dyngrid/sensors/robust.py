@@ -30,10 +30,19 @@ def bz_logp(d, inv_sigma2, c):
     """``log(exp(−d²/σ²) + exp(−c))`` for residual ``d`` [m], ``inv_sigma2 = 1/σ²`` [1/m²], ``c = d_c²/σ²``."""
     s = d * d * inv_sigma2
     g = s - c
-    # log1p(exp(−40)) = 4e-18: below the resolution of any sum of beams, so skip the two calls
-    if g < 0.0:
-        return -s if g < -40.0 else -s + math.log1p(math.exp(g))
-    return -c if g > 40.0 else -c + math.log1p(math.exp(-g))
+    if g > 0.0:
+        g = -g
+        base = -c
+    else:
+        base = -s
+    # log1p(exp(g)) with g <= 0: below e^-40 = 4e-18 it is lost in any sum; below e^-20 = 2e-9 it equals
+    # exp(g) up to exp(g)²/2 < 2e-18 (the log1p call is skipped)
+    if g < -40.0:
+        return base
+    e = math.exp(g)
+    if g < -20.0:
+        return base + e
+    return base + math.log1p(e)
 
 
 def bz_log_likelihood(residual, sigma: float, d_c: float = 1.0) -> np.ndarray:
