@@ -68,7 +68,7 @@ _INF = np.inf
 
 # --------------------------------------------------------------------------------------------- kernels
 @njit(inline="always", **NJIT)
-def _inverse(c):
+def safe_inverse(c):
     """``1/c``, but ``±1e300`` instead of ``±inf`` for ``|c| < 1e-300`` (0 for ``c = 0``).
 
     A subnormal direction component (a bearing of 5e-324 rad) would make ``(b − g)·(1/c)`` = ``0·inf`` = NaN
@@ -111,8 +111,8 @@ def cast_cells_dda(occ, gx, gy, c, s, max_t):
         return 0.0
     stepx = 1 if c > 0.0 else (-1 if c < 0.0 else 0)
     stepy = 1 if s > 0.0 else (-1 if s < 0.0 else 0)
-    invx = _inverse(c)
-    invy = _inverse(s)
+    invx = safe_inverse(c)
+    invy = safe_inverse(s)
     # next grid lines crossed (floats holding integers); t = (b − g)/u computed afresh at every crossing
     bx = ix + (1.0 if stepx > 0 else 0.0)
     by = iy + (1.0 if stepy > 0 else 0.0)
@@ -146,8 +146,8 @@ def _exact_start(stride, gx, gy, c, s):
     idx = np.uint64((iy + 1) * stride + ix + 1)
     stepx = 1 if c > 0.0 else (-1 if c < 0.0 else 0)
     stepy = 1 if s > 0.0 else (-1 if s < 0.0 else 0)
-    invx = _inverse(c)
-    invy = _inverse(s)
+    invx = safe_inverse(c)
+    invy = safe_inverse(s)
     # next grid lines crossed, as floats holding integers; crossing parameters come from them directly
     bx = ix + (1.0 if stepx > 0 else 0.0)
     by = iy + (1.0 if stepy > 0 else 0.0)
