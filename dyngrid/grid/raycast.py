@@ -352,7 +352,8 @@ def ray_direction(ct, st, ca, sa):
 def cast_batch_exact(code, geom, poses, cos_a, sin_a, out):
     """Cast all beams from all poses into ``out`` (N, B) [m] by the exact method; ``prange`` over poses.
 
-    Beams ``j`` and ``j + ⌈B/2⌉`` are traversed as a pair (:func:`cast_cells_exact_pair`).
+    Neighbouring beams ``2k`` and ``2k+1`` are traversed as a pair (:func:`cast_cells_exact_pair`): their
+    paths are similar in length (short tails) and share cache lines.
 
     Parameters
     ----------
@@ -378,8 +379,9 @@ def cast_batch_exact(code, geom, poses, cos_a, sin_a, out):
         gy = (poses[i, 1] - geom[1]) * inv
         ct = math.cos(poses[i, 2])
         st = math.sin(poses[i, 2])
-        for j in range(half):
-            k = j + half
+        for jj in range(half):
+            j = 2 * jj
+            k = j + 1
             c1, s1 = ray_direction(ct, st, cos_a[j], sin_a[j])
             if k < nb:
                 c2, s2 = ray_direction(ct, st, cos_a[k], sin_a[k])

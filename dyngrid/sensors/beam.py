@@ -222,9 +222,10 @@ def beam_loglik_fused(code, geom, prm, poses, z, cos_a, sin_a, out):
         ct = math.cos(poses[i, 2])
         st = math.sin(poses[i, 2])
         acc = 0.0
-        # beams j and j + half traversed as a pair (see cast_cells_exact_pair)
-        for j in range(half):
-            k = j + half
+        # neighbouring beams 2m and 2m+1 traversed as a pair (see cast_cells_exact_pair)
+        for m in range(half):
+            j = 2 * m
+            k = j + 1
             c1, s1 = ray_direction(ct, st, cos_a[j], sin_a[j])
             if k < nb:
                 c2, s2 = ray_direction(ct, st, cos_a[k], sin_a[k])
