@@ -243,8 +243,8 @@ def cast_cells_exact(flat, stride, gx, gy, c, s, max_t):
 def cast_cells_exact_pair(flat, stride, gx, gy, c1, s1, c2, s2, max_t):
     """Two rays from the same start point, traversed in lock step: ``(t1, t2)`` as :func:`cast_cells_exact`.
 
-    Interleaving two independent traversals lets the CPU overlap their memory loads and branch
-    resolution (each alone is latency-bound): about 1.3× the rays per second of one at a time.
+    Interleaving independent traversals lets the CPU overlap their memory loads and branch resolution
+    (each alone is latency-bound): about 1.3× the rays per second of one at a time.
     """
     W = stride - 2
     H = flat.shape[0] // stride - 2
@@ -274,6 +274,92 @@ def cast_cells_exact_pair(flat, stride, gx, gy, c1, s1, c2, s2, max_t):
         d2, r2, v2, t2, i2, bx2, by2, tx2, ty2 = _exact_advance(flat, stride, W, H, gx, gy, c2, s2, max_t, v2, t2,
                                                                 i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2)
     return r1, r2
+
+
+@njit(**NJIT)
+def cast_cells_exact_quad(flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, max_t):
+    """Four rays from the same start point in lock step: ``(t1, t2, t3, t4)`` as :func:`cast_cells_exact`.
+
+    For neighbouring beams (similar paths, shared cache lines) four interleaved traversals hide more of
+    the load latency than two; until the first of them ends all four advance together, then each finishes
+    alone.
+    """
+    W = stride - 2
+    H = flat.shape[0] // stride - 2
+    if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
+        return max_t, max_t, max_t, max_t
+    i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1 = _exact_start(stride, gx, gy, c1, s1)
+    v0 = flat[i1]
+    if v0 == 0:
+        return 0.0, 0.0, 0.0, 0.0
+    i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2 = _exact_start(stride, gx, gy, c2, s2)
+    i3, bx3, by3, tx3, ty3, vx3, vy3, sx3, sy3 = _exact_start(stride, gx, gy, c3, s3)
+    i4, bx4, by4, tx4, ty4, vx4, vy4, sx4, sy4 = _exact_start(stride, gx, gy, c4, s4)
+    v1 = v0
+    v2 = v0
+    v3 = v0
+    v4 = v0
+    t1 = 0.0
+    t2 = 0.0
+    t3 = 0.0
+    t4 = 0.0
+    d1 = False
+    d2 = False
+    d3 = False
+    d4 = False
+    r1 = 0.0
+    r2 = 0.0
+    r3 = 0.0
+    r4 = 0.0
+    while not (d1 or d2 or d3 or d4):
+        d1, r1, v1, t1, i1, bx1, by1, tx1, ty1 = _exact_advance(flat, stride, W, H, gx, gy, c1, s1, max_t, v1, t1,
+                                                                i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1)
+        d2, r2, v2, t2, i2, bx2, by2, tx2, ty2 = _exact_advance(flat, stride, W, H, gx, gy, c2, s2, max_t, v2, t2,
+                                                                i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2)
+        d3, r3, v3, t3, i3, bx3, by3, tx3, ty3 = _exact_advance(flat, stride, W, H, gx, gy, c3, s3, max_t, v3, t3,
+                                                                i3, bx3, by3, tx3, ty3, vx3, vy3, sx3, sy3)
+        d4, r4, v4, t4, i4, bx4, by4, tx4, ty4 = _exact_advance(flat, stride, W, H, gx, gy, c4, s4, max_t, v4, t4,
+                                                                i4, bx4, by4, tx4, ty4, vx4, vy4, sx4, sy4)
+    while not d1:
+        d1, r1, v1, t1, i1, bx1, by1, tx1, ty1 = _exact_advance(flat, stride, W, H, gx, gy, c1, s1, max_t, v1, t1,
+                                                                i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1)
+    while not d2:
+        d2, r2, v2, t2, i2, bx2, by2, tx2, ty2 = _exact_advance(flat, stride, W, H, gx, gy, c2, s2, max_t, v2, t2,
+                                                                i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2)
+    while not d3:
+        d3, r3, v3, t3, i3, bx3, by3, tx3, ty3 = _exact_advance(flat, stride, W, H, gx, gy, c3, s3, max_t, v3, t3,
+                                                                i3, bx3, by3, tx3, ty3, vx3, vy3, sx3, sy3)
+    while not d4:
+        d4, r4, v4, t4, i4, bx4, by4, tx4, ty4 = _exact_advance(flat, stride, W, H, gx, gy, c4, s4, max_t, v4, t4,
+                                                                i4, bx4, by4, tx4, ty4, vx4, vy4, sx4, sy4)
+    return r1, r2, r3, r4
+
+
+@njit(**NJIT)
+def cast_fan_exact(flat, stride, gx, gy, ct, st, cos_a, sin_a, max_t, out_t):
+    """All beams of one pose: ``out_t[j]`` = ray parameter [cells] of beam ``j`` (as :func:`cast_cells_exact`).
+
+    ``ct, st`` are ``cos θ, sin θ`` of the laser heading, ``cos_a, sin_a`` of the bearings.  Groups of four
+    neighbouring beams go through :func:`cast_cells_exact_quad`, the rest through the pair / single kernels.
+    """
+    nb = cos_a.shape[0]
+    j = 0
+    while j + 4 <= nb:
+        c1, s1 = ray_direction(ct, st, cos_a[j], sin_a[j])
+        c2, s2 = ray_direction(ct, st, cos_a[j + 1], sin_a[j + 1])
+        c3, s3 = ray_direction(ct, st, cos_a[j + 2], sin_a[j + 2])
+        c4, s4 = ray_direction(ct, st, cos_a[j + 3], sin_a[j + 3])
+        out_t[j], out_t[j + 1], out_t[j + 2], out_t[j + 3] = cast_cells_exact_quad(
+            flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, max_t)
+        j += 4
+    if j + 2 <= nb:
+        c1, s1 = ray_direction(ct, st, cos_a[j], sin_a[j])
+        c2, s2 = ray_direction(ct, st, cos_a[j + 1], sin_a[j + 1])
+        out_t[j], out_t[j + 1] = cast_cells_exact_pair(flat, stride, gx, gy, c1, s1, c2, s2, max_t)
+        j += 2
+    if j < nb:
+        c1, s1 = ray_direction(ct, st, cos_a[j], sin_a[j])
+        out_t[j] = cast_cells_exact(flat, stride, gx, gy, c1, s1, max_t)
 
 
 @njit(**NJIT)
@@ -352,8 +438,8 @@ def ray_direction(ct, st, ca, sa):
 def cast_batch_exact(code, geom, poses, cos_a, sin_a, out):
     """Cast all beams from all poses into ``out`` (N, B) [m] by the exact method; ``prange`` over poses.
 
-    Neighbouring beams ``2k`` and ``2k+1`` are traversed as a pair (:func:`cast_cells_exact_pair`): their
-    paths are similar in length (short tails) and share cache lines.
+    Groups of four neighbouring beams are traversed in lock step (:func:`cast_fan_exact`): their paths are
+    similar in length (short tails) and share cache lines.
 
     Parameters
     ----------
@@ -369,7 +455,6 @@ def cast_batch_exact(code, geom, poses, cos_a, sin_a, out):
     """
     n = poses.shape[0]
     nb = cos_a.shape[0]
-    half = (nb + 1) // 2
     inv = 1.0 / geom[2]
     max_t = geom[3] * inv
     flat = code.ravel()
@@ -377,19 +462,10 @@ def cast_batch_exact(code, geom, poses, cos_a, sin_a, out):
     for i in prange(n):
         gx = (poses[i, 0] - geom[0]) * inv
         gy = (poses[i, 1] - geom[1]) * inv
-        ct = math.cos(poses[i, 2])
-        st = math.sin(poses[i, 2])
-        for jj in range(half):
-            j = 2 * jj
-            k = j + 1
-            c1, s1 = ray_direction(ct, st, cos_a[j], sin_a[j])
-            if k < nb:
-                c2, s2 = ray_direction(ct, st, cos_a[k], sin_a[k])
-                t1, t2 = cast_cells_exact_pair(flat, stride, gx, gy, c1, s1, c2, s2, max_t)
-                out[i, k] = _to_metres(t2, max_t, geom)
-            else:
-                t1 = cast_cells_exact(flat, stride, gx, gy, c1, s1, max_t)
-            out[i, j] = _to_metres(t1, max_t, geom)
+        t = np.empty(nb)
+        cast_fan_exact(flat, stride, gx, gy, math.cos(poses[i, 2]), math.sin(poses[i, 2]), cos_a, sin_a, max_t, t)
+        for j in range(nb):
+            out[i, j] = _to_metres(t[j], max_t, geom)
 
 
 @njit(**NJIT_PARALLEL)

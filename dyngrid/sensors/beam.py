@@ -45,8 +45,7 @@ from numba import njit, prange
 
 from dyngrid.config import NJIT, NJIT_PARALLEL
 from dyngrid.errors import InputError, OptionError
-from dyngrid.grid.raycast import (_to_metres, cast_cells_exact, cast_cells_exact_pair, check_angles, check_poses,
-                                  ray_direction)
+from dyngrid.grid.raycast import _to_metres, cast_fan_exact, check_angles, check_poses
 from dyngrid.sensors.robust import bz_logp, check_bz
 
 ROBUST = ("bz", "mixture")
@@ -211,7 +210,6 @@ def beam_loglik_fused(code, geom, prm, poses, z, cos_a, sin_a, out):
     """
     n = poses.shape[0]
     nb = z.shape[0]
-    half = (nb + 1) // 2
     inv = 1.0 / geom[2]
     max_t = geom[3] * inv
     flat = code.ravel()
@@ -219,21 +217,12 @@ def beam_loglik_fused(code, geom, prm, poses, z, cos_a, sin_a, out):
     for i in prange(n):
         gx = (poses[i, 0] - geom[0]) * inv
         gy = (poses[i, 1] - geom[1]) * inv
-        ct = math.cos(poses[i, 2])
-        st = math.sin(poses[i, 2])
+        # one pose's ray parameters only (B' floats), never the N × B' matrix
+        t = np.empty(nb)
+        cast_fan_exact(flat, stride, gx, gy, math.cos(poses[i, 2]), math.sin(poses[i, 2]), cos_a, sin_a, max_t, t)
         acc = 0.0
-        # neighbouring beams 2m and 2m+1 traversed as a pair (see cast_cells_exact_pair)
-        for m in range(half):
-            j = 2 * m
-            k = j + 1
-            c1, s1 = ray_direction(ct, st, cos_a[j], sin_a[j])
-            if k < nb:
-                c2, s2 = ray_direction(ct, st, cos_a[k], sin_a[k])
-                t1, t2 = cast_cells_exact_pair(flat, stride, gx, gy, c1, s1, c2, s2, max_t)
-                acc += beam_logp(z[k], _to_metres(t2, max_t, geom), prm)
-            else:
-                t1 = cast_cells_exact(flat, stride, gx, gy, c1, s1, max_t)
-            acc += beam_logp(z[j], _to_metres(t1, max_t, geom), prm)
+        for j in range(nb):
+            acc += beam_logp(z[j], _to_metres(t[j], max_t, geom), prm)
         out[i] = acc
 
 
