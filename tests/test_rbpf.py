@@ -198,6 +198,12 @@ def test_rbpf_learns_a_planted_car_and_keeps_tracking(weight, tol):
     assert np.mean(side > 0.6) >= 0.8, side
     stats = f.local_map_stats()
     assert 0 < stats["local_map_cells_mean"] <= f.maps.capacity
+    # the map memory keeps what was seen after the local maps forget it
+    f._fold_memory()
+    f.maps.keys[:] = -1
+    f._refresh()
+    assert np.mean(f.current_map("mean").prob[60, 72:108] > 0.6) >= 0.8
+    assert np.mean(f.current_map("best").prob[60, 72:108] > 0.6) < 0.2  # no local map holds it now
 
 
 @settings(max_examples=40, deadline=None)

@@ -66,6 +66,10 @@ class RBPFConfig:
         Cells whose stationary flip rate ``q_e·q_x/(q_e + q_x)`` exceeds this [1/s] and whose stationary
         occupancy lies in [0.01, 0.99] are dynamic (per-particle state), as
         :meth:`dyngrid.hmm.dynamic_grid.DynamicGrid.dynamic_mask` (default: one cycle per ~28 h).
+    max_rate : float
+        Cap on ``q_e + q_x`` [1/s] (π kept): the localizer models *semi-static* change; cells the learner
+        found flipping faster than this (sensor noise on object edges, people walking) would forget the
+        prior within a minute.  Default 1/600 s⁻¹ (mixing time ≈ 46 min at ε = 0.01).
     prior : {"map", "stationary"}
         Shared belief at the start: the prior map m0 (the paper: the MCL-S map) or the stationary map.
     prior_clip : float
@@ -76,7 +80,14 @@ class RBPFConfig:
         None: all.
     max_misses : int
         Per beam, at most this many cells the particle believed occupied but the beam went through get a
-        miss (the nearest ones; the beam's own end cell gets the hit).
+        miss (the nearest ones; the beam's own end cell gets the hit)...
+    miss_margin : float
+        ... when the beam passed it by more than this [m] before its end point: nearer cells may be the
+        obstacle itself, seen from a slightly wrong pose or with range noise.
+    map_every : int
+        Every this many updates the weighted-mean belief of the cells the particles hold is folded into the
+        filter's map memory, which :meth:`RBPFHMM.current_map` shows (local maps forget their oldest cells
+        when full; the memory keeps what was seen, moved forward in time with the HMM).
     """
 
     occ_thresh: float = 0.6
@@ -90,10 +101,13 @@ class RBPFConfig:
     capacity: int | None = None
     memory_budget: float = 24e6
     rate_threshold: float = 1e-5
+    max_rate: float = 1.0 / 600.0
     prior: str = "map"
     prior_clip: float = 0.02
     map_beams: int | None = 60
     max_misses: int = 3
+    miss_margin: float = 0.3
+    map_every: int = 5
 
     def __post_init__(self):
         if self.weight not in WEIGHTS:
@@ -135,6 +149,9 @@ class SharedBelief:
         rate = qe + qx
         with np.errstate(invalid="ignore", divide="ignore"):
             pi = np.where(rate > 0, qe / np.where(rate > 0, rate, 1.0), 0.0)
+        if config.max_rate is not None and np.isfinite(config.max_rate):
+            scale = np.where(rate > config.max_rate, config.max_rate / np.where(rate > 0, rate, 1.0), 1.0)
+            qe, qx, rate = qe * scale, qx * scale, np.minimum(rate, config.max_rate)
         if stationary is not None:
             pi = np.where(np.isfinite(stationary), np.asarray(stationary, dtype=np.float64), pi)
         self.num_cells = int(qe.size)
@@ -235,6 +252,8 @@ class RBPFHMM(MCL):
         self.cells_mean_history: list[float] = []
         self.cells_max = 0
         self.live_bytes_max = 0
+        self.memory = np.full(shared.num_dynamic, np.nan)  # folded belief of each dynamic cell ...
+        self.memory_t = np.zeros(shared.num_dynamic)  # ... at this time [s]
         self._refresh()
 
     # ------------------------------------------------------------------ grids
@@ -260,7 +279,7 @@ class RBPFHMM(MCL):
         K.rbpf_step(self.code.ravel(), self.shared.dyn, self.shared.shape_arr, self.geom, laser_poses, self.cos_a,
                     self.sin_a, r, m.keys, m.pq, m.tq, self.touched, self._hmm(), self.times, self.now,
                     self.rbpf.occ_thresh, 1.0 / sig2, self.rbpf.d_c ** 2 / sig2, weigh, update, self.upd_beam,
-                    self.rbpf.max_misses, self.step, self.rbpf.h_o, self.rbpf.h_f, self.rbpf.store_eps,
+                    self.rbpf.max_misses, self.rbpf.miss_margin / self.shared.geom[2], self.step, self.rbpf.h_o, self.rbpf.h_f, self.rbpf.store_eps,
                     self.shared.horizon, self._n_chunks, out, self._counts)
         if update:
             self.cells_mean_history.append(float(self._counts.mean()))
@@ -363,6 +382,8 @@ class RBPFHMM(MCL):
         self._estimate()
         self.updates += 1
         self.step += 1
+        if self.rbpf.map_every > 0 and self.updates % self.rbpf.map_every == 0:
+            self._fold_memory()
         return UpdateInfo(True, resampled, ne, float(lm))
 
     # ------------------------------------------------------------------ outputs
@@ -377,22 +398,11 @@ class RBPFHMM(MCL):
             "dynamic_cells": int(self.shared.num_dynamic),
         }
 
-    def current_map(self, which: str = "mean") -> GridMap:
-        """The up-to-date map: the weighted mean belief over particles (``"mean"``) or the particle with the
-        largest weight (``"best"``); static cells from the prior, dynamic cells from the local maps over the
-        shared belief."""
+    def _mean_belief(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Weighted mean belief now of every dynamic cell (D,) and which cells some particle holds."""
         from dyngrid.rbpf.localmap import PQ_SCALE
 
         sh = self.shared
-        prob = np.asarray(sh.geom_map.prob, dtype=np.float64).copy()
-        flat = prob.ravel()
-        if which == "best":
-            w = np.zeros(self.weights.size)
-            w[int(np.argmax(self.weights))] = 1.0
-        elif which == "mean":
-            w = self.weights / self.weights.sum()
-        else:
-            raise OptionError(f"which must be best or mean, got {which!r}")
         keys, pq, tq = self.maps.keys, self.maps.pq, self.maps.tq
         live = keys >= 0
         rows = np.nonzero(live)[0]
@@ -401,5 +411,35 @@ class RBPFHMM(MCL):
         pred = sh.pi[k] + (p - sh.pi[k]) * np.exp(-sh.rate[k] * (self.now - self.times[tq[live]]))
         acc = self._shared_now.copy()
         np.add.at(acc, k, w[rows] * (pred - self._shared_now[k]))
+        held = np.zeros(sh.num_dynamic, dtype=bool)
+        held[k] = True
+        return acc, held
+
+    def _fold_memory(self) -> None:
+        acc, held = self._mean_belief(self.weights / self.weights.sum())
+        self.memory[held] = acc[held]
+        self.memory_t[held] = self.now
+
+    def current_map(self, which: str = "mean") -> GridMap:
+        """The up-to-date map (the paper's second advantage).
+
+        ``"mean"``: the weighted mean belief over particles, with the map memory (cells seen earlier in the
+        run, moved forward in time) where no particle holds the cell any more; ``"best"``: the particle with
+        the largest weight.  Static cells come from the prior, unseen dynamic cells from the shared belief.
+        """
+        sh = self.shared
+        prob = np.asarray(sh.geom_map.prob, dtype=np.float64).copy()
+        flat = prob.ravel()
+        if which == "best":
+            w = np.zeros(self.weights.size)
+            w[int(np.argmax(self.weights))] = 1.0
+            acc, _ = self._mean_belief(w)
+        elif which == "mean":
+            acc, held = self._mean_belief(self.weights / self.weights.sum())
+            mem = np.isfinite(self.memory) & ~held
+            lam = np.exp(-sh.rate[mem] * (self.now - self.memory_t[mem]))
+            acc[mem] = sh.pi[mem] + (self.memory[mem] - sh.pi[mem]) * lam
+        else:
+            raise OptionError(f"which must be best or mean, got {which!r}")
         flat[sh.cell_index] = acc
         return sh.geom_map.with_prob(flat.reshape(sh.shape).astype(np.float32))

@@ -165,14 +165,15 @@ def _belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t):
 
 # ------------------------------------------------------------------------------------------ tracing
 @njit(**NJIT)
-def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, end_idx, record, max_misses,
+def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, t_miss, end_idx, record, max_misses,
                keys, pq, tq, touched, i, pi, rate, shared, times, now_t, occ_thresh,
                buf_k, buf_h, stamp, slot_of, nbuf, serial):
     """Trace one beam of particle ``i``.
 
     Returns the ray parameter [cells] of the first cell occupied for the particle (``max_t`` if none).
     With ``record``, the first ``max_misses`` dynamic cells *occupied for the particle* that the beam crosses
-    before the end cell ``end_idx`` (flat index) — obstacles it expected where the beam went through — are
+    more than the margin before the end point (``t < t_miss``) — obstacles it expected where the beam went
+    through, beyond what pose and range errors explain — are
     appended to the particle's observation buffer as misses (deduplicated by ``stamp``/``slot_of``), and the
     trace goes on up to ``t_end`` or until they are found; it never passes a static obstacle.  Returns ``(t_hit, nbuf,
     t_static)``, ``t_static`` the parameter of the static obstacle that ended the trace (``max_t`` if none).
@@ -209,7 +210,7 @@ def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, end_idx, rec
             if occ and not found:
                 t_hit = t
                 found = True
-            if occ and record and misses < max_misses and idx != end_idx and t < t_end:
+            if occ and record and misses < max_misses and idx != end_idx and t < t_miss:
                 # the particle expected an obstacle here, the beam went through: a miss
                 misses += 1
                 if stamp[k] != serial:
@@ -218,7 +219,7 @@ def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, end_idx, rec
                     buf_k[nbuf] = k
                     buf_h[nbuf] = 0
                     nbuf += 1
-        if found and (not record or t >= t_end or misses >= max_misses):
+        if found and (not record or t >= t_miss or misses >= max_misses):
             return t_hit, nbuf, max_t
         if v > JUMP_MIN and v != 255:
             t += v - 1
@@ -294,14 +295,15 @@ def _apply_observations(keys, pq, tq, i, buf_k, buf_h, nbuf, pi, rate, shared, t
 
 @njit(**NJIT_PARALLEL)
 def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, touched, hmm, times, now_t,
-              occ_thresh, inv_sigma2, c_bz, weigh, update, upd_beam, max_misses, step, h_o, h_f, store_eps,
-              horizon, n_chunks, out_ll, counts):
+              occ_thresh, inv_sigma2, c_bz, weigh, update, upd_beam, max_misses, miss_margin, step, h_o, h_f,
+              store_eps, horizon, n_chunks, out_ll, counts):
     """Weight and/or map update of every particle in one traversal per beam.
 
     ``weigh``: ``out_ll[i] = Σ_b log BZ(z_b − ẑ_b)`` under the particle's predicted map
     (:func:`dyngrid.sensors.robust.bz_logp`, ``c_bz = d_c²/σ²``; a max-range reading is compared with the
     expected range truncated at max range).  ``update``: for the beams with ``upd_beam[b]``, the first
-    ``max_misses`` cells the particle believed occupied on the way get a miss and the end cell — the cell half a cell beyond the
+    ``max_misses`` cells the particle believed occupied on the way, more than ``miss_margin`` [cells] before
+    the end point, get a miss and the end cell — the cell half a cell beyond the
     measured end point, which lies on the obstacle's surface — a hit (max-range readings update nothing);
     each observed cell once per scan, a hit winning; then the HMM correction (:func:`_apply_observations`).
     The weight is computed from the map *before* this scan's update.  ``counts[i]``: live entries after.
@@ -340,11 +342,13 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
                 # no-return readings say little about a particle's cells and would trace to the border
                 rec = update and upd_beam[b] and z < geom[3]
                 t_end = max_t
+                t_miss = max_t
                 end_idx = -1
                 end_k = -1
                 if rec:
                     hit = z < geom[3]
                     t_end = z * inv + (0.5 if hit else 0.0)
+                    t_miss = z * inv - miss_margin
                     if hit:
                         ex = gx + t_end * c
                         ey = gy + t_end * s
@@ -353,9 +357,10 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
                             end_k = dyn[end_idx]
                 if not weigh and not rec:
                     continue
-                t, nbuf, t_static = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, end_idx, rec,
-                                               max_misses, keys, pq, tq, touched, i, pi, rate, shared, times, now_t, occ_thresh,
-                                     buf_k, buf_h, stamp, slot_of, nbuf, i + N * step)
+                t, nbuf, t_static = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, t_miss,
+                                               end_idx, rec, max_misses, keys, pq, tq, touched, i, pi, rate,
+                                               shared, times, now_t, occ_thresh, buf_k, buf_h, stamp, slot_of,
+                                               nbuf, i + N * step)
                 if weigh:
                     zhat = geom[3] if t >= max_t else min(t * geom[2], geom[3])
                     acc += bz_logp(z - zhat, inv_sigma2, c_bz)
@@ -404,7 +409,7 @@ def expected_ranges(code, dyn, shape, geom, poses, cos_a, sin_a, keys, pq, tq, t
         for b in range(cos_a.size):
             c = ct * cos_a[b] - st * sin_a[b]
             s = st * cos_a[b] + ct * sin_a[b]
-            t, _, _ = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, max_t, -1, False, 0, keys, pq, tq,
+            t, _, _ = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, max_t, max_t, -1, False, 0, keys, pq, tq,
                               touched, i, pi, rate, shared, times, now_t, occ_thresh, dummy_k, dummy_h,
                               dummy_s, dummy_s, 0, -2)
             out[i, b] = geom[3] if t >= max_t else min(t * geom[2], geom[3])
