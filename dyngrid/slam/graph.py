@@ -58,6 +58,7 @@ class GraphSlamOptions:
     loop_min_score: float = 0.55
     loop_per_node: int = 4            # hypotheses attempted per new node (nearest visits first)
     loop_neighbors: int = 2           # query = the old node's scan and ±this many neighbour scans
+    loop_max_points: int = 200        # query points kept (evenly subsampled) for a loop-closure match
     pool_size: int = 12
     pool_idle: int = 6                # run SCGP when no hypothesis arrived for this many nodes
     scgp_ratio: float = 2.0
@@ -241,7 +242,8 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
                 g = np.minimum(np.array(opt.loop_window) + np.array(opt.loop_window_growth) * travel[q],
                                opt.loop_window_max)
                 st["attempted"] += 1
-                mm = match(table, qpts[:: max(1, len(qpts) // 400)], X[q], window=tuple(g))
+                qpts = qpts[:: max(1, len(qpts) // opt.loop_max_points)]
+                mm = match(table, qpts, X[q], window=tuple(g))
                 if mm.score < opt.loop_min_score:
                     continue
                 zq = ominus(mm.pose, P)  # node cur seen from node q
