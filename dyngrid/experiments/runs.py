@@ -26,6 +26,8 @@ noise, resampling).  The start depends only on the session, the run index and th
 gets the same one.
 
 Workers keep the logs, maps, ray casters and dynamic grids they have loaded (keyed by path) for the next task.
+``peak_rss_mb`` is the process' peak resident memory during the run (Linux: ``VmHWM`` after resetting it at
+the start of the run; with several runs in one process at once, as Dask threads, it is their common peak).
 """
 
 from __future__ import annotations
@@ -200,6 +202,31 @@ def _dynamic(path: str):
     from dyngrid.hmm.dynamic_grid import load_dynamic
 
     return _cached("dynamic", path, lambda: load_dynamic(path))
+
+
+def _reset_peak_rss() -> bool:
+    """Reset the kernel's peak-RSS mark of this process (Linux ``clear_refs`` 5); False where unsupported."""
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def _peak_rss_mb() -> float:
+    """Peak resident set size [MB]: ``VmHWM`` (since the last reset) on Linux, else ``ru_maxrss``.
+
+    ``ru_maxrss`` alone would be wrong in pool workers: Linux carries the parent's peak over fork + exec.
+    """
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 # ------------------------------------------------------------------------------------------ start selection
@@ -401,6 +428,7 @@ def run_one(task: Task) -> dict:
     from dyngrid.pf.runner import run_localizer
 
     tic = time.perf_counter()
+    _reset_peak_rss()
     check_method(task.method)
     spec = task.spec
     log, idx, config, motion, criteria = _common(task)
@@ -448,6 +476,6 @@ def run_one(task: Task) -> dict:
             for k in ("local_map_cells_mean", "local_map_cells_max", "local_map_bytes_max", "dynamic_cells"):
                 row[k] = lm.get(k)
     row["wall_s"] = time.perf_counter() - tic
-    row["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    row["peak_rss_mb"] = _peak_rss_mb()
     row["host"] = f"{socket.gethostname()}:{os.getpid()}"
     return row
