@@ -1,10 +1,10 @@
-"""``dyngrid localize``: MCL and its static baselines over a CARMEN log, writing a TUM trajectory and stats."""
+"""``dyngrid localize``: MCL, its baselines and RBPF-HMM over a CARMEN log, writing a TUM trajectory and stats."""
 
 from __future__ import annotations
 
 import argparse
 
-HELP = "localize a CARMEN log on a map (MCL and the static baselines)"
+HELP = "localize a CARMEN log on a map (RBPF-HMM, MCL and the baselines)"
 
 DESCRIPTION = """\
 Run a particle-filter localizer over LOG on MAP.yaml and write the estimated trajectory (TUM, one pose per
@@ -12,7 +12,10 @@ scan, ipc timestamps) and a statistics JSON (update times, convergence, and with
 
 Methods: mcl (MCL with the Blake-Zisserman beam model; MCL-S / MCL-GT are mcl on the static or the
 ground-truth map), static-robust (the same on the empty-place map), static-rejection (only beams that are
-not shorter than expected under the particle set; Fox et al. 1999's distance filter per scan).
+not shorter than expected under the particle set; Fox et al. 1999's distance filter per scan),
+rbpf-hmm (Tipaldi et al. 2013: MAP is the prior m0, --dynamic DYN.npz the learned dynamic grid; --map-out
+writes the up-to-date map), mcl-tm (temporary maps, Meyer-Delius et al. 2010) and experience (Churchill &
+Newman 2012: one MCL per map in --experiences DIR; lost when fewer than --min-experiences succeed).
 
 Reference (--reference REF): a TUM file, a CARMEN log with TRUEPOS lines, or a CARMEN log with corrected
 poses (e.g. intel-corrected.log.gz: joined on the raw log's logger timestamps). Without it, TRUEPOS lines
@@ -39,7 +42,18 @@ def add_parser(subparsers) -> None:
     p.add_argument("log", help="CARMEN log (.log, .gz, .bz2) with odometry and laser scans")
     p.add_argument("--map", required=True, help="ROS map_server YAML")
     p.add_argument("--method", default="mcl",
-                   help="mcl, static-rejection or static-robust (default mcl)")
+                   help="mcl, static-rejection, static-robust, rbpf-hmm, mcl-tm or experience (default mcl)")
+    p.add_argument("--dynamic", default=None, metavar="DYN.npz",
+                   help="rbpf-hmm: the dynamic grid learned with 'dyngrid learn' on MAP's grid")
+    p.add_argument("--weight", choices=("bz", "exact"), default="bz",
+                   help="rbpf-hmm: Blake-Zisserman on ray-cast ranges (default, the paper's) or the exact "
+                        "hit/miss marginal likelihood")
+    p.add_argument("--map-out", default=None, metavar="MAP.yaml",
+                   help="rbpf-hmm: write the up-to-date map (YAML + PGM, and a PNG beside it)")
+    p.add_argument("--experiences", default=None, metavar="DIR",
+                   help="experience: directory of map_server maps, one per earlier session")
+    p.add_argument("--min-experiences", type=int, default=1, metavar="N",
+                   help="experience: lost when fewer than N localizers succeed (default 1)")
     p.add_argument("--mode", choices=("tracking", "global"), default="tracking")
     p.add_argument("--particles", type=int, default=500)
     p.add_argument("--beams", type=int, default=None, help="beams per scan, evenly spread (default all)")
@@ -135,6 +149,17 @@ def run(args) -> int:
     if args.crossover is not None:
         sensor_opts["d_c"] = args.crossover
     options = {"sensor": sensor_opts, "reject_prob": args.reject_prob, "reject_delta": args.reject_delta}
+    if args.method == "rbpf-hmm":
+        if args.dynamic is None:
+            raise OptionError("--method rbpf-hmm needs --dynamic DYN.npz (learn one with 'dyngrid learn')")
+        options["dynamic"] = args.dynamic
+        options["rbpf"] = {"weight": args.weight}
+    elif args.map_out is not None:
+        raise OptionError("--map-out needs --method rbpf-hmm (the only method that updates its map)")
+    if args.method == "experience":
+        if args.experiences is None:
+            raise OptionError("--method experience needs --experiences DIR (one map per earlier session)")
+        options["experiences"] = args.experiences
     rng = np.random.default_rng(args.seed)
     loc = factory(gridmap, log.laser, angles=log.laser.angles[idx], config=config, motion=motion, rng=rng,
                   options=options)
@@ -155,7 +180,25 @@ def run(args) -> int:
         "likelihood_scale": config.likelihood_scale,
         "sensor": _sensor_description(loc), "max_range": log.laser.max_range,
     }
-    if hasattr(loc.weigher, "rejected_fraction") and loc.weigher.rejected_fraction:
+    if hasattr(loc, "local_map_stats"):
+        stats.update(loc.local_map_stats())
+    if args.method == "experience" and reference is not None:
+        ok = loc.successes(reference[res.scan_index])
+        stats["experiences"] = {n: bool(v) for n, v in zip(loc.names, ok)}
+        stats["experiences_succeeded"] = int(ok.sum())
+        stats["min_experiences"] = args.min_experiences
+        stats["lost"] = loc.lost(ok, args.min_experiences)
+    if args.map_out is not None:
+        from dyngrid.io.mapserver import save_map
+
+        current = loc.current_map("mean")
+        save_map(current, args.map_out)
+        _map_png(current, gridmap, Path(args.map_out).with_suffix(".png"), res.poses)
+        stats["map_out"] = str(args.map_out)
+    import resource
+
+    stats["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    if hasattr(getattr(loc, "weigher", None), "rejected_fraction") and loc.weigher.rejected_fraction:
         stats["rejected_beam_fraction_mean"] = float(np.mean(loc.weigher.rejected_fraction))
     with open(args.stats, "w") as fh:
         json.dump(stats, fh, indent=2)
@@ -175,8 +218,30 @@ def run(args) -> int:
     return 0
 
 
+def _map_png(current, prior, path, poses) -> None:
+    """The up-to-date map with what changed against the prior (new obstacles red, vanished ones blue)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(7, 7 * current.height / max(current.width, 1)), constrained_layout=True)
+    ax.imshow(1.0 - np.nan_to_num(current.prob, nan=0.5), cmap="gray", origin="lower", extent=current.extent,
+              vmin=0, vmax=1)
+    p0 = np.nan_to_num(prior.prob, nan=0.5)
+    over = np.zeros(current.shape + (4,))
+    over[(current.prob > 0.6) & (p0 <= 0.6)] = (0.85, 0.1, 0.1, 1.0)
+    over[(current.prob <= 0.6) & (p0 > 0.6)] = (0.1, 0.3, 0.9, 1.0)
+    ax.imshow(over, origin="lower", extent=current.extent, interpolation="nearest")
+    ax.plot(poses[:, 0], poses[:, 1], "k-", lw=0.8)
+    ax.set_title("RBPF-HMM up-to-date map (red: new, blue: gone)")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def _sensor_description(loc) -> dict:
-    s = getattr(loc.weigher, "sensor", None)
+    s = getattr(getattr(loc, "weigher", None), "sensor", None)
     if s is None:
         return {}
     out = {"type": type(s).__name__}
@@ -187,7 +252,7 @@ def _sensor_description(loc) -> dict:
     if rc is not None:
         out["raycast_threshold"] = float(rc.threshold)
         out["raycast_max_range"] = float(rc.max_range)
-    w = loc.weigher
+    w = getattr(loc, "weigher", None)
     if hasattr(w, "reject_prob"):
         out["reject_prob"] = w.reject_prob
         out["reject_delta"] = w.delta

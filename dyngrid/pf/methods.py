@@ -147,6 +147,15 @@ register_method("static-robust", _mcl_factory)
 register_method("static-rejection", _rejection_factory)
 
 
+def _register_lifelong() -> None:
+    """The lifelong localizers (``rbpf-hmm``, ``mcl-tm``, ``experience``) live in their own packages and
+    register themselves here (their modules import no kernels at import time)."""
+    import dyngrid.rbpf.methods  # noqa: F401
+
+
+_register_lifelong()
+
+
 def make_localizer(name: str, gridmap, laser, *, angles, config, motion, rng, sensor=None,
                    options: dict | None = None):
     """Build the localizer registered as ``name`` (see the module docstring)."""

@@ -150,6 +150,8 @@ def run_localizer(localizer, log, *, mode: str = "tracking", init_pose=None, ini
     t0 = float(log.timestamps[start])
 
     monitor = ConvergenceMonitor(criteria)
+    # localizers whose model runs in continuous time (RBPF-HMM's HMM prediction) get the scan time
+    needs_time = bool(getattr(localizer, "needs_time", False))
     poses = np.empty((stop - start, 3))
     times_ms = []
     it = range(start, stop)
@@ -159,7 +161,10 @@ def run_localizer(localizer, log, *, mode: str = "tracking", init_pose=None, ini
         it = tqdm(it, desc="localize", unit="scan", leave=False)
     for k, i in enumerate(it):
         tic = time.perf_counter()
-        info = localizer.update(odom[i], ranges_all[i])
+        if needs_time:
+            info = localizer.update(odom[i], ranges_all[i], t=float(log.timestamps[i]))
+        else:
+            info = localizer.update(odom[i], ranges_all[i])
         if info.updated:
             times_ms.append((time.perf_counter() - tic) * 1e3)
             monitor.update(float(log.timestamps[i]) - t0, localizer.cov, odom[i])

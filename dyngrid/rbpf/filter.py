@@ -209,6 +209,9 @@ class RBPFHMM(MCL):
     after it, since a particle's map update depends only on its own pose and map and resampling copies both.
     """
 
+    #: :func:`dyngrid.pf.runner.run_localizer` passes the scan time to ``update``.
+    needs_time = True
+
     def __init__(self, shared: SharedBelief, angles, max_range: float, laser_offset=(0.0, 0.0, 0.0),
                  motion: OdometryMotionConfig = OdometryMotionConfig(), config: MCLConfig = MCLConfig(),
                  rbpf: RBPFConfig = RBPFConfig(), rng: np.random.Generator | None = None,

@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit, prange
 
 from dyngrid.config import NJIT, NJIT_PARALLEL
-from dyngrid.grid.raycast import TIE_EPS
+from dyngrid.grid.raycast import TIE_EPS, safe_inverse
 from dyngrid.rbpf.localmap import PQ_SCALE, lm_compact, lm_delete, lm_put, lm_slot
 from dyngrid.sensors.robust import bz_logp
 
@@ -188,8 +188,8 @@ def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, t_miss, end_
     idx = (iy + 1) * stride + ix + 1
     stepx = 1 if c > 0.0 else (-1 if c < 0.0 else 0)
     stepy = 1 if s > 0.0 else (-1 if s < 0.0 else 0)
-    invx = 1.0 / c if stepx != 0 else 0.0
-    invy = 1.0 / s if stepy != 0 else 0.0
+    invx = safe_inverse(c) if stepx != 0 else 0.0
+    invy = safe_inverse(s) if stepy != 0 else 0.0
     dbx = 1.0 if stepx > 0 else 0.0
     dby = 1.0 if stepy > 0 else 0.0
     didx_y = stepy * stride
@@ -430,8 +430,8 @@ def _beam_exact_ll(dyn, prior, stride, H, W, gx, gy, c, s, t_end, hit, keys, pq,
     iy = int(math.floor(gy))
     stepx = 1 if c > 0.0 else (-1 if c < 0.0 else 0)
     stepy = 1 if s > 0.0 else (-1 if s < 0.0 else 0)
-    invx = 1.0 / c if stepx != 0 else 0.0
-    invy = 1.0 / s if stepy != 0 else 0.0
+    invx = safe_inverse(c) if stepx != 0 else 0.0
+    invy = safe_inverse(s) if stepy != 0 else 0.0
     bx = ix + (1.0 if stepx > 0 else 0.0)
     by = iy + (1.0 if stepy > 0 else 0.0)
     tx = (bx - gx) * invx if stepx != 0 else _INF

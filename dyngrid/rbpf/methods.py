@@ -1,0 +1,111 @@
+"""Registry entries for the lifelong localizers: ``rbpf-hmm``, ``mcl-tm`` and ``experience``.
+
+Registered into :mod:`dyngrid.pf.methods` (same factory signature as ``mcl``).  Options (``options`` dict):
+
+``rbpf-hmm``
+    ``dynamic``: a :class:`~dyngrid.hmm.dynamic_grid.DynamicGrid` or the path of its ``.npz`` (required; its
+    grid must be the map's), ``rbpf``: :class:`~dyngrid.rbpf.filter.RBPFConfig` fields, ``sensor``: ``sigma_hit``
+    and ``d_c`` of the Blake–Zisserman function.  The map is the prior m0 (the paper: the MCL-S map).
+``mcl-tm``
+    ``tm``: :class:`~dyngrid.baselines.temporary.TemporaryMapConfig` fields, ``sensor`` as for ``mcl``.
+``experience``
+    ``experiences``: a directory of map_server maps (one per earlier session) or a list of map paths; one MCL
+    per experience, each with its own random stream split from the run's generator.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from dyngrid.errors import InputError, OptionError
+from dyngrid.pf.methods import default_sensor, register_method
+
+
+def _check_grid(dg, gridmap, source) -> None:
+    if dg.shape != gridmap.shape:
+        raise InputError(f"dynamic grid is {dg.shape[0]} x {dg.shape[1]} cells, the map {gridmap.shape[0]} x "
+                         f"{gridmap.shape[1]} ({gridmap.source}); learn it on this map's grid", source,
+                         field="shape")
+    if abs(dg.resolution - gridmap.resolution) > 1e-9:
+        raise InputError(f"dynamic grid resolution {dg.resolution} m, the map's {gridmap.resolution} m", source,
+                         field="resolution")
+    if max(abs(dg.origin[0] - gridmap.origin[0]), abs(dg.origin[1] - gridmap.origin[1])) > 1e-6:
+        raise InputError(f"dynamic grid origin {tuple(dg.origin[:2])}, the map's {gridmap.origin[:2]}", source,
+                         field="origin")
+
+
+def _rbpf_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, options=None):
+    from dyngrid.rbpf.filter import RBPFConfig, RBPFHMM, SharedBelief
+
+    options = dict(options or {})
+    dg = options.get("dynamic")
+    if dg is None:
+        raise OptionError("rbpf-hmm needs a dynamic grid: --dynamic DYN.npz (learn one with 'dyngrid learn')")
+    source = None
+    if isinstance(dg, (str, Path)):
+        from dyngrid.hmm.dynamic_grid import load_dynamic
+
+        source = str(dg)
+        dg = load_dynamic(dg)
+    _check_grid(dg, gridmap, source or getattr(dg, "source", None))
+    s = dict(options.get("sensor") or {})
+    rb = dict(options.get("rbpf") or {})
+    if "sigma_hit" in s:
+        rb.setdefault("sigma", s["sigma_hit"])
+    if "d_c" in s:
+        rb.setdefault("d_c", s["d_c"])
+    cfg = RBPFConfig(**rb)
+    shared = SharedBelief(gridmap, dg.entry_rate, dg.exit_rate, dg.stationary, config=cfg, source=source,
+                          dynamic=dg.dynamic_mask())
+    max_range = float(s.get("max_range", laser.max_range))
+    return RBPFHMM(shared, angles, max_range, laser.offset, motion=motion, config=config, rbpf=cfg, rng=rng)
+
+
+def _tm_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, options=None):
+    from dyngrid.baselines.temporary import TemporaryMapConfig, TemporaryMapMCL
+
+    options = dict(options or {})
+    sopts = options.get("sensor")
+    static = sensor if sensor is not None else default_sensor(gridmap, laser, sopts)
+
+    def factory(m):
+        return static if m is gridmap else default_sensor(m, laser, sopts)
+
+    max_range = float((sopts or {}).get("max_range", laser.max_range))
+    return TemporaryMapMCL(gridmap, factory, angles, max_range, laser.offset, motion=motion, config=config,
+                           tm=TemporaryMapConfig(**dict(options.get("tm") or {})), rng=rng)
+
+
+def experience_maps(spec) -> list[Path]:
+    """Map YAML paths of an ``experiences`` option (directory or list)."""
+    if isinstance(spec, (str, Path)):
+        d = Path(spec)
+        if not d.is_dir():
+            raise InputError("not a directory of experience maps", d, field="experiences")
+        paths = sorted(d.glob("*.yaml")) + sorted(d.glob("*.yml"))
+        if not paths:
+            raise InputError("no map_server maps (*.yaml) in the experiences directory", d, field="experiences")
+        return paths
+    return [Path(p) for p in spec]
+
+
+def _experience_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, options=None):
+    from dyngrid.baselines.experience import ExperienceLocalizer
+    from dyngrid.io.mapserver import load_map
+    from dyngrid.pf.mcl import MCL
+
+    options = dict(options or {})
+    spec = options.get("experiences")
+    if spec is None:
+        raise OptionError("experience needs --experiences DIR (one map per earlier session)")
+    paths = experience_maps(spec)
+    maps = [load_map(p) for p in paths]
+    rngs = rng.spawn(len(maps))
+    locs = [MCL(m, default_sensor(m, laser, options.get("sensor")), angles, laser.offset, motion=motion,
+                config=config, rng=r) for m, r in zip(maps, rngs)]
+    return ExperienceLocalizer(locs, names=[p.stem for p in paths])
+
+
+register_method("rbpf-hmm", _rbpf_factory)
+register_method("mcl-tm", _tm_factory)
+register_method("experience", _experience_factory)

@@ -1,0 +1,86 @@
+"""``dyngrid localize`` with the lifelong methods: rbpf-hmm (--dynamic, --map-out, local-map stats),
+mcl-tm and experience (--experiences, --min-experiences), and their one-line errors."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from dyngrid.cli.main import main
+from dyngrid.hmm.dynamic_grid import DynamicGrid
+from dyngrid.io.carmen import write_scanlog
+from dyngrid.io.mapserver import load_map, save_map
+
+import naive_pf
+
+COMMON = ["--particles", "150", "--beams", "45", "--alphas", "0.1,0.1,0.1,0.05",
+          "--update-min-d", "0", "--update-min-a", "0", "--seed", "3"]
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("life")
+    gm = naive_pf.world_map()
+    save_map(gm, d / "map.yaml")
+    log, truth = naive_pf.simulate(gm, n_steps=40, seed=1)
+    write_scanlog(d / "run.log", log)
+    H, W = gm.shape
+    qe = np.zeros((H, W))
+    qe[H // 4: H // 2, W // 4: W // 2] = 2e-4  # a block of "parking" cells
+    dg = DynamicGrid(qe, qe.copy(), np.full((H, W), 0.5), gm.resolution, gm.origin, last_time=0.0)
+    dg.save(d / "dyn.npz")
+    small = DynamicGrid(qe[:-3], qe[:-3].copy(), np.full((H - 3, W), 0.5), gm.resolution, gm.origin, 0.0)
+    small.save(d / "small.npz")
+    (d / "exp").mkdir()
+    save_map(gm, d / "exp" / "a.yaml")
+    other = gm.prob.copy()
+    other[:, : W // 2] = other[:, ::-1][:, : W // 2]  # a different place
+    save_map(gm.with_prob(other), d / "exp" / "b.yaml")
+    return d
+
+
+def _run(d, *extra, name="a"):
+    out, stats = d / f"{name}.tum", d / f"{name}.json"
+    rc = main(["localize", str(d / "run.log"), "--map", str(d / "map.yaml"), "--out", str(out),
+               "--stats", str(stats), *COMMON, *extra])
+    return rc, out, stats
+
+
+@pytest.mark.parametrize("weight", ["bz", "exact"])
+def test_rbpf_hmm_tracks_and_writes_its_map(files, weight):
+    rc, out, stats = _run(files, "--method", "rbpf-hmm", "--dynamic", str(files / "dyn.npz"), "--weight", weight,
+                          "--map-out", str(files / f"cur_{weight}.yaml"), name=f"rb_{weight}")
+    assert rc == 0
+    s = json.loads(stats.read_text())
+    assert s["success"] and s["rmse_m"] < 0.3
+    for key in ("local_map_cells_mean", "local_map_cells_max", "local_map_bytes_max", "peak_rss_mb"):
+        assert key in s
+    assert s["local_map_bytes_max"] == 150 * s["local_map_capacity"] * 8
+    cur = load_map(files / f"cur_{weight}.yaml")
+    assert cur.shape == load_map(files / "map.yaml").shape
+    assert (files / f"cur_{weight}.png").exists()
+
+
+def test_mcl_tm_and_experience(files):
+    rc, _, stats = _run(files, "--method", "mcl-tm", name="tm")
+    assert rc == 0 and json.loads(stats.read_text())["success"]
+    rc, _, stats = _run(files, "--method", "experience", "--experiences", str(files / "exp"),
+                        "--min-experiences", "2", name="ex")
+    s = json.loads(stats.read_text())
+    assert rc == 0 and s["experiences"]["a"] is True
+    assert s["lost"] == (s["experiences_succeeded"] < 2)
+
+
+@pytest.mark.parametrize("extra,needle", [
+    (["--method", "rbpf-hmm"], "needs --dynamic"),
+    (["--method", "rbpf-hmm", "--dynamic", "SMALL"], "dynamic grid is"),
+    (["--method", "experience"], "needs --experiences"),
+    (["--method", "mcl", "--map-out", "x.yaml"], "--map-out needs --method rbpf-hmm"),
+])
+def test_lifelong_errors_are_one_line(files, capsys, extra, needle):
+    extra = [str(files / "small.npz") if e == "SMALL" else e for e in extra]
+    rc, _, _ = _run(files, *extra, name="err")
+    err = capsys.readouterr().err.strip()
+    assert rc == 1 and needle in err and "\n" not in err and "Traceback" not in err
