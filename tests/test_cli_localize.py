@@ -85,7 +85,7 @@ def test_global_mode_reports_convergence(files):
 @pytest.mark.parametrize("args, needle", [
     (["--init", "1,2"], "--init"),
     (["--init", "1,2,x"], "--init"),
-    (["--method", "amcl"], "valid methods: mcl"),
+    (["--method", "amcl"], "valid methods: experience, mcl, mcl-tm, rbpf-hmm, static-rejection"),
     (["--particles", "0"], "--particles"),
     (["--alphas", "0.1,0.1,0.1"], "--alphas"),
 ])
