@@ -285,7 +285,8 @@ METHODS_NOW = ("mcl-gt", "mcl-s", "static-robust", "static-rejection", "experien
 
 
 def test_pool_dask_and_inprocess_give_identical_rows(tiny_day, tmp_path):
-    from dask.distributed import Client, LocalCluster
+    distributed = pytest.importorskip("dask.distributed")  # the [cluster] extra
+    Client, LocalCluster = distributed.Client, distributed.LocalCluster
 
     ov = dict(SMALL, runs=1, methods=METHODS_NOW)
     a = plan_experiment("tracking", tiny_day, tmp_path / "a", ov)
@@ -409,7 +410,8 @@ def test_paper_tables_are_the_seed_numbers():
 @pytest.mark.slow
 def test_every_experiment_reduced_with_rbpf_and_mcl_tm(tiny_day, tmp_path):
     """Every experiment with its paper methods (RBPF-HMM, MCL-TM included), on the pool and on Dask."""
-    from dask.distributed import Client, LocalCluster
+    distributed = pytest.importorskip("dask.distributed")
+    Client, LocalCluster = distributed.Client, distributed.LocalCluster
 
     for name in ("global", "tracking", "rejection", "experience", "memory"):
         spec = default_spec(name)
