@@ -433,3 +433,30 @@ def test_every_experiment_reduced_with_rbpf_and_mcl_tm(tiny_day, tmp_path):
 
     with pytest.raises(OptionError, match="learned with em, not count"):
         prepare_day(tiny_day, tmp_path / "pool", need=("dynamic",), learn_method="count")
+
+
+def test_rows_shared_between_experiments_are_reused_not_recomputed(tiny_day, tmp_path):
+    ov = dict(SMALL, runs=1, sessions=("s01_0700", "s02_0800"))
+    t = plan_experiment("tracking", tiny_day, tmp_path / "r", dict(ov, methods=("mcl-s",)))
+    run_experiment(t, workers=1, progress=False)
+    rj = plan_experiment("rejection", tiny_day, tmp_path / "r", dict(ov, methods=("static-robust", "mcl-s")))
+    s = run_experiment(rj, workers=1, progress=False)
+    assert s["reused"] == 2 and s["done"] == 2
+    rows = ex.read_rows(rj.csv)
+    copied = [r for r in rows if r["method"] == "mcl-s"]
+    assert all(r["host"] == "reused:tracking" and r["experiment"] == "rejection" for r in copied)
+    fresh = plan_experiment("rejection", tiny_day, tmp_path / "f", dict(ov, methods=("static-robust", "mcl-s")))
+    run_experiment(fresh, workers=1, progress=False, reuse=False)
+    assert _rows(rj.csv) == _rows(fresh.csv)  # the copies are what the runs give
+    # other settings (here the particle count) are never mixed in
+    rj2 = plan_experiment("rejection", tiny_day, tmp_path / "r2", dict(ov, methods=("mcl-s",)))
+    run_experiment(rj2, workers=1, progress=False)
+    (tmp_path / "r2" / "tracking").mkdir()
+    cfg = json.loads((tmp_path / "r" / "tracking" / "config.json").read_text())
+    cfg["experiment"]["particles_tracking"] = 31
+    (tmp_path / "r2" / "tracking" / "config.json").write_text(json.dumps(cfg))
+    (tmp_path / "r2" / "tracking" / "runs.csv").write_text((tmp_path / "r" / "tracking" / "runs.csv").read_text())
+    from dyngrid.experiments.plan import reuse_rows
+
+    (tmp_path / "r2" / "rejection" / "runs.csv").unlink()
+    assert reuse_rows(rj2) == 0

@@ -56,6 +56,10 @@ def add_parser(subparsers) -> None:
                         "the same paths)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-report", action="store_true", help="do not rewrite the report afterwards")
+    p.add_argument("--no-reuse", action="store_true",
+                   help="recompute runs that another experiment in OUT already has with the same settings "
+                        "(by default their rows are copied: tracking, rejection, experience and memory share "
+                        "tracking runs)")
     p.set_defaults(func=run)
 
 
@@ -87,9 +91,11 @@ def run(args) -> int:
     plans = [plan_experiment(n, args.data, out, overrides, progress=print) for n in names]
     for plan in plans:
         summary = run_experiment(plan, workers=args.workers, scheduler=args.scheduler,
-                                 progress=not args.no_progress, command=["dyngrid", "experiment", args.which])
-        print(f"{plan.spec.name}: {summary['done']} runs done now, {summary['skipped']} were finished before, "
-              f"{summary['total']} in all -> {plan.csv}")
+                                 progress=not args.no_progress, command=["dyngrid", "experiment", args.which],
+                                 reuse=not args.no_reuse)
+        reused = f", {summary['reused']} copied from other experiments" if summary["reused"] else ""
+        print(f"{plan.spec.name}: {summary['done']} runs done now, {summary['skipped']} were finished before"
+              f"{reused}, {summary['total']} in all -> {plan.csv}")
     if not args.no_report:
         print(write_report(out))
     return 0

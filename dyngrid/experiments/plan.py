@@ -23,6 +23,9 @@ from dyngrid.experiments.runs import Task, check_method, make_tasks
 
 #: Fields that may change between parts of one experiment.
 EXTENSIBLE = ("runs", "methods", "sessions")
+#: Fields that do not enter a row (beyond its key): rows of two experiments that agree on every other field
+#: are the same computation (tracking, rejection, experience and memory share their tracking rows).
+NOT_IN_ROW = ("name", "modes", "methods", "runs", "sessions")
 
 
 @dataclass
@@ -107,13 +110,51 @@ def write_config(plan: Plan, command=None) -> Path:
     return path
 
 
-def run_experiment(plan: Plan, *, workers=None, scheduler=None, client=None, progress=True, command=None) -> dict:
-    """Write the configuration, then run the unfinished tasks of ``plan`` (see :func:`execute`)."""
+def reuse_rows(plan: Plan) -> int:
+    """Copy into ``plan``'s ``runs.csv`` the rows its tasks would recompute and another experiment of the same
+    results directory already has: same day (manifest hash), same cache, and every spec field that enters a
+    row equal (:data:`NOT_IN_ROW` aside).  A row depends only on its task (the tests check this across
+    backends), so the copy is what the run would give; its ``experiment`` is set to this one and its ``host``
+    (a timing column) to ``reused:<experiment>``.  Returns the number of rows copied."""
+    from dyngrid.experiments.execute import RowLog, read_rows, row_key
+
+    mine = {k: v for k, v in plan.spec.to_dict().items() if k not in NOT_IN_ROW}
+    log = RowLog(plan.csv)
+    wanted = {t.key for t in plan.tasks} - log.done
+    n = 0
+    for other in sorted(plan.dir.parent.iterdir()):
+        if not wanted or other == plan.dir or not (other / "runs.csv").exists():
+            continue
+        try:
+            cfg = json.loads((other / "config.json").read_text())
+        except (OSError, ValueError):
+            continue
+        theirs = {k: v for k, v in cfg.get("experiment", {}).items() if k not in NOT_IN_ROW}
+        if theirs != mine or cfg.get("day", {}).get("manifest_sha256") != plan.day.manifest_sha256:
+            continue
+        for row in read_rows(other / "runs.csv"):
+            k = row_key(row)
+            if k in wanted and not str(row.get("host") or "").startswith("reused:"):
+                row = dict(row, experiment=plan.spec.name, host=f"reused:{other.name}")
+                log.append(row)
+                wanted.discard(k)
+                n += 1
+    return n
+
+
+def run_experiment(plan: Plan, *, workers=None, scheduler=None, client=None, progress=True, command=None,
+                   reuse: bool = True) -> dict:
+    """Write the configuration, copy rows other experiments already computed (``reuse``), then run the
+    unfinished tasks of ``plan`` (see :func:`execute`); the summary gains ``reused``."""
     from dyngrid.experiments.execute import execute
 
     write_config(plan, command)
-    return execute(plan.tasks, plan.csv, workers=workers, scheduler=scheduler, client=client,
-                   progress=progress, desc=plan.spec.name)
+    reused = reuse_rows(plan) if reuse else 0
+    summary = execute(plan.tasks, plan.csv, workers=workers, scheduler=scheduler, client=client,
+                      progress=progress, desc=plan.spec.name)
+    summary["reused"] = reused
+    summary["skipped"] -= reused
+    return summary
 
 
-__all__ = ["Plan", "Task", "needs", "resolve_spec", "plan_experiment", "run_experiment", "write_config"]
+__all__ = ["Plan", "Task", "needs", "resolve_spec", "plan_experiment", "reuse_rows", "run_experiment", "write_config"]
