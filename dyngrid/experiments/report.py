@@ -235,7 +235,8 @@ def _fig13(results, rows, tracking_rows):
         ax.set_ylabel("failure [%]")
         ax.set_title(f"thresholds {name}", fontsize=10)
         ax.set_ylim(-2, 102)
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
         md += f"Thresholds {name} ({n} experience runs, {len(rb)} RBPF-HMM runs):\n\n"
         md += _md_table(["N"] + [str(k) for k in ns] + ["RBPF-HMM"],
                         [["failure"] + [_pct(v) for v in fail] + [_pct(rb_fail)]]) + "\n"
