@@ -364,6 +364,10 @@ def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion,
             options = {"dynamic": _dynamic(task.day.dynamic_grid(task.session)),
                        "dynamic_path": task.day.dynamic_grid(task.session),
                        "rbpf": {"occ_thresh": spec.occ_thresh, "sigma": spec.sigma, "d_c": spec.d_c}}
+        elif method == "mcl-tm":  # its temporary-map sensors get the same BZ parameters as the static one
+            sensor = _sensor(map_path, spec, max_range)
+            options = {"sensor": {"sigma_hit": spec.sigma, "d_c": spec.d_c, "threshold": spec.occ_thresh},
+                       "tm": {"occ_thresh": spec.occ_thresh}}
         else:
             sensor, options = _sensor(map_path, spec, max_range), {}
         loc = get_method(reg)(gm, log.laser, angles=angles, config=config, motion=motion, rng=rng,
