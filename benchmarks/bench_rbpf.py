@@ -105,27 +105,34 @@ def main(argv=None) -> int:
                 f.init_gaussian(log.true_pose[0], np.diag([1.0, 1.0, 0.5]))
             else:
                 f.init_uniform()
-        t_m, t_r = [], []
+        t_m, t_r, c_m, c_r = [], [], [], []
         for k in range(a.updates + 2):
             i = k * step
-            for f, acc in ((mcl, t_m), (rb, t_r)):
+            for f, acc, cacc in ((mcl, t_m, c_m), (rb, t_r, c_r)):
                 tic = time.perf_counter()
+                cic = time.process_time()
                 if f is rb:
                     f.update(log.odom[i], log.ranges[i], t=float(log.timestamps[i]))
                 else:
                     f.update(log.odom[i], log.ranges[i])
                 if k >= 2:  # the first two include compilation / cache loading
                     acc.append((time.perf_counter() - tic) * 1e3)
+                    cacc.append((time.process_time() - cic) * 1e3)
         st = rb.local_map_stats()
         row = {"mode": mode, "particles": n, "mcl_update_ms_median": float(np.median(t_m)),
                "rbpf_update_ms_median": float(np.median(t_r)),
-               "ratio_rbpf_over_mcl": float(np.median(t_r) / np.median(t_m)), **st,
+               "ratio_rbpf_over_mcl": float(np.median(t_r) / np.median(t_m)),
+               "mcl_update_cpu_ms_median": float(np.median(c_m)), "rbpf_update_cpu_ms_median": float(np.median(c_r)),
+               "ratio_cpu": float(np.median(c_r) / np.median(c_m)), **st,
                "full_grid_rbpf_bytes": int(n * prior.shape[0] * prior.shape[1] * 8)}
         results["settings"].append(row)
         print(f"{mode:8s} N={n:6d}: MCL {row['mcl_update_ms_median']:7.1f} ms  RBPF-HMM "
-              f"{row['rbpf_update_ms_median']:7.1f} ms  (x{row['ratio_rbpf_over_mcl']:.2f})  local maps "
+              f"{row['rbpf_update_ms_median']:7.1f} ms  (x{row['ratio_rbpf_over_mcl']:.2f}; CPU "
+              f"{row['mcl_update_cpu_ms_median']:.0f} vs {row['rbpf_update_cpu_ms_median']:.0f} ms, "
+              f"x{row['ratio_cpu']:.2f})  local maps "
               f"{st['local_map_bytes_max'] / 1e6:.1f} MB allocated, {st['local_map_live_bytes_max'] / 1e6:.2f} MB "
               f"live, {st['local_map_cells_mean']:.0f} cells mean / {st['local_map_cells_max']} max per particle")
+    results["load_average"] = os.getloadavg()
     results["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)

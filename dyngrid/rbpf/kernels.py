@@ -4,7 +4,7 @@ Grids (one-cell frame as :func:`dyngrid.grid.raycast.ray_code`, flattened row-ma
 
 * ``code`` uint8: 0 on cells that *may be occupied for some particle* — static occupied cells, dynamic cells
   whose shared belief or stationary occupancy exceeds the threshold, and dynamic cells some particle's local
-  map holds above it — 255 on the frame, else ``1 + r`` with ``r`` a conservative free radius [cells]
+  map holds above it — 255 on the frame, else ``1 + r`` with ``r`` a conservative free radius [quarter cells]
   (:func:`free_radius_code`).  It is rebuilt after every map update, so rays jump over all free space,
   including free dynamic cells, and stop only where a particle might see an obstacle;
 * ``dyn``  int32: dynamic-cell id ``k`` of each cell, −1 for static cells and the frame;
@@ -35,8 +35,10 @@ from dyngrid.sensors.robust import bz_logp
 
 _INF = np.inf
 
-#: Smallest free radius [cells] worth a jump (below it Amanatides–Woo steps are cheaper).
-JUMP_MIN = 2
+#: Free radii are stored in quarter cells (as :func:`dyngrid.grid.distance.skip_field`).
+QUANTUM = 0.25
+#: Code values (1 + radius in quarter cells) above this jump; below, Amanatides–Woo steps are cheaper.
+JUMP_MIN = 4
 
 
 # ------------------------------------------------------------------------------------------ the grid
@@ -93,11 +95,12 @@ def squared_distance(mask, g, out):
 
 @njit(**NJIT)
 def free_radius_code(mask, g, d2, code):
-    """Fill ``code`` (H+2, W+2): 0 on ``mask``, 255 on the frame, else ``1 + min(⌊D − √2⌋, 253)``.
+    """Fill ``code`` (H+2, W+2): 0 on ``mask``, 255 on the frame, else ``1 + min(⌊4(D − √2)⌋, 253)``.
 
     ``D`` is the exact Euclidean distance between cell centres to the nearest mask cell: every point of the
     cell is farther than ``D − √2`` from every point of a mask cell, so a jump of that length [cells] never
-    enters one (the free radius of :func:`dyngrid.grid.distance.skip_field`).
+    enters one.  Radii are stored in quarter cells, so jumps near obstacles are not rounded down to whole
+    cells (as the grid caster's :func:`dyngrid.grid.distance.skip_field`).
     """
     squared_distance(mask, g, d2)
     H, W = mask.shape
@@ -108,7 +111,7 @@ def free_radius_code(mask, g, d2, code):
             if mask[y, x]:
                 code[y + 1, x + 1] = 0
             else:
-                r = int(math.floor(math.sqrt(d2[y, x]) - s2 - 1e-6))
+                r = int(math.floor((math.sqrt(d2[y, x]) - s2) / QUANTUM - 1e-6))
                 if r < 0:
                     r = 0
                 elif r > 253:
@@ -222,7 +225,7 @@ def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, t_miss, end_
         if found and (not record or t >= t_miss or misses >= max_misses):
             return t_hit, nbuf, max_t
         if v > JUMP_MIN and v != 255:
-            t += v - 1
+            t += (v - 1) * QUANTUM
             if t >= max_t:
                 return t_hit, nbuf, max_t
             px = gx + t * c
