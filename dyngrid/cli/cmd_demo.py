@@ -118,20 +118,7 @@ def _map_pictures(day, test: str, out, args) -> list:
                           dynamic=dg.dynamic_mask())
     rb = RBPFHMM(shared, log.laser.angles, log.laser.max_range, log.laser.offset,
                  config=MCLConfig(particles=args.particles), rbpf=cfg, rng=np.random.default_rng(args.seed))
-    rb_update = rb.update
-    times = log.timestamps
-    state = {"i": 0}
-
-    class _Clock:  # feeds the scan time to RBPF-HMM through the runner's two-argument update
-        def __getattr__(self, name):
-            return getattr(rb, name)
-
-        def update(self, odom, ranges):
-            i = state["i"]
-            state["i"] += 1
-            return rb_update(odom, ranges, t=float(times[i]))
-
-    res = run_localizer(_Clock(), log, mode="tracking", init_pose=log.true_pose[0], reference=log.true_pose)
+    res = run_localizer(rb, log, mode="tracking", init_pose=log.true_pose[0], reference=log.true_pose)
     current = rb.current_map("mean")
     save_map(current, out / "rbpf_current_map.yaml")
     import matplotlib
