@@ -24,3 +24,12 @@ def shared_data() -> Path:
     if d is None:
         pytest.skip("../shared/data not present")
     return d
+
+
+# Property tests draw the same examples on every run (reproducible CI); set HYPOTHESIS_PROFILE=explore to search
+# with fresh random examples locally.
+from hypothesis import settings as _hsettings  # noqa: E402
+
+_hsettings.register_profile("repro", derandomize=True, print_blob=True)
+_hsettings.register_profile("explore", derandomize=False, print_blob=True)
+_hsettings.load_profile(__import__("os").environ.get("HYPOTHESIS_PROFILE", "repro"))

@@ -47,7 +47,10 @@ def test_noise_free_motion_is_the_odometry_increment(x0, y0, t0, dx, dy, dt, px,
     o1 = np.array([x0 + dx, y0 + dy, float(wrap_angle(t0 + dt))])
     p = np.array([[px, py, pt]])
     out = sample_motion_model_odometry(p, o0, o1, cfg, normals=np.zeros((1, 3)))
-    np.testing.assert_allclose(ominus(p[0], out[0]), ominus(o0, o1), atol=1e-7)
+    got, want = ominus(p[0], out[0]), ominus(o0, o1)
+    np.testing.assert_allclose(got[:2], want[:2], atol=1e-7)
+    # headings compared on the circle: a relative turn of exactly ±π may round to either end of (−π, π]
+    assert abs(wrap_angle(got[2] - want[2])) < 1e-7
 
 
 def test_pure_rotation_puts_all_turn_into_rot2():
