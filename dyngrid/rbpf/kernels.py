@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit, prange
 
 from dyngrid.config import NJIT, NJIT_PARALLEL
-from dyngrid.grid.raycast import TIE_EPS, safe_inverse
+from dyngrid.grid.raycast import TIE_EPS, _exact_advance, _exact_start, safe_inverse
 from dyngrid.rbpf.localmap import PQ_SCALE, lm_compact, lm_delete, lm_put, lm_slot
 from dyngrid.sensors.robust import bz_logp
 
@@ -186,22 +186,10 @@ def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, t_miss, end_
     misses = 0
     if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
         return t_hit, nbuf, max_t
-    ix = int(gx)
-    iy = int(gy)
-    idx = (iy + 1) * stride + ix + 1
-    stepx = 1 if c > 0.0 else (-1 if c < 0.0 else 0)
-    stepy = 1 if s > 0.0 else (-1 if s < 0.0 else 0)
-    invx = safe_inverse(c) if stepx != 0 else 0.0
-    invy = safe_inverse(s) if stepy != 0 else 0.0
-    dbx = 1.0 if stepx > 0 else 0.0
-    dby = 1.0 if stepy > 0 else 0.0
-    didx_y = stepy * stride
-    bx = ix + dbx
-    by = iy + dby
-    tx = (bx - gx) * invx if stepx != 0 else _INF
-    ty = (by - gy) * invy if stepy != 0 else _INF
-    t = 0.0
+    # the grid caster's traversal state and step (jumps in quarter cells, branch-free Amanatides-Woo)
+    idx, bx, by, tx, ty, invx, invy, stepx, stepy = _exact_start(stride, gx, gy, c, s)
     v = code[idx]
+    t = 0.0
     while True:
         if v == 0:
             k = dyn[idx]
@@ -213,7 +201,7 @@ def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, t_miss, end_
             if occ and not found:
                 t_hit = t
                 found = True
-            if occ and record and misses < max_misses and idx != end_idx and t < t_miss:
+            if occ and record and misses < max_misses and np.int64(idx) != end_idx and t < t_miss:
                 # the particle expected an obstacle here, the beam went through: a miss
                 misses += 1
                 if stamp[k] != serial:
@@ -224,47 +212,11 @@ def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, t_miss, end_
                     nbuf += 1
         if found and (not record or t >= t_miss or misses >= max_misses):
             return t_hit, nbuf, max_t
-        if v > JUMP_MIN and v != 255:
-            t += (v - 1) * QUANTUM
-            if t >= max_t:
-                return t_hit, nbuf, max_t
-            px = gx + t * c
-            py = gy + t * s
-            if not (px >= 0.0 and px < W and py >= 0.0 and py < H):
-                return t_hit, nbuf, max_t
-            ix = int(px)
-            iy = int(py)
-            idx = (iy + 1) * stride + ix + 1
-            bx = ix + dbx
-            by = iy + dby
-            if stepx != 0:
-                tx = (bx - gx) * invx
-            if stepy != 0:
-                ty = (by - gy) * invy
-            v = code[idx]
-            continue
-        if tx < ty - TIE_EPS:
-            t = tx
-            idx += stepx
-            bx += stepx
-            tx = (bx - gx) * invx
-        elif ty < tx - TIE_EPS:
-            t = ty
-            idx += didx_y
-            by += stepy
-            ty = (by - gy) * invy
-        else:
-            t = tx if tx < ty else ty
-            idx += stepx + didx_y
-            bx += stepx
-            by += stepy
-            tx = (bx - gx) * invx
-            ty = (by - gy) * invy
-        if t >= max_t:
+        done, r, v, t, idx, bx, by, tx, ty = _exact_advance(code, stride, W, H, gx, gy, c, s, max_t, v, t, idx,
+                                                            bx, by, tx, ty, invx, invy, stepx, stepy)
+        if done and r >= max_t:  # max range, or out of the map
             return t_hit, nbuf, max_t
-        v = code[idx]
-        if v == 255:
-            return t_hit, nbuf, max_t
+        # done with r < max_t: a stop cell (v == 0), decided at the top of the loop
 
 
 @njit(**NJIT)
