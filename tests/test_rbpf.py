@@ -220,3 +220,17 @@ def test_squared_distance_matches_scipy(h, w, density, seed):
         np.testing.assert_allclose(d2, distance_transform_edt(~mask) ** 2, atol=1e-9)
     else:
         assert np.all(d2 >= 1e12)
+
+
+def test_map_update_waits_for_concentration_when_asked():
+    wide, narrow = np.diag([4.0, 4.0, 1.0]), np.diag([0.01, 0.01, 0.001])
+    ranges = np.full(37, 5.05)
+    for cov, expect_entries in ((wide, False), (narrow, True)):
+        f, _ = _filter(n=100, map_update="concentrated", store_eps=0.0)
+        f.init_gaussian([2.0, 8.0, 0.0], cov)
+        f.update(np.zeros(3), ranges, t=0.0)
+        assert (f.maps.counts().sum() > 0) == expect_entries
+    f, _ = _filter(n=100, store_eps=0.0)  # the paper's default: always
+    f.init_gaussian([2.0, 8.0, 0.0], wide)
+    f.update(np.zeros(3), ranges, t=0.0)
+    assert f.maps.counts().sum() > 0

@@ -84,6 +84,11 @@ class RBPFConfig:
     miss_margin : float
         ... when the beam passed it by more than this [m] before its end point: nearer cells may be the
         obstacle itself, seen from a slightly wrong pose or with range noise.
+    map_update : {"always", "concentrated"}
+        When particles integrate scans into their local maps: at every update (the paper), or only once the
+        particle set has concentrated (the paper's convergence thresholds on the covariance: det Σ_xy < 0.5,
+        σ²_θ < 0.3).  While the set is wide, each particle would explain part of the scan with obstacles it
+        painted itself from a wrong pose; before concentration the weights use the shared predicted map.
     map_every : int
         Every this many updates the weighted-mean belief of the cells the particles hold is folded into the
         filter's map memory, which :meth:`RBPFHMM.current_map` shows (local maps forget their oldest cells
@@ -107,11 +112,14 @@ class RBPFConfig:
     map_beams: int | None = 60
     max_misses: int = 3
     miss_margin: float = 0.3
+    map_update: str = "always"
     map_every: int = 5
 
     def __post_init__(self):
         if self.weight not in WEIGHTS:
             raise OptionError(f"unknown weight {self.weight!r}; valid: {', '.join(WEIGHTS)}")
+        if self.map_update not in ("always", "concentrated"):
+            raise OptionError(f"map_update must be always or concentrated, got {self.map_update!r}")
         if self.prior not in PRIORS:
             raise OptionError(f"unknown prior {self.prior!r}; valid: {', '.join(PRIORS)}")
         if not (0.0 < self.occ_thresh < 1.0):
@@ -351,6 +359,10 @@ class RBPFHMM(MCL):
         self._step(self.laser_poses(), ranges, False, True)
         self._refresh()
 
+    def _concentrated(self) -> bool:
+        c = self.cov
+        return bool(np.all(np.isfinite(c)) and np.linalg.det(c[:2, :2]) < 0.5 and c[2, 2] < 0.3)
+
     def _set_time(self, t: float) -> None:
         self.now = float(t)
         self.times[self.step & 0xFFFF] = self.now
@@ -370,11 +382,13 @@ class RBPFHMM(MCL):
             self.predict(self._odom_last, odom)
         self._odom_last = odom.copy()
         lp = self.laser_poses()
+        upd = self.rbpf.map_update == "always" or self._concentrated()
         if self.rbpf.weight == "bz":
-            loglik = self._step(lp, ranges, True, True)  # weight from the map before this scan, then update
+            loglik = self._step(lp, ranges, True, upd)  # weight from the map before this scan, then update
         else:
             loglik = self._weigh(lp, ranges, self.angles, self.weights)
-            self._step(lp, ranges, False, True)
+            if upd:
+                self._step(lp, ranges, False, True)
         with np.errstate(divide="ignore"):
             lw = np.log(self.weights)
         lm = _normalise_log_kernel(lw, loglik, self.weights)
