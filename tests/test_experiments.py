@@ -7,7 +7,6 @@ particles; the paper-sized settings are only checked as data (they take hours, s
 from __future__ import annotations
 
 import json
-import math
 import os
 import signal
 import subprocess
@@ -26,7 +25,7 @@ from dyngrid.experiments import execute as ex
 from dyngrid.experiments import paper, report
 from dyngrid.experiments.plan import plan_experiment, resolve_spec, run_experiment
 from dyngrid.experiments.protocol import LOOSE, TIGHT, ExperimentSpec, default_spec, run_seed
-from dyngrid.experiments.runs import COLUMNS, MethodUnavailable, Task, check_method, make_tasks, score, update_schedule
+from dyngrid.experiments.runs import COLUMNS, MethodUnavailable, check_method, make_tasks, score, update_schedule
 from dyngrid.pf.runner import RunResult
 
 REPO = Path(__file__).resolve().parents[1]

@@ -13,7 +13,7 @@ from hypothesis import given, settings, strategies as st
 from dyngrid.errors import InputError
 from dyngrid.geometry import oplus
 from dyngrid.grid.gridmap import GridMap
-from dyngrid.io.carmen import CarmenWriter, iter_records, read_scanlog, write_scanlog, Laser, Odom, Param
+from dyngrid.io.carmen import iter_records, read_scanlog, write_scanlog
 from dyngrid.io.mapserver import load_map, save_map
 from dyngrid.io.scanlog import LaserConfig, ScanLog
 from dyngrid.io.tum import read_tum, write_tum

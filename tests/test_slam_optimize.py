@@ -29,7 +29,6 @@ def test_jacobians_match_finite_differences():
     A, B = _jacobians(x, i, j, z)
     h = 1e-6
     for k in range(3):
-        dx = np.zeros_like(x)
         for e in range(len(i)):
             xp = x.copy(); xp[i[e], k] += h
             xm = x.copy(); xm[i[e], k] -= h

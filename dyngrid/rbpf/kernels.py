@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit, prange
 
 from dyngrid.config import NJIT, NJIT_PARALLEL
-from dyngrid.grid.raycast import TIE_EPS, _exact_advance, _exact_start, safe_inverse
+from dyngrid.grid.raycast import _exact_advance, _exact_start, safe_inverse
 from dyngrid.rbpf.localmap import PQ_SCALE, lm_compact, lm_delete, lm_put, lm_slot
 from dyngrid.sensors.robust import bz_logp
 

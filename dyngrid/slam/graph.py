@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from dyngrid.errors import InputError
-from dyngrid.geometry import inverse, oplus, ominus, transform_points, wrap_angle
+from dyngrid.geometry import inverse, oplus, ominus, transform_points
 from dyngrid.slam.optimize import optimize_pose_graph
 from dyngrid.slam.scanmatch import LookupTable, match, scan_points
 from dyngrid.slam.scgp import TrajectoryNoise, consistency_matrix, scgp

@@ -107,7 +107,6 @@ def _branch_and_bound(table: np.ndarray, cx: np.ndarray, cy: np.ndarray, coarse:
 
     Returns ``(best_r, best_dx, best_dy, best_score, n_blocks_refined)``.
     """
-    R = coarse.shape[0]
     na = coarse.shape[1]
     flat = coarse.ravel()
     order = np.argsort(-flat)
