@@ -135,17 +135,14 @@ def _map_pictures(day, test: str, out, args) -> list:
         ax.set_xticks([])
         ax.set_yticks([])
     # what the filter changed against its prior: new obstacles red, vanished ones blue
-    p0 = np.nan_to_num(prior.prob, nan=0.5)
-    new = (current.prob > 0.6) & (p0 <= 0.6)
-    gone = (current.prob <= 0.6) & (p0 > 0.6)
-    over = np.zeros(current.shape + (4,))
-    over[new] = (0.85, 0.1, 0.1, 1.0)
-    over[gone] = (0.1, 0.3, 0.9, 1.0)
+    from dyngrid.rbpf.plot import GONE_COLOUR, NEW_COLOUR, change_overlay
+
+    over = change_overlay(current, prior)
     axes[2].imshow(over, origin="lower", extent=current.extent, interpolation="nearest")
     axes[2].plot(log.true_pose[:, 0], log.true_pose[:, 1], "g-", lw=1, label="true path")
     axes[2].plot(res.poses[:, 0], res.poses[:, 1], "k--", lw=1, label="RBPF-HMM estimate")
-    axes[2].plot([], [], "s", color=(0.85, 0.1, 0.1), label="occupied now, not in the prior")
-    axes[2].plot([], [], "s", color=(0.1, 0.3, 0.9), label="in the prior, free now")
+    axes[2].plot([], [], "s", color=NEW_COLOUR, label="occupied now, not in the prior")
+    axes[2].plot([], [], "s", color=GONE_COLOUR, label="in the prior, free now")
     axes[2].legend(loc="lower right", fontsize=7)
     png = out / "rbpf_current_map.png"
     fig.savefig(png, dpi=110)

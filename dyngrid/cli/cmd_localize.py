@@ -229,11 +229,9 @@ def _map_png(current, prior, path, poses) -> None:
     fig, ax = plt.subplots(figsize=(7, 7 * current.height / max(current.width, 1)), constrained_layout=True)
     ax.imshow(1.0 - np.nan_to_num(current.prob, nan=0.5), cmap="gray", origin="lower", extent=current.extent,
               vmin=0, vmax=1)
-    p0 = np.nan_to_num(prior.prob, nan=0.5)
-    over = np.zeros(current.shape + (4,))
-    over[(current.prob > 0.6) & (p0 <= 0.6)] = (0.85, 0.1, 0.1, 1.0)
-    over[(current.prob <= 0.6) & (p0 > 0.6)] = (0.1, 0.3, 0.9, 1.0)
-    ax.imshow(over, origin="lower", extent=current.extent, interpolation="nearest")
+    from dyngrid.rbpf.plot import change_overlay
+
+    ax.imshow(change_overlay(current, prior), origin="lower", extent=current.extent, interpolation="nearest")
     ax.plot(poses[:, 0], poses[:, 1], "k-", lw=0.8)
     ax.set_title("RBPF-HMM up-to-date map (red: new, blue: gone)")
     fig.savefig(path, dpi=110)
