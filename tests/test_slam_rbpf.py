@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from naive_slam import loop_log  # noqa: E402
+from naive_slam import cast, loop_log, loop_world  # noqa: E402
 
+from dyngrid.geometry import ominus, oplus  # noqa: E402
 from dyngrid.metrics.ate import ate  # noqa: E402
 from dyngrid.slam.rbpf import (RBPFOptions, TileMaps, _hill_climb, _scan_cells,  # noqa: E402
-                               rbpf_slam)
+                               rbpf_slam, scan_odometry)
 
 ANG = np.radians(np.arange(-90.0, 90.0, 1.0))
 
@@ -116,16 +117,55 @@ def test_cli_slam_rbpf(tmp_path, sim):
     assert main(["slam", str(logp), "--method", "rbpf", "--particles", "0", "--out", str(out)]) == 1
 
 
+def _reversing_log(seed=0):
+    """The robot drives east along the bottom corridor of :func:`loop_world`, reverses 3 m, drives on; the
+    wheel odometry counts the reversing as forward motion (as the fr079 log's does), with small noise."""
+    from dyngrid.io.scanlog import LaserConfig, ScanLog
+
+    rng = np.random.default_rng(seed)
+    segs = loop_world(seed)
+    x = np.concatenate([np.arange(2.0, 10.0, 0.1), np.arange(10.0, 7.0, -0.1), np.arange(7.0, 13.0, 0.1)])
+    truth = np.column_stack([x, np.full_like(x, 2.0), np.zeros_like(x)])
+    inc = ominus(truth[:-1], truth[1:])
+    inc[:, 0] = np.abs(inc[:, 0])  # reversing reported as driving forward
+    inc += rng.normal(0, (0.005, 0.002, 0.002), inc.shape)
+    odom = [truth[0]]
+    for d in inc:
+        odom.append(oplus(odom[-1], d))
+    odom = np.array(odom)
+    laser = LaserConfig(180, -np.pi / 2, np.pi / 180, 30.0)
+    ranges = np.array([cast(segs, q, laser.angles, 30.0) for q in truth]) + rng.normal(0, 0.01, (len(x), 180))
+    t = 100.0 + 0.1 * np.arange(len(x))
+    log = ScanLog(timestamps=t, ranges=ranges, odom=odom, pose=odom.copy(), laser=laser,
+                  stamp_strings=[f"{v:.6f}" for v in t])
+    return log, truth
+
+
+def test_scan_odometry_recovers_odometry_that_counts_reversing_as_forward():
+    """Between filter updates (0.5 m) the odometry is off by up to 1 m here, far beyond the hill climb's
+    reach; scan by scan it is off by 0.2 m, inside the correlative window of the scan-matched odometry."""
+    log, truth = _reversing_log()
+    L, fails = scan_odometry(log, RBPFOptions())
+    assert fails == 0
+    err = ominus(L, truth)  # laser offset is zero
+    # dead reckoning still: it drifts along the corridor (0.19 m at the end, 15 m driven), but heading holds
+    assert np.max(np.hypot(err[:, 0], err[:, 1])) < 0.3
+    assert np.max(np.abs(err[:, 2])) < 0.01
+    step_err = ominus(L[:-1], L[1:]) - ominus(truth[:-1], truth[1:])
+    assert np.max(np.abs(step_err[:, :2])) < 0.1  # the wheels are off by 0.2 m per reversing scan
+    odo_err = np.hypot(*(log.odom[-1, :2] - truth[-1, :2]))
+    assert odo_err > 5.0  # 3 m reversed counted forward: 6 m off
+    # the filter: with the scan-matched increments it tracks, with the wheel increments it loses track
+    a = ate(log.timestamps, rbpf_slam(log, RBPFOptions(particles=2), seed=0).poses, log.timestamps, truth)
+    b = ate(log.timestamps, rbpf_slam(log, RBPFOptions(particles=2, scan_odometry=False), seed=0).poses,
+            log.timestamps, truth)
+    assert a.rmse < 0.05, a.rmse
+    assert b.rmse > 0.5, b.rmse
 
 
 @pytest.mark.slow
 @pytest.mark.data
-@pytest.mark.parametrize("name,limit", [
-    ("intel-lab/intel", 0.070),
-    pytest.param("fr079/fr079", 0.061, marks=pytest.mark.xfail(
-        strict=True, reason="known shortfall: the best particle diverges near scan 900 of fr079 "
-                            "(5.2 m mean relation error); see the SLAM README section")),
-])
+@pytest.mark.parametrize("name,limit", [("intel-lab/intel", 0.070), ("fr079/fr079", 0.061)])
 def test_real_data_rbpf_at_least_gmapping(name, limit, shared_data):
     """Kümmerle et al. 2009 report GMapping at 0.070 m (Intel) and 0.061 m (fr079); 30 particles."""
     d = shared_data

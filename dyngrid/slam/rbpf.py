@@ -3,6 +3,16 @@
 Each particle carries a trajectory and an occupancy grid (log-odds, *Probabilistic Robotics* Table 9.1).  On
 every update (the laser moved ``linear_update`` [m] or turned ``angular_update`` [rad] since the last one):
 
+0. **Scan-matched odometry** (``scan_odometry``, on by default): before the filter runs, every scan is matched
+   by the correlative matcher of :mod:`dyngrid.slam.scanmatch` (Olson 2009) against a local map of the last few
+   keyframe scans, starting from the previous scan's pose compounded with the wheel-odometry increment, as the
+   incremental front end of :mod:`dyngrid.slam.graph` does; the filter's increments ``u_t`` are taken from this
+   corrected trajectory (wheel odometry where a match fails).  Between two scans the wheel odometry is off by
+   little, so a small window suffices, whereas between two filter updates (0.5 m apart) it can be off by more
+   than a metre, far beyond what hill climbing recovers: the fr079 log's odometry, for one, counts reversing
+   as driving forward (its ODOM velocities are negative while the poses advance), an error of twice the
+   distance reversed.  Laser odometry as the filter's motion input is common practice with GMapping; it is an
+   approximation, since each scan then enters twice (through ``u_t`` and through the map likelihood).
 1. **Prediction:** ``x' = x_{t−1} ⊕ u_t`` starts the matcher; ``x' ~ p(x | x_{t−1}, u_t)`` (odometry model,
    PR Table 5.6) is used instead when the match fails.
 2. **Scan-matched proposal** (Grisetti et al. 2007, §IV): the scan is matched against the particle's map from
@@ -25,13 +35,14 @@ copies only the tile directory (a few kB) and increments reference counts; a par
 time it writes into a shared one.  30 particles on the Intel log need a few hundred tiles each instead of a
 full grid each.
 
-Scans between updates get the best particle's pose at the previous update compounded with the odometry, with
-the residual to the next update spread linearly (SE(2) interpolation of the correction).
+Scans between updates get the best particle's pose at the previous update compounded with the (scan-matched)
+odometry, with the residual to the next update spread linearly (SE(2) interpolation of the correction).
 
 References
 ----------
 G. Grisetti, C. Stachniss, W. Burgard, "Improved techniques for grid mapping with Rao-Blackwellized particle
 filters", IEEE Transactions on Robotics 23(1), 2007.  M. Montemerlo et al., "FastSLAM", AAAI 2002.
+E. Olson, "Real-time correlative scan matching", ICRA 2009.
 """
 
 from __future__ import annotations
@@ -44,11 +55,11 @@ from numba import njit
 
 from dyngrid.config import NJIT
 from dyngrid.errors import InputError, OptionError
-from dyngrid.geometry import inverse, oplus, ominus, wrap_angle
+from dyngrid.geometry import inverse, oplus, ominus, transform_points, wrap_angle
 from dyngrid.grid.traversal import beam_cells
 from dyngrid.motion.odometry import OdometryMotionConfig, sample_motion_model_odometry
 from dyngrid.pf.resample import neff, systematic_resample
-from dyngrid.slam.scanmatch import scan_points
+from dyngrid.slam.scanmatch import LookupTable, match, scan_points
 
 
 @dataclass(frozen=True)
@@ -78,6 +89,11 @@ class RBPFOptions:
     occ_logodds: float = 0.5
     motion: tuple = (0.05, 0.05, 0.05, 0.05)  # alpha1..alpha4 of PR Table 5.6 for the prediction
     motion_sigma: tuple = (0.05, 0.05, 0.03)  # Gaussian motion prior around x' in the proposal
+    scan_odometry: bool = True             # u_t from scan-matched odometry (see scan_odometry()), else wheels
+    scan_odometry_window: tuple = (0.3, 0.3, 0.2)  # correlative search half-widths per scan [m, m, rad]
+    scan_odometry_min_score: float = 0.25  # below: that scan keeps the wheel-odometry increment
+    scan_odometry_keyframes: int = 5       # keyframe scans in the local map matched against
+    scan_odometry_keyframe: tuple = (0.25, 0.2)  # a scan becomes a keyframe after this motion [m, rad]
 
     def __post_init__(self):
         if self.particles < 1:
@@ -341,6 +357,58 @@ class RBPFResult:
         return GridMap(p.astype(np.float32), self.resolution, (self.origin[0], self.origin[1], 0.0))
 
 
+def scan_odometry(log, options: RBPFOptions | None = None):
+    """Scan-matched laser odometry: world laser poses ``(N, 3)`` of all scans and the number of failed matches.
+
+    Scan ``k`` is matched (correlative branch-and-bound search plus Gauss–Newton refinement, Olson 2009; see
+    :func:`dyngrid.slam.scanmatch.match`) inside ``scan_odometry_window`` around ``L_{k−1} ⊕ (o_{k−1} ⊖ o_k)``
+    (``o``: wheel odometry) against the likelihood field of the last ``scan_odometry_keyframes`` keyframe scans
+    placed at their matched poses; a scan becomes a keyframe once it is ``scan_odometry_keyframe`` away from
+    the last one.  A match scoring below ``scan_odometry_min_score`` (or a scan with fewer than 10 end points)
+    keeps the wheel-odometry guess.  The trajectory starts at the first wheel-odometry pose.
+    """
+    opt = options or RBPFOptions()
+    odo = log.laser_poses("odom")
+    angles = log.laser.angles
+    maxr = float(log.laser.max_range)
+    n = len(log)
+    out = np.empty((n, 3))
+    out[0] = odo[0]
+    key_pose = [odo[0].copy()]
+    key_pts = [scan_points(log.ranges[0], angles, maxr, use_range=opt.use_range)]
+    K = max(1, int(opt.scan_odometry_keyframes))
+
+    def table():
+        world = [transform_points(q, pp) for q, pp in zip(key_pose[-K:], key_pts[-K:]) if len(pp)]
+        if not world:
+            return None
+        return LookupTable.from_points(np.vstack(world), resolution=opt.resolution, sigma=opt.sigma,
+                                       margin=1.0, connect=0.3)
+
+    tab = table()
+    failures = 0
+    for k in range(1, n):
+        guess = oplus(out[k - 1], ominus(odo[k - 1], odo[k]))
+        pts = scan_points(log.ranges[k], angles, maxr, use_range=opt.use_range)
+        out[k] = guess
+        if tab is not None and len(pts) >= 10:
+            m = match(tab, pts, guess, window=opt.scan_odometry_window)
+            if m.score >= opt.scan_odometry_min_score:
+                out[k] = m.pose
+            else:
+                failures += 1
+        else:
+            failures += 1
+        d = ominus(key_pose[-1], out[k])
+        kd, ka = opt.scan_odometry_keyframe
+        if np.hypot(d[0], d[1]) >= kd or abs(d[2]) >= ka:
+            key_pose.append(out[k].copy())
+            key_pts.append(pts)
+            key_pose, key_pts = key_pose[-K:], key_pts[-K:]
+            tab = table()
+    return out, failures
+
+
 def _lattice(h):
     g = np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij")).reshape(3, -1).T
     return g * np.asarray(h, dtype=float)
@@ -356,7 +424,13 @@ def rbpf_slam(log, options: RBPFOptions | None = None, seed=0, progress=None) ->
     t_start = time.perf_counter()
     N = opt.particles
     angles = log.laser.angles
-    odo = log.laser_poses("odom")
+    t0 = time.perf_counter()
+    # ``odo``: the laser poses whose increments drive the filter (scan-matched or wheel odometry)
+    if opt.scan_odometry:
+        odo, so_failures = scan_odometry(log, opt)
+    else:
+        odo, so_failures = log.laser_poses("odom"), 0
+    t_so = time.perf_counter() - t0
     offset = np.asarray(log.laser.offset, dtype=float)
     maxr = float(log.laser.max_range)
     use_r = min(opt.use_range, maxr)
@@ -388,7 +462,7 @@ def rbpf_slam(log, options: RBPFOptions | None = None, seed=0, progress=None) ->
         maps.integrate(p, X[p], angles, r0, maxr, opt, buf)
     updates = [0]
     last = 0
-    st = dict(updates=0, resamplings=0, match_failures=0, evaluations=0)
+    st = dict(updates=0, resamplings=0, match_failures=0, evaluations=0, scan_odometry_failures=so_failures)
     geo = (maps.tile, maps.width, maps.height, maps.origin[0], maps.origin[1], opt.resolution)
     t_match = t_map = 0.0
     for k in range(1, n):
@@ -487,6 +561,6 @@ def rbpf_slam(log, options: RBPFOptions | None = None, seed=0, progress=None) ->
     st.update(particles=N, tiles_in_use=maps.tiles_in_use(),
               map_bytes=int(maps.tiles_in_use() * opt.tile * opt.tile * 4),
               full_grid_bytes_per_particle=int(side * side * 4),
-              t_match=t_match, t_map=t_map, t_total=time.perf_counter() - t_start)
+              t_scan_odometry=t_so, t_match=t_match, t_map=t_map, t_total=time.perf_counter() - t_start)
     return RBPFResult(poses=robot, update_scans=up_scans, logodds=maps.full(best), origin=maps.origin,
                       resolution=opt.resolution, stats=st)
