@@ -46,6 +46,43 @@ def test_concat_aligns_odometry_and_time(simdir, tmp_path):
     assert info["time_shifts"][0] == 0.0 and info["time_shifts"][1] < 0  # hours apart → pulled together
 
 
+def test_concat_truepos_alignment_keeps_the_true_junction_motion(simdir, tmp_path):
+    """``align="truepos"``: across the junction the odometry moves as the robot truly did (planted: the
+    TRUEPOS of both logs), and inside each log nothing changes."""
+    man = json.loads((simdir / "manifest.json").read_text())
+    logs = [simdir / s["log"] for s in man["sessions"]]
+    parts = [read_scanlog(p) for p in logs]
+    out = tmp_path / "aligned.log"
+    info = concat_logs(logs, out, align="truepos")
+    assert info["align"] == "truepos"
+    joined = read_scanlog(out)
+    n0 = len(parts[0])
+    true_jump = ominus(parts[0].true_pose[n0 - 1], parts[1].true_pose[0])
+    odo_jump = ominus(joined.odom[n0 - 1], joined.odom[n0])
+    # the scans' odometry is a few ms away from the TRUEPOS stamps: allow the motion within that interval
+    np.testing.assert_allclose(odo_jump[:2], true_jump[:2], atol=0.05)
+    assert abs(odo_jump[2] - true_jump[2]) < 0.02
+    assert np.hypot(*true_jump[:2]) > 0.5 or abs(true_jump[2]) > 0.1  # the junction really is a jump
+    rel_a = ominus(parts[1].odom[:-1], parts[1].odom[1:])
+    rel_b = ominus(joined.odom[n0:-1], joined.odom[n0 + 1:])
+    np.testing.assert_allclose(rel_b, rel_a, atol=2e-6)
+    np.testing.assert_allclose(joined.true_pose[n0:], parts[1].true_pose, atol=1e-6)
+
+
+def test_concat_align_errors(simdir, tmp_path):
+    from dyngrid.errors import InputError
+
+    man = json.loads((simdir / "manifest.json").read_text())
+    logs = [simdir / s["log"] for s in man["sessions"]]
+    with pytest.raises(InputError, match="align"):
+        concat_logs(logs, tmp_path / "x.log", align="nearest")
+    # a log without TRUEPOS cannot be aligned on the truth
+    bare = tmp_path / "bare.log"
+    bare.write_text("".join(ln for ln in logs[1].read_text().splitlines(True) if not ln.startswith("TRUEPOS")))
+    with pytest.raises(InputError, match="TRUEPOS"):
+        concat_logs([logs[0], bare], tmp_path / "y.log", align="truepos")
+
+
 def test_concat_cli_with_manifest_and_refuses_to_overwrite(simdir, tmp_path, capsys):
     out = tmp_path / "day.log.gz"
     assert main(["sessions", "concat", str(simdir / "manifest.json"), "--out", str(out)]) == 0

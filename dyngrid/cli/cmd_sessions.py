@@ -14,6 +14,10 @@ def add_parser(subparsers):
     c.add_argument("logs", nargs="+", help="CARMEN logs in order (a simulator directory's manifest.json "
                                            "stands for all its session logs)")
     c.add_argument("--out", required=True, help="output log (.gz/.bz2 to compress)")
+    c.add_argument("--align", choices=("odometry", "truepos"), default="odometry",
+                   help="odometry: each log starts where the previous one's odometry ended (default); "
+                        "truepos: keep the true relative motion across each junction (from TRUEPOS), "
+                        "as the paper's manually aligned run for SLAM (Sec. 6.1)")
     c.set_defaults(func=run)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
     return p
@@ -38,6 +42,6 @@ def run(args) -> int:
                 raise InputError(f"not a dyngrid simulator manifest ({err})", man) from None
         else:
             logs.append(p)
-    info = concat_logs(logs, args.out)
+    info = concat_logs(logs, args.out, align=args.align)
     print(f"{len(logs)} logs joined into {info['out']}")
     return 0

@@ -7,6 +7,13 @@ transform ``T = last_k ⊕ first_{k+1}⁻¹`` applied to every ODOM pose and to 
 ``odom_*`` fields), and its timestamps are shifted so that its first message comes one scan interval after
 the last message of log ``k``.  TRUEPOS poses stay in the world frame; their ``odom_*`` fields move with the
 odometry.  PARAM lines are kept from the first log; a later log whose laser PARAMs differ is an error.
+
+``align="truepos"`` keeps the *true* relative motion across each junction instead: log ``k + 1``'s first
+odometry pose is put at ``last_k ⊕ (true_last_k⁻¹ ⊕ true_first_{k+1})`` (the relative pose between where the
+robot stopped and where it started again, from the logs' TRUEPOS lines).  Sessions rarely end where the next
+one starts; with plain odometry alignment SLAM sees a kidnapping at every such junction, while the paper's
+manual alignment gave it a continuous path.  This is the alignment an operator would type in, taken from the
+ground truth, so the SLAM comparison (§6.1) sees the same continuity.
 """
 
 from __future__ import annotations
@@ -16,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from dyngrid.errors import InputError
-from dyngrid.geometry import inverse, oplus
+from dyngrid.geometry import inverse, ominus, oplus
 
 _LASER_PARAMS = ("robot_frontlaser_offset", "robot_front_laser_max")
 
@@ -26,6 +33,7 @@ def _scan_summary(path):
     from dyngrid.io.carmen import Laser, Odom, Param, TruePos, iter_records
 
     first = last = None
+    true_first = true_last = None
     t_first = t_last = None
     laser_t = []
     params = {}
@@ -36,6 +44,9 @@ def _scan_summary(path):
         if isinstance(rec, (Odom, Laser, TruePos)):
             t_first = rec.timestamp if t_first is None else t_first
             t_last = rec.timestamp
+        if isinstance(rec, TruePos):
+            true_first = rec.pose if true_first is None else true_first
+            true_last = rec.pose
         if isinstance(rec, (Odom, Laser)):
             p = rec.pose if isinstance(rec, Odom) else rec.odom
             first = p if first is None else first
@@ -48,10 +59,12 @@ def _scan_summary(path):
     if first is None:
         raise InputError("no ODOM or laser messages", path)
     dt = float(np.median(np.diff(laser_t))) if len(laser_t) > 1 else 0.1
-    return np.array(first), np.array(last), t_first, t_last, max(dt, 1e-3), params
+    tf = None if true_first is None else np.array(true_first)
+    tl = None if true_last is None else np.array(true_last)
+    return np.array(first), np.array(last), t_first, t_last, max(dt, 1e-3), params, tf, tl
 
 
-def concat_logs(paths, out, hostname: str = "dyngrid") -> dict:
+def concat_logs(paths, out, hostname: str = "dyngrid", align: str = "odometry") -> dict:
     """Concatenate CARMEN ``paths`` into ``out``; return a summary (per-log transform and time shift).
 
     Parameters
@@ -60,9 +73,14 @@ def concat_logs(paths, out, hostname: str = "dyngrid") -> dict:
         Two or more logs, in order.
     out : str or Path
         Output log (``.gz`` / ``.bz2`` compress).
+    align : {"odometry", "truepos"}
+        Continuity of the odometry (default) or of the true relative motion across each junction (needs
+        TRUEPOS lines in every log); see the module docstring.
     """
     from dyngrid.io.carmen import CarmenWriter, Comment, Laser, Odom, Param, TruePos, iter_records
 
+    if align not in ("odometry", "truepos"):
+        raise InputError(f"align must be 'odometry' or 'truepos', got {align!r}", field="align")
     paths = [Path(p) for p in paths]
     if len(paths) < 1:
         raise InputError("give at least one log to concatenate")
@@ -71,6 +89,11 @@ def concat_logs(paths, out, hostname: str = "dyngrid") -> dict:
         raise InputError("the output would overwrite an input log", out)
     summaries = [_scan_summary(p) for p in paths]
     p0 = summaries[0][5]
+    if align == "truepos":
+        for p, s in zip(paths, summaries):
+            if s[6] is None:
+                raise InputError("align='truepos' needs TRUEPOS lines in every log; this one has none", p,
+                                 field="TRUEPOS")
     for p, s in zip(paths[1:], summaries[1:]):
         for k in _LASER_PARAMS:
             if k in p0 and k in s[5] and s[5][k] != p0[k]:
@@ -79,18 +102,23 @@ def concat_logs(paths, out, hostname: str = "dyngrid") -> dict:
     prev_last_pose = None
     prev_last_t = None
     prev_dt = None
-    for first, last, t_first, t_last, dt, _ in summaries:
+    prev_true_last = None
+    for first, last, t_first, t_last, dt, _, true_first, true_last in summaries:
         if prev_last_pose is None:
             T = np.zeros(3)
             shift = 0.0
         else:
-            T = oplus(prev_last_pose, inverse(first))
+            target = prev_last_pose
+            if align == "truepos":
+                target = oplus(prev_last_pose, ominus(prev_true_last, true_first))
+            T = oplus(target, inverse(first))
             shift = (prev_last_t + prev_dt) - t_first
         transforms.append(T)
         shifts.append(shift)
         prev_last_pose = oplus(T, last)
         prev_last_t = t_last + shift
         prev_dt = dt
+        prev_true_last = true_last
 
     with CarmenWriter(out, hostname=hostname, t0=None) as w:
         w.header()
@@ -112,5 +140,5 @@ def concat_logs(paths, out, hostname: str = "dyngrid") -> dict:
                              rec.timestamp + shift, kind=rec.kind)
                 elif isinstance(rec, TruePos):
                     w.truepos(rec.pose, oplus(T, np.array(rec.odom)), rec.timestamp + shift)
-    return {"logs": [str(p) for p in paths], "transforms": [np.round(T, 9).tolist() for T in transforms],
+    return {"logs": [str(p) for p in paths], "align": align, "transforms": [np.round(T, 9).tolist() for T in transforms],
             "time_shifts": shifts, "out": str(out)}
