@@ -159,3 +159,58 @@ def test_learned_observation_model_recovers_a_weak_sensor():
     # with the shared 0.9 / 0.1 model the same data look like a cell flickering much faster
     fixed = learn_rates(obs, LearnOptions(method="em", prior_rate=1e-3, prior_time=10.0))
     assert fixed.exit_rate[0] > 2 * q_x
+
+
+def test_belief_at_an_earlier_session_equals_filtering_that_cell():
+    """``belief_at`` on the first two of three sessions = the scalar forward filter of each cell's records up
+    to then plus the closed-form prediction (oracle: :func:`filter_sequence`, :func:`predict_scalar`); on all
+    sessions at the end it equals the learner's own final belief."""
+    from dyngrid.hmm.learn import belief_at
+    from dyngrid.hmm.model import filter_sequence, predict_scalar
+
+    rng = np.random.default_rng(5)
+    cells, times, hits, sess = [], [], [], []
+    for c in range(6):
+        for k in range(3):
+            t = np.sort(rng.uniform(k * 3600.0, k * 3600.0 + 300.0, 25))
+            occ = rng.random() < 0.5
+            h = (rng.random(t.size) < (0.9 if occ else 0.1)).astype(int)
+            cells.append(np.full(t.size, c))
+            times.append(t)
+            hits.append(h)
+            sess.append(np.full(t.size, k))
+    cells, times, hits, sess = (np.concatenate(a) for a in (cells, times, hits, sess))
+    geom = GridGeometry(7, 1, 0.1)  # cell 6 is never observed
+    obs = CellObservations.from_sequences(geom, cells, times, hits, sess)
+    res = learn_rates(obs, LearnOptions(method="em"), prior_occupancy=np.full(7, 0.3))
+    np.testing.assert_allclose(belief_at(obs, res, obs.last_time), res.occupancy, atol=1e-12)
+    early = obs.without([2])
+    t_end = early.last_time + 600.0
+    b = belief_at(early, res, t_end)
+    for c in range(6):
+        m = (cells == c) & (sess < 2)
+        o = np.argsort(times[m], kind="stable")
+        t, h = times[m][o], hits[m][o]
+        p = filter_sequence(res.initial[c], res.entry_rate[c], res.exit_rate[c], t[0], t, h,
+                            res.hit_occupied[c], res.hit_free[c])
+        p = predict_scalar(p, res.entry_rate[c], res.exit_rate[c], t_end - t[-1])
+        assert b[c] == pytest.approx(p, abs=1e-9)
+    assert b[6] == pytest.approx(0.3)  # never observed: the prior
+    with pytest.raises(OptionError, match="beyond"):
+        belief_at(obs, res, early.last_time)
+
+
+def test_belief_at_unseen_cells_can_be_unknown():
+    from dyngrid.hmm.learn import belief_at
+
+    geom = GridGeometry(3, 1, 0.1)
+    t = np.arange(20.0)
+    obs = CellObservations.from_sequences(geom, np.r_[np.zeros(10, int), np.ones(10, int)], t,
+                                          np.r_[np.ones(10, int), np.zeros(10, int)],
+                                          np.r_[np.zeros(10, int), np.ones(10, int)])
+    res = learn_rates(obs, LearnOptions(method="count"), prior_occupancy=np.full(3, 0.4))
+    early = obs.without([1])  # cell 1 has no records before then, cell 2 none at all
+    b = belief_at(early, res, early.last_time, unseen=np.nan)
+    assert np.isfinite(b[0]) and b[0] > 0.5 and np.isnan(b[1]) and np.isnan(b[2])
+    b2 = belief_at(early, res, early.last_time)
+    assert b2[1] == pytest.approx(stationary(res.entry_rate[1], res.exit_rate[1])) and b2[2] == pytest.approx(0.4)

@@ -461,6 +461,43 @@ def learn_rates(obs, options: LearnOptions | None = None, prior_occupancy=None) 
                        ho_full, hf_full)
 
 
+def belief_at(obs, result: LearnResult, t_end: float, unseen: float | None = None) -> np.ndarray:
+    """Belief ``P(occupied)`` of every cell at ``t_end`` [s] given the records in ``obs`` and learned rates.
+
+    Forward filtering (HMM prediction in closed form between records, correction with each hit or miss) of
+    each cell's records up to ``t_end`` from its learned initial belief, then the prediction to ``t_end`` —
+    the same recursion :func:`learn_rates` ends with, on any subset of the sessions (e.g.
+    ``obs.without(later_sessions)`` for the map at the end of an earlier session, Tipaldi et al. 2013,
+    Fig. 6).  Cells without records in ``obs`` get ``unseen`` when given (e.g. NaN: unknown, as an online
+    system that has not looked there yet), else their stationary occupancy ``q_e / (q_e + q_x)`` when they
+    have learned rates and the prior ``result.occupancy`` when they were never observed at all.
+
+    Returns a flat ``(C,)`` array.
+    """
+    n_cells = obs.geometry.num_cells
+    if result.entry_rate.size != n_cells:
+        raise OptionError(f"the learned rates have {result.entry_rate.size} cells, the observations {n_cells}")
+    counts = np.diff(obs.cell_offsets)
+    cell_ids = np.nonzero(counts > 0)[0].astype(np.int64)
+    before = obs.scan_times[obs.scan] <= t_end
+    if not before.all():
+        raise OptionError(f"the observations go beyond t_end = {t_end:.3f} s; drop the later sessions first")
+    qe = result.entry_rate[cell_ids]
+    qx = result.exit_rate[cell_ids]
+    ho = result.hit_occupied[cell_ids] if result.hit_occupied is not None else np.full(cell_ids.size, H_O)
+    hf = result.hit_free[cell_ids] if result.hit_free is not None else np.full(cell_ids.size, H_F)
+    out = np.empty(cell_ids.size)
+    _filter_cells(cell_ids, obs.cell_offsets, obs.scan, obs.hit, obs.scan_times, qe, qx,
+                  result.initial[cell_ids], ho, hf, float(t_end), out)
+    tot = result.entry_rate + result.exit_rate
+    with np.errstate(invalid="ignore", divide="ignore"):
+        belief = np.where((result.observed > 0) & (tot > 0), result.entry_rate / tot, result.occupancy)
+    if unseen is not None:
+        belief = np.full(n_cells, float(unseen))
+    belief[cell_ids] = out
+    return belief
+
+
 def em_objective(times, hits, q_e, q_x, p0, h_o, h_f, alpha, beta) -> float:
     """The quantity each EM iteration (fixed observation model) cannot decrease: log-likelihood plus the log
     Gamma prior terms."""

@@ -139,7 +139,9 @@ def auto_geometry(laser_poses, angles, ranges, resolution, max_range, miss_range
 
 def logodds_to_prob(logodds: np.ndarray, seen: np.ndarray) -> np.ndarray:
     """P(occupied) = 1 − 1 / (1 + exp(l)) (PR eq. 9.7), ``NaN`` where never seen; float32."""
-    p = 1.0 - 1.0 / (1.0 + np.exp(logodds))
+    from scipy.special import expit
+
+    p = expit(logodds)  # the same, without overflow for unclamped log-odds
     p = np.where(seen, p, np.nan)
     return p.astype(np.float32)
 
