@@ -150,6 +150,7 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
     table = _local_table(nodes, node_pts, 0, opt)
     P = odo[0].copy()
     pool = []  # (a, b, z, cov)
+    anchor_len = 0.0  # path length at the newest node of an accepted loop closure
     idle = 0
     st = dict(hypotheses=0, attempted=0, accepted=0, rejected=0, ambiguous_sets=0, scgp_runs=0,
               inc_failures=0, optimizations=0)
@@ -169,7 +170,7 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
         t_opt += time.perf_counter() - t0
 
     def run_scgp():
-        nonlocal pool
+        nonlocal pool, anchor_len
         a = np.array([h[0] for h in pool])
         b = np.array([h[1] for h in pool])
         z = np.array([h[2] for h in pool])
@@ -183,6 +184,8 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
         st["rejected"] += len(pool) - acc
         for k in np.nonzero(res.accepted)[0]:
             graph.add(int(a[k]), int(b[k]), z[k], cov[k], loop=True)
+        if acc:
+            anchor_len = max(anchor_len, max(length[int(b[k])] for k in np.nonzero(res.accepted)[0]))
         pool = []
         return acc
 
@@ -224,10 +227,15 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
         t0 = time.perf_counter()
         X = np.array(nodes)
         L = np.array(length)
+        # Uncertainty of the relative pose (cur, q) grows with the path between them, but not beyond the path
+        # since the current pose was last tied to the map by an accepted loop closure: in a place the robot
+        # revisits all day (the parking lot's sessions as one run) the path back to an old node is kilometres
+        # long while the drift since the last loop closure is a few metres.
         travel = L[cur] - L
+        drift = np.minimum(travel, L[cur] - anchor_len + opt.loop_min_travel)
         dist = np.hypot(X[:, 0] - P[0], X[:, 1] - P[1])
         cand = np.nonzero(opt.loop_closing & (travel >= opt.loop_min_travel)
-                          & (dist <= opt.loop_radius + opt.loop_radius_growth * travel))[0]
+                          & (dist <= opt.loop_radius + opt.loop_radius_growth * drift))[0]
         new_h = 0
         if cand.size:
             # one candidate per earlier visit (runs of consecutive node indices), nearest visits first
@@ -239,7 +247,7 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
                                   if travel[r] >= opt.loop_min_travel * 0.5])
                 if len(qpts) < 20:
                     continue
-                g = np.minimum(np.array(opt.loop_window) + np.array(opt.loop_window_growth) * travel[q],
+                g = np.minimum(np.array(opt.loop_window) + np.array(opt.loop_window_growth) * drift[q],
                                opt.loop_window_max)
                 st["attempted"] += 1
                 qpts = qpts[:: max(1, len(qpts) // opt.loop_max_points)]
