@@ -178,3 +178,29 @@ def test_real_data_rbpf_at_least_gmapping(name, limit, shared_data):
     err = relation_error(log.timestamps, res.poses, read_relations(d / f"{name}.relations"))
     assert err.trans_mean <= limit
     assert res.stats["t_total"] < float(log.timestamps[-1] - log.timestamps[0])
+
+
+def test_a_jump_between_two_scans_is_a_relocation_not_motion():
+    """Sessions joined with their true junction motion (``sessions concat --align truepos``) jump metres in
+    one scan interval.  Planted: 4 m along the corridor between two scans, odometry jumping the same.  As a
+    relocation every particle moves exactly; as motion, the odometry model's samples (noise growing with the
+    distance: σ_rot ≈ 0.9 rad here) would be used wherever the match fails."""
+    from dyngrid.io.scanlog import LaserConfig, ScanLog
+
+    rng = np.random.default_rng(1)
+    segs = loop_world(0)
+    x = np.concatenate([np.arange(2.0, 5.0, 0.1), np.arange(9.0, 13.0, 0.1)])
+    truth = np.column_stack([x, np.full_like(x, 2.0), np.zeros_like(x)])
+    laser = LaserConfig(180, -np.pi / 2, np.pi / 180, 30.0)
+    ranges = np.array([cast(segs, q, laser.angles, 30.0) for q in truth]) + rng.normal(0, 0.01, (len(x), 180))
+    t = 100.0 + 0.1 * np.arange(len(x))
+    log = ScanLog(timestamps=t, ranges=ranges, odom=truth.copy(), pose=truth.copy(), laser=laser,
+                  stamp_strings=[f"{v:.6f}" for v in t])
+    res = rbpf_slam(log, RBPFOptions(particles=8), seed=0)
+    assert res.stats["relocations"] == 1
+    a = ate(log.timestamps, res.poses, log.timestamps, truth, align=False)
+    assert a.max < 0.1, a.max
+    # as motion it is seen too (counted 0 times) — and here the hill climb from the mean still finds the
+    # corridor; it is where the match fails (the sparse parking lot) that the scattered samples are kept
+    r = rbpf_slam(log, RBPFOptions(particles=8, relocation=(1e9, 1e9)), seed=0)
+    assert r.stats["relocations"] == 0

@@ -82,6 +82,7 @@ class RBPFOptions:
     gain: float = 8.0
     beams: int = 90                        # end points used (evenly spaced over the valid beams)
     resample_threshold: float = 0.5
+    relocation: tuple = (2.0, 1.5)         # a step between two scans beyond this [m, rad] is a relocation
     l_occ: float = 0.85
     l_free: float = -0.4
     l_min: float = -2.0
@@ -462,7 +463,8 @@ def rbpf_slam(log, options: RBPFOptions | None = None, seed=0, progress=None) ->
         maps.integrate(p, X[p], angles, r0, maxr, opt, buf)
     updates = [0]
     last = 0
-    st = dict(updates=0, resamplings=0, match_failures=0, evaluations=0, scan_odometry_failures=so_failures)
+    st = dict(updates=0, resamplings=0, match_failures=0, evaluations=0, scan_odometry_failures=so_failures,
+              relocations=0)
     geo = (maps.tile, maps.width, maps.height, maps.origin[0], maps.origin[1], opt.resolution)
     t_match = t_map = 0.0
     for k in range(1, n):
@@ -472,8 +474,17 @@ def rbpf_slam(log, options: RBPFOptions | None = None, seed=0, progress=None) ->
         st["updates"] += 1
         pts_all = scan_points(log.ranges[k], angles, maxr, use_range=use_r)
         pts = pts_all[:: max(1, len(pts_all) // opt.beams)]
-        Xp = sample_motion_model_odometry(X, odo[last], odo[k], motion, rng)
         Xmean = oplus(X, d[None, :])
+        steps = ominus(odo[last:k], odo[last + 1:k + 1])
+        if np.any(np.hypot(steps[:, 0], steps[:, 1]) > opt.relocation[0]) or np.any(
+                np.abs(steps[:, 2]) > opt.relocation[1]):
+            # a jump no robot drives between two scans: an alignment between sessions (the paper's manually
+            # aligned run, ``sessions concat --align truepos``), exact; the odometry model's noise, which grows
+            # with the distance, would scatter the particles over tens of metres
+            Xp = Xmean.copy()
+            st["relocations"] += 1
+        else:
+            Xp = sample_motion_model_odometry(X, odo[last], odo[k], motion, rng)
         t0 = time.perf_counter()
         for p in range(N):
             if len(pts) < 10:
