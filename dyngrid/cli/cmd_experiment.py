@@ -16,13 +16,16 @@ OUT/<experiment>/runs.csv as each run finishes, and the tables and figures in th
   rejection   Fig. 12: Static + Rejection, Static + Robust, MCL-S, RBPF-HMM in the tracking setting
   experience  Fig. 13: experience maps (one MCL per other session) and RBPF-HMM on the tracking runs
   memory      RBPF-HMM local maps at 10,000 and 500 particles against a full grid per particle
-  all         all five, then the report;  report: only rewrite the report from the rows there are
+  slam        Sec. 6.1, Figs. 5-6: graph SLAM (SCGP) and RBPF SLAM on the day joined into one run, and the
+              standard vs the dynamic occupancy grid at 9 am and 6 pm against the truth (OUT/slam/);
+              --methods graph,rbpf picks the SLAM methods, --particles the RBPF's (default 30)
+  all         all six, then the report;  report: only rewrite the report from the rows there are
 
 Maps and leave-one-out dynamic grids are built once under OUT/cache. An interrupted experiment started again
 with the same command skips its finished runs; --runs may be raised later to add runs.
 """
 
-CHOICES = ("global", "tracking", "rejection", "experience", "memory", "all", "report")
+CHOICES = ("global", "tracking", "rejection", "experience", "memory", "slam", "all", "report")
 
 
 def _list(text):
@@ -82,6 +85,8 @@ def run(args) -> int:
         raise OptionError(f"--runs must be >= 1, got {args.runs}")
     if args.workers is not None and args.workers < 1:
         raise OptionError(f"--workers must be >= 1, got {args.workers}")
+    if args.which == "slam":
+        return _slam(args)
     names = EXPERIMENTS if args.which == "all" else (args.which,)
     overrides = {"runs": args.runs, "methods": args.methods, "sessions": args.sessions,
                  "particles_global": args.particles, "particles_tracking": args.particles,
@@ -96,6 +101,22 @@ def run(args) -> int:
         reused = f", {summary['reused']} copied from other experiments" if summary["reused"] else ""
         print(f"{plan.spec.name}: {summary['done']} runs done now, {summary['skipped']} were finished before"
               f"{reused}, {summary['total']} in all -> {plan.csv}")
+    if args.which == "all":
+        args.methods = None
+        args.particles = None
+        _slam(args)
     if not args.no_report:
         print(write_report(out))
+    return 0
+
+
+def _slam(args) -> int:
+    from dyngrid.experiments.slam import METHODS, run_slam_comparison
+
+    methods = args.methods or METHODS
+    summary = run_slam_comparison(args.data, args.out, methods=methods,
+                                  particles=args.particles if args.particles else 30,
+                                  seed=args.seed if args.seed is not None else 0, progress=print)
+    for m, info in summary["methods"].items():
+        print(f"slam {m}: ATE rmse {info['ate']['rmse']:.3f} m, relations {info['relations']['trans_mean']:.3f} m")
     return 0

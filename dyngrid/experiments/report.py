@@ -10,6 +10,8 @@ Written under ``RESULTS/`` (each as Markdown + CSV, figures as PNG), for whichev
 ``fig13.md/.csv``, ``fig13.png``       experience maps: failure over N for both threshold pairs, RBPF-HMM's
                                        failure on the same runs beside them (Fig. 13)
 ``memory.md/.csv``                     RBPF-HMM local maps against an RBPF with one full grid per particle
+``slam/slam.md``, ``slam/fig6.png``    SLAM over the whole day and the maps at 9 am / 6 pm (Sec. 6.1; written by
+                                       :mod:`dyngrid.experiments.slam`, included when present)
 ``report.md``                          all of the above with the paper's numbers (:mod:`.paper`) beside ours
 
 Aggregation (per session and method): success / failure rate over the runs; Error² and σ² pool the squared
@@ -303,6 +305,10 @@ def write_report(results) -> Path:
     mem_rows = rows["memory"] + [r for e in ("global", "tracking") for r in rows[e] if r["method"] == "rbpf-hmm"]
     if mem_rows:
         parts.append(_memory(results, mem_rows, _map_shape(results)))
+    slam_md = results / "slam" / "slam.md"
+    if slam_md.exists():
+        text = slam_md.read_text().replace("# SLAM over the whole day", "## SLAM over the whole day", 1)
+        parts.append(text + "\n![Fig. 6](slam/fig6.png)\n")
     out = results / "report.md"
     out.write_text("\n".join(parts))
     return out
