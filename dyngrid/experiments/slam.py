@@ -208,12 +208,14 @@ def run_slam_comparison(data_dir, out, *, methods=METHODS, particles: int = 30, 
     res_dir.mkdir(parents=True, exist_ok=True)
     joined = res_dir / "all_sessions_aligned.log"
     stamp = res_dir / "input.json"
-    if not (joined.exists() and stamp.exists() and json.loads(stamp.read_text()).get("manifest_sha256") == sha):
-        concat_logs([s.log for s in day], joined, align="truepos")
-        stamp.write_text(json.dumps({"manifest_sha256": sha, "data": str(data.resolve())}) + "\n")
-        for m in METHODS:  # a new day invalidates the SLAM results
+    same_day = stamp.exists() and json.loads(stamp.read_text()).get("manifest_sha256") == sha
+    if not same_day:
+        for m in METHODS:  # results of another day are not results of this one
             for ext in (".tum", ".json"):
                 (res_dir / f"{m}{ext}").unlink(missing_ok=True)
+    if not (same_day and joined.exists()):  # the joined log is rebuilt identically when only it is missing
+        concat_logs([s.log for s in day], joined, align="truepos")
+        stamp.write_text(json.dumps({"manifest_sha256": sha, "data": str(data.resolve())}) + "\n")
     log = read_scanlog(joined)
     if log.true_pose is None:
         raise InputError("the sessions have no TRUEPOS lines: the comparison needs the ground truth", joined)
