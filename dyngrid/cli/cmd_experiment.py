@@ -86,7 +86,7 @@ def run(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise OptionError(f"--workers must be >= 1, got {args.workers}")
     if args.which == "slam":
-        return _slam(args)
+        return _slam(args, args.methods, args.particles)
     names = EXPERIMENTS if args.which == "all" else (args.which,)
     overrides = {"runs": args.runs, "methods": args.methods, "sessions": args.sessions,
                  "particles_global": args.particles, "particles_tracking": args.particles,
@@ -101,21 +101,17 @@ def run(args) -> int:
         reused = f", {summary['reused']} copied from other experiments" if summary["reused"] else ""
         print(f"{plan.spec.name}: {summary['done']} runs done now, {summary['skipped']} were finished before"
               f"{reused}, {summary['total']} in all -> {plan.csv}")
-    if args.which == "all":
-        args.methods = None
-        args.particles = None
-        _slam(args)
+    if args.which == "all":  # --methods / --particles there are the localization experiments'
+        _slam(args, methods=None, particles=None)
     if not args.no_report:
         print(write_report(out))
     return 0
 
 
-def _slam(args) -> int:
+def _slam(args, methods, particles) -> int:
     from dyngrid.experiments.slam import METHODS, run_slam_comparison
 
-    methods = args.methods or METHODS
-    summary = run_slam_comparison(args.data, args.out, methods=methods,
-                                  particles=args.particles if args.particles else 30,
+    summary = run_slam_comparison(args.data, args.out, methods=methods or METHODS, particles=particles or 30,
                                   seed=args.seed if args.seed is not None else 0, progress=print)
     for m, info in summary["methods"].items():
         print(f"slam {m}: ATE rmse {info['ate']['rmse']:.3f} m, relations {info['relations']['trans_mean']:.3f} m")

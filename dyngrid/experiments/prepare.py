@@ -231,6 +231,15 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
             return GridGeometry.of(load_map(mcl_s)), None
         return None, None
 
+    def map_of(log):
+        """Log-odds map of ``log`` from its TRUEPOS (else its corrected poses) on the day's grid."""
+        from dyngrid.mapping.occupancy import build_occupancy_map
+
+        geom, _ = geometry()
+        res = float(doc.get("resolution", geom.resolution if geom is not None else 0.1))
+        return build_occupancy_map(log, poses="true_pose" if log.true_pose is not None else "pose",
+                                   options=_mapping_options(res, log.laser.max_range), geometry=geom)
+
     # ---------------------------------------------------------------- MCL-S: all sessions as one run
     mcl_s = None
     mcl_s_path = cache / "mcl_s.yaml"
@@ -238,17 +247,12 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         if not rec.has("mcl_s", mcl_s_path):
             from dyngrid.io.carmen import read_scanlog
             from dyngrid.io.mapserver import save_map
-            from dyngrid.mapping.occupancy import build_occupancy_map
             from dyngrid.sim.concat import concat_logs
 
             joined = cache / "all_sessions.log"
             concat_logs([s.log for s in day], joined)
             log = read_scanlog(joined)
-            geom, _ = geometry()
-            res = float(doc.get("resolution", geom.resolution if geom is not None else 0.1))
-            gm = build_occupancy_map(log, poses="true_pose" if log.true_pose is not None else "pose",
-                                     options=_mapping_options(res, log.laser.max_range), geometry=geom)
-            save_map(gm, mcl_s_path, mode="scale")
+            save_map(map_of(log), mcl_s_path, mode="scale")
             rec.add("mcl_s", mcl_s_path, sessions=names, scans=len(log))
             say(f"MCL-S map: {len(day)} sessions as one run ({len(log)} scans) -> {mcl_s_path}")
         mcl_s = str(mcl_s_path)
@@ -262,15 +266,9 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         p = cache / "gt" / f"{s.name}.yaml"
         if "gt" in need and s.name in wanted and not rec.has(f"gt/{s.name}", p):
             from dyngrid.io.mapserver import save_map
-            from dyngrid.mapping.occupancy import build_occupancy_map
 
             p.parent.mkdir(exist_ok=True)
-            log = log_of(s)
-            geom, _ = geometry()
-            res = float(doc.get("resolution", geom.resolution if geom is not None else 0.1))
-            gm = build_occupancy_map(log, poses="true_pose" if log.true_pose is not None else "pose",
-                                     options=_mapping_options(res, log.laser.max_range), geometry=geom)
-            save_map(gm, p, mode="scale")
+            save_map(map_of(log_of(s)), p, mode="scale")
             rec.add(f"gt/{s.name}", p)
             say(f"MCL-GT map of {s.name} mapped from its poses -> {p}")
         if rec.has(f"gt/{s.name}", p):

@@ -100,25 +100,30 @@ def _session_of(name_or_hour: str, sessions) -> int:
                       + ", ".join(f"{s['name']} ({s.get('start', '?')})" for s in sessions))
 
 
+def _cell_centres_world(grid_geometry, alignment) -> np.ndarray:
+    """World points ``(H·W, 2)`` [m] of the cell centres of ``grid_geometry`` (SLAM frame), row-major;
+    ``alignment`` ``(x, y, θ)`` maps SLAM-frame points into the world frame (the ATE's Umeyama fit)."""
+    from dyngrid.geometry import oplus
+
+    g = grid_geometry
+    iy, ix = np.mgrid[0:g.height, 0:g.width]
+    pts = np.column_stack([g.origin_x + (ix.ravel() + 0.5) * g.resolution,
+                           g.origin_y + (iy.ravel() + 0.5) * g.resolution, np.zeros(ix.size)])
+    return oplus(np.asarray(alignment, dtype=float)[None, :], pts)[:, :2]
+
+
 def warp_truth(gt_map, grid_geometry, alignment) -> np.ndarray:
     """Ground-truth occupancy (H, W) bool of the cells of ``grid_geometry`` (SLAM frame).
 
     ``alignment`` ``(x, y, θ)`` maps SLAM-frame points into the ground truth's world frame (the ATE's
     Umeyama fit); each cell centre is looked up in ``gt_map`` (out of its bounds: free).
     """
-    from dyngrid.geometry import oplus
-
-    g = grid_geometry
-    iy, ix = np.mgrid[0:g.height, 0:g.width]
-    xy = np.stack([g.origin_x + (ix + 0.5) * g.resolution, g.origin_y + (iy + 0.5) * g.resolution], -1)
-    pts = np.concatenate([xy.reshape(-1, 2), np.zeros((xy.size // 2, 1))], axis=1)
-    w = oplus(np.asarray(alignment, dtype=float)[None, :], pts)
-    cx, cy = gt_map.world_to_cell(w[:, :2])
+    w = _cell_centres_world(grid_geometry, alignment)
+    cx, cy = gt_map.world_to_cell(w)
     inb = gt_map.in_bounds(cx, cy)
     occ = np.zeros(len(w), dtype=bool)
-    m = gt_map.occupied_mask()
-    occ[inb] = m[cy[inb], cx[inb]]
-    return occ.reshape(g.height, g.width)
+    occ[inb] = gt_map.occupied_mask()[cy[inb], cx[inb]]
+    return occ.reshape(grid_geometry.height, grid_geometry.width)
 
 
 def spot_ids(grid_geometry, alignment, polygons) -> np.ndarray:
@@ -126,17 +131,11 @@ def spot_ids(grid_geometry, alignment, polygons) -> np.ndarray:
     in, −1 outside every spot; ``alignment`` maps SLAM-frame points into the world frame."""
     from matplotlib.path import Path as MPath
 
-    from dyngrid.geometry import oplus
-
-    g = grid_geometry
-    iy, ix = np.mgrid[0:g.height, 0:g.width]
-    xy = np.stack([g.origin_x + (ix + 0.5) * g.resolution, g.origin_y + (iy + 0.5) * g.resolution], -1)
-    pts = np.concatenate([xy.reshape(-1, 2), np.zeros((xy.size // 2, 1))], axis=1)
-    w = oplus(np.asarray(alignment, dtype=float)[None, :], pts)[:, :2]
+    w = _cell_centres_world(grid_geometry, alignment)
     ids = np.full(len(w), -1, dtype=np.int64)
     for k, poly in enumerate(polygons):
         ids[MPath(np.asarray(poly, float)).contains_points(w)] = k
-    return ids.reshape(g.height, g.width)
+    return ids.reshape(grid_geometry.height, grid_geometry.width)
 
 
 def spot_verdicts(prob, ids, seen, n_spots: int, min_seen: int = 20, min_occupied: int = 5):
@@ -248,6 +247,13 @@ def run_slam_comparison(data_dir, out, *, methods=METHODS, particles: int = 30, 
     odo_a, odo_rel = _trajectory_errors(log, log.odom, relation_step)
     summary["odometry"] = {"ate": odo_a.as_dict(), "relations": odo_rel.as_dict()}
 
+    # the sessions' own logs (their clocks: the joined log's time is shifted) and their scans in the joined log
+    session_logs = [read_scanlog(s.log) for s in day]
+    ends = np.cumsum([len(sl) for sl in session_logs])
+    if ends[-1] != len(log):
+        raise InputError(f"the joined log has {len(log)} scans, the sessions {int(ends[-1])}", joined)
+    bounds = list(zip(np.r_[0, ends[:-1]].tolist(), ends.tolist()))
+
     # ---- maps as SLAM would hold them: standard occupancy grids and the dynamic grid, on the trajectory of
     # ``map_from`` and, as a control that separates the representation from the SLAM errors, on the truth
     summary["maps"] = []
@@ -260,8 +266,8 @@ def run_slam_comparison(data_dir, out, *, methods=METHODS, particles: int = 30, 
                 continue
         else:
             poses, alignment = traj[label], summary["methods"][label]["ate"]["alignment"]
-        maps, panels, gm_day = _maps_on(label, poses, alignment, log, joined, day, doc, data, sessions, chosen,
-                                        res_dir, say)
+        maps, panels, gm_day = _maps_on(label, poses, alignment, log, session_logs, bounds, doc, data, sessions,
+                                        chosen, res_dir, say)
         summary["maps"].append(maps)
         if figure is None:
             figure = (panels, gm_day, alignment)
@@ -272,7 +278,7 @@ def run_slam_comparison(data_dir, out, *, methods=METHODS, particles: int = 30, 
     return summary
 
 
-def _maps_on(label, poses, alignment, log, joined, day, doc, data, sessions, chosen, res_dir, say):
+def _maps_on(label, poses, alignment, log, session_logs, bounds, doc, data, sessions, chosen, res_dir, say):
     """The maps of one trajectory at the end of each chosen session, scored against the truth."""
     from dataclasses import replace
 
@@ -280,7 +286,6 @@ def _maps_on(label, poses, alignment, log, joined, day, doc, data, sessions, cho
     from dyngrid.hmm.dynamic_grid import from_learn_result
     from dyngrid.hmm.learn import LearnOptions, belief_at, learn_rates
     from dyngrid.hmm.observations import collect_observations
-    from dyngrid.io.carmen import read_scanlog
     from dyngrid.io.mapserver import load_map, save_map
     from dyngrid.mapping.occupancy import MappingOptions, build_occupancy_map
 
@@ -291,17 +296,7 @@ def _maps_on(label, poses, alignment, log, joined, day, doc, data, sessions, cho
     save_map(gm_day, res_dir / f"occupancy_{label}.yaml", mode="scale")
     geom = GridGeometry.of(gm_day)
     # per-session corrected logs with their own clocks (the joined log's time is shifted)
-    parts, bounds, lo = [], [], 0
-    for s in day:
-        sl = read_scanlog(s.log)
-        hi = lo + len(sl)
-        if hi > len(log):
-            raise InputError("the joined log has fewer scans than the sessions", joined)
-        parts.append(replace(sl, pose=poses[lo:hi]))
-        bounds.append((lo, hi))
-        lo = hi
-    if lo != len(log):
-        raise InputError(f"the joined log has {len(log)} scans, the sessions {lo}", joined)
+    parts = [replace(sl, pose=poses[lo:hi]) for sl, (lo, hi) in zip(session_logs, bounds)]
     obs = collect_observations(parts, geom, poses="pose")
     opt = LearnOptions(method="em")
     lr = learn_rates(obs, opt, gm_day.prob)

@@ -479,9 +479,9 @@ def belief_at(obs, result: LearnResult, t_end: float, unseen: float | None = Non
         raise OptionError(f"the learned rates have {result.entry_rate.size} cells, the observations {n_cells}")
     counts = np.diff(obs.cell_offsets)
     cell_ids = np.nonzero(counts > 0)[0].astype(np.int64)
-    before = obs.scan_times[obs.scan] <= t_end
-    if not before.all():
-        raise OptionError(f"the observations go beyond t_end = {t_end:.3f} s; drop the later sessions first")
+    if obs.last_time > t_end:  # the end of the data kept, without gathering every record's time
+        raise OptionError(f"the observations go beyond t_end = {t_end:.3f} s (to {obs.last_time:.3f} s); drop the "
+                          "later sessions first")
     qe = result.entry_rate[cell_ids]
     qx = result.exit_rate[cell_ids]
     ho = result.hit_occupied[cell_ids] if result.hit_occupied is not None else np.full(cell_ids.size, H_O)
@@ -489,11 +489,12 @@ def belief_at(obs, result: LearnResult, t_end: float, unseen: float | None = Non
     out = np.empty(cell_ids.size)
     _filter_cells(cell_ids, obs.cell_offsets, obs.scan, obs.hit, obs.scan_times, qe, qx,
                   result.initial[cell_ids], ho, hf, float(t_end), out)
-    tot = result.entry_rate + result.exit_rate
-    with np.errstate(invalid="ignore", divide="ignore"):
-        belief = np.where((result.observed > 0) & (tot > 0), result.entry_rate / tot, result.occupancy)
     if unseen is not None:
         belief = np.full(n_cells, float(unseen))
+    else:
+        tot = result.entry_rate + result.exit_rate
+        with np.errstate(invalid="ignore", divide="ignore"):
+            belief = np.where((result.observed > 0) & (tot > 0), result.entry_rate / tot, result.occupancy)
     belief[cell_ids] = out
     return belief
 

@@ -19,6 +19,7 @@ ground truth, so the SLAM comparison (§6.1) sees the same continuity.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -28,8 +29,20 @@ from dyngrid.geometry import inverse, ominus, oplus
 _LASER_PARAMS = ("robot_frontlaser_offset", "robot_front_laser_max")
 
 
-def _scan_summary(path):
-    """First and last odometry pose, first and last timestamp, median scan interval, params of a log."""
+class _Summary(NamedTuple):
+    first: np.ndarray         # first odometry pose
+    last: np.ndarray          # last odometry pose
+    t_first: float
+    t_last: float
+    dt: float                 # median scan interval [s]
+    params: dict
+    true_first: np.ndarray | None  # first / last TRUEPOS pose (None without TRUEPOS lines)
+    true_last: np.ndarray | None
+
+
+def _scan_summary(path) -> _Summary:
+    """First and last odometry pose, first and last timestamp, median scan interval, params, first and last
+    TRUEPOS pose of a log."""
     from dyngrid.io.carmen import Laser, Odom, Param, TruePos, iter_records
 
     first = last = None
@@ -61,7 +74,7 @@ def _scan_summary(path):
     dt = float(np.median(np.diff(laser_t))) if len(laser_t) > 1 else 0.1
     tf = None if true_first is None else np.array(true_first)
     tl = None if true_last is None else np.array(true_last)
-    return np.array(first), np.array(last), t_first, t_last, max(dt, 1e-3), params, tf, tl
+    return _Summary(np.array(first), np.array(last), t_first, t_last, max(dt, 1e-3), params, tf, tl)
 
 
 def concat_logs(paths, out, hostname: str = "dyngrid", align: str = "odometry") -> dict:
@@ -88,16 +101,16 @@ def concat_logs(paths, out, hostname: str = "dyngrid", align: str = "odometry") 
     if any(out.resolve() == p.resolve() for p in paths):
         raise InputError("the output would overwrite an input log", out)
     summaries = [_scan_summary(p) for p in paths]
-    p0 = summaries[0][5]
+    p0 = summaries[0].params
     if align == "truepos":
         for p, s in zip(paths, summaries):
-            if s[6] is None:
+            if s.true_first is None:
                 raise InputError("align='truepos' needs TRUEPOS lines in every log; this one has none", p,
                                  field="TRUEPOS")
     for p, s in zip(paths[1:], summaries[1:]):
         for k in _LASER_PARAMS:
-            if k in p0 and k in s[5] and s[5][k] != p0[k]:
-                raise InputError(f"PARAM {k} is {s[5][k]} here but {p0[k]} in {paths[0]}", p, field=k)
+            if k in p0 and k in s.params and s.params[k] != p0[k]:
+                raise InputError(f"PARAM {k} is {s.params[k]} here but {p0[k]} in {paths[0]}", p, field=k)
     transforms, shifts = [], []
     prev_last_pose = None
     prev_last_t = None

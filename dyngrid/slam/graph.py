@@ -31,7 +31,7 @@ import numpy as np
 from dyngrid.errors import InputError
 from dyngrid.geometry import inverse, oplus, ominus, transform_points
 from dyngrid.slam.optimize import optimize_pose_graph
-from dyngrid.slam.scanmatch import LookupTable, match, scan_points
+from dyngrid.slam.scanmatch import LookupTable, local_map_table, match, scan_points
 from dyngrid.slam.scgp import TrajectoryNoise, consistency_matrix, scgp
 
 
@@ -107,9 +107,7 @@ class _Graph:
 
 def _local_table(nodes, pts_list, last, opt: GraphSlamOptions) -> LookupTable:
     lo = max(0, last - opt.local_keyframes + 1)
-    world = [transform_points(nodes[k], pts_list[k]) for k in range(lo, last + 1) if len(pts_list[k])]
-    return LookupTable.from_points(np.vstack(world), resolution=opt.resolution, sigma=opt.sigma,
-                                   margin=1.0, connect=0.3)
+    return local_map_table(nodes[lo:last + 1], pts_list[lo:last + 1], opt.resolution, opt.sigma)
 
 
 def _rotate_cov(cov, theta):

@@ -55,11 +55,11 @@ from numba import njit
 
 from dyngrid.config import NJIT
 from dyngrid.errors import InputError, OptionError
-from dyngrid.geometry import inverse, oplus, ominus, transform_points, wrap_angle
+from dyngrid.geometry import inverse, oplus, ominus, wrap_angle
 from dyngrid.grid.traversal import beam_cells
 from dyngrid.motion.odometry import OdometryMotionConfig, sample_motion_model_odometry
 from dyngrid.pf.resample import neff, systematic_resample
-from dyngrid.slam.scanmatch import LookupTable, match, scan_points
+from dyngrid.slam.scanmatch import local_map_table, match, scan_points
 
 
 @dataclass(frozen=True)
@@ -380,11 +380,7 @@ def scan_odometry(log, options: RBPFOptions | None = None):
     K = max(1, int(opt.scan_odometry_keyframes))
 
     def table():
-        world = [transform_points(q, pp) for q, pp in zip(key_pose[-K:], key_pts[-K:]) if len(pp)]
-        if not world:
-            return None
-        return LookupTable.from_points(np.vstack(world), resolution=opt.resolution, sigma=opt.sigma,
-                                       margin=1.0, connect=0.3)
+        return local_map_table(key_pose[-K:], key_pts[-K:], opt.resolution, opt.sigma)
 
     tab = table()
     failures = 0

@@ -29,7 +29,7 @@ from numba import njit
 
 from dyngrid.config import NJIT
 from dyngrid.errors import InputError
-from dyngrid.geometry import wrap_angle
+from dyngrid.geometry import transform_points, wrap_angle
 
 
 # ----------------------------------------------------------------------------------------------- kernels
@@ -371,6 +371,16 @@ class MatchResult:
     n_points: int
     n_blocks: int
     n_coarse: int
+
+
+def local_map_table(poses, points, resolution: float, sigma: float) -> LookupTable | None:
+    """Lookup table of a local map: the scans ``points`` (sensor frame) placed at their ``poses`` (laser
+    poses), neighbouring end points joined (``connect`` 0.3 m); ``None`` when no scan has points.  The local
+    map both graph SLAM's front end and the RBPF's scan odometry match a new scan against."""
+    world = [transform_points(q, pp) for q, pp in zip(poses, points) if len(pp)]
+    if not world:
+        return None
+    return LookupTable.from_points(np.vstack(world), resolution=resolution, sigma=sigma, margin=1.0, connect=0.3)
 
 
 def match(table: LookupTable, points, guess, window=(0.3, 0.3, np.radians(15.0)),
