@@ -48,9 +48,12 @@ def _run(d, *extra, name="a"):
     return rc, out, stats
 
 
-@pytest.mark.parametrize("weight", ["bz", "exact"])
-def test_rbpf_hmm_tracks_and_writes_its_map(files, weight):
+@pytest.mark.parametrize("weight,prior", [("bz", "stationary"), ("exact", "map"), ("marginal", "stationary")])
+def test_rbpf_hmm_tracks_and_writes_its_map(files, weight, prior):
+    """(The planted block is floor with π = 0.5 and no car: the exact hit/miss weight, which scores every
+    crossed cell, needs the map prior there.)"""
     rc, out, stats = _run(files, "--method", "rbpf-hmm", "--dynamic", str(files / "dyn.npz"), "--weight", weight,
+                          "--prior", prior,
                           "--map-out", str(files / f"cur_{weight}.yaml"), name=f"rb_{weight}")
     assert rc == 0
     s = json.loads(stats.read_text())

@@ -70,6 +70,7 @@ def _world(seed=0, H=120, W=160):
 
 def _filter(n=50, seed=1, beams=37, **kw):
     g, qe, qx = _world()
+    kw.setdefault("prior", "map")  # the test world's dynamic block is floor with π = 0.4: start from the map
     cfg = RBPFConfig(**kw)
     sh = SharedBelief(g, qe, qx, config=cfg)
     ang = np.linspace(-math.pi / 2, math.pi / 2, beams)
@@ -234,3 +235,113 @@ def test_map_update_waits_for_concentration_when_asked():
     f.init_gaussian([2.0, 8.0, 0.0], wide)
     f.update(np.zeros(3), ranges, t=0.0)
     assert f.maps.counts().sum() > 0
+
+
+# ------------------------------------------------------------------------------ the marginal weight
+def _certain_filter(n, angles, **kw):
+    """A filter on the test world whose shared belief is exactly the prior map's 0 / 1 (no clipping)."""
+    g, qe, qx = _world()
+    cfg = RBPFConfig(prior="map", prior_clip=0.0, **kw)
+    sh = SharedBelief(g, qe, qx, config=cfg)
+    f = RBPFHMM(sh, np.asarray(angles, float), 12.0, config=MCLConfig(particles=n), rbpf=cfg,
+                rng=np.random.default_rng(2))
+    f._set_time(100.0)  # t_ref = now: the shared belief is the prior itself
+    return f, g
+
+
+def test_marginal_weight_equals_bz_where_beliefs_are_certain():
+    """Beliefs 0 / 1 only: the first return is certain, so the marginal weight is the BZ weight."""
+    f, g = _certain_filter(40, np.linspace(-math.pi / 2, math.pi / 2, 61), weight="marginal")
+    rng = np.random.default_rng(4)
+    f.init_gaussian([7.0, 8.0, 0.3], np.diag([4.0, 4.0, 3.0]))
+    for i in range(40):
+        for k in rng.choice(f.shared.num_dynamic, 300, replace=False):
+            lm_put(f.maps.keys, f.maps.pq, f.maps.tq, i, int(k), float(rng.integers(0, 2)), f.step)
+    f._refresh()
+    lp = f.laser_poses()
+    z = np.clip(f.expected_ranges()[7] + rng.normal(0, 0.3, f.angles.size), 0.05, 12.0)
+    z[::9] = 12.0  # some max-range readings
+    got = f._weigh(lp, z, f.angles, f.weights)
+    ref = f._step(lp, z, True, False)  # the BZ path of the same filter
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9)
+
+
+def test_marginal_weight_equals_enumeration_over_uncertain_cells():
+    """Three uncertain cells on a beam: the weight is log Σ over their 2³ states of P(state)·BZ(z − ẑ(state)),
+    ẑ from the exact grid caster on the materialised map (the oracle)."""
+    sigma, d_c = 0.2, 1.0
+    f, g = _certain_filter(1, [0.0], weight="marginal", sigma=sigma, d_c=d_c)
+    sh = f.shared
+    W = sh.shape[1]
+    iy = int((8.0 - 2.0) / 0.1)
+    cells = [(50, 0.3), (55, 0.6), (62, 0.85)]  # x = 4.0, 4.5, 5.2 m along the beam y = 8 m
+
+    def did(ix):
+        return int(np.searchsorted(sh.cell_index, iy * W + ix))
+
+    for ix, p in cells:
+        lm_put(f.maps.keys, f.maps.pq, f.maps.tq, 0, did(ix), p, f.step)
+    f._refresh()
+    got_p = np.array([f.maps.lookup(0, did(ix))[0] for ix, _ in cells])  # quantised beliefs
+    base = _materialise(f, 0)
+    for ix, _ in cells:
+        base[iy, ix] = False
+    rng = np.random.default_rng(8)
+    for trial in range(25):
+        pose = np.array([rng.uniform(1.0, 3.5), 8.0 + rng.uniform(-0.04, 0.04), rng.uniform(-0.01, 0.01)])
+        z = np.array([rng.choice([rng.uniform(2.0, 6.0), 12.0])])
+        lik = 0.0
+        for state in range(8):
+            occ = base.copy()
+            prob = 1.0
+            for j, (ix, _) in enumerate(cells):
+                on = bool(state >> j & 1)
+                occ[iy, ix] = on
+                prob *= got_p[j] if on else 1.0 - got_p[j]
+            rc = RayCaster(g.with_prob(occ.astype(np.float32)), threshold=0.5, max_range=12.0, method="exact")
+            zhat = rc.cast(pose[None], f.angles)[0, 0]
+            lik += prob * math.exp(-((z[0] - zhat) / sigma) ** 2)
+        ref = math.log(lik + math.exp(-(d_c / sigma) ** 2))
+        f.particles[0] = pose
+        got = f._weigh(f.laser_poses(), z, f.angles, f.weights)[0]
+        assert got == pytest.approx(ref, abs=1e-9), (trial, pose, z)
+
+
+def test_max_range_reading_clears_a_car_that_left():
+    """A no-return beam through cells the particle believed occupied gives them misses (algorithms.md §1)."""
+    f, g = _filter(n=1, store_eps=0.0)
+    pose = np.array([2.0, 8.0, 0.0])
+    f.init_gaussian(pose, 1e-12 * np.eye(3))
+    f.particles[:] = pose
+    f._set_time(50.0)
+    sh = f.shared
+    W = sh.shape[1]
+    iy = int((8.0 - 2.0) / 0.1)
+    k = int(np.searchsorted(sh.cell_index, iy * W + 60))  # x = 5 m on the beam
+    lm_put(f.maps.keys, f.maps.pq, f.maps.tq, 0, k, 0.9, 0)
+    f._refresh()
+    z = np.full(f.angles.size, 12.0)
+    f.integrate(z)
+    h_o, h_f = f.rbpf.h_o, f.rbpf.h_f
+    assert f.maps.lookup(0, k)[0] == pytest.approx(0.9 * (1 - h_o) / (0.9 * (1 - h_o) + 0.1 * (1 - h_f)),
+                                                   abs=5e-5)
+    f2, _ = _filter(n=1, store_eps=0.0, max_range_misses=False)
+    f2.init_gaussian(pose, 1e-12 * np.eye(3))
+    f2.particles[:] = pose
+    f2._set_time(50.0)
+    lm_put(f2.maps.keys, f2.maps.pq, f2.maps.tq, 0, k, 0.9, 0)
+    f2._refresh()
+    f2.integrate(z)
+    assert f2.maps.lookup(0, k)[0] == pytest.approx(0.9, abs=2e-5)  # untouched
+
+
+def test_particles_off_the_map_get_no_weight():
+    """The map prior p(x | m): a particle outside the grid cannot win, however well it 'explains' a scan of
+    max-range readings."""
+    f, g = _filter(n=4)
+    f.init_gaussian([7.0, 8.0, 0.0], 1e-12 * np.eye(3))
+    f.particles[:] = [[7.0, 8.0, 0.0], [7.2, 8.0, 0.0], [-5.0, 8.0, 0.0], [7.0, 30.0, 0.0]]
+    f.weights[:] = 0.25
+    f.update(np.zeros(3), np.full(f.angles.size, 12.0), t=1.0)
+    assert f.weights[2] == 0.0 and f.weights[3] == 0.0
+    assert f.weights[:2].sum() == pytest.approx(1.0)

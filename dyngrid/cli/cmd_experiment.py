@@ -50,6 +50,11 @@ def add_parser(subparsers) -> None:
                    help="at most this many filter updates per global run (default 150)")
     p.add_argument("--beams", type=int, default=None, help="beams per scan, evenly spread (default all)")
     p.add_argument("--seed", type=int, default=None, help="base seed mixed into every run seed (default 0)")
+    p.add_argument("--rbpf-prior", choices=("stationary", "map"), default=None,
+                   help="RBPF-HMM's initial map: the learned stationary occupancy (default) or the MCL-S map "
+                        "(the paper's m0)")
+    p.add_argument("--rbpf-weight", choices=("bz", "exact", "marginal"), default=None,
+                   help="RBPF-HMM's scan likelihood (default bz, the paper's)")
     p.add_argument("--learn", choices=("em", "count"), default=None,
                    help="estimator of the leave-one-out dynamic grids (default em)")
     g = p.add_mutually_exclusive_group()
@@ -91,7 +96,8 @@ def run(args) -> int:
     overrides = {"runs": args.runs, "methods": args.methods, "sessions": args.sessions,
                  "particles_global": args.particles, "particles_tracking": args.particles,
                  "tracking_steps": args.steps, "global_steps": args.global_steps, "beams": args.beams,
-                 "base_seed": args.seed, "learn_method": args.learn}
+                 "base_seed": args.seed, "learn_method": args.learn, "rbpf_prior": args.rbpf_prior,
+                 "rbpf_weight": args.rbpf_weight}
     # everything is checked (methods available, options valid, config consistent) before any run starts
     plans = [plan_experiment(n, args.data, out, overrides, progress=print) for n in names]
     for plan in plans:

@@ -45,9 +45,12 @@ def add_parser(subparsers) -> None:
                    help="mcl, static-rejection, static-robust, rbpf-hmm, mcl-tm or experience (default mcl)")
     p.add_argument("--dynamic", default=None, metavar="DYN.npz",
                    help="rbpf-hmm: the dynamic grid learned with 'dyngrid learn' on MAP's grid")
-    p.add_argument("--weight", choices=("bz", "exact"), default="bz",
-                   help="rbpf-hmm: Blake-Zisserman on ray-cast ranges (default, the paper's) or the exact "
-                        "hit/miss marginal likelihood")
+    p.add_argument("--weight", choices=("bz", "exact", "marginal"), default="bz",
+                   help="rbpf-hmm: Blake-Zisserman on ray-cast ranges (default, the paper's), the exact "
+                        "hit/miss marginal likelihood, or Blake-Zisserman marginalised over the cells' beliefs")
+    p.add_argument("--prior", choices=("stationary", "map"), default="stationary",
+                   help="rbpf-hmm: initial belief of the dynamic cells: the learned stationary occupancy "
+                        "(default) or MAP (the paper's m0)")
     p.add_argument("--map-out", default=None, metavar="MAP.yaml",
                    help="rbpf-hmm: write the up-to-date map (YAML + PGM, and a PNG beside it)")
     p.add_argument("--experiences", default=None, metavar="DIR",
@@ -153,7 +156,7 @@ def run(args) -> int:
         if args.dynamic is None:
             raise OptionError("--method rbpf-hmm needs --dynamic DYN.npz (learn one with 'dyngrid learn')")
         options["dynamic"] = args.dynamic
-        options["rbpf"] = {"weight": args.weight}
+        options["rbpf"] = {"weight": args.weight, "prior": args.prior}
     elif args.map_out is not None:
         raise OptionError("--map-out needs --method rbpf-hmm (the only method that updates its map)")
     if args.method == "experience":

@@ -21,6 +21,13 @@ Choices the paper leaves open (stated here, written next to every result in ``co
   ... we then compare the estimated pose with the ground truth"); the error at the scan where convergence
   was confirmed is kept in the row too (with 180 beams the particle set often collapses within the first
   updates, so that moment alone says little);
+* RBPF-HMM's prior (``rbpf_prior``): the paper starts the particles' maps from the MCL-S map m0 ("for a fair
+  comparison"); we start them from the learned stationary occupancy of the leave-one-out dynamic grid
+  (``"stationary"``, algorithms.md §2: "the stationary distribution or the prior moved forward").  The
+  MCL-S map of the simulated day, built by a log-odds integrator from all sessions as one run, has lost
+  most parked cars (a spot's face is missed more often than hit over the day), so m0 shows a nearly empty
+  lot at midday; ``"map"`` reproduces the paper's choice.  ``rbpf_weight``: the paper's thresholded BZ
+  (``"bz"``) or one of the alternatives of :class:`dyngrid.rbpf.filter.RBPFConfig`;
 * Error² is the squared position error [m²] over the scans after convergence (global) or over the run
   (tracking), σ² its variance; tables pool the scans of all successful runs of a session.
 
@@ -104,6 +111,10 @@ class ExperimentSpec:
         Mixed into every run seed (:func:`run_seed`).
     learn_method : {"em", "count"}
         Estimator of the leave-one-out dynamic grids.
+    rbpf_prior : {"stationary", "map"}
+        RBPF-HMM's initial shared belief of the dynamic cells (see the module docstring).
+    rbpf_weight : {"bz", "exact", "marginal"}
+        RBPF-HMM's scan likelihood (:class:`dyngrid.rbpf.filter.RBPFConfig`).
     """
 
     name: str
@@ -131,6 +142,8 @@ class ExperimentSpec:
     resample_ratio: float = 0.5
     base_seed: int = 0
     learn_method: str = "em"
+    rbpf_prior: str = "stationary"
+    rbpf_weight: str = "bz"
     extra: dict = field(default_factory=dict, hash=False, compare=False)
 
     def __post_init__(self):
@@ -160,6 +173,10 @@ class ExperimentSpec:
             raise OptionError("need 0 < occ_thresh < 1, sigma > 0, d_c > 0")
         if self.learn_method not in ("em", "count"):
             raise OptionError(f"learn_method must be em or count, got {self.learn_method!r}")
+        if self.rbpf_prior not in ("stationary", "map"):
+            raise OptionError(f"rbpf_prior must be stationary or map, got {self.rbpf_prior!r}")
+        if self.rbpf_weight not in ("bz", "exact", "marginal"):
+            raise OptionError(f"rbpf_weight must be bz, exact or marginal, got {self.rbpf_weight!r}")
         if self.sessions is not None and not self.sessions:
             raise OptionError("sessions must be None (all) or a non-empty list")
 

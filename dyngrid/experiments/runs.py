@@ -7,7 +7,7 @@ Blake–Zisserman beam model (occupancy threshold 0.6, crossover 1 m), the same 
 ``mcl-gt``             registry ``mcl`` on the session's own ground-truth map (upper bound)
 ``mcl-s``              registry ``mcl`` on the MCL-S map (all sessions as one run)
 ``mcl-tm``             registry ``mcl-tm`` (temporary maps) on the MCL-S map
-``rbpf-hmm``           registry ``rbpf-hmm`` with the leave-one-out dynamic grid, prior m0 = the MCL-S map
+``rbpf-hmm``           registry ``rbpf-hmm`` with the leave-one-out dynamic grid, initial map the spec's ``rbpf_prior``
 ``static-rejection``   registry ``static-rejection`` on the empty-place map
 ``static-robust``      registry ``static-robust`` on the empty-place map
 ``experience``         experience maps (Churchill & Newman 2012) as the paper ran them (Sec. 6.4): one
@@ -363,7 +363,8 @@ def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion,
             sensor = None
             options = {"dynamic": _dynamic(task.day.dynamic_grid(task.session)),
                        "dynamic_path": task.day.dynamic_grid(task.session),
-                       "rbpf": {"occ_thresh": spec.occ_thresh, "sigma": spec.sigma, "d_c": spec.d_c}}
+                       "rbpf": {"occ_thresh": spec.occ_thresh, "sigma": spec.sigma, "d_c": spec.d_c,
+                                "prior": spec.rbpf_prior, "weight": spec.rbpf_weight}}
         elif method == "mcl-tm":  # its temporary-map sensors get the same BZ parameters as the static one
             sensor = _sensor(map_path, spec, max_range)
             options = {"sensor": {"sigma_hit": spec.sigma, "d_c": spec.d_c, "threshold": spec.occ_thresh},
@@ -391,10 +392,12 @@ def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion,
         from dyngrid.rbpf.filter import RBPFHMM, RBPFConfig, SharedBelief
 
         dg = _dynamic(task.day.dynamic_grid(task.session))
-        rb = RBPFConfig(occ_thresh=spec.occ_thresh, sigma=spec.sigma, d_c=spec.d_c)
+        rb = RBPFConfig(occ_thresh=spec.occ_thresh, sigma=spec.sigma, d_c=spec.d_c, prior=spec.rbpf_prior,
+                        weight=spec.rbpf_weight)
         # a fresh SharedBelief per run: it remembers the time of its first use (t_ref)
         shared = SharedBelief(gm, dg.entry_rate, dg.exit_rate, dg.stationary, config=rb,
-                              source=task.day.dynamic_grid(task.session))
+                              source=task.day.dynamic_grid(task.session), dynamic=dg.dynamic_mask(rb.rate_threshold),
+                              observed=dg.observations > 0)
         loc = RBPFHMM(shared, angles, max_range, log.laser.offset, motion, config, rb, rng)
     else:  # pragma: no cover - check_method already refused it
         raise MethodUnavailable(f"method {method} is not available")

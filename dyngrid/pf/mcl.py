@@ -56,6 +56,11 @@ class MCLConfig:
         Exponent s ∈ (0, 1] of the scan likelihood, ``w ∝ w · p(z|x)^s`` (1 = Table 8.2).  Beams of one scan
         are not independent and the map is imperfect, so the product over beams is over-confident; s < 1
         tempers it (GMapping's ``ogain`` plays the same role).  A departure from the book, off by default.
+    inside_map : bool
+        The map prior p(x | m) of Probabilistic Robotics Sec. 5.6 ("motion and maps"), in its weakest form: a
+        particle whose position lies outside the map's grid gets weight 0.  Without it a robot that sees
+        almost nothing (max-range readings in an open place) is explained best from off the map, where
+        every beam is expected to return nothing.  False: the book's Table 8.2 unchanged.
     """
 
     particles: int = 500
@@ -65,6 +70,7 @@ class MCLConfig:
     update_min_a: float = 0.1
     init_cov: tuple = (1.0, 1.0, 0.5)
     likelihood_scale: float = 1.0
+    inside_map: bool = True
 
     def __post_init__(self):
         if not (0.0 < self.likelihood_scale <= 1.0):
@@ -243,12 +249,24 @@ class MCL:
             raise OptionError(f"sensor returned shape {loglik.shape}, expected {self.weights.shape}")
         if self.config.likelihood_scale != 1.0:
             loglik = loglik * self.config.likelihood_scale
+        loglik = self._map_prior(loglik)
         with np.errstate(divide="ignore"):
             lw = np.log(self.weights)
         lm = _normalise_log_kernel(lw, loglik, self.weights)
         if not math.isfinite(lm):  # no particle explains the scan at all: keep the prior weights
             self.weights[:] = 1.0 / self.weights.size
         return float(lm)
+
+    def _map_prior(self, loglik: np.ndarray) -> np.ndarray:
+        """``loglik`` with −∞ for particles outside the map's grid (:attr:`MCLConfig.inside_map`)."""
+        if not self.config.inside_map:
+            return loglik
+        g = self.gridmap
+        ix, iy = g.world_to_cell(self.particles[:, :2])
+        out = (ix < 0) | (iy < 0) | (ix >= g.shape[1]) | (iy >= g.shape[0])
+        if out.any():
+            loglik = np.where(out, -np.inf, loglik)
+        return loglik
 
     def resample_if_needed(self) -> tuple[bool, float]:
         """Low-variance resampling when ``N_eff < ratio·N``; returns (resampled, N_eff before)."""

@@ -32,7 +32,7 @@ from dyngrid.grid.gridmap import GridMap
 from dyngrid.pf.mcl import MCL, MCLConfig, UpdateInfo
 from dyngrid.motion.odometry import OdometryMotionConfig
 
-WEIGHTS = ("bz", "exact")
+WEIGHTS = ("bz", "exact", "marginal")
 PRIORS = ("map", "stationary")
 
 
@@ -48,8 +48,11 @@ class RBPFConfig:
         Blake–Zisserman σ [m].
     d_c : float
         Blake–Zisserman crossover [m] (paper: 1 m): ε = exp(−d_c²/σ²).
-    weight : {"bz", "exact"}
-        Scan likelihood: ray cast + BZ (paper), or the marginal hit/miss likelihood.
+    weight : {"bz", "exact", "marginal"}
+        Scan likelihood: ray cast in the thresholded predicted map + BZ (the paper); the marginal hit/miss
+        likelihood ("exact", algorithms.md §2); or BZ marginalised over the particle's belief of the cells on
+        the beam ("marginal": the first return is at each possibly occupied cell with its probability —
+        :func:`dyngrid.rbpf.kernels.weigh_marginal`), which equals "bz" on a map of beliefs 0 / 1.
     h_o, h_f : float
         P(hit | occupied), P(hit | free) of the cell observation model.
     store_eps : float
@@ -70,8 +73,19 @@ class RBPFConfig:
         Cap on ``q_e + q_x`` [1/s] (π kept): the localizer models *semi-static* change; cells the learner
         found flipping faster than this (sensor noise on object edges, people walking) would forget the
         prior within a minute.  Default 1/600 s⁻¹ (mixing time ≈ 46 min at ε = 0.01).
-    prior : {"map", "stationary"}
-        Shared belief at the start: the prior map m0 (the paper: the MCL-S map) or the stationary map.
+    static_from : {"map", "learned"}
+        Occupancy of the static (non-dynamic) cells: the prior map's (thresholded at ``occ_thresh``), or, where
+        the dynamic grid was learned from observations of the cell, its learned stationary occupancy (the
+        prior map elsewhere).  A static cell never changes, so what the learner saw of it over the training
+        sessions is better knowledge than a map made by a log-odds integrator that keeps a car's edge as an
+        obstacle after the car has gone (the MCL-S map of the day marks such cells occupied while the
+        leave-one-out learner found them free on 40 of 40 looks).
+    prior : {"stationary", "map"}
+        Shared belief of the dynamic cells at the start: the learned stationary occupancy π (default), or the
+        prior map m0 (the paper: the MCL-S map).  On the simulated day the MCL-S map, a log-odds map of all
+        sessions as one run, has lost most parked cars, so at midday m0 shows a nearly empty lot where π
+        shows the spots as usually taken; tracking failures at 10 am and 2 pm: 4 of 15 runs each with m0,
+        1 of 15 with π (experiments/README.md).
     prior_clip : float
         Prior-map beliefs of dynamic cells are clipped to ``[prior_clip, 1 − prior_clip]``: a trinary map
         says 0 or 1, and a belief of exactly 0 or 1 could never be corrected by observations.
@@ -84,6 +98,10 @@ class RBPFConfig:
     miss_margin : float
         ... when the beam passed it by more than this [m] before its end point: nearer cells may be the
         obstacle itself, seen from a slightly wrong pose or with range noise.
+    max_range_misses : bool
+        A max-range reading (no return) gives misses to the cells the particle believed occupied along its
+        whole length (algorithms.md §1: "a max-range beam gives misses only") — the evidence that clears a
+        parked car that has left when nothing stands behind it.  False: no-return readings update nothing.
     map_update : {"always", "concentrated"}
         When particles integrate scans into their local maps: at every update (the paper), or only once the
         particle set has concentrated (the paper's convergence thresholds on the covariance: det Σ_xy < 0.5,
@@ -107,10 +125,12 @@ class RBPFConfig:
     memory_budget: float = 24e6
     rate_threshold: float = 1e-5
     max_rate: float = 1.0 / 600.0
-    prior: str = "map"
+    static_from: str = "map"
+    prior: str = "stationary"
     prior_clip: float = 0.02
     map_beams: int | None = 60
     max_misses: int = 3
+    max_range_misses: bool = True
     miss_margin: float = 0.3
     map_update: str = "always"
     map_every: int = 5
@@ -120,6 +140,8 @@ class RBPFConfig:
             raise OptionError(f"unknown weight {self.weight!r}; valid: {', '.join(WEIGHTS)}")
         if self.map_update not in ("always", "concentrated"):
             raise OptionError(f"map_update must be always or concentrated, got {self.map_update!r}")
+        if self.static_from not in ("map", "learned"):
+            raise OptionError(f"static_from must be map or learned, got {self.static_from!r}")
         if self.prior not in PRIORS:
             raise OptionError(f"unknown prior {self.prior!r}; valid: {', '.join(PRIORS)}")
         if not (0.0 < self.occ_thresh < 1.0):
@@ -143,10 +165,12 @@ class SharedBelief:
         Stationary occupancy (default ``q_e / (q_e + q_x)``).
     dynamic : (H, W) bool array, optional
         Which cells are dynamic (default: the flip-rate rule of :class:`RBPFConfig`).
+    observed : (H, W) bool array, optional
+        Cells the dynamic grid was learned from observations of (needed by ``static_from="learned"``).
     """
 
     def __init__(self, prior_map: GridMap, entry_rate, exit_rate, stationary=None,
-                 config: RBPFConfig = RBPFConfig(), source: str | None = None, dynamic=None):
+                 config: RBPFConfig = RBPFConfig(), source: str | None = None, dynamic=None, observed=None):
         qe = np.asarray(entry_rate, dtype=np.float64)
         qx = np.asarray(exit_rate, dtype=np.float64)
         if qe.shape != prior_map.shape or qx.shape != prior_map.shape:
@@ -178,7 +202,16 @@ class SharedBelief:
         self.cell_index = np.flatnonzero(dynamic.ravel())  # dynamic id -> flat (iy*W+ix)
         self.num_dynamic = int(self.cell_index.size)
         prior = np.asarray(prior_map.prob, dtype=np.float64)
-        static_occ = (np.nan_to_num(prior, nan=0.0) > config.occ_thresh) & ~dynamic
+        occ = np.nan_to_num(prior, nan=0.0)
+        if config.static_from == "learned":
+            if observed is None:
+                raise OptionError("static_from='learned' needs the dynamic grid's observation counts")
+            observed = np.asarray(observed, dtype=bool)
+            if observed.shape != prior_map.shape:
+                raise InputError(f"observation mask has shape {observed.shape}, the map {prior_map.shape}",
+                                 source, field="observations")
+            occ = np.where(observed, pi, occ)
+        static_occ = (occ > config.occ_thresh) & ~dynamic
         self.static_occ = static_occ
         H, W = self.shape
         dyn = np.full((H + 2, W + 2), -1, dtype=np.int32)
@@ -259,6 +292,7 @@ class RBPFHMM(MCL):
         self._g = np.empty((H, W), dtype=np.int64)
         self._d2 = np.empty((H, W), dtype=np.float64)
         self.touched = np.zeros(shared.num_dynamic, dtype=np.uint8)
+        self._code_m = None
         self._n_chunks = max(1, numba.get_num_threads())
         self.cells_mean_history: list[float] = []
         self.cells_max = 0
@@ -280,6 +314,18 @@ class RBPFHMM(MCL):
                          self.rbpf.occ_thresh, self.touched, self._mask)
         K.free_radius_code(self._mask, self._g, self._d2, self.code)
 
+    def _code_marginal(self) -> np.ndarray:
+        """Free-radius code whose stop cells are the static obstacles and every dynamic cell (built once)."""
+        if self._code_m is None:
+            from dyngrid.rbpf import kernels as K
+
+            sh = self.shared
+            mask = sh.static_occ.copy()
+            mask.ravel()[sh.cell_index] = True
+            self._code_m = np.empty_like(self.code)
+            K.free_radius_code(mask, self._g, self._d2, self._code_m)
+        return self._code_m
+
     def _step(self, laser_poses, ranges, weigh: bool, update: bool) -> np.ndarray:
         from dyngrid.rbpf import kernels as K
 
@@ -290,7 +336,8 @@ class RBPFHMM(MCL):
         K.rbpf_step(self.code.ravel(), self.shared.dyn, self.shared.shape_arr, self.geom, laser_poses, self.cos_a,
                     self.sin_a, r, m.keys, m.pq, m.tq, self.touched, self._hmm(), self.times, self.now,
                     self.rbpf.occ_thresh, 1.0 / sig2, self.rbpf.d_c ** 2 / sig2, weigh, update, self.upd_beam,
-                    self.rbpf.max_misses, self.rbpf.miss_margin / self.shared.geom[2], self.step, self.rbpf.h_o, self.rbpf.h_f, self.rbpf.store_eps,
+                    self.rbpf.max_misses, self.rbpf.miss_margin / self.shared.geom[2], self.rbpf.max_range_misses,
+                    self.step, self.rbpf.h_o, self.rbpf.h_f, self.rbpf.store_eps,
                     self.shared.horizon, self._n_chunks, out, self._counts)
         if update:
             self.cells_mean_history.append(float(self._counts.mean()))
@@ -307,6 +354,13 @@ class RBPFHMM(MCL):
         r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
         out = np.empty(laser_poses.shape[0])
         m = self.maps
+        if self.rbpf.weight == "marginal":
+            sig2 = self.rbpf.sigma ** 2
+            K.weigh_marginal(self._code_marginal().ravel(), self.shared.dyn, self.shared.shape_arr, self.geom,
+                             laser_poses, self.cos_a, self.sin_a, r, m.keys, m.pq, m.tq, self.touched,
+                             self._hmm(), self.times, self.now, 1.0 / sig2, self.rbpf.d_c ** 2 / sig2,
+                             self.rbpf.d_c, out)
+            return out
         log_eps = -(self.rbpf.d_c ** 2) / (self.rbpf.sigma ** 2)
         K.weigh_exact(self.shared.dyn, self.shared.prior_static, self.shared.shape_arr, self.geom, laser_poses,
                       self.cos_a, self.sin_a, r, m.keys, m.pq, m.tq, self.touched, self._hmm(), self.times,
@@ -389,6 +443,7 @@ class RBPFHMM(MCL):
             loglik = self._weigh(lp, ranges, self.angles, self.weights)
             if upd:
                 self._step(lp, ranges, False, True)
+        loglik = self._map_prior(loglik)
         with np.errstate(divide="ignore"):
             lw = np.log(self.weights)
         lm = _normalise_log_kernel(lw, loglik, self.weights)

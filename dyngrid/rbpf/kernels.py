@@ -250,8 +250,8 @@ def _apply_observations(keys, pq, tq, i, buf_k, buf_h, nbuf, pi, rate, shared, t
 
 @njit(**NJIT_PARALLEL)
 def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, touched, hmm, times, now_t,
-              occ_thresh, inv_sigma2, c_bz, weigh, update, upd_beam, max_misses, miss_margin, step, h_o, h_f,
-              store_eps, horizon, n_chunks, out_ll, counts):
+              occ_thresh, inv_sigma2, c_bz, weigh, update, upd_beam, max_misses, miss_margin, nohit_misses, step,
+              h_o, h_f, store_eps, horizon, n_chunks, out_ll, counts):
     """Weight and/or map update of every particle in one traversal per beam.
 
     ``weigh``: ``out_ll[i] = Σ_b log BZ(z_b − ẑ_b)`` under the particle's predicted map
@@ -259,7 +259,8 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
     expected range truncated at max range).  ``update``: for the beams with ``upd_beam[b]``, the first
     ``max_misses`` cells the particle believed occupied on the way, more than ``miss_margin`` [cells] before
     the end point, get a miss and the end cell — the cell half a cell beyond the
-    measured end point, which lies on the obstacle's surface — a hit (max-range readings update nothing);
+    measured end point, which lies on the obstacle's surface — a hit; a max-range reading gives misses only
+    (algorithms.md §1), along its whole length, when ``nohit_misses`` (else it updates nothing);
     each observed cell once per scan, a hit winning; then the HMM correction (:func:`_apply_observations`).
     The weight is computed from the map *before* this scan's update.  ``counts[i]``: live entries after.
     """
@@ -294,16 +295,16 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
                 c = ct * cos_a[b] - stn * sin_a[b]
                 s = stn * cos_a[b] + ct * sin_a[b]
                 z = ranges[b]
-                # no-return readings say little about a particle's cells and would trace to the border
-                rec = update and upd_beam[b] and z < geom[3]
+                # a no-return reading crossed every cell up to max range: misses only
+                rec = update and upd_beam[b] and (z < geom[3] or nohit_misses)
                 t_end = max_t
                 t_miss = max_t
                 end_idx = -1
                 end_k = -1
                 if rec:
                     hit = z < geom[3]
-                    t_end = z * inv + (0.5 if hit else 0.0)
-                    t_miss = z * inv - miss_margin
+                    t_end = z * inv + 0.5 if hit else max_t
+                    t_miss = z * inv - miss_margin if hit else max_t
                     if hit:
                         ex = gx + t_end * c
                         ey = gy + t_end * s
@@ -458,6 +459,83 @@ def weigh_exact(dyn, prior, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, 
                                 pi, rate, shared, times, now_t, h_o, h_f)
             m = ll if ll > log_eps else log_eps
             acc += m + math.log1p(math.exp(-abs(ll - log_eps)))
+        out[i] = acc
+
+
+# ------------------------------------------------------------------ the marginal (forward-model) likelihood
+@njit(**NJIT)
+def _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z, cut_t, keys, pq, tq, touched, i,
+                      pi, rate, shared, times, now_t, inv_sigma2, eps):
+    """``log(Σ_k w_k·exp(−(z − r_k)²/σ²) + ε)`` for one beam: Blake–Zisserman marginalised over the map.
+
+    Along the beam, the cells that may be occupied (``code == 0``: static obstacles and every dynamic cell)
+    are the candidates k for the first return, at the range r_k where the beam enters them; with q_k the
+    particle's predicted belief (1 for a static obstacle), the first return is at k with probability
+    w_k = q_k·Π_{j<k}(1 − q_j), and the beam returns nothing (expected range = max range) with the rest
+    (the forward sensor model of Thrun, "Learning occupancy grid maps with forward sensor models", 2003,
+    with the BZ residual of algorithms.md §3).  Σ w_k = 1, so ε is the same floor as in
+    :func:`dyngrid.sensors.robust.bz_logp`, and on a map of beliefs 0 / 1 the two are equal.  Candidates
+    beyond ``cut_t`` [cells] (z + 1.5·d_c) add less than ε^2.25 each and are not visited.
+    """
+    mass = 1.0
+    lik = 0.0
+    zmax = max_t * res
+    if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
+        d = z - zmax
+        return math.log(math.exp(-d * d * inv_sigma2) + eps)
+    idx, bx, by, tx, ty, invx, invy, stepx, stepy = _exact_start(stride, gx, gy, c, s)
+    v = code[idx]
+    t = 0.0
+    while True:
+        if v == 0:
+            k = dyn[idx]
+            d = z - t * res
+            g = math.exp(-d * d * inv_sigma2)
+            if k < 0:  # static obstacle: the beam ends here
+                lik += mass * g
+                mass = 0.0
+                break
+            q = _belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t)
+            lik += mass * q * g
+            mass *= 1.0 - q
+            if mass < 1e-12:
+                break
+        if t > cut_t:
+            break
+        done, r, v, t, idx, bx, by, tx, ty = _exact_advance(code, stride, W, H, gx, gy, c, s, max_t, v, t, idx,
+                                                            bx, by, tx, ty, invx, invy, stepx, stepy)
+        if done and r >= max_t:  # nothing more on the way: no return
+            d = z - zmax
+            lik += mass * math.exp(-d * d * inv_sigma2)
+            break
+    return math.log(lik + eps)
+
+
+@njit(**NJIT_PARALLEL)
+def weigh_marginal(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, touched, hmm, times,
+                   now_t, inv_sigma2, c_bz, d_c, out):
+    """Scan log-likelihood of every particle, BZ marginalised over its map belief (:func:`_beam_marginal_ll`);
+    ``code`` is the free-radius code of static obstacles ∪ all dynamic cells."""
+    H, W = shape[0], shape[1]
+    stride = W + 2
+    pi, rate, shared = hmm
+    res = geom[2]
+    inv = 1.0 / res
+    max_t = geom[3] * inv
+    eps = math.exp(-c_bz)
+    for i in prange(poses.shape[0]):
+        ct = math.cos(poses[i, 2])
+        st = math.sin(poses[i, 2])
+        gx = (poses[i, 0] - geom[0]) * inv
+        gy = (poses[i, 1] - geom[1]) * inv
+        acc = 0.0
+        for b in range(cos_a.size):
+            c = ct * cos_a[b] - st * sin_a[b]
+            s = st * cos_a[b] + ct * sin_a[b]
+            z = ranges[b]
+            acc += _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z,
+                                     (z + 1.5 * d_c) * inv, keys, pq, tq, touched, i, pi, rate, shared, times,
+                                     now_t, inv_sigma2, eps)
         out[i] = acc
 
 
