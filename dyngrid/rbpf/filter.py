@@ -293,6 +293,9 @@ class RBPFHMM(MCL):
         self._d2 = np.empty((H, W), dtype=np.float64)
         self.touched = np.zeros(shared.num_dynamic, dtype=np.uint8)
         self._code_m = None
+        self._mask_built = None
+        self.refresh_built = 0
+        self.refresh_skipped = 0
         self._n_chunks = max(1, numba.get_num_threads())
         self.cells_mean_history: list[float] = []
         self.cells_max = 0
@@ -312,7 +315,12 @@ class RBPFHMM(MCL):
         sh = self.shared
         K.maybe_occupied(sh.static_occ, sh.cell_index, sh.pi, self._shared_now, self.maps.keys, self.maps.pq,
                          self.rbpf.occ_thresh, self.touched, self._mask)
+        if self._mask_built is not None and np.array_equal(self._mask, self._mask_built):
+            self.refresh_skipped += 1
+            return  # the same stop cells: the free radii are still exact
         K.free_radius_code(self._mask, self._g, self._d2, self.code)
+        self._mask_built = self._mask.copy()
+        self.refresh_built += 1
 
     def _code_marginal(self) -> np.ndarray:
         """Free-radius code whose stop cells are the static obstacles and every dynamic cell (built once)."""
@@ -472,19 +480,13 @@ class RBPFHMM(MCL):
 
     def _mean_belief(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Weighted mean belief now of every dynamic cell (D,) and which cells some particle holds."""
-        from dyngrid.rbpf.localmap import PQ_SCALE
+        from dyngrid.rbpf import kernels as K
 
         sh = self.shared
-        keys, pq, tq = self.maps.keys, self.maps.pq, self.maps.tq
-        live = keys >= 0
-        rows = np.nonzero(live)[0]
-        k = keys[live]
-        p = pq[live] / PQ_SCALE
-        pred = sh.pi[k] + (p - sh.pi[k]) * np.exp(-sh.rate[k] * (self.now - self.times[tq[live]]))
-        acc = self._shared_now.copy()
-        np.add.at(acc, k, w[rows] * (pred - self._shared_now[k]))
-        held = np.zeros(sh.num_dynamic, dtype=bool)
-        held[k] = True
+        acc = np.empty(sh.num_dynamic)
+        held = np.empty(sh.num_dynamic, dtype=np.bool_)
+        K.mean_belief(self.maps.keys, self.maps.pq, self.maps.tq, np.ascontiguousarray(w, dtype=np.float64),
+                      sh.pi, sh.rate, self._shared_now, self.times, self.now, acc, held)
         return acc, held
 
     def _fold_memory(self) -> None:

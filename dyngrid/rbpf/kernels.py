@@ -166,6 +166,25 @@ def _belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t):
     return cell_belief(keys, pq, tq, i, k, pi, rate, shared, times, now_t)
 
 
+@njit(**NJIT)
+def mean_belief(keys, pq, tq, w, pi, rate, shared, times, now_t, acc, held):
+    """Weighted mean predicted belief of every dynamic cell over the particles (``w`` sums to 1):
+    ``acc[k] = shared[k] + Σ_i w_i (p_ik − shared[k])`` over the particles i that hold k; ``held[k]`` = some
+    particle holds k."""
+    acc[:] = shared
+    held[:] = False
+    for i in range(keys.shape[0]):
+        wi = w[i]
+        for s in range(keys.shape[1]):
+            k = keys[i, s]
+            if k >= 0:
+                p = pq[i, s] / PQ_SCALE
+                x = rate[k] * (now_t - times[tq[i, s]])
+                lam = 1.0 - x + 0.5 * x * x if x < 1e-3 else math.exp(-x)
+                acc[k] += wi * (pi[k] + (p - pi[k]) * lam - shared[k])
+                held[k] = True
+
+
 # ------------------------------------------------------------------------------------------ tracing
 @njit(**NJIT)
 def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, t_miss, end_idx, record, max_misses,
