@@ -345,3 +345,33 @@ def test_particles_off_the_map_get_no_weight():
     f.update(np.zeros(3), np.full(f.angles.size, 12.0), t=1.0)
     assert f.weights[2] == 0.0 and f.weights[3] == 0.0
     assert f.weights[:2].sum() == pytest.approx(1.0)
+
+
+def test_weights_equal_bz_of_expected_ranges():
+    """The fused weight (four weight-only beams in lock step, the map-update beams one by one) equals
+    Σ_b log BZ(z_b − ẑ_b) with ẑ from :meth:`RBPFHMM.expected_ranges` (one beam at a time), summed in beam
+    order — with and without this scan's map update in the same pass (to 1e-14 relative: the kernel's
+    inlined arithmetic may round the last bit differently from the separate calls here)."""
+    from dyngrid.sensors.robust import bz_logp
+
+    f, g = _filter(n=60, beams=181)
+    rng = np.random.default_rng(12)
+    f.init_gaussian([7.0, 8.0, 0.3], np.diag([4.0, 4.0, 3.0]))
+    f._set_time(100.0)
+    for i in range(60):
+        for k in rng.choice(f.shared.num_dynamic, 300, replace=False):
+            lm_put(f.maps.keys, f.maps.pq, f.maps.tq, i, int(k), float(rng.random()), 0)
+    f._refresh()
+    lp = f.laser_poses()
+    zhat = f.expected_ranges()
+    z = np.clip(zhat[3] + rng.normal(0, 0.3, f.angles.size), 0.05, 12.0)
+    z[::7] = 12.0
+    inv_s2, c = 1.0 / f.rbpf.sigma ** 2, (f.rbpf.d_c / f.rbpf.sigma) ** 2
+    ref = np.zeros(60)
+    for i in range(60):
+        acc = 0.0
+        for b in range(f.angles.size):
+            acc += bz_logp(z[b] - zhat[i, b], inv_s2, c)
+        ref[i] = acc
+    np.testing.assert_allclose(f._step(lp, z, True, False), ref, rtol=1e-14, atol=0)
+    np.testing.assert_allclose(f._step(lp, z, True, True), ref, rtol=1e-14, atol=0)  # the map before the update
