@@ -24,9 +24,9 @@ Choices the paper leaves open (stated here, written next to every result in ``co
 * RBPF-HMM's prior (``rbpf_prior``): the paper starts the particles' maps from the MCL-S map m0 ("for a fair
   comparison"); we start them from the learned stationary occupancy of the leave-one-out dynamic grid
   (``"stationary"``, algorithms.md §2: "the stationary distribution or the prior moved forward").  The
-  MCL-S map of the simulated day, built by a log-odds integrator from all sessions as one run, has lost
-  most parked cars (a spot's face is missed more often than hit over the day), so m0 shows a nearly empty
-  lot at midday; ``"map"`` reproduces the paper's choice.  ``rbpf_weight``: the paper's thresholded BZ
+  MCL-S map of the simulated day, built by a log-odds integrator from all sessions as one run, shows a car
+  in only 34 of the 72 spots (a log-odds map keeps a car only where its hits outnumber the misses of the
+  whole day), while 66 are taken at noon; ``"map"`` reproduces the paper's choice.  ``rbpf_weight``: the paper's thresholded BZ
   (``"bz"``) or one of the alternatives of :class:`dyngrid.rbpf.filter.RBPFConfig`;
 * Error² is the squared position error [m²] over the scans after convergence (global) or over the run
   (tracking), σ² its variance; tables pool the scans of all successful runs of a session.

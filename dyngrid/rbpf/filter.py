@@ -83,8 +83,8 @@ class RBPFConfig:
     prior : {"stationary", "map"}
         Shared belief of the dynamic cells at the start: the learned stationary occupancy π (default), or the
         prior map m0 (the paper: the MCL-S map).  On the simulated day the MCL-S map, a log-odds map of all
-        sessions as one run, has lost most parked cars, so at midday m0 shows a nearly empty lot where π
-        shows the spots as usually taken; tracking failures at 10 am and 2 pm: 4 of 15 runs each with m0,
+        sessions as one run, shows a car in 34 of the 72 spots (66 are taken at noon), where π shows the
+        spots as usually taken; tracking failures at 10 am and 2 pm: 4 of 15 runs each with m0,
         1 of 15 with π (experiments/README.md).
     prior_clip : float
         Prior-map beliefs of dynamic cells are clipped to ``[prior_clip, 1 − prior_clip]``: a trinary map
