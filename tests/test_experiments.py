@@ -67,6 +67,11 @@ def test_spec_validation():
         resolve_spec("tracking", {"runs": 0})
     with pytest.raises(OptionError, match="listed twice"):
         resolve_spec("tracking", {"methods": ["mcl-s", "mcl-s"]})
+    with pytest.raises(OptionError, match="rbpf_prior must be"):
+        resolve_spec("tracking", {"rbpf_prior": "m0"})
+    with pytest.raises(OptionError, match="rbpf_weight must be"):
+        resolve_spec("tracking", {"rbpf_weight": "robust"})
+    assert resolve_spec("tracking", {}).rbpf_prior == "stationary"
 
 
 @given(st.integers(0, 2**31), st.text(min_size=1, max_size=12), st.integers(0, 10**6))
