@@ -307,32 +307,32 @@ def test_marginal_weight_equals_enumeration_over_uncertain_cells():
         assert got == pytest.approx(ref, abs=1e-9), (trial, pose, z)
 
 
-def test_max_range_reading_clears_a_car_that_left():
-    """A no-return beam through cells the particle believed occupied gives them misses (algorithms.md §1)."""
-    f, g = _filter(n=1, store_eps=0.0)
+def _one_particle_with_a_car(**kw):
+    """One particle at (2, 8) looking along +x through the dynamic block; it believes the cell at x = 5 m
+    occupied (0.9).  Returns the filter and that cell's dynamic id."""
+    f, _ = _filter(n=1, store_eps=0.0, **kw)
     pose = np.array([2.0, 8.0, 0.0])
     f.init_gaussian(pose, 1e-12 * np.eye(3))
     f.particles[:] = pose
     f._set_time(50.0)
     sh = f.shared
-    W = sh.shape[1]
-    iy = int((8.0 - 2.0) / 0.1)
-    k = int(np.searchsorted(sh.cell_index, iy * W + 60))  # x = 5 m on the beam
+    k = int(np.searchsorted(sh.cell_index, int((8.0 - 2.0) / 0.1) * sh.shape[1] + 60))
     lm_put(f.maps.keys, f.maps.pq, f.maps.tq, 0, k, 0.9, 0)
     f._refresh()
+    return f, k
+
+
+def test_max_range_reading_clears_a_car_that_left():
+    """A no-return beam through cells the particle believed occupied gives them misses (algorithms.md §1)."""
+    f, k = _one_particle_with_a_car()
     z = np.full(f.angles.size, 12.0)
     f.integrate(z)
     h_o, h_f = f.rbpf.h_o, f.rbpf.h_f
     assert f.maps.lookup(0, k)[0] == pytest.approx(0.9 * (1 - h_o) / (0.9 * (1 - h_o) + 0.1 * (1 - h_f)),
                                                    abs=5e-5)
-    f2, _ = _filter(n=1, store_eps=0.0, max_range_misses=False)
-    f2.init_gaussian(pose, 1e-12 * np.eye(3))
-    f2.particles[:] = pose
-    f2._set_time(50.0)
-    lm_put(f2.maps.keys, f2.maps.pq, f2.maps.tq, 0, k, 0.9, 0)
-    f2._refresh()
+    f2, k2 = _one_particle_with_a_car(max_range_misses=False)
     f2.integrate(z)
-    assert f2.maps.lookup(0, k)[0] == pytest.approx(0.9, abs=2e-5)  # untouched
+    assert f2.maps.lookup(0, k2)[0] == pytest.approx(0.9, abs=2e-5)  # untouched
 
 
 def test_particles_off_the_map_get_no_weight():
