@@ -56,8 +56,7 @@ def loop_world(seed: int = 0):
 def loop_log(seed: int = 0, laps: int = 2, step: float = 0.25, noise=(0.01, 0.005, 0.004), rot_bias=0.02):
     """A simulated ScanLog: the robot drives around the block ``laps`` times; odometry with noise and a
     rotational scale bias.  Returns (log, truth poses)."""
-    from dyngrid.geometry import ominus, oplus
-    from dyngrid.io.scanlog import LaserConfig, ScanLog
+    from dyngrid.geometry import ominus
 
     rng = np.random.default_rng(seed)
     segs = loop_world(seed)
@@ -73,13 +72,21 @@ def loop_log(seed: int = 0, laps: int = 2, step: float = 0.25, noise=(0.01, 0.00
     inc = ominus(truth[:-1], truth[1:])
     inc_n = inc + rng.normal(0, noise, inc.shape)
     inc_n[:, 2] *= 1 + rot_bias
+    return scan_log(segs, truth, inc_n, rng), truth
+
+
+def scan_log(segs, truth, increments, rng):
+    """A ScanLog of a 180-beam laser (30 m, σ = 0.01 m) on the true poses ``truth`` (N, 3) among ``segs``, with
+    the odometry integrated from the (noisy) ``increments`` (N−1, 3) from ``truth[0]``; scans at 10 Hz."""
+    from dyngrid.geometry import oplus
+    from dyngrid.io.scanlog import LaserConfig, ScanLog
+
     odom = [truth[0]]
-    for d in inc_n:
+    for d in increments:
         odom.append(oplus(odom[-1], d))
     odom = np.array(odom)
     laser = LaserConfig(180, -np.pi / 2, np.pi / 180, 30.0)
     ranges = np.array([cast(segs, p, laser.angles, 30.0) for p in truth]) + rng.normal(0, 0.01, (len(truth), 180))
     t = 100.0 + 0.1 * np.arange(len(truth))
-    log = ScanLog(timestamps=t, ranges=ranges, odom=odom, pose=odom.copy(), laser=laser,
-                  stamp_strings=[f"{v:.6f}" for v in t])
-    return log, truth
+    return ScanLog(timestamps=t, ranges=ranges, odom=odom, pose=odom.copy(), laser=laser,
+                   stamp_strings=[f"{v:.6f}" for v in t])

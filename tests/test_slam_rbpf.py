@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from naive_slam import cast, loop_log, loop_world  # noqa: E402
+from naive_slam import cast, loop_log, loop_world, scan_log  # noqa: E402
 
-from dyngrid.geometry import ominus, oplus  # noqa: E402
+from dyngrid.geometry import ominus  # noqa: E402
 from dyngrid.metrics.ate import ate  # noqa: E402
 from dyngrid.slam.rbpf import (RBPFOptions, TileMaps, _hill_climb, _scan_cells,  # noqa: E402
                                rbpf_slam, scan_odometry)
@@ -120,7 +120,6 @@ def test_cli_slam_rbpf(tmp_path, sim):
 def _reversing_log(seed=0):
     """The robot drives east along the bottom corridor of :func:`loop_world`, reverses 3 m, drives on; the
     wheel odometry counts the reversing as forward motion (as the fr079 log's does), with small noise."""
-    from dyngrid.io.scanlog import LaserConfig, ScanLog
 
     rng = np.random.default_rng(seed)
     segs = loop_world(seed)
@@ -129,16 +128,7 @@ def _reversing_log(seed=0):
     inc = ominus(truth[:-1], truth[1:])
     inc[:, 0] = np.abs(inc[:, 0])  # reversing reported as driving forward
     inc += rng.normal(0, (0.005, 0.002, 0.002), inc.shape)
-    odom = [truth[0]]
-    for d in inc:
-        odom.append(oplus(odom[-1], d))
-    odom = np.array(odom)
-    laser = LaserConfig(180, -np.pi / 2, np.pi / 180, 30.0)
-    ranges = np.array([cast(segs, q, laser.angles, 30.0) for q in truth]) + rng.normal(0, 0.01, (len(x), 180))
-    t = 100.0 + 0.1 * np.arange(len(x))
-    log = ScanLog(timestamps=t, ranges=ranges, odom=odom, pose=odom.copy(), laser=laser,
-                  stamp_strings=[f"{v:.6f}" for v in t])
-    return log, truth
+    return scan_log(segs, truth, inc, rng), truth
 
 
 def test_scan_odometry_recovers_odometry_that_counts_reversing_as_forward():

@@ -73,13 +73,6 @@ class RBPFConfig:
         Cap on ``q_e + q_x`` [1/s] (π kept): the localizer models *semi-static* change; cells the learner
         found flipping faster than this (sensor noise on object edges, people walking) would forget the
         prior within a minute.  Default 1/600 s⁻¹ (mixing time ≈ 46 min at ε = 0.01).
-    static_from : {"map", "learned"}
-        Occupancy of the static (non-dynamic) cells: the prior map's (thresholded at ``occ_thresh``), or, where
-        the dynamic grid was learned from observations of the cell, its learned stationary occupancy (the
-        prior map elsewhere).  A static cell never changes, so what the learner saw of it over the training
-        sessions is better knowledge than a map made by a log-odds integrator that keeps a car's edge as an
-        obstacle after the car has gone (the MCL-S map of the day marks such cells occupied while the
-        leave-one-out learner found them free on 40 of 40 looks).
     prior : {"stationary", "map"}
         Shared belief of the dynamic cells at the start: the learned stationary occupancy π (default), or the
         prior map m0 (the paper: the MCL-S map).  On the simulated day the MCL-S map, a log-odds map of all
@@ -125,7 +118,6 @@ class RBPFConfig:
     memory_budget: float = 24e6
     rate_threshold: float = 1e-5
     max_rate: float = 1.0 / 600.0
-    static_from: str = "map"
     prior: str = "stationary"
     prior_clip: float = 0.02
     map_beams: int | None = 60
@@ -140,8 +132,6 @@ class RBPFConfig:
             raise OptionError(f"unknown weight {self.weight!r}; valid: {', '.join(WEIGHTS)}")
         if self.map_update not in ("always", "concentrated"):
             raise OptionError(f"map_update must be always or concentrated, got {self.map_update!r}")
-        if self.static_from not in ("map", "learned"):
-            raise OptionError(f"static_from must be map or learned, got {self.static_from!r}")
         if self.prior not in PRIORS:
             raise OptionError(f"unknown prior {self.prior!r}; valid: {', '.join(PRIORS)}")
         if not (0.0 < self.occ_thresh < 1.0):
@@ -165,12 +155,10 @@ class SharedBelief:
         Stationary occupancy (default ``q_e / (q_e + q_x)``).
     dynamic : (H, W) bool array, optional
         Which cells are dynamic (default: the flip-rate rule of :class:`RBPFConfig`).
-    observed : (H, W) bool array, optional
-        Cells the dynamic grid was learned from observations of (needed by ``static_from="learned"``).
     """
 
     def __init__(self, prior_map: GridMap, entry_rate, exit_rate, stationary=None,
-                 config: RBPFConfig = RBPFConfig(), source: str | None = None, dynamic=None, observed=None):
+                 config: RBPFConfig = RBPFConfig(), source: str | None = None, dynamic=None):
         qe = np.asarray(entry_rate, dtype=np.float64)
         qx = np.asarray(exit_rate, dtype=np.float64)
         if qe.shape != prior_map.shape or qx.shape != prior_map.shape:
@@ -202,16 +190,7 @@ class SharedBelief:
         self.cell_index = np.flatnonzero(dynamic.ravel())  # dynamic id -> flat (iy*W+ix)
         self.num_dynamic = int(self.cell_index.size)
         prior = np.asarray(prior_map.prob, dtype=np.float64)
-        occ = np.nan_to_num(prior, nan=0.0)
-        if config.static_from == "learned":
-            if observed is None:
-                raise OptionError("static_from='learned' needs the dynamic grid's observation counts")
-            observed = np.asarray(observed, dtype=bool)
-            if observed.shape != prior_map.shape:
-                raise InputError(f"observation mask has shape {observed.shape}, the map {prior_map.shape}",
-                                 source, field="observations")
-            occ = np.where(observed, pi, occ)
-        static_occ = (occ > config.occ_thresh) & ~dynamic
+        static_occ = (np.nan_to_num(prior, nan=0.0) > config.occ_thresh) & ~dynamic
         self.static_occ = static_occ
         H, W = self.shape
         dyn = np.full((H + 2, W + 2), -1, dtype=np.int32)

@@ -147,16 +147,20 @@ def maybe_occupied(static_occ, cell_index, pi, shared, keys, pq, occ_thresh, tou
 
 # ------------------------------------------------------------------------------------------ beliefs
 @njit(**NJIT)
+def _predict(p, pi, x):
+    """Belief ``p`` moved forward by ``x = (q_e + q_x)·Δt``: ``π + (p − π)·exp(−x)`` (algorithms.md §1), with
+    exp(−x) to 2nd order when x is small (rates of 1/hours over a session): error below x³/6 < 2e-10."""
+    lam = 1.0 - x + 0.5 * x * x if x < 1e-3 else math.exp(-x)
+    return pi + (p - pi) * lam
+
+
+@njit(**NJIT)
 def cell_belief(keys, pq, tq, i, k, pi, rate, shared, times, now_t):
     """Predicted P(occupied) of dynamic cell ``k`` for particle ``i`` at ``now_t`` [s]."""
     s = lm_slot(keys, i, k)
     if s < 0:
         return shared[k]
-    p = pq[i, s] / PQ_SCALE
-    x = rate[k] * (now_t - times[tq[i, s]])
-    # exp(-x) to 2nd order when x is small (rates of 1/hours over a session): error below x³/6 < 2e-10
-    lam = 1.0 - x + 0.5 * x * x if x < 1e-3 else math.exp(-x)
-    return pi[k] + (p - pi[k]) * lam
+    return _predict(pq[i, s] / PQ_SCALE, pi[k], rate[k] * (now_t - times[tq[i, s]]))
 
 
 @njit(**NJIT)
@@ -178,10 +182,8 @@ def mean_belief(keys, pq, tq, w, pi, rate, shared, times, now_t, acc, held):
         for s in range(keys.shape[1]):
             k = keys[i, s]
             if k >= 0:
-                p = pq[i, s] / PQ_SCALE
-                x = rate[k] * (now_t - times[tq[i, s]])
-                lam = 1.0 - x + 0.5 * x * x if x < 1e-3 else math.exp(-x)
-                acc[k] += wi * (pi[k] + (p - pi[k]) * lam - shared[k])
+                acc[k] += wi * (_predict(pq[i, s] / PQ_SCALE, pi[k], rate[k] * (now_t - times[tq[i, s]]))
+                                - shared[k])
                 held[k] = True
 
 
