@@ -201,6 +201,11 @@ def test_experience_curve():
     assert fail.tolist() == [naive.experience_failure(ok, k) for k in ns]
     _, fail_t, _ = report.experience_curve(rows, "tight")
     assert np.all(fail_t >= fail)
+    # the ground-truth-map variant is a separate curve
+    gt = [dict(r, method="experience-gt", exp_ok_loose=4) for r in rows]
+    assert report.experience_curve(rows + gt, "loose")[1].tolist() == fail.tolist()
+    ns_gt, fail_gt, n_gt = report.experience_curve(rows + gt, "loose", "experience-gt")
+    assert n_gt == 6 and fail_gt.tolist() == [0.0] * 4
 
 
 # ------------------------------------------------------------------------------------------ CSV
@@ -285,7 +290,36 @@ def test_prepare_is_cached_and_checked(tiny_day, tmp_path):
         prepare_day(other, tmp_path, need=("mcl_s",))
 
 
-METHODS_NOW = ("mcl-gt", "mcl-s", "static-robust", "static-rejection", "experience")
+def test_experience_maps_are_mapped_from_each_sessions_log(tiny_day, tmp_path):
+    """The stored map of an experience is its session mapped from the log's TRUEPOS (the MCL-S mapping on
+    the day's grid), not the simulator's exact map; the ground-truth variant reads the exact map."""
+    from dyngrid.experiments.prepare import prepare_day
+    from dyngrid.io.carmen import read_scanlog
+    from dyngrid.io.mapserver import load_map, save_map
+    from dyngrid.mapping.occupancy import build_occupancy_map
+    from dyngrid.experiments.prepare import _mapping_options
+    from dyngrid.grid.traversal import GridGeometry
+
+    day = prepare_day(tiny_day, tmp_path, need=("mapped",))
+    assert [k for k, _ in day.mapped_maps] == list(day.session_names)
+    name = day.session_names[1]
+    got = load_map(day.mapped_map(name))
+    static = load_map(tiny_day / "static.yaml")
+    assert got.same_grid(static)
+    log = read_scanlog(day.session(name).log)
+    want = build_occupancy_map(log, poses="true_pose", options=_mapping_options(day.resolution, log.laser.max_range),
+                               geometry=GridGeometry.of(static))
+    save_map(want, tmp_path / "want.yaml", mode="scale")
+    assert np.array_equal(load_map(tmp_path / "want.yaml").prob, got.prob)
+    # close to the session's ground-truth map, but not it (the laser's view of one session)
+    gt = load_map(tiny_day / f"{name}.yaml")
+    same = gt.occupied_mask() == got.occupied_mask()
+    assert 0.95 < same.mean() < 1.0
+    with pytest.raises(OptionError, match="mapped from its log"):
+        prepare_day(tiny_day, tmp_path / "none", need=("gt",)).mapped_map(name)
+
+
+METHODS_NOW = ("mcl-gt", "mcl-s", "static-robust", "static-rejection", "experience", "experience-gt")
 
 
 def test_pool_dask_and_inprocess_give_identical_rows(tiny_day, tmp_path):
@@ -308,7 +342,7 @@ def test_pool_dask_and_inprocess_give_identical_rows(tiny_day, tmp_path):
     for r in ra:
         assert r["updates"] == SMALL["tracking_steps"]
         assert r["scans"] >= SMALL["tracking_steps"]
-        if r["method"] == "experience":
+        if r["method"] in ("experience", "experience-gt"):
             assert r["experiences"] == 2 and 0 <= r["exp_ok_tight"] <= r["exp_ok_loose"] <= 2
         else:
             assert r["failure"] == (not r["success"])

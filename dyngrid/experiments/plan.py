@@ -46,8 +46,10 @@ def needs(spec: ExperimentSpec) -> set:
     out = set()
     if m & {"mcl-s", "mcl-tm", "rbpf-hmm"}:
         out.add("mcl_s")
-    if m & {"mcl-gt", "experience"}:
+    if m & {"mcl-gt", "experience-gt"}:
         out.add("gt")
+    if "experience" in m:
+        out.add("mapped")
     if "rbpf-hmm" in m:
         out.add("dynamic")
     return out
@@ -72,7 +74,7 @@ def plan_experiment(name: str, data_dir, results_dir, overrides: dict | None = N
     d = results_dir / spec.name
     _check_config(d / "config.json", spec)
     need = needs(spec)
-    sessions = spec.sessions if "experience" not in spec.methods else None
+    sessions = spec.sessions if not {"experience", "experience-gt"} & set(spec.methods) else None
     day = prepare_day(data_dir, results_dir, need=need, learn_method=spec.learn_method, sessions=sessions,
                       progress=progress)
     return Plan(spec, day, make_tasks(spec, day), d)

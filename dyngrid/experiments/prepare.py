@@ -18,6 +18,9 @@ Built under ``RESULTS/cache/`` (Tipaldi et al. 2013, Sec. 6.2):
     of RBPF-HMM.
 ``gt/<session>.yaml``
     MCL-GT maps mapped from TRUEPOS, only for sessions whose manifest entry has no ``map``.
+``mapped/<session>.yaml``
+    Every session's own log mapped from its TRUEPOS (log-odds, like MCL-S): the stored maps of the experience
+    maps (Sec. 6.4) — what a robot that drove that session knows of it, unlike the simulator's exact map.
 ``dynamic/<session>.npz``
     The dynamic grid learned leave-one-out on the *other* sessions (Baum–Welch EM by default).
 
@@ -61,6 +64,8 @@ class PreparedDay:
     gt_maps: tuple  # ((session, yaml), ...)
     dynamic: tuple  # ((session, npz), ...)
     resolution: float
+    mapped_maps: tuple = ()  # ((session, yaml), ...): each session mapped from its own log
+
 
     def session(self, name: str) -> DaySession:
         for s in self.sessions:
@@ -79,6 +84,13 @@ class PreparedDay:
                 return v
         raise OptionError(f"no ground-truth map of session {name!r} was prepared")
 
+    def mapped_map(self, name: str) -> str:
+        for k, v in self.mapped_maps:
+            if k == name:
+                return v
+        raise OptionError(f"no map of session {name!r} mapped from its log was prepared "
+                          "(prepare with need={'mapped'})")
+
     def dynamic_grid(self, name: str) -> str:
         for k, v in self.dynamic:
             if k == name:
@@ -90,7 +102,7 @@ class PreparedDay:
         return {"data_dir": self.data_dir, "manifest_sha256": self.manifest_sha256,
                 "sessions": [vars(s) for s in self.sessions], "static_map": self.static_map,
                 "mcl_s_map": self.mcl_s_map, "gt_maps": dict(self.gt_maps), "dynamic": dict(self.dynamic),
-                "resolution": self.resolution}
+                "resolution": self.resolution, "mapped_maps": dict(self.mapped_maps)}
 
 
 def read_day(data_dir) -> tuple[dict, tuple, str]:
@@ -177,8 +189,9 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         Day directory with ``manifest.json``.
     results_dir : str or Path
         ``RESULTS``; the cache goes to ``RESULTS/cache``.
-    need : iterable of {"mcl_s", "gt", "dynamic"}
-        What to build: the MCL-S map, MCL-GT maps of sessions without one, leave-one-out dynamic grids.
+    need : iterable of {"mcl_s", "gt", "mapped", "dynamic"}
+        What to build: the MCL-S map, MCL-GT maps of sessions without one, every session mapped from its log
+        (experience maps), leave-one-out dynamic grids.
     learn_method : {"em", "count"}
         Estimator of the dynamic grids.
     sessions : iterable of str, optional
@@ -192,7 +205,7 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
     PreparedDay
     """
     need = set(need)
-    bad = need - {"mcl_s", "gt", "dynamic"}
+    bad = need - {"mcl_s", "gt", "mapped", "dynamic"}
     if bad:
         raise OptionError(f"unknown artifacts {sorted(bad)}")
     if learn_method not in ("em", "count"):
@@ -274,6 +287,20 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         if rec.has(f"gt/{s.name}", p):
             gt_maps.append((s.name, str(p)))
 
+    # ---------------------------------------------------------------- every session mapped from its log
+    mapped = []
+    for s in day:
+        p = cache / "mapped" / f"{s.name}.yaml"
+        if "mapped" in need and s.name in wanted and not rec.has(f"mapped/{s.name}", p):
+            from dyngrid.io.mapserver import save_map
+
+            p.parent.mkdir(exist_ok=True)
+            save_map(map_of(log_of(s)), p, mode="scale")
+            rec.add(f"mapped/{s.name}", p)
+            say(f"experience map of {s.name} mapped from its poses -> {p}")
+        if rec.has(f"mapped/{s.name}", p):
+            mapped.append((s.name, str(p)))
+
     # ---------------------------------------------------------------- leave-one-out dynamic grids
     dynamic = []
     if "dynamic" in need:
@@ -314,4 +341,4 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
             dynamic.append((s.name, str(p)))
 
     return PreparedDay(str(Path(data_dir)), sha, day, static_map, mcl_s, tuple(gt_maps), tuple(dynamic),
-                       float(doc.get("resolution", 0.1)))
+                       float(doc.get("resolution", 0.1)), tuple(mapped))

@@ -49,7 +49,8 @@ EXPERIMENTS = ("global", "tracking", "rejection", "experience", "memory")
 MODES = ("global", "tracking")
 
 #: Methods the harness knows: what each means is in :mod:`dyngrid.experiments.runs`.
-METHODS = ("mcl-gt", "mcl-s", "mcl-tm", "rbpf-hmm", "static-rejection", "static-robust", "experience")
+METHODS = ("mcl-gt", "mcl-s", "mcl-tm", "rbpf-hmm", "static-rejection", "static-robust", "experience",
+           "experience-gt")
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,8 @@ from dyngrid.experiments import paper
 from dyngrid.experiments.execute import read_rows
 
 LABEL = {"mcl-gt": "MCL-GT", "mcl-s": "MCL-S", "mcl-tm": "MCL-TM", "rbpf-hmm": "RBPF-HMM",
-         "static-rejection": "Static + Rejection", "static-robust": "Static + Robust", "experience": "Experience"}
+         "static-rejection": "Static + Rejection", "static-robust": "Static + Robust", "experience": "Experience",
+         "experience-gt": "Experience (GT maps)"}
 
 
 # ------------------------------------------------------------------------------------------ aggregation
@@ -91,11 +92,12 @@ def summarize(rows, sessions=None, methods=None, mode: str | None = None) -> dic
     return out
 
 
-def experience_curve(rows, thresholds: str = "loose") -> tuple[np.ndarray, np.ndarray, int]:
-    """``(N, failure(N), runs)``: the fraction of experience runs with fewer than N successful localizers
-    (Churchill & Newman's "lost"), N = 1 … number of experiences."""
+def experience_curve(rows, thresholds: str = "loose", method: str = "experience"
+                     ) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(N, failure(N), runs)``: the fraction of ``method``'s runs (``experience`` or ``experience-gt``) with
+    fewer than N successful localizers (Churchill & Newman's "lost"), N = 1 … number of experiences."""
     col = "exp_ok_loose" if thresholds == "loose" else "exp_ok_tight"
-    rs = [r for r in rows if r["method"] == "experience" and r.get(col) is not None]
+    rs = [r for r in rows if r["method"] == method and r.get(col) is not None]
     if not rs:
         return np.zeros(0, int), np.zeros(0), 0
     e = max(int(r["experiences"]) for r in rs)
@@ -224,13 +226,16 @@ def _fig13(results, rows, tracking_rows):
     md = "### Experience maps (Fig. 13)\n\n"
     csv_rows = []
     for ax, thr, name in zip(axes, ("loose", "tight"), ("1 m / 0.5 rad", "0.2 m / 0.1 rad")):
-        ns, fail, n = experience_curve(rows, thr)
+        curves = {m: experience_curve(rows, thr, m) for m in ("experience", "experience-gt")}
+        curves = {m: c for m, c in curves.items() if c[2]}
         rb_fail = None
         if rb:
             col = "success" if thr == "loose" else "success_tight"
             rb_fail = 1.0 - float(np.mean([bool(r.get(col)) for r in rb]))
-        if ns.size:
-            ax.plot(ns, 100 * fail, "o-", label="Experience map")
+        for m, (ns, fail, n) in curves.items():
+            ax.plot(ns, 100 * fail, "o-" if m == "experience" else "s:",
+                    label="Experience map" + (" (maps mapped from the logs)" if m == "experience"
+                                              else " (ground-truth maps)"))
             ax.set_xticks(ns)
         if rb_fail is not None:
             ax.axhline(100 * rb_fail, color="C3", ls="--", label="RBPF-HMM")
@@ -239,16 +244,20 @@ def _fig13(results, rows, tracking_rows):
         ax.set_ylim(-2, 102)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
-        md += f"Thresholds {name} ({n} experience runs, {len(rb)} RBPF-HMM runs):\n\n"
-        md += _md_table(["N"] + [str(k) for k in ns] + ["RBPF-HMM"],
-                        [["failure"] + [_pct(v) for v in fail] + [_pct(rb_fail)]]) + "\n"
-        for k, v in zip(ns, fail):
-            csv_rows.append([thr, int(k), float(v), n, rb_fail])
+        ns_all = max((c[0] for c in curves.values()), key=len, default=np.zeros(0, int))
+        runs = ", ".join(f"{c[2]} {LABEL.get(m, m)} runs" for m, c in curves.items())
+        md += f"Thresholds {name} ({runs or 'no experience runs'}, {len(rb)} RBPF-HMM runs):\n\n"
+        table = [[LABEL.get(m, m)] + [_pct(v) for v in fail] + [""] * (len(ns_all) - len(fail)) + [_pct(rb_fail)]
+                 for m, (ns, fail, n) in curves.items()]
+        md += _md_table(["failure, N ="] + [str(k) for k in ns_all] + ["RBPF-HMM"], table) + "\n"
+        for m, (ns, fail, n) in curves.items():
+            for k, v in zip(ns, fail):
+                csv_rows.append([thr, m, int(k), float(v), n, rb_fail])
     axes[-1].set_xlabel("N (localizers that must succeed)")
     fig.tight_layout()
     fig.savefig(results / "fig13.png")
     plt.close(fig)
-    _write_csv(results / "fig13.csv", ["thresholds", "N", "failure", "runs", "rbpf_hmm_failure"], csv_rows)
+    _write_csv(results / "fig13.csv", ["thresholds", "method", "N", "failure", "runs", "rbpf_hmm_failure"], csv_rows)
     (results / "fig13.md").write_text(md)
     return md + "\n![Fig. 13](fig13.png)\n"
 

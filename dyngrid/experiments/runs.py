@@ -11,9 +11,12 @@ Blake–Zisserman beam model (occupancy threshold 0.6, crossover 1 m), the same 
 ``static-rejection``   registry ``static-rejection`` on the empty-place map
 ``static-robust``      registry ``static-robust`` on the empty-place map
 ``experience``         experience maps (Churchill & Newman 2012) as the paper ran them (Sec. 6.4): one
-                       registry-``mcl`` localizer per *other* session on that session's map, all started like
+                       registry-``mcl`` localizer per *other* session on that session's map as the robot
+                       mapped it (its log from its TRUEPOS, log-odds: ``cache/mapped/``), all started like
                        the tracking run; the row counts how many succeed at both threshold pairs — "lost for
                        N" means fewer than N succeed, so Fig. 13's curve over N comes from these counts.
+``experience-gt``      the same on the other sessions' *ground-truth* maps (the simulator's exact maps, which
+                       no robot has): an upper bound of experience maps.
 =====================  ======================================================================================
 
 A method whose registry entry does not exist (yet) raises :class:`MethodUnavailable` naming it; no row is
@@ -47,7 +50,8 @@ from dyngrid.experiments.prepare import PreparedDay
 
 #: The registry name (dyngrid.pf.methods) each harness method needs.
 REGISTRY_NAME = {"mcl-gt": "mcl", "mcl-s": "mcl", "mcl-tm": "mcl-tm", "rbpf-hmm": "rbpf-hmm",
-                 "static-rejection": "static-rejection", "static-robust": "static-robust", "experience": "mcl"}
+                 "static-rejection": "static-rejection", "static-robust": "static-robust", "experience": "mcl",
+                 "experience-gt": "mcl"}
 
 #: Row columns, in CSV order, with their types (for reading the CSV back).
 COLUMNS = {
@@ -451,14 +455,15 @@ def run_one(task: Task) -> dict:
                              start=start, stop=stop, beam_index=idx, criteria=criteria,
                              max_error_m=spec.loose.max_error_m, max_error_rad=spec.loose.max_error_rad)
 
-    if task.method == "experience":
+    if task.method in ("experience", "experience-gt"):
         from dyngrid.baselines.experience import ExperienceLocalizer
 
         others = [s for s in task.day.session_names if s != task.session]
         if not others:
             raise OptionError("experience maps need at least one other session")
-        # one MCL per experience (each earlier session's map), every one with the run's seed
-        locs = [_localizer(task, "experience", task.day.gt_map(o), log, idx, config, motion,
+        # one MCL per experience (every other session's map), every one with the run's seed
+        map_of = task.day.mapped_map if task.method == "experience" else task.day.gt_map
+        locs = [_localizer(task, "experience", map_of(o), log, idx, config, motion,
                            np.random.default_rng([task.seed, 1]), start) for o in others]
         exp = ExperienceLocalizer(locs, others)
         res = go(exp)
