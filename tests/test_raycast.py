@@ -271,7 +271,7 @@ def test_scalar_kernels_callable_from_other_kernels():
             out[i, 0] = cast_ray_exact(code, geom, xs[i], ys[i], cs[i], ss[i])
             out[i, 1] = cast_ray_dda(occ, geom, xs[i], ys[i], cs[i], ss[i])
             t1, t2 = cast_cells_exact_pair(flat, code.shape[1], (xs[i] - geom[0]) * inv, (ys[i] - geom[1]) * inv,
-                                           cs[i], ss[i], -ss[i], cs[i], geom[3] * inv)
+                                           cs[i], ss[i], -ss[i], cs[i], geom[3] * inv, geom[3] * inv)
             out[i, 2] = min(t1 * geom[2], geom[3])
             out[i, 3] = min(t2 * geom[2], geom[3])
 

@@ -126,6 +126,43 @@ def test_beam_model_matches_oracle(cfg):
         np.testing.assert_allclose(two, got, atol=ATOL, rtol=0)
 
 
+def test_bz_floor_distance_is_where_the_floor_is_exact():
+    """Beyond ``bz_floor_distance`` bz_logp returns exactly −c; well inside it, it does not."""
+    from dyngrid.sensors.robust import bz_floor_distance
+
+    for sigma, d_c in ((0.2, 1.0), (0.05, 0.3), (1.0, 2.0)):
+        inv_s2, c = 1.0 / sigma ** 2, (d_c / sigma) ** 2
+        cut = bz_floor_distance(inv_s2, c)
+        assert cut == pytest.approx(sigma * math.sqrt(c + 40.0), rel=2e-6)
+        for d in (cut, -cut, cut * 1.5, 1e3, -1e3):
+            assert bz_logp(d, inv_s2, c) == -c
+        assert bz_logp(sigma * math.sqrt(c + 30.0), inv_s2, c) != -c  # exp(-30) is above the ulp of c
+
+
+def test_fused_bz_stops_rays_at_the_floor_with_identical_weights():
+    """The fused BZ kernel stops each ray at z + bz_floor_distance; in an open room with short readings (every
+    ray would run far beyond) the weights are bit-identical to BZ of the full expected ranges, and equal the
+    naive oracle."""
+    rng = np.random.default_rng(5)
+    m = room_map(rng)
+    rc = RayCaster(m, max_range=12.0)
+    model = BeamModel(BeamModelConfig(robust="bz", sigma_hit=0.1, d_c=0.3), rc)
+    xmin, xmax, ymin, ymax = m.extent
+    n = 200
+    poses = np.column_stack([rng.uniform(xmin, xmax, n), rng.uniform(ymin, ymax, n), rng.uniform(-3, 3, n)])
+    angles = np.linspace(-math.pi, math.pi, 37)[:-1]
+    ranges = rng.uniform(0.05, 1.0, angles.size)
+    ranges[::9] = 12.0
+    got = model.log_likelihood(poses, ranges, angles)
+    expected = model.expected_ranges(poses, angles)
+    assert (expected > ranges + 1.0).mean() > 0.3  # most rays would have run on
+    two = model.log_likelihood_from_expected(expected, ranges)
+    assert np.array_equal(got, two)
+    cfg = model.config
+    ref = naive_beam_loglik(m.occupied_mask(0.6), m.origin, m.resolution, 12.0, poses, ranges, angles, cfg, None)
+    np.testing.assert_allclose(got, ref, atol=ATOL, rtol=0)
+
+
 @pytest.mark.parametrize("policy", ["skip", "compare"])
 def test_likelihood_field_matches_oracle(policy):
     rng = np.random.default_rng(2)

@@ -240,8 +240,9 @@ def cast_cells_exact(flat, stride, gx, gy, c, s, max_t):
 
 
 @njit(**NJIT)
-def cast_cells_exact_pair(flat, stride, gx, gy, c1, s1, c2, s2, max_t):
-    """Two rays from the same start point, traversed in lock step: ``(t1, t2)`` as :func:`cast_cells_exact`.
+def cast_cells_exact_pair(flat, stride, gx, gy, c1, s1, c2, s2, m1, m2):
+    """Two rays from the same start point, traversed in lock step: ``(t1, t2)`` as :func:`cast_cells_exact`
+    with the limits ``m1``, ``m2`` [cells] (a ray that reaches its limit returns it).
 
     Interleaving independent traversals lets the CPU overlap their memory loads and branch resolution
     (each alone is latency-bound): about 1.3× the rays per second of one at a time.
@@ -249,7 +250,7 @@ def cast_cells_exact_pair(flat, stride, gx, gy, c1, s1, c2, s2, max_t):
     W = stride - 2
     H = flat.shape[0] // stride - 2
     if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
-        return max_t, max_t
+        return m1, m2
     i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1 = _exact_start(stride, gx, gy, c1, s1)
     v1 = flat[i1]
     if v1 == 0:
@@ -263,22 +264,23 @@ def cast_cells_exact_pair(flat, stride, gx, gy, c1, s1, c2, s2, max_t):
     r1 = 0.0
     r2 = 0.0
     while not (d1 or d2):
-        d1, r1, v1, t1, i1, bx1, by1, tx1, ty1 = _exact_advance(flat, stride, W, H, gx, gy, c1, s1, max_t, v1, t1,
+        d1, r1, v1, t1, i1, bx1, by1, tx1, ty1 = _exact_advance(flat, stride, W, H, gx, gy, c1, s1, m1, v1, t1,
                                                                 i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1)
-        d2, r2, v2, t2, i2, bx2, by2, tx2, ty2 = _exact_advance(flat, stride, W, H, gx, gy, c2, s2, max_t, v2, t2,
+        d2, r2, v2, t2, i2, bx2, by2, tx2, ty2 = _exact_advance(flat, stride, W, H, gx, gy, c2, s2, m2, v2, t2,
                                                                 i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2)
     while not d1:
-        d1, r1, v1, t1, i1, bx1, by1, tx1, ty1 = _exact_advance(flat, stride, W, H, gx, gy, c1, s1, max_t, v1, t1,
+        d1, r1, v1, t1, i1, bx1, by1, tx1, ty1 = _exact_advance(flat, stride, W, H, gx, gy, c1, s1, m1, v1, t1,
                                                                 i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1)
     while not d2:
-        d2, r2, v2, t2, i2, bx2, by2, tx2, ty2 = _exact_advance(flat, stride, W, H, gx, gy, c2, s2, max_t, v2, t2,
+        d2, r2, v2, t2, i2, bx2, by2, tx2, ty2 = _exact_advance(flat, stride, W, H, gx, gy, c2, s2, m2, v2, t2,
                                                                 i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2)
     return r1, r2
 
 
 @njit(**NJIT)
-def cast_cells_exact_quad(flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, max_t):
-    """Four rays from the same start point in lock step: ``(t1, t2, t3, t4)`` as :func:`cast_cells_exact`.
+def cast_cells_exact_quad(flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, m1, m2, m3, m4):
+    """Four rays from the same start point in lock step: ``(t1, t2, t3, t4)`` as :func:`cast_cells_exact`,
+    with the limits ``m1`` … ``m4`` [cells] (a ray that reaches its limit returns it).
 
     For neighbouring beams (similar paths, shared cache lines) four interleaved traversals hide more of
     the load latency than two; until the first of them ends all four advance together, then each finishes
@@ -287,7 +289,7 @@ def cast_cells_exact_quad(flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, 
     W = stride - 2
     H = flat.shape[0] // stride - 2
     if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
-        return max_t, max_t, max_t, max_t
+        return m1, m2, m3, m4
     i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1 = _exact_start(stride, gx, gy, c1, s1)
     v0 = flat[i1]
     if v0 == 0:
@@ -312,32 +314,34 @@ def cast_cells_exact_quad(flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, 
     r3 = 0.0
     r4 = 0.0
     while not (d1 or d2 or d3 or d4):
-        d1, r1, v1, t1, i1, bx1, by1, tx1, ty1 = _exact_advance(flat, stride, W, H, gx, gy, c1, s1, max_t, v1, t1,
+        d1, r1, v1, t1, i1, bx1, by1, tx1, ty1 = _exact_advance(flat, stride, W, H, gx, gy, c1, s1, m1, v1, t1,
                                                                 i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1)
-        d2, r2, v2, t2, i2, bx2, by2, tx2, ty2 = _exact_advance(flat, stride, W, H, gx, gy, c2, s2, max_t, v2, t2,
+        d2, r2, v2, t2, i2, bx2, by2, tx2, ty2 = _exact_advance(flat, stride, W, H, gx, gy, c2, s2, m2, v2, t2,
                                                                 i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2)
-        d3, r3, v3, t3, i3, bx3, by3, tx3, ty3 = _exact_advance(flat, stride, W, H, gx, gy, c3, s3, max_t, v3, t3,
+        d3, r3, v3, t3, i3, bx3, by3, tx3, ty3 = _exact_advance(flat, stride, W, H, gx, gy, c3, s3, m3, v3, t3,
                                                                 i3, bx3, by3, tx3, ty3, vx3, vy3, sx3, sy3)
-        d4, r4, v4, t4, i4, bx4, by4, tx4, ty4 = _exact_advance(flat, stride, W, H, gx, gy, c4, s4, max_t, v4, t4,
+        d4, r4, v4, t4, i4, bx4, by4, tx4, ty4 = _exact_advance(flat, stride, W, H, gx, gy, c4, s4, m4, v4, t4,
                                                                 i4, bx4, by4, tx4, ty4, vx4, vy4, sx4, sy4)
     while not d1:
-        d1, r1, v1, t1, i1, bx1, by1, tx1, ty1 = _exact_advance(flat, stride, W, H, gx, gy, c1, s1, max_t, v1, t1,
+        d1, r1, v1, t1, i1, bx1, by1, tx1, ty1 = _exact_advance(flat, stride, W, H, gx, gy, c1, s1, m1, v1, t1,
                                                                 i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1)
     while not d2:
-        d2, r2, v2, t2, i2, bx2, by2, tx2, ty2 = _exact_advance(flat, stride, W, H, gx, gy, c2, s2, max_t, v2, t2,
+        d2, r2, v2, t2, i2, bx2, by2, tx2, ty2 = _exact_advance(flat, stride, W, H, gx, gy, c2, s2, m2, v2, t2,
                                                                 i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2)
     while not d3:
-        d3, r3, v3, t3, i3, bx3, by3, tx3, ty3 = _exact_advance(flat, stride, W, H, gx, gy, c3, s3, max_t, v3, t3,
+        d3, r3, v3, t3, i3, bx3, by3, tx3, ty3 = _exact_advance(flat, stride, W, H, gx, gy, c3, s3, m3, v3, t3,
                                                                 i3, bx3, by3, tx3, ty3, vx3, vy3, sx3, sy3)
     while not d4:
-        d4, r4, v4, t4, i4, bx4, by4, tx4, ty4 = _exact_advance(flat, stride, W, H, gx, gy, c4, s4, max_t, v4, t4,
+        d4, r4, v4, t4, i4, bx4, by4, tx4, ty4 = _exact_advance(flat, stride, W, H, gx, gy, c4, s4, m4, v4, t4,
                                                                 i4, bx4, by4, tx4, ty4, vx4, vy4, sx4, sy4)
     return r1, r2, r3, r4
 
 
 @njit(**NJIT)
-def cast_fan_exact(flat, stride, gx, gy, ct, st, cos_a, sin_a, max_t, out_t):
-    """All beams of one pose: ``out_t[j]`` = ray parameter [cells] of beam ``j`` (as :func:`cast_cells_exact`).
+def cast_fan_exact(flat, stride, gx, gy, ct, st, cos_a, sin_a, lim_t, out_t):
+    """All beams of one pose: ``out_t[j]`` = ray parameter [cells] of beam ``j`` (as :func:`cast_cells_exact`
+    with the limit ``lim_t[j]`` [cells]: the max range, or less where the caller knows that any range beyond
+    it gives the same likelihood, :func:`dyngrid.sensors.robust.bz_floor_distance`).
 
     ``ct, st`` are ``cos θ, sin θ`` of the laser heading, ``cos_a, sin_a`` of the bearings.  Groups of four
     neighbouring beams go through :func:`cast_cells_exact_quad`, the rest through the pair / single kernels.
@@ -350,16 +354,18 @@ def cast_fan_exact(flat, stride, gx, gy, ct, st, cos_a, sin_a, max_t, out_t):
         c3, s3 = ray_direction(ct, st, cos_a[j + 2], sin_a[j + 2])
         c4, s4 = ray_direction(ct, st, cos_a[j + 3], sin_a[j + 3])
         out_t[j], out_t[j + 1], out_t[j + 2], out_t[j + 3] = cast_cells_exact_quad(
-            flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, max_t)
+            flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, lim_t[j], lim_t[j + 1], lim_t[j + 2],
+            lim_t[j + 3])
         j += 4
     if j + 2 <= nb:
         c1, s1 = ray_direction(ct, st, cos_a[j], sin_a[j])
         c2, s2 = ray_direction(ct, st, cos_a[j + 1], sin_a[j + 1])
-        out_t[j], out_t[j + 1] = cast_cells_exact_pair(flat, stride, gx, gy, c1, s1, c2, s2, max_t)
+        out_t[j], out_t[j + 1] = cast_cells_exact_pair(flat, stride, gx, gy, c1, s1, c2, s2, lim_t[j],
+                                                       lim_t[j + 1])
         j += 2
     if j < nb:
         c1, s1 = ray_direction(ct, st, cos_a[j], sin_a[j])
-        out_t[j] = cast_cells_exact(flat, stride, gx, gy, c1, s1, max_t)
+        out_t[j] = cast_cells_exact(flat, stride, gx, gy, c1, s1, lim_t[j])
 
 
 @njit(**NJIT)
@@ -459,11 +465,12 @@ def cast_batch_exact(code, geom, poses, cos_a, sin_a, out):
     max_t = geom[3] * inv
     flat = code.ravel()
     stride = code.shape[1]
+    lim = np.full(nb, max_t)
     for i in prange(n):
         gx = (poses[i, 0] - geom[0]) * inv
         gy = (poses[i, 1] - geom[1]) * inv
         t = np.empty(nb)
-        cast_fan_exact(flat, stride, gx, gy, math.cos(poses[i, 2]), math.sin(poses[i, 2]), cos_a, sin_a, max_t, t)
+        cast_fan_exact(flat, stride, gx, gy, math.cos(poses[i, 2]), math.sin(poses[i, 2]), cos_a, sin_a, lim, t)
         for j in range(nb):
             out[i, j] = _to_metres(t[j], max_t, geom)
 

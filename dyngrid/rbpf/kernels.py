@@ -31,7 +31,7 @@ from numba import njit, prange
 from dyngrid.config import NJIT, NJIT_PARALLEL
 from dyngrid.grid.raycast import _exact_advance, _exact_start, safe_inverse
 from dyngrid.rbpf.localmap import PQ_SCALE, lm_compact, lm_delete, lm_put, lm_slot
-from dyngrid.sensors.robust import bz_logp
+from dyngrid.sensors.robust import bz_floor_distance, bz_logp
 
 _INF = np.inf
 
@@ -277,7 +277,8 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
 
     ``weigh``: ``out_ll[i] = Σ_b log BZ(z_b − ẑ_b)`` under the particle's predicted map
     (:func:`dyngrid.sensors.robust.bz_logp`, ``c_bz = d_c²/σ²``; a max-range reading is compared with the
-    expected range truncated at max range).  ``update``: for the beams with ``upd_beam[b]``, the first
+    expected range truncated at max range); a trace stops at ``z_b +``
+    :func:`~dyngrid.sensors.robust.bz_floor_distance`, beyond which every ẑ gives the same (floor) term.  ``update``: for the beams with ``upd_beam[b]``, the first
     ``max_misses`` cells the particle believed occupied on the way, more than ``miss_margin`` [cells] before
     the end point, get a miss and the end cell — the cell half a cell beyond the
     measured end point, which lies on the obstacle's surface — a hit; a max-range reading gives misses only
@@ -294,6 +295,8 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
     D = pi.size
     C = keys.shape[1]
     B = cos_a.size
+    # an expected range beyond z + this [cells] weighs exactly the BZ floor: the weighing trace stops there
+    cut_t = bz_floor_distance(inv_sigma2, c_bz) * inv
     for ch in prange(n_chunks):
         lo = (N * ch) // n_chunks
         hi = (N * (ch + 1)) // n_chunks
@@ -334,7 +337,9 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
                             end_k = dyn[end_idx]
                 if not weigh and not rec:
                     continue
-                t, nbuf, t_static = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, t_miss,
+                # the trace's limit: max range, or where the weight no longer changes (beyond t_end)
+                lim = min(max_t, z * inv + cut_t) if weigh else max_t
+                t, nbuf, t_static = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, lim, t_end, t_miss,
                                                end_idx, rec, max_misses, keys, pq, tq, touched, i, pi, rate,
                                                shared, times, now_t, occ_thresh, buf_k, buf_h, stamp, slot_of,
                                                nbuf, i + N * step)

@@ -46,7 +46,7 @@ from numba import njit, prange
 from dyngrid.config import NJIT, NJIT_PARALLEL
 from dyngrid.errors import InputError, OptionError
 from dyngrid.grid.raycast import _to_metres, cast_fan_exact, check_angles, check_poses
-from dyngrid.sensors.robust import bz_logp, check_bz
+from dyngrid.sensors.robust import bz_floor_distance, bz_logp, check_bz
 
 ROBUST = ("bz", "mixture")
 MAX_RANGE_POLICIES = ("compare", "skip")
@@ -214,12 +214,19 @@ def beam_loglik_fused(code, geom, prm, poses, z, cos_a, sin_a, out):
     max_t = geom[3] * inv
     flat = code.ravel()
     stride = code.shape[1]
+    # Blake-Zisserman: an expected range beyond z + bz_floor_distance gives exactly the floor, so the ray
+    # stops there (same weights, shorter rays for particles whose map sees farther than the reading)
+    lim = np.full(nb, max_t)
+    if prm[_P_MODEL] == 0.0:
+        cut = bz_floor_distance(prm[_P_INV_SIGMA2], prm[_P_C])
+        for j in range(nb):
+            lim[j] = min(max_t, (z[j] + cut) * inv)
     for i in prange(n):
         gx = (poses[i, 0] - geom[0]) * inv
         gy = (poses[i, 1] - geom[1]) * inv
         # one pose's ray parameters only (B' floats), never the N × B' matrix
         t = np.empty(nb)
-        cast_fan_exact(flat, stride, gx, gy, math.cos(poses[i, 2]), math.sin(poses[i, 2]), cos_a, sin_a, max_t, t)
+        cast_fan_exact(flat, stride, gx, gy, math.cos(poses[i, 2]), math.sin(poses[i, 2]), cos_a, sin_a, lim, t)
         acc = 0.0
         for j in range(nb):
             acc += beam_logp(z[j], _to_metres(t[j], max_t, geom), prm)

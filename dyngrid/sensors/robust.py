@@ -45,6 +45,17 @@ def bz_logp(d, inv_sigma2, c):
     return base + math.log1p(e)
 
 
+@njit(**NJIT)
+def bz_floor_distance(inv_sigma2, c):
+    """The residual [m] beyond which :func:`bz_logp` returns exactly the floor ``−c``: ``|d| > σ·√(c + 40)``
+    (its ``s − c > 40`` branch), with a relative margin of 1e-6 for rounding.
+
+    A ray cast for a reading ``z`` can stop at ``z +`` this distance: every expected range beyond gives the
+    same log-likelihood, bit for bit (the early termination of the fused beam kernels).
+    """
+    return math.sqrt((c + 40.0) / inv_sigma2) * (1.0 + 1e-6)
+
+
 def bz_log_likelihood(residual, sigma: float, d_c: float = 1.0) -> np.ndarray:
     """Blake–Zisserman log-likelihood ``log(exp(−d²/σ²) + exp(−d_c²/σ²))`` of residuals [m] (numpy).
 
