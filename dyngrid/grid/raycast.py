@@ -240,7 +240,28 @@ def cast_cells_exact(flat, stride, gx, gy, c, s, max_t):
 
 
 @njit(**NJIT)
-def cast_cells_exact_pair(flat, stride, gx, gy, c1, s1, c2, s2, m1, m2):
+def _cast_cells_exact_idx(flat, stride, gx, gy, c, s, max_t):
+    """:func:`cast_cells_exact` that also returns the framed index of the cell it stopped in (``(t, idx)``;
+    ``idx`` is meaningful only when ``t < max_t``)."""
+    W = stride - 2
+    H = flat.shape[0] // stride - 2
+    if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
+        return max_t, np.uint64(0)
+    idx, bx, by, tx, ty, invx, invy, stepx, stepy = _exact_start(stride, gx, gy, c, s)
+    v = flat[idx]
+    if v == 0:
+        return 0.0, idx
+    t = 0.0
+    done = False
+    r = 0.0
+    while not done:
+        done, r, v, t, idx, bx, by, tx, ty = _exact_advance(flat, stride, W, H, gx, gy, c, s, max_t, v, t, idx,
+                                                            bx, by, tx, ty, invx, invy, stepx, stepy)
+    return r, idx
+
+
+@njit(**NJIT)
+def _pair_idx(flat, stride, gx, gy, c1, s1, c2, s2, m1, m2):
     """Two rays from the same start point, traversed in lock step: ``(t1, t2)`` as :func:`cast_cells_exact`
     with the limits ``m1``, ``m2`` [cells] (a ray that reaches its limit returns it).
 
@@ -250,11 +271,11 @@ def cast_cells_exact_pair(flat, stride, gx, gy, c1, s1, c2, s2, m1, m2):
     W = stride - 2
     H = flat.shape[0] // stride - 2
     if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
-        return m1, m2
+        return m1, m2, np.uint64(0), np.uint64(0)
     i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1 = _exact_start(stride, gx, gy, c1, s1)
     v1 = flat[i1]
     if v1 == 0:
-        return 0.0, 0.0
+        return 0.0, 0.0, i1, i1
     i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2 = _exact_start(stride, gx, gy, c2, s2)
     v2 = v1
     t1 = 0.0
@@ -274,11 +295,19 @@ def cast_cells_exact_pair(flat, stride, gx, gy, c1, s1, c2, s2, m1, m2):
     while not d2:
         d2, r2, v2, t2, i2, bx2, by2, tx2, ty2 = _exact_advance(flat, stride, W, H, gx, gy, c2, s2, m2, v2, t2,
                                                                 i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2)
+    return r1, r2, i1, i2
+
+
+@njit(**NJIT)
+def cast_cells_exact_pair(flat, stride, gx, gy, c1, s1, c2, s2, m1, m2):
+    """Two rays from the same start point in lock step: ``(t1, t2)`` as :func:`cast_cells_exact`, with the
+    limits ``m1``, ``m2`` [cells]."""
+    r1, r2, _, _ = _pair_idx(flat, stride, gx, gy, c1, s1, c2, s2, m1, m2)
     return r1, r2
 
 
 @njit(**NJIT)
-def cast_cells_exact_quad(flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, m1, m2, m3, m4):
+def _quad_idx(flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, m1, m2, m3, m4):
     """Four rays from the same start point in lock step: ``(t1, t2, t3, t4)`` as :func:`cast_cells_exact`,
     with the limits ``m1`` … ``m4`` [cells] (a ray that reaches its limit returns it).
 
@@ -289,11 +318,12 @@ def cast_cells_exact_quad(flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, 
     W = stride - 2
     H = flat.shape[0] // stride - 2
     if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
-        return m1, m2, m3, m4
+        z = np.uint64(0)
+        return m1, m2, m3, m4, z, z, z, z
     i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1 = _exact_start(stride, gx, gy, c1, s1)
     v0 = flat[i1]
     if v0 == 0:
-        return 0.0, 0.0, 0.0, 0.0
+        return 0.0, 0.0, 0.0, 0.0, i1, i1, i1, i1
     i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2 = _exact_start(stride, gx, gy, c2, s2)
     i3, bx3, by3, tx3, ty3, vx3, vy3, sx3, sy3 = _exact_start(stride, gx, gy, c3, s3)
     i4, bx4, by4, tx4, ty4, vx4, vy4, sx4, sy4 = _exact_start(stride, gx, gy, c4, s4)
@@ -334,14 +364,23 @@ def cast_cells_exact_quad(flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, 
     while not d4:
         d4, r4, v4, t4, i4, bx4, by4, tx4, ty4 = _exact_advance(flat, stride, W, H, gx, gy, c4, s4, m4, v4, t4,
                                                                 i4, bx4, by4, tx4, ty4, vx4, vy4, sx4, sy4)
+    return r1, r2, r3, r4, i1, i2, i3, i4
+
+
+@njit(**NJIT)
+def cast_cells_exact_quad(flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, m1, m2, m3, m4):
+    """Four rays from the same start point in lock step: ``(t1, t2, t3, t4)`` as :func:`cast_cells_exact`,
+    with the limits ``m1`` … ``m4`` [cells]."""
+    r1, r2, r3, r4, _, _, _, _ = _quad_idx(flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, m1, m2, m3, m4)
     return r1, r2, r3, r4
 
 
 @njit(**NJIT)
-def cast_fan_exact(flat, stride, gx, gy, ct, st, cos_a, sin_a, lim_t, out_t):
+def cast_fan_exact(flat, stride, gx, gy, ct, st, cos_a, sin_a, lim_t, out_t, out_idx):
     """All beams of one pose: ``out_t[j]`` = ray parameter [cells] of beam ``j`` (as :func:`cast_cells_exact`
     with the limit ``lim_t[j]`` [cells]: the max range, or less where the caller knows that any range beyond
-    it gives the same likelihood, :func:`dyngrid.sensors.robust.bz_floor_distance`).
+    it gives the same likelihood, :func:`dyngrid.sensors.robust.bz_floor_distance`), ``out_idx[j]`` the
+    framed index of the cell it stopped in (when ``out_t[j] < lim_t[j]``).
 
     ``ct, st`` are ``cos θ, sin θ`` of the laser heading, ``cos_a, sin_a`` of the bearings.  Groups of four
     neighbouring beams go through :func:`cast_cells_exact_quad`, the rest through the pair / single kernels.
@@ -353,19 +392,20 @@ def cast_fan_exact(flat, stride, gx, gy, ct, st, cos_a, sin_a, lim_t, out_t):
         c2, s2 = ray_direction(ct, st, cos_a[j + 1], sin_a[j + 1])
         c3, s3 = ray_direction(ct, st, cos_a[j + 2], sin_a[j + 2])
         c4, s4 = ray_direction(ct, st, cos_a[j + 3], sin_a[j + 3])
-        out_t[j], out_t[j + 1], out_t[j + 2], out_t[j + 3] = cast_cells_exact_quad(
+        (out_t[j], out_t[j + 1], out_t[j + 2], out_t[j + 3],
+         out_idx[j], out_idx[j + 1], out_idx[j + 2], out_idx[j + 3]) = _quad_idx(
             flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, lim_t[j], lim_t[j + 1], lim_t[j + 2],
             lim_t[j + 3])
         j += 4
     if j + 2 <= nb:
         c1, s1 = ray_direction(ct, st, cos_a[j], sin_a[j])
         c2, s2 = ray_direction(ct, st, cos_a[j + 1], sin_a[j + 1])
-        out_t[j], out_t[j + 1] = cast_cells_exact_pair(flat, stride, gx, gy, c1, s1, c2, s2, lim_t[j],
-                                                       lim_t[j + 1])
+        out_t[j], out_t[j + 1], out_idx[j], out_idx[j + 1] = _pair_idx(flat, stride, gx, gy, c1, s1, c2, s2,
+                                                                       lim_t[j], lim_t[j + 1])
         j += 2
     if j < nb:
         c1, s1 = ray_direction(ct, st, cos_a[j], sin_a[j])
-        out_t[j] = cast_cells_exact(flat, stride, gx, gy, c1, s1, lim_t[j])
+        out_t[j], out_idx[j] = _cast_cells_exact_idx(flat, stride, gx, gy, c1, s1, lim_t[j])
 
 
 @njit(**NJIT)
@@ -470,7 +510,9 @@ def cast_batch_exact(code, geom, poses, cos_a, sin_a, out):
         gx = (poses[i, 0] - geom[0]) * inv
         gy = (poses[i, 1] - geom[1]) * inv
         t = np.empty(nb)
-        cast_fan_exact(flat, stride, gx, gy, math.cos(poses[i, 2]), math.sin(poses[i, 2]), cos_a, sin_a, lim, t)
+        cells = np.empty(nb, np.uint64)
+        cast_fan_exact(flat, stride, gx, gy, math.cos(poses[i, 2]), math.sin(poses[i, 2]), cos_a, sin_a, lim, t,
+                       cells)
         for j in range(nb):
             out[i, j] = _to_metres(t[j], max_t, geom)
 

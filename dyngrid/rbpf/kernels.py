@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit, prange
 
 from dyngrid.config import NJIT, NJIT_PARALLEL
-from dyngrid.grid.raycast import _exact_advance, _exact_start, safe_inverse
+from dyngrid.grid.raycast import _exact_advance, _exact_start, cast_fan_exact, safe_inverse
 from dyngrid.rbpf.localmap import PQ_SCALE, lm_compact, lm_delete, lm_put, lm_slot
 from dyngrid.sensors.robust import bz_floor_distance, bz_logp
 
@@ -297,6 +297,27 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
     B = cos_a.size
     # an expected range beyond z + this [cells] weighs exactly the BZ floor: the weighing trace stops there
     cut_t = bz_floor_distance(inv_sigma2, c_bz) * inv
+    lim_b = np.full(B, max_t)
+    rec_b = np.zeros(B, np.bool_)
+    nf = 0
+    for b in range(B):
+        z = ranges[b]
+        rec_b[b] = update and upd_beam[b] and (z < geom[3] or nohit_misses)
+        if weigh:
+            lim_b[b] = min(max_t, z * inv + cut_t)
+            if not rec_b[b]:
+                nf += 1
+    # weight-only beams: first cast in lock step, four at a time, on the stop cells of all particles
+    # (cast_fan_exact); a ray that stopped on a dynamic cell free for its particle is traced again
+    fb = np.empty(nf, np.int64)
+    j = 0
+    for b in range(B):
+        if weigh and not rec_b[b]:
+            fb[j] = b
+            j += 1
+    f_cos = cos_a[fb]
+    f_sin = sin_a[fb]
+    f_lim = lim_b[fb]
     for ch in prange(n_chunks):
         lo = (N * ch) // n_chunks
         hi = (N * (ch + 1)) // n_chunks
@@ -308,6 +329,8 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
         sk = np.empty(C, np.int32)
         sp = np.empty(C, np.uint16)
         st_ = np.empty(C, np.uint16)
+        t_u = np.empty(nf)
+        cell_u = np.empty(nf, np.uint64)
         for i in range(lo, hi):
             ct = math.cos(poses[i, 2])
             stn = math.sin(poses[i, 2])
@@ -315,12 +338,29 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
             gy = (poses[i, 1] - geom[1]) * inv
             acc = 0.0
             nbuf = 0
+            if nf > 0:
+                cast_fan_exact(code, stride, gx, gy, ct, stn, f_cos, f_sin, f_lim, t_u, cell_u)
+            jf = 0
             for b in range(B):
                 c = ct * cos_a[b] - stn * sin_a[b]
                 s = stn * cos_a[b] + ct * sin_a[b]
                 z = ranges[b]
+                lim = lim_b[b]
+                if weigh and not rec_b[b]:
+                    t = t_u[jf]
+                    if t < lim:
+                        k = dyn[cell_u[jf]]
+                        if k >= 0 and not (_belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t)
+                                           > occ_thresh):
+                            t, _, _ = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, lim, lim, lim, -1, False,
+                                                 0, keys, pq, tq, touched, i, pi, rate, shared, times, now_t,
+                                                 occ_thresh, buf_k, buf_h, stamp, slot_of, nbuf, i + N * step)
+                    jf += 1
+                    zhat = geom[3] if t >= max_t else min(t * geom[2], geom[3])
+                    acc += bz_logp(z - zhat, inv_sigma2, c_bz)
+                    continue
                 # a no-return reading crossed every cell up to max range: misses only
-                rec = update and upd_beam[b] and (z < geom[3] or nohit_misses)
+                rec = rec_b[b]
                 t_end = max_t
                 t_miss = max_t
                 end_idx = -1
@@ -337,8 +377,7 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
                             end_k = dyn[end_idx]
                 if not weigh and not rec:
                     continue
-                # the trace's limit: max range, or where the weight no longer changes (beyond t_end)
-                lim = min(max_t, z * inv + cut_t) if weigh else max_t
+                # the trace's limit (lim): max range, or where the weight no longer changes (beyond t_end)
                 t, nbuf, t_static = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, lim, t_end, t_miss,
                                                end_idx, rec, max_misses, keys, pq, tq, touched, i, pi, rate,
                                                shared, times, now_t, occ_thresh, buf_k, buf_h, stamp, slot_of,

@@ -226,7 +226,9 @@ def beam_loglik_fused(code, geom, prm, poses, z, cos_a, sin_a, out):
         gy = (poses[i, 1] - geom[1]) * inv
         # one pose's ray parameters only (B' floats), never the N × B' matrix
         t = np.empty(nb)
-        cast_fan_exact(flat, stride, gx, gy, math.cos(poses[i, 2]), math.sin(poses[i, 2]), cos_a, sin_a, lim, t)
+        cells = np.empty(nb, np.uint64)
+        cast_fan_exact(flat, stride, gx, gy, math.cos(poses[i, 2]), math.sin(poses[i, 2]), cos_a, sin_a, lim, t,
+                       cells)
         acc = 0.0
         for j in range(nb):
             acc += beam_logp(z[j], _to_metres(t[j], max_t, geom), prm)
