@@ -80,6 +80,13 @@ def test_global_mode_reports_convergence(files):
     assert rc == 0
     st = json.loads(stats.read_text())
     assert st["converged"] and st["convergence_time"] is not None and st["success"]
+    assert "injected_particles" not in st and st["config"]["recovery_alpha_fast"] == 0.0
+    rc, _, stats = _run(d, "--mode", "global", "--particles", "3000", "--beams", "30", "--alphas",
+                        "0.1,0.1,0.1,0.05", "--update-min-d", "0", "--update-min-a", "0", "--recovery",
+                        "0.001,0.1", name="gr")
+    st = json.loads(stats.read_text())
+    assert rc == 0 and st["success"] and st["injected_particles"] >= 0
+    assert (st["config"]["recovery_alpha_slow"], st["config"]["recovery_alpha_fast"]) == (0.001, 0.1)
 
 
 @pytest.mark.parametrize("args, needle", [
@@ -88,6 +95,8 @@ def test_global_mode_reports_convergence(files):
     (["--method", "amcl"], "valid methods: experience, mcl, mcl-tm, rbpf-hmm, static-rejection"),
     (["--particles", "0"], "--particles"),
     (["--alphas", "0.1,0.1,0.1"], "--alphas"),
+    (["--recovery", "0.1"], "--recovery must be 2"),
+    (["--recovery", "0.1,0.01"], "recovery_alpha_slow < recovery_alpha_fast"),
 ])
 def test_bad_options_give_one_line(files, capsys, args, needle):
     d, _, _ = files

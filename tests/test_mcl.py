@@ -210,6 +210,80 @@ def test_likelihood_scale_tempers_the_weights(gm):
         MCLConfig(likelihood_scale=0.0)
 
 
+def test_recovery_config_is_checked():
+    MCLConfig(recovery_alpha_slow=0.001, recovery_alpha_fast=0.1)
+    assert not MCLConfig().recovery
+    for slow, fast in ((0.1, 0.001), (0.0, 0.1), (0.1, 0.1), (0.01, 1.5), (-0.1, 0.2)):
+        with pytest.raises(OptionError, match="recovery"):
+            MCLConfig(recovery_alpha_slow=slow, recovery_alpha_fast=fast)
+
+
+def test_recovery_averages_follow_table_8_3(gm):
+    """w_slow, w_fast (PR Table 8.3 lines 9-10, first value as the start) from the scans' mean likelihoods,
+    injection probability max(0, 1 - w_fast/w_slow), recomputed in linear space; off: no random draws."""
+    seq = iter([-1.0, -0.5, -3.0, -2.5, -0.2, -4.0])
+    lls = []
+
+    def weigher(laser_poses, ranges, angles, weights):
+        v = next(seq)
+        ll = np.array([v, v - 1.0, v - 2.0])
+        lls.append((ll, weights.copy()))
+        return ll
+
+    cfg = MCLConfig(particles=3, resample_ratio=0.0, update_min_d=0.0, update_min_a=0.0,
+                    recovery_alpha_slow=0.05, recovery_alpha_fast=0.5)
+    mcl = MCL(gm, weigher, np.zeros(1), config=cfg, rng=np.random.default_rng(0))
+    mcl.init_gaussian([5, 5, 0], np.diag([0.01, 0.01, 0.01]))
+    ws = wf = None
+    probs = []
+    for k in range(6):
+        mcl.update([0.1 * k, 0, 0], [1.0])
+        ll, w_prev = lls[-1]
+        w_avg = float(np.sum(w_prev * np.exp(ll)))
+        ws = w_avg if ws is None else ws + 0.05 * (w_avg - ws)
+        wf = w_avg if wf is None else wf + 0.5 * (w_avg - wf)
+        assert mcl.injection_probability() == pytest.approx(max(0.0, 1.0 - wf / ws), abs=1e-12)
+        probs.append(mcl.injection_probability())
+    # two bad scans (-3, -2.5) after good ones pull w_fast under w_slow; a good one (-0.2) lifts it above
+    assert probs[3] > 0.2 and probs[4] == 0.0
+    # off: the same filter draws exactly the random numbers it drew before recovery existed
+    a = MCL(gm, lambda *x: np.zeros(3), np.zeros(1), config=MCLConfig(particles=3, resample_ratio=1.0),
+            rng=np.random.default_rng(4))
+    a.init_gaussian([5, 5, 0])
+    a.update([0, 0, 0], [1.0])
+    rng = np.random.default_rng(4)
+    rng.standard_normal((3, 3))
+    from dyngrid.pf.resample import resample_indexes
+
+    resample_indexes(np.full(3, 1 / 3), rng, "systematic")
+    assert a.rng.random() == rng.random() and a.injected == 0
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_recovery_relocalizes_a_kidnapped_robot(gm, sim, seed):
+    """PR Sec. 8.3.5: started tightly 6.7 m / 2 rad from the truth, plain MCL never recovers; augmented MCL
+    injects uniform particles when the scans stop fitting and ends on the truth (fast rates 0.01 / 0.3 for
+    this 120-scan log).  Started right, with AMCL's suggested 0.001 / 0.1, it tracks as plain MCL does."""
+    log, truth = sim
+    wrong = truth[0] + np.array([5.0, 4.0, 2.0])
+    cov = np.diag([0.01, 0.01, 0.01])
+    out = {}
+    for rec in ((0.0, 0.0), (0.01, 0.3)):
+        cfg = MCLConfig(particles=2000, update_min_d=0.0, update_min_a=0.0, recovery_alpha_slow=rec[0],
+                        recovery_alpha_fast=rec[1])
+        mcl, idx = _mcl(gm, log, 2000, seed, beams=30, cfg=cfg)
+        res = run_localizer(mcl, log, mode="tracking", init_pose=wrong, init_cov=cov, reference=truth,
+                            beam_index=idx)
+        out[rec] = (res.stats["final_error_m"], mcl.injected)
+    assert out[(0.0, 0.0)][0] > 2.0 and out[(0.0, 0.0)][1] == 0
+    assert out[(0.01, 0.3)][0] < 0.2 and out[(0.01, 0.3)][1] > 0
+    cfg = MCLConfig(particles=300, update_min_d=0.0, update_min_a=0.0, recovery_alpha_slow=0.001,
+                    recovery_alpha_fast=0.1)
+    mcl, idx = _mcl(gm, log, 300, seed, cfg=cfg)
+    st = run_localizer(mcl, log, mode="tracking", init_pose=truth[0], reference=truth, beam_index=idx).stats
+    assert st["rmse_m"] < 0.15 and st["success"]
+
+
 # ----------------------------------------------------------------------------- real data (slow)
 INTEL_TRACKING = ["--method", "mcl", "--mode", "tracking", "--particles", "500", "--beams", "60",
                   "--alphas", "0.2,0.05,0.02,0.05", "--init-cov", "0.01,0.01,0.01", "--seed", "1"]

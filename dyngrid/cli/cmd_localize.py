@@ -36,6 +36,14 @@ def _triple(text: str, name: str, n: int = 3):
     return vals
 
 
+def _recovery(text):
+    """``--recovery SLOW,FAST`` as MCLConfig fields (empty when not given)."""
+    if text is None:
+        return {}
+    slow, fast = _triple(text, "--recovery", 2)
+    return {"recovery_alpha_slow": slow, "recovery_alpha_fast": fast}
+
+
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("localize", help=HELP, description=DESCRIPTION,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -73,6 +81,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--update-min-a", type=float, default=0.1, help="... or this rotation [rad] (0.1); "
                    "both 0 = every scan")
     p.add_argument("--resample-ratio", type=float, default=0.5, help="resample when N_eff < ratio*N (0.5)")
+    p.add_argument("--recovery", default=None, metavar="SLOW,FAST",
+                   help="augmented MCL (PR Table 8.3, AMCL's recovery_alpha_slow/fast): inject uniform particles "
+                        "when the short-term scan likelihood drops below the long-term one, e.g. 0.001,0.1 "
+                        "(default off)")
     p.add_argument("--likelihood-scale", type=float, default=1.0,
                    help="temper the scan likelihood: p(z|x)^s, 0 < s <= 1 (default 1 = plain MCL)")
     p.add_argument("--sigma", type=float, default=None, help="beam model sigma_hit [m] (default 0.2)")
@@ -121,7 +133,8 @@ def run(args) -> int:
     motion = OdometryMotionConfig(*alphas)
     config = MCLConfig(particles=args.particles, resample_ratio=args.resample_ratio,
                        update_min_d=args.update_min_d, update_min_a=args.update_min_a,
-                       init_cov=tuple(init_cov), likelihood_scale=args.likelihood_scale)
+                       init_cov=tuple(init_cov), likelihood_scale=args.likelihood_scale,
+                       **_recovery(args.recovery))
 
     gridmap = load_map(args.map)
     log = read_scanlog(args.log, lenient=args.lenient, max_range=args.max_range)
@@ -181,8 +194,11 @@ def run(args) -> int:
         "update_min_d": config.update_min_d, "update_min_a": config.update_min_a,
         "resample_ratio": config.resample_ratio, "resampler": config.resampler,
         "likelihood_scale": config.likelihood_scale,
+        "recovery_alpha_slow": config.recovery_alpha_slow, "recovery_alpha_fast": config.recovery_alpha_fast,
         "sensor": _sensor_description(loc), "max_range": log.laser.max_range,
     }
+    if config.recovery:
+        stats["injected_particles"] = int(getattr(loc, "injected", 0))
     if hasattr(loc, "local_map_stats"):
         stats.update(loc.local_map_stats())
     if args.method == "experience" and reference is not None:

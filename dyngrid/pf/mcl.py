@@ -61,6 +61,13 @@ class MCLConfig:
         particle whose position lies outside the map's grid gets weight 0.  Without it a robot that sees
         almost nothing (max-range readings in an open place) is explained best from off the map, where
         every beam is expected to return nothing.  False: the book's Table 8.2 unchanged.
+    recovery_alpha_slow, recovery_alpha_fast : float
+        Augmented MCL (Probabilistic Robotics Table 8.3; AMCL's ``recovery_alpha_slow/fast``): short- and
+        long-term averages of the scan likelihood, ``w ← w + α (w_avg − w)``; at each resampling every
+        particle is replaced by a uniform draw over the free cells with probability
+        ``max(0, 1 − w_fast / w_slow)``, so a filter that converged on a look-alike place recovers when the
+        scans stop fitting.  As in AMCL both averages restart after an injection.  0, 0 (default): off.
+        When on, ``0 < slow < fast <= 1`` (AMCL suggests 0.001 and 0.1).
     """
 
     particles: int = 500
@@ -71,6 +78,13 @@ class MCLConfig:
     init_cov: tuple = (1.0, 1.0, 0.5)
     likelihood_scale: float = 1.0
     inside_map: bool = True
+    recovery_alpha_slow: float = 0.0
+    recovery_alpha_fast: float = 0.0
+
+    @property
+    def recovery(self) -> bool:
+        """Augmented MCL on (both recovery rates non-zero)."""
+        return self.recovery_alpha_slow > 0.0 or self.recovery_alpha_fast > 0.0
 
     def __post_init__(self):
         if not (0.0 < self.likelihood_scale <= 1.0):
@@ -85,6 +99,10 @@ class MCLConfig:
             raise OptionError("update_min_d and update_min_a must be >= 0")
         if len(self.init_cov) != 3 or not all(v >= 0 for v in self.init_cov):
             raise OptionError(f"init_cov must be 3 variances >= 0, got {self.init_cov!r}")
+        a_s, a_f = self.recovery_alpha_slow, self.recovery_alpha_fast
+        if (a_s, a_f) != (0.0, 0.0) and not (0.0 < a_s < a_f <= 1.0):
+            raise OptionError(f"recovery rates need 0 < recovery_alpha_slow < recovery_alpha_fast <= 1 (or both "
+                              f"0 = off), got {a_s!r}, {a_f!r}")
 
 
 class SensorWeigher:
@@ -196,24 +214,36 @@ class MCL:
         self.cov = np.full((3, 3), np.nan)
         self.updates = 0
         self.resamples = 0
+        #: Augmented MCL: log of the slow and fast likelihood averages (None until the first weighting)
+        self._lw_slow: float | None = None
+        self._lw_fast: float | None = None
+        #: particles replaced by uniform draws so far (augmented MCL)
+        self.injected = 0
 
     # ------------------------------------------------------------------ initialisation
-    def init_uniform(self, free=None) -> None:
-        """Global localization: particles uniform over the free cells, heading uniform in (−π, π]."""
+    def _uniform_poses(self, n: int, free=None) -> np.ndarray:
+        """``n`` poses uniform over the free cells, headings uniform in (−π, π]."""
         free = self.gridmap.free_mask() if free is None else np.asarray(free, dtype=bool)
         iy, ix = np.nonzero(free)
         if iy.size == 0:
             raise InputError("the map has no free cells to spread particles over", self.gridmap.source,
                              field="free_thresh")
-        n = self.config.particles
         k = self.rng.integers(0, iy.size, n)
         r = self.gridmap.resolution
         ox, oy, _ = self.gridmap.origin
         u = self.rng.random((n, 3))
-        self.particles[:, 0] = ox + (ix[k] + u[:, 0]) * r
-        self.particles[:, 1] = oy + (iy[k] + u[:, 1]) * r
-        self.particles[:, 2] = math.pi - 2.0 * math.pi * u[:, 2]
+        out = np.empty((n, 3))
+        out[:, 0] = ox + (ix[k] + u[:, 0]) * r
+        out[:, 1] = oy + (iy[k] + u[:, 1]) * r
+        out[:, 2] = math.pi - 2.0 * math.pi * u[:, 2]
+        return out
+
+    def init_uniform(self, free=None) -> None:
+        """Global localization: particles uniform over the free cells, heading uniform in (−π, π]."""
+        n = self.config.particles
+        self.particles[:] = self._uniform_poses(n, free)
         self.weights[:] = 1.0 / n
+        self._lw_slow = self._lw_fast = None
         self._estimate()
 
     def init_gaussian(self, mean, cov=None) -> None:
@@ -228,6 +258,7 @@ class MCL:
         self.particles[:] = mean + z @ L.T
         self.particles[:, 2] = np.pi - np.mod(np.pi - self.particles[:, 2], 2 * np.pi)
         self.weights[:] = 1.0 / n
+        self._lw_slow = self._lw_fast = None
         self._estimate()
 
     # --------------------------------------------------------------------------- steps
@@ -255,7 +286,25 @@ class MCL:
         lm = _normalise_log_kernel(lw, loglik, self.weights)
         if not math.isfinite(lm):  # no particle explains the scan at all: keep the prior weights
             self.weights[:] = 1.0 / self.weights.size
+        elif self.config.recovery:
+            self._track_likelihood(lm)
         return float(lm)
+
+    def _track_likelihood(self, lm: float) -> None:
+        """Table 8.3, lines 8–10, in log space: ``w_avg`` is the scan's mean likelihood ``exp(lm)``."""
+        a_s, a_f = self.config.recovery_alpha_slow, self.config.recovery_alpha_fast
+        if self._lw_slow is None:
+            self._lw_slow = self._lw_fast = lm
+            return
+        self._lw_slow = float(np.logaddexp(math.log1p(-a_s) + self._lw_slow, math.log(a_s) + lm))
+        self._lw_fast = (lm if a_f == 1.0 else
+                         float(np.logaddexp(math.log1p(-a_f) + self._lw_fast, math.log(a_f) + lm)))
+
+    def injection_probability(self) -> float:
+        """``max(0, 1 − w_fast / w_slow)`` (Table 8.3, line 13); 0 when recovery is off."""
+        if not self.config.recovery or self._lw_slow is None:
+            return 0.0
+        return max(0.0, 1.0 - math.exp(self._lw_fast - self._lw_slow))
 
     def _map_prior(self, loglik: np.ndarray) -> np.ndarray:
         """``loglik`` with −∞ for particles outside the map's grid (:attr:`MCLConfig.inside_map`)."""
@@ -276,8 +325,23 @@ class MCL:
             self.particles[:] = self.particles[idx]
             self.weights[:] = 1.0 / self.weights.size
             self.resamples += 1
+            self._inject()
             return True, ne
         return False, ne
+
+    def _inject(self) -> np.ndarray:
+        """Augmented MCL: replace each particle with probability :meth:`injection_probability` by a uniform
+        pose over the free cells; both averages restart after an injection (AMCL's pf_update_resample).
+        Returns the indexes of the replaced particles."""
+        p = self.injection_probability()
+        if p <= 0.0:
+            return np.zeros(0, np.int64)
+        hit = np.flatnonzero(self.rng.random(self.weights.size) < p)
+        if hit.size:
+            self.particles[hit] = self._uniform_poses(hit.size)
+            self.injected += int(hit.size)
+        self._lw_slow = self._lw_fast = None
+        return hit
 
     def _estimate(self) -> None:
         self.mean, self.cov = weighted_mean_and_covariance(self.particles, self.weights)

@@ -391,6 +391,9 @@ class RBPFHMM(MCL):
             self.maps.resample(idx)
             self.weights[:] = 1.0 / self.weights.size
             self.resamples += 1
+            hit = self._inject()  # augmented MCL: a new particle starts from the shared belief
+            if hit.size:
+                self.maps.keys[hit] = -1  # localmap.EMPTY
             return True, ne
         return False, ne
 
