@@ -336,3 +336,16 @@ def test_intel_global_localization_converges(shared_data, intel_map, tmp_path):
         "--start", "300", "--stop", "900", "--likelihood-scale", "0.02", "--alphas", "0.2,0.05,0.02,0.05"])
     assert st["converged"] and st["success"]
     assert st["final_error_m"] < 1.0 and st["final_error_rad"] < 0.5 and st["max_error_m"] < 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.data
+def test_intel_global_localization_recovers_with_augmented_mcl(shared_data, intel_map, tmp_path):
+    """Seed 3 locks plain MCL onto a look-alike 19 m away (README); augmented MCL (AMCL's suggested rates
+    0.001 / 0.1) injects particles when the scans stop fitting and ends within 1 m / 0.5 rad."""
+    st = _localize_intel(shared_data, intel_map, tmp_path, [
+        "--method", "mcl", "--mode", "global", "--particles", "10000", "--beams", "30", "--seed", "3",
+        "--start", "300", "--stop", "900", "--likelihood-scale", "0.02", "--alphas", "0.2,0.05,0.02,0.05",
+        "--recovery", "0.001,0.1"])
+    assert st["injected_particles"] > 0 and st["converged"] and st["success"]
+    assert st["final_error_m"] < 1.0 and st["final_error_rad"] < 0.5

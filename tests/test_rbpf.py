@@ -375,3 +375,29 @@ def test_weights_equal_bz_of_expected_ranges():
         ref[i] = acc
     np.testing.assert_allclose(f._step(lp, z, True, False), ref, rtol=1e-14, atol=0)
     np.testing.assert_allclose(f._step(lp, z, True, True), ref, rtol=1e-14, atol=0)  # the map before the update
+
+
+def test_recovery_injected_particles_start_from_the_shared_belief():
+    """Augmented MCL in RBPF-HMM: a particle replaced by a uniform draw drops its local map (it reads the
+    shared belief); the others keep the map of the particle they were copied from."""
+    g, qe, qx = _world()
+    cfg = RBPFConfig(prior="map")
+    sh = SharedBelief(g, qe, qx, config=cfg)
+    ang = np.linspace(-math.pi / 2, math.pi / 2, 37)
+    mc = MCLConfig(particles=40, resample_ratio=1.0, recovery_alpha_slow=0.01, recovery_alpha_fast=0.5)
+    f = RBPFHMM(sh, ang, 12.0, config=mc, rbpf=cfg, rng=np.random.default_rng(3))
+    f.init_gaussian([7.0, 8.0, 0.3], np.diag([0.1, 0.1, 0.1]))
+    for i in range(40):
+        lm_put(f.maps.keys, f.maps.pq, f.maps.tq, i, i, 0.9, 0)  # particle i holds dynamic cell i
+    f._lw_slow, f._lw_fast = 0.0, math.log(0.5)  # w_fast / w_slow = 0.5: inject with probability 0.5
+    before = f.particles.copy()
+    f.resample_if_needed()
+    hit = np.flatnonzero(f.maps.counts() == 0)
+    assert f.injected == hit.size and 5 < hit.size < 35
+    kept = np.setdiff1d(np.arange(40), hit)
+    # a kept particle is a copy of some old particle, pose and map together
+    for i in kept:
+        k = int(f.maps.keys[i][f.maps.keys[i] >= 0][0])
+        np.testing.assert_array_equal(f.particles[i], before[k])
+    assert not np.isin(f.particles[hit][:, 0], before[:, 0]).any()
+    assert f.injection_probability() == 0.0  # the averages restart after an injection
