@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dyngrid.errors import OptionError
+
 from dyngrid.errors import InputError
 from dyngrid.grid.traversal import GridGeometry
 from dyngrid.hmm import model
@@ -45,6 +47,17 @@ def test_predict_stationary_and_masks():
     dg.entry_rate[4, 4] = 1e-2  # a wall-like cell: large entry rate, tiny exit rate
     m = dg.dynamic_mask(1e-5)
     assert m[2, 3] and not m[4, 4] and m.sum() == 1
+    # "changed": a transition in the data in either direction, occupancy not negligible.  A spot whose car
+    # came and stayed (entry 1/(4 h), exit at a prior-like 1e-7) is flip-static and occupied (pi ~ 0.9986),
+    # but changed; the wall-like cell (entry 1e-2, never left) is changed too by its entry rate, a lane cell
+    # (entry 1e-7, exit 1e-5 at the prior) is not
+    dg.entry_rate[5, 1], dg.exit_rate[5, 1] = 1.0 / 14400.0, 1e-7
+    dg.entry_rate[0, 8], dg.exit_rate[0, 8] = 1e-7, 1e-5
+    ch = dg.dynamic_mask(rule="changed")
+    assert ch[2, 3] and ch[5, 1] and ch[4, 4] and not ch[0, 8] and ch.sum() == 3
+    assert not dg.dynamic_mask()[5, 1]
+    with pytest.raises(OptionError, match="rule"):
+        dg.dynamic_mask(rule="both")
     f, o = dg.holding_times()
     assert f[2, 3] == pytest.approx(1000.0) and o[4, 4] == pytest.approx(1e7)
     assert dg.mixing_time(0.01)[2, 3] == pytest.approx(-np.log(0.01) / 2e-3)

@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 import pytest
+
+from dyngrid.errors import OptionError
 from hypothesis import given, settings, strategies as st
 
 from dyngrid.grid.gridmap import GridMap
@@ -401,3 +403,16 @@ def test_recovery_injected_particles_start_from_the_shared_belief():
         np.testing.assert_array_equal(f.particles[i], before[k])
     assert not np.isin(f.particles[hit][:, 0], before[:, 0]).any()
     assert f.injection_probability() == 0.0  # the averages restart after an injection
+
+
+def test_dynamic_rule_option():
+    """RBPFConfig.dynamic_cells applies its rule to a DynamicGrid; an unknown rule is refused."""
+    from dyngrid.hmm.dynamic_grid import DynamicGrid
+
+    qe = np.array([[1.0 / 14400.0, 1e-3, 1e-7]])
+    qx = np.array([[1e-7, 1e-3, 1e-5]])
+    dg = DynamicGrid(qe, qx, qe / (qe + qx), 0.1, (0.0, 0.0, 0.0), 0.0, 0.9, 0.1, np.ones((1, 3), int), "em")
+    assert RBPFConfig().dynamic_cells(dg).tolist() == [[False, True, False]]
+    assert RBPFConfig(dynamic_rule="changed").dynamic_cells(dg).tolist() == [[True, True, False]]
+    with pytest.raises(OptionError, match="dynamic_rule"):
+        RBPFConfig(dynamic_rule="both")

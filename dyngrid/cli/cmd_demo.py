@@ -115,7 +115,7 @@ def _map_pictures(day, test: str, out, args) -> list:
     dg = load_dynamic(day.dynamic_grid(test))
     cfg = RBPFConfig()
     shared = SharedBelief(prior, dg.entry_rate, dg.exit_rate, dg.stationary, config=cfg,
-                          dynamic=dg.dynamic_mask(cfg.rate_threshold))
+                          dynamic=cfg.dynamic_cells(dg))
     rb = RBPFHMM(shared, log.laser.angles, log.laser.max_range, log.laser.offset,
                  config=MCLConfig(particles=args.particles), rbpf=cfg, rng=np.random.default_rng(args.seed))
     res = run_localizer(rb, log, mode="tracking", init_pose=log.true_pose[0], reference=log.true_pose)

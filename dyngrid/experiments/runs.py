@@ -400,7 +400,7 @@ def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion,
                         weight=spec.rbpf_weight)
         # a fresh SharedBelief per run: it remembers the time of its first use (t_ref)
         shared = SharedBelief(gm, dg.entry_rate, dg.exit_rate, dg.stationary, config=rb,
-                              source=task.day.dynamic_grid(task.session), dynamic=dg.dynamic_mask(rb.rate_threshold))
+                              source=task.day.dynamic_grid(task.session), dynamic=rb.dynamic_cells(dg))
         loc = RBPFHMM(shared, angles, max_range, log.laser.offset, motion, config, rb, rng)
     else:  # pragma: no cover - check_method already refused it
         raise MethodUnavailable(f"method {method} is not available")

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dyngrid.errors import InputError
+from dyngrid.errors import InputError, OptionError
 from dyngrid.grid.gridmap import GridMap
 from dyngrid.grid.traversal import GridGeometry
 from dyngrid.hmm import model
@@ -44,6 +44,37 @@ GRID_KEYS = ("entry_rate", "exit_rate", "occupancy", "stationary")
 
 #: Default threshold of :meth:`DynamicGrid.dynamic_mask`: one full free→occupied→free cycle per ~28 h.
 DEFAULT_FLIP_RATE = 1e-5
+#: Default threshold of the ``"changed"`` rule: twice the learner's prior rate (one change per day,
+#: :class:`dyngrid.hmm.learn.LearnOptions`), so only a transition in the data lifts a rate above it.
+DEFAULT_CHANGE_RATE = 2.0 / 86400.0
+DYNAMIC_RULES = ("flip", "changed")
+
+
+def dynamic_cells(entry_rate, exit_rate, stationary, rule: str = "flip", rate_threshold: float = DEFAULT_FLIP_RATE,
+                  change_rate: float = DEFAULT_CHANGE_RATE, min_occupancy: float = 0.01) -> np.ndarray:
+    """Which cells are effectively dynamic (need per-particle state in the RBPF-HMM).
+
+    ``"flip"``: the stationary flip rate ``q_e·q_x/(q_e + q_x)`` exceeds ``rate_threshold`` and the
+    stationary occupancy lies in ``[min_occupancy, 1 − min_occupancy]`` — the cell changes back and forth.
+    ``"changed"``: the larger rate exceeds ``change_rate`` and the occupancy is at least ``min_occupancy`` —
+    the data show the cell changing at least once, in either direction.  A parking spot whose car came at
+    8 am and stayed the day has a large entry rate but an exit rate at its prior: its flip rate is that of
+    a wall (it is ``"flip"``-static, occupied, even at 7 am), while ``"changed"`` keeps it dynamic, so a
+    particle can see it empty.  Walls and lanes have rates at or below the prior and stay static; with
+    prior rate ``r`` and ``T`` seconds of data in the state left, one transition gives a rate near
+    ``1/T``, so ``change_rate`` = 2r detects it for ``T`` up to ~half a day.
+    """
+    qe = np.asarray(entry_rate, dtype=np.float64)
+    qx = np.asarray(exit_rate, dtype=np.float64)
+    pi = np.asarray(stationary, dtype=np.float64)
+    if rule == "flip":
+        s = qe + qx
+        with np.errstate(invalid="ignore", divide="ignore"):
+            flip = np.where(s > 0, qe * qx / np.where(s > 0, s, 1.0), 0.0)
+        return (flip > float(rate_threshold)) & (pi >= min_occupancy) & (pi <= 1.0 - min_occupancy)
+    if rule == "changed":
+        return (np.maximum(qe, qx) > float(change_rate)) & (pi >= min_occupancy)
+    raise OptionError(f"unknown dynamic-cell rule {rule!r}; valid: {', '.join(DYNAMIC_RULES)}")
 
 
 @dataclass
@@ -164,18 +195,19 @@ class DynamicGrid:
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(s > 0, self.entry_rate * self.exit_rate / np.where(s > 0, s, 1.0), 0.0)
 
-    def dynamic_mask(self, rate_threshold: float = DEFAULT_FLIP_RATE, min_occupancy: float = 0.01) -> np.ndarray:
-        """Cells that are effectively dynamic: flip rate (:meth:`flip_rate`) above ``rate_threshold`` [1/s] and
-        stationary occupancy within ``[min_occupancy, 1 − min_occupancy]``.
+    def dynamic_mask(self, rate_threshold: float = DEFAULT_FLIP_RATE, min_occupancy: float = 0.01,
+                     rule: str = "flip", change_rate: float = DEFAULT_CHANGE_RATE) -> np.ndarray:
+        """Cells that are effectively dynamic (:func:`dynamic_cells`; default rule ``"flip"``: flip rate
+        (:meth:`flip_rate`) above ``rate_threshold`` [1/s] and stationary occupancy within
+        ``[min_occupancy, 1 − min_occupancy]``).
 
-        Both rates must be non-negligible: a wall has a large entry rate (it is never seen free, so q_e stays
-        at its prior) but a tiny exit rate, and never changes in practice; a lane cell a pedestrian crossed
-        once flips, but is occupied a negligible fraction of the time.  Only these cells need per-particle
-        state in the RBPF-HMM.
+        Under ``"flip"`` both rates must be non-negligible: a wall has a large entry rate (it is never seen
+        free, so q_e stays at its prior) but a tiny exit rate, and never changes in practice; a lane cell a
+        pedestrian crossed once flips, but is occupied a negligible fraction of the time.  Only these cells
+        need per-particle state in the RBPF-HMM.
         """
-        pi = self.stationary
-        return ((self.flip_rate() > float(rate_threshold)) & (pi >= min_occupancy)
-                & (pi <= 1.0 - min_occupancy))
+        return dynamic_cells(self.entry_rate, self.exit_rate, self.stationary, rule, rate_threshold, change_rate,
+                             min_occupancy)
 
     def holding_times(self) -> tuple[np.ndarray, np.ndarray]:
         """Mean holding times [s]: ``(1/q_e, 1/q_x)`` (free, occupied); ``inf`` where a rate is 0."""

@@ -69,6 +69,13 @@ class RBPFConfig:
         Cells whose stationary flip rate ``q_e·q_x/(q_e + q_x)`` exceeds this [1/s] and whose stationary
         occupancy lies in [0.01, 0.99] are dynamic (per-particle state), as
         :meth:`dyngrid.hmm.dynamic_grid.DynamicGrid.dynamic_mask` (default: one cycle per ~28 h).
+    dynamic_rule : {"flip", "changed"}
+        Which cells are dynamic (:func:`dyngrid.hmm.dynamic_grid.dynamic_cells`): ``"flip"`` (default) by
+        ``rate_threshold`` as above; ``"changed"``: every cell whose larger rate exceeds ``change_rate`` (the
+        data show it changing at least once) and whose occupancy is at least 0.01 — also the spots whose car
+        came and stayed, which ``"flip"`` makes static obstacles.
+    change_rate : float
+        Threshold of the ``"changed"`` rule [1/s] (default twice the learner's prior rate, 2/day).
     max_rate : float
         Cap on ``q_e + q_x`` [1/s] (π kept): the localizer models *semi-static* change; cells the learner
         found flipping faster than this (sensor noise on object edges, people walking) would forget the
@@ -117,6 +124,8 @@ class RBPFConfig:
     capacity: int | None = None
     memory_budget: float = 24e6
     rate_threshold: float = 1e-5
+    dynamic_rule: str = "flip"
+    change_rate: float = 2.0 / 86400.0
     max_rate: float = 1.0 / 600.0
     prior: str = "stationary"
     prior_clip: float = 0.02
@@ -134,12 +143,19 @@ class RBPFConfig:
             raise OptionError(f"map_update must be always or concentrated, got {self.map_update!r}")
         if self.prior not in PRIORS:
             raise OptionError(f"unknown prior {self.prior!r}; valid: {', '.join(PRIORS)}")
+        if self.dynamic_rule not in ("flip", "changed"):
+            raise OptionError(f"dynamic_rule must be flip or changed, got {self.dynamic_rule!r}")
         if not (0.0 < self.occ_thresh < 1.0):
             raise OptionError("occ_thresh must lie in (0, 1)")
         if not (0.0 < self.h_f < self.h_o < 1.0):
             raise OptionError("need 0 < h_f < h_o < 1")
         if not (self.sigma > 0 and self.d_c > 0 and 0 < self.mix_eps < 1 and self.max_misses >= 0):
             raise OptionError("sigma, d_c must be > 0, mix_eps in (0, 1), max_misses >= 0")
+
+    def dynamic_cells(self, dg) -> np.ndarray:
+        """The dynamic-cell mask of the :class:`~dyngrid.hmm.dynamic_grid.DynamicGrid` ``dg`` under this
+        configuration's rule."""
+        return dg.dynamic_mask(self.rate_threshold, rule=self.dynamic_rule, change_rate=self.change_rate)
 
 
 class SharedBelief:
@@ -178,9 +194,9 @@ class SharedBelief:
         self.shape = prior_map.shape
         self.geom_map = prior_map
         if dynamic is None:
-            with np.errstate(invalid="ignore", divide="ignore"):
-                flip = np.where(rate > 0, qe * qx / np.where(rate > 0, rate, 1.0), 0.0)
-            dynamic = (flip > config.rate_threshold) & (pi >= 0.01) & (pi <= 0.99)
+            from dyngrid.hmm.dynamic_grid import dynamic_cells
+
+            dynamic = dynamic_cells(qe, qx, pi, config.dynamic_rule, config.rate_threshold, config.change_rate)
         else:
             dynamic = np.asarray(dynamic, dtype=bool)
             if dynamic.shape != prior_map.shape:

@@ -56,7 +56,7 @@ def _rbpf_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, o
         rb.setdefault("d_c", s["d_c"])
     cfg = RBPFConfig(**rb)
     shared = SharedBelief(gridmap, dg.entry_rate, dg.exit_rate, dg.stationary, config=cfg, source=source,
-                          dynamic=dg.dynamic_mask(cfg.rate_threshold))
+                          dynamic=cfg.dynamic_cells(dg))
     max_range = float(s.get("max_range", laser.max_range))
     return RBPFHMM(shared, angles, max_range, laser.offset, motion=motion, config=config, rbpf=cfg, rng=rng)
 
