@@ -305,14 +305,15 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
         rec_b[b] = update and upd_beam[b] and (z < geom[3] or nohit_misses)
         if weigh:
             lim_b[b] = min(max_t, z * inv + cut_t)
-            if not rec_b[b]:
-                nf += 1
-    # weight-only beams: first cast in lock step, four at a time, on the stop cells of all particles
-    # (cast_fan_exact); a ray that stopped on a dynamic cell free for its particle is traced again
+        if weigh or rec_b[b]:
+            nf += 1
+    # every traced beam is first cast in lock step, four at a time, on the stop cells of all particles
+    # (cast_fan_exact); only where the first stop cell leaves the outcome open (a dynamic cell free for the
+    # particle, or one occupied for it where a map-update beam would record a miss) is it traced cell by cell
     fb = np.empty(nf, np.int64)
     j = 0
     for b in range(B):
-        if weigh and not rec_b[b]:
+        if weigh or rec_b[b]:
             fb[j] = b
             j += 1
     f_cos = cos_a[fb]
@@ -342,30 +343,20 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
                 cast_fan_exact(code, stride, gx, gy, ct, stn, f_cos, f_sin, f_lim, t_u, cell_u)
             jf = 0
             for b in range(B):
+                rec = rec_b[b]
+                if not weigh and not rec:
+                    continue
                 c = ct * cos_a[b] - stn * sin_a[b]
                 s = stn * cos_a[b] + ct * sin_a[b]
                 z = ranges[b]
+                # the trace's limit (lim): max range, or where the weight no longer changes (beyond t_end)
                 lim = lim_b[b]
-                if weigh and not rec_b[b]:
-                    t = t_u[jf]
-                    if t < lim:
-                        k = dyn[cell_u[jf]]
-                        if k >= 0 and not (_belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t)
-                                           > occ_thresh):
-                            t, _, _ = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, lim, lim, lim, -1, False,
-                                                 0, keys, pq, tq, touched, i, pi, rate, shared, times, now_t,
-                                                 occ_thresh, buf_k, buf_h, stamp, slot_of, nbuf, i + N * step)
-                    jf += 1
-                    zhat = geom[3] if t >= max_t else min(t * geom[2], geom[3])
-                    acc += bz_logp(z - zhat, inv_sigma2, c_bz)
-                    continue
-                # a no-return reading crossed every cell up to max range: misses only
-                rec = rec_b[b]
                 t_end = max_t
                 t_miss = max_t
                 end_idx = -1
                 end_k = -1
                 if rec:
+                    # a no-return reading crossed every cell up to max range: misses only
                     hit = z < geom[3]
                     t_end = z * inv + 0.5 if hit else max_t
                     t_miss = z * inv - miss_margin if hit else max_t
@@ -375,13 +366,24 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
                         if ex >= 0.0 and ex < W and ey >= 0.0 and ey < H:
                             end_idx = (int(ey) + 1) * stride + int(ex) + 1
                             end_k = dyn[end_idx]
-                if not weigh and not rec:
-                    continue
-                # the trace's limit (lim): max range, or where the weight no longer changes (beyond t_end)
-                t, nbuf, t_static = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, lim, t_end, t_miss,
-                                               end_idx, rec, max_misses, keys, pq, tq, touched, i, pi, rate,
-                                               shared, times, now_t, occ_thresh, buf_k, buf_h, stamp, slot_of,
-                                               nbuf, i + N * step)
+                # the lock-step cast decides unless its stop cell leaves the outcome open (as trace_beam)
+                t = t_u[jf]
+                t_static = lim
+                exact = True
+                if t < lim:
+                    k = dyn[cell_u[jf]]
+                    if k < 0:  # static obstacle: the ray ends here, nothing before it can be occupied
+                        t_static = t
+                    elif not (_belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t) > occ_thresh):
+                        exact = False  # free for this particle: the ray goes on
+                    elif rec and t < t_miss:
+                        exact = False  # occupied, well before the end point: misses to record
+                jf += 1
+                if not exact:
+                    t, nbuf, t_static = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, lim, t_end, t_miss,
+                                                   end_idx, rec, max_misses, keys, pq, tq, touched, i, pi, rate,
+                                                   shared, times, now_t, occ_thresh, buf_k, buf_h, stamp, slot_of,
+                                                   nbuf, i + N * step)
                 if weigh:
                     zhat = geom[3] if t >= max_t else min(t * geom[2], geom[3])
                     acc += bz_logp(z - zhat, inv_sigma2, c_bz)
