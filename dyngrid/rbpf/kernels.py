@@ -42,14 +42,15 @@ JUMP_MIN = 4
 
 
 # ------------------------------------------------------------------------------------------ the grid
-@njit(**NJIT)
+@njit(**NJIT_PARALLEL)
 def squared_distance(mask, g, out):
     """Exact squared Euclidean distance [cells²] from each cell centre to the nearest ``mask`` cell centre
-    (Felzenszwalb & Huttenlocher 2012, "Distance transforms of sampled functions", two 1-D passes);
-    ``g`` int64 (H, W) scratch, ``out`` float64 (H, W); 1e12 where there is no mask cell."""
+    (Felzenszwalb & Huttenlocher 2012, "Distance transforms of sampled functions", two 1-D passes, each
+    parallel over its independent columns / rows); ``g`` int64 (H, W) scratch, ``out`` float64 (H, W); 1e12
+    where there is no mask cell."""
     H, W = mask.shape
     inf = 1 << 40
-    for x in range(W):  # pass 1: distance along each column
+    for x in prange(W):  # pass 1: distance along each column
         d = inf
         for y in range(H):
             d = 0 if mask[y, x] else (d + 1 if d < inf else inf)
@@ -59,9 +60,9 @@ def squared_distance(mask, g, out):
             d = 0 if mask[y, x] else (d + 1 if d < inf else inf)
             if d < g[y, x]:
                 g[y, x] = d
-    v = np.empty(W, np.int64)
-    z = np.empty(W + 1, np.float64)
-    for y in range(H):  # pass 2: lower envelope of the parabolas (x - q)² + g(q)² along each row
+    for y in prange(H):  # pass 2: lower envelope of the parabolas (x - q)² + g(q)² along each row
+        v = np.empty(W, np.int64)
+        z = np.empty(W + 1, np.float64)
         k = -1
         for q in range(W):
             gq = g[y, q]
@@ -93,7 +94,7 @@ def squared_distance(mask, g, out):
             out[y, x] = (x - p) * (x - p) + float(g[y, p] * g[y, p])
 
 
-@njit(**NJIT)
+@njit(**NJIT_PARALLEL)
 def free_radius_code(mask, g, d2, code):
     """Fill ``code`` (H+2, W+2): 0 on ``mask``, 255 on the frame, else ``1 + min(⌊4(D − √2)⌋, 253)``.
 
@@ -106,7 +107,7 @@ def free_radius_code(mask, g, d2, code):
     H, W = mask.shape
     code[:, :] = 255
     s2 = math.sqrt(2.0)
-    for y in range(H):
+    for y in prange(H):
         for x in range(W):
             if mask[y, x]:
                 code[y + 1, x + 1] = 0
