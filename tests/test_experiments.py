@@ -388,6 +388,40 @@ def test_kill_and_restart_loses_and_repeats_nothing(tiny_day, tmp_path):
     assert "0 runs done now, 12 were finished before" in r.stdout
 
 
+def test_killed_pool_experiment_leaves_no_workers(tiny_day, tmp_path):
+    """SIGKILL of an experiment on a process pool: its spawned workers exit too (they watch their parent)
+    instead of running on as orphans; the rows written so far name the workers' pids (host column)."""
+    out = tmp_path / "pool"
+    cmd = [PY, "-m", "dyngrid", "experiment", "tracking", "--data", str(tiny_day), "--out", str(out),
+           "--runs", "3", "--particles", "30", "--steps", "6", "--methods", "mcl-gt,mcl-s", "--workers", "2",
+           "--no-progress", "--no-report"]
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    csv = out / "tracking" / "runs.csv"
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.time() + 240
+    while time.time() < deadline and proc.poll() is None:
+        if csv.exists() and len(csv.read_text().splitlines()) >= 1 + 2:
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, f"finished before it could be killed: {proc.stderr.read().decode()[-500:]}"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    pids = {int(str(r["host"]).rsplit(":", 1)[1]) for r in ex.read_rows(csv)}
+    assert pids and proc.pid not in pids
+
+    def alive(pid):
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
+
+    deadline = time.time() + 20
+    while time.time() < deadline and any(alive(p) for p in pids):
+        time.sleep(0.1)
+    assert not any(alive(p) for p in pids)
+
+
 def test_global_reduced_and_report(tiny_day, tmp_path):
     ov = dict(SMALL, methods=("mcl-gt", "mcl-s"))
     g = plan_experiment("global", tiny_day, tmp_path, ov)

@@ -139,7 +139,21 @@ def comparable(row: dict) -> dict:
 
 
 # ------------------------------------------------------------------------------------------------ backends
-def _init_worker(threads: int) -> None:
+def _watch_parent(parent: int, every: float = 0.5) -> None:
+    """Exit this worker as soon as the process that started it is gone (killed: its pool cannot stop us)."""
+    import time
+
+    while True:
+        time.sleep(every)
+        if os.getppid() != parent:
+            os._exit(3)
+
+
+def _init_worker(threads: int, parent: int | None = None) -> None:
+    if parent is not None:
+        import threading
+
+        threading.Thread(target=_watch_parent, args=(parent,), daemon=True, name="dyngrid-parent-watch").start()
     os.environ["DYNGRID_THREADS"] = str(threads)
     try:
         from dyngrid.config import set_threads
@@ -249,8 +263,9 @@ def _run_pool(todo, finished, k: int) -> None:
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     threads = max(1, (os.cpu_count() or 1) // k)
+    # a killed experiment must not leave its workers running: each watches this process
     ex = ProcessPoolExecutor(max_workers=k, mp_context=mp.get_context("spawn"), initializer=_init_worker,
-                             initargs=(threads,))
+                             initargs=(threads, os.getpid()))
     try:
         # keep at most 2K tasks in flight so an interrupt leaves little queued work behind
         pending = {}
