@@ -355,6 +355,20 @@ def test_pool_dask_and_inprocess_give_identical_rows(tiny_day, tmp_path):
     assert cfg["experiment"]["particles_tracking"] == 30 and cfg["day"]["manifest_sha256"]
 
 
+def _kill_after_rows(cmd, env, csv, rows: int):
+    """Start the experiment ``cmd``, SIGKILL it once ``csv`` holds ``rows`` rows; return the dead process."""
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.time() + 240
+    while time.time() < deadline and proc.poll() is None:
+        if csv.exists() and len(csv.read_text().splitlines()) >= 1 + rows:
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, f"finished before it could be killed: {proc.stderr.read().decode()[-500:]}"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    return proc
+
+
 def test_kill_and_restart_loses_and_repeats_nothing(tiny_day, tmp_path):
     ov = dict(SMALL, runs=3, methods=("mcl-gt", "mcl-s"), sessions=("s01_0700", "s02_0800"))
     ref = plan_experiment("tracking", tiny_day, tmp_path / "ref", ov)
@@ -365,15 +379,7 @@ def test_kill_and_restart_loses_and_repeats_nothing(tiny_day, tmp_path):
            "--sessions", "s01_0700,s02_0800", "--workers", "1", "--no-progress", "--no-report"]
     env = dict(os.environ, PYTHONPATH=str(REPO))
     csv = out / "tracking" / "runs.csv"
-    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.time() + 240
-    while time.time() < deadline and proc.poll() is None:
-        if csv.exists() and len(csv.read_text().splitlines()) >= 1 + 3:
-            break
-        time.sleep(0.02)
-    assert proc.poll() is None, f"finished before it could be killed: {proc.stderr.read().decode()[-500:]}"
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    _kill_after_rows(cmd, env, csv, 3)
     before = ex.read_rows(csv)
     assert 3 <= len(before) < 12
     r = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
@@ -397,15 +403,7 @@ def test_killed_pool_experiment_leaves_no_workers(tiny_day, tmp_path):
            "--no-progress", "--no-report"]
     env = dict(os.environ, PYTHONPATH=str(REPO))
     csv = out / "tracking" / "runs.csv"
-    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.time() + 240
-    while time.time() < deadline and proc.poll() is None:
-        if csv.exists() and len(csv.read_text().splitlines()) >= 1 + 2:
-            break
-        time.sleep(0.02)
-    assert proc.poll() is None, f"finished before it could be killed: {proc.stderr.read().decode()[-500:]}"
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    proc = _kill_after_rows(cmd, env, csv, 2)
     pids = {int(str(r["host"]).rsplit(":", 1)[1]) for r in ex.read_rows(csv)}
     assert pids and proc.pid not in pids
 

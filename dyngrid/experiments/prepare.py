@@ -270,36 +270,32 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
             say(f"MCL-S map: {len(day)} sessions as one run ({len(log)} scans) -> {mcl_s_path}")
         mcl_s = str(mcl_s_path)
 
-    # ---------------------------------------------------------------- MCL-GT maps
-    gt_maps = []
-    for s in day:
-        if s.gt_map is not None:
-            gt_maps.append((s.name, s.gt_map))
-            continue
-        p = cache / "gt" / f"{s.name}.yaml"
-        if "gt" in need and s.name in wanted and not rec.has(f"gt/{s.name}", p):
+    def mapped_from_log(kind: str, s: DaySession, what: str) -> str | None:
+        """``cache/<kind>/<session>.yaml``: the session's log mapped from its poses (built once when ``kind``
+        is needed for a wanted session); its path when it exists."""
+        p = cache / kind / f"{s.name}.yaml"
+        if kind in need and s.name in wanted and not rec.has(f"{kind}/{s.name}", p):
             from dyngrid.io.mapserver import save_map
 
             p.parent.mkdir(exist_ok=True)
             save_map(map_of(log_of(s)), p, mode="scale")
-            rec.add(f"gt/{s.name}", p)
-            say(f"MCL-GT map of {s.name} mapped from its poses -> {p}")
-        if rec.has(f"gt/{s.name}", p):
-            gt_maps.append((s.name, str(p)))
+            rec.add(f"{kind}/{s.name}", p)
+            say(f"{what} of {s.name} mapped from its poses -> {p}")
+        return str(p) if rec.has(f"{kind}/{s.name}", p) else None
+
+    # ---------------------------------------------------------------- MCL-GT maps
+    gt_maps = []
+    for s in day:
+        p = s.gt_map if s.gt_map is not None else mapped_from_log("gt", s, "MCL-GT map")
+        if p is not None:
+            gt_maps.append((s.name, p))
 
     # ---------------------------------------------------------------- every session mapped from its log
     mapped = []
     for s in day:
-        p = cache / "mapped" / f"{s.name}.yaml"
-        if "mapped" in need and s.name in wanted and not rec.has(f"mapped/{s.name}", p):
-            from dyngrid.io.mapserver import save_map
-
-            p.parent.mkdir(exist_ok=True)
-            save_map(map_of(log_of(s)), p, mode="scale")
-            rec.add(f"mapped/{s.name}", p)
-            say(f"experience map of {s.name} mapped from its poses -> {p}")
-        if rec.has(f"mapped/{s.name}", p):
-            mapped.append((s.name, str(p)))
+        p = mapped_from_log("mapped", s, "experience map")
+        if p is not None:
+            mapped.append((s.name, p))
 
     # ---------------------------------------------------------------- leave-one-out dynamic grids
     dynamic = []

@@ -222,20 +222,7 @@ def cast_cells_exact(flat, stride, gx, gy, c, s, max_t):
     float
         Bit-identical to :func:`cast_cells_dda` on the same occupancy.
     """
-    W = stride - 2
-    H = flat.shape[0] // stride - 2
-    if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
-        return max_t
-    idx, bx, by, tx, ty, invx, invy, stepx, stepy = _exact_start(stride, gx, gy, c, s)
-    v = flat[idx]
-    if v == 0:
-        return 0.0
-    t = 0.0
-    done = False
-    r = 0.0
-    while not done:
-        done, r, v, t, idx, bx, by, tx, ty = _exact_advance(flat, stride, W, H, gx, gy, c, s, max_t, v, t, idx,
-                                                            bx, by, tx, ty, invx, invy, stepx, stepy)
+    r, _ = _cast_cells_exact_idx(flat, stride, gx, gy, c, s, max_t)
     return r
 
 

@@ -29,7 +29,9 @@ import numpy as np
 
 from dyngrid.errors import InputError, OptionError
 from dyngrid.grid.gridmap import GridMap
+from dyngrid.hmm.dynamic_grid import DEFAULT_CHANGE_RATE, DYNAMIC_RULES, dynamic_cells
 from dyngrid.pf.mcl import MCL, MCLConfig, UpdateInfo
+from dyngrid.rbpf.localmap import EMPTY
 from dyngrid.motion.odometry import OdometryMotionConfig
 
 WEIGHTS = ("bz", "exact", "marginal")
@@ -125,7 +127,7 @@ class RBPFConfig:
     memory_budget: float = 24e6
     rate_threshold: float = 1e-5
     dynamic_rule: str = "flip"
-    change_rate: float = 2.0 / 86400.0
+    change_rate: float = DEFAULT_CHANGE_RATE
     max_rate: float = 1.0 / 600.0
     prior: str = "stationary"
     prior_clip: float = 0.02
@@ -143,8 +145,8 @@ class RBPFConfig:
             raise OptionError(f"map_update must be always or concentrated, got {self.map_update!r}")
         if self.prior not in PRIORS:
             raise OptionError(f"unknown prior {self.prior!r}; valid: {', '.join(PRIORS)}")
-        if self.dynamic_rule not in ("flip", "changed"):
-            raise OptionError(f"dynamic_rule must be flip or changed, got {self.dynamic_rule!r}")
+        if self.dynamic_rule not in DYNAMIC_RULES:
+            raise OptionError(f"dynamic_rule must be one of {', '.join(DYNAMIC_RULES)}, got {self.dynamic_rule!r}")
         if not (0.0 < self.occ_thresh < 1.0):
             raise OptionError("occ_thresh must lie in (0, 1)")
         if not (0.0 < self.h_f < self.h_o < 1.0):
@@ -194,8 +196,6 @@ class SharedBelief:
         self.shape = prior_map.shape
         self.geom_map = prior_map
         if dynamic is None:
-            from dyngrid.hmm.dynamic_grid import dynamic_cells
-
             dynamic = dynamic_cells(qe, qx, pi, config.dynamic_rule, config.rate_threshold, config.change_rate)
         else:
             dynamic = np.asarray(dynamic, dtype=bool)
@@ -409,7 +409,7 @@ class RBPFHMM(MCL):
             self.resamples += 1
             hit = self._inject()  # augmented MCL: a new particle starts from the shared belief
             if hit.size:
-                self.maps.keys[hit] = -1  # localmap.EMPTY
+                self.maps.keys[hit] = EMPTY
             return True, ne
         return False, ne
 

@@ -300,6 +300,10 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
     cut_t = bz_floor_distance(inv_sigma2, c_bz) * inv
     lim_b = np.full(B, max_t)
     rec_b = np.zeros(B, np.bool_)
+    # every traced beam (fb) is first cast in lock step, four at a time, on the stop cells of all particles
+    # (cast_fan_exact); only where the first stop cell leaves the outcome open (a dynamic cell free for the
+    # particle, or one occupied for it where a map-update beam would record a miss) is it traced cell by cell
+    fb = np.empty(B, np.int64)
     nf = 0
     for b in range(B):
         z = ranges[b]
@@ -307,16 +311,9 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
         if weigh:
             lim_b[b] = min(max_t, z * inv + cut_t)
         if weigh or rec_b[b]:
+            fb[nf] = b
             nf += 1
-    # every traced beam is first cast in lock step, four at a time, on the stop cells of all particles
-    # (cast_fan_exact); only where the first stop cell leaves the outcome open (a dynamic cell free for the
-    # particle, or one occupied for it where a map-update beam would record a miss) is it traced cell by cell
-    fb = np.empty(nf, np.int64)
-    j = 0
-    for b in range(B):
-        if weigh or rec_b[b]:
-            fb[j] = b
-            j += 1
+    fb = fb[:nf]
     f_cos = cos_a[fb]
     f_sin = sin_a[fb]
     f_lim = lim_b[fb]
