@@ -1,7 +1,11 @@
 """One place for the numba policy (after stumpy's ``config.py``).
 
 Every kernel in dyngrid is decorated with ``@njit(**NJIT)`` or ``@njit(**NJIT_PARALLEL)``. Kernels are
-cached on disk (``cache=True``), so only the first call on a machine pays the compile.  ``fastmath`` stays
+cached on disk (``cache=True``), so only the first call on a machine pays the compile.  The cache lives in
+``~/.cache/dyngrid/numba/<key>`` (``$XDG_CACHE_HOME`` honoured, ``$NUMBA_CACHE_DIR`` overrides), the key naming
+the size and mtime of every dyngrid source: numba invalidates a cached kernel only when *its own* file
+changes, so a kernel inlining another module's kernel would otherwise keep the stale copy
+(:func:`dyngrid._numba_cache_dir`).  ``fastmath`` stays
 off: the tests compare kernels with plain-numpy oracles at tight tolerances, and the inner loops are
 memory-bound anyway.
 

@@ -258,37 +258,76 @@ def test_unknown_cells_policy():
 
 
 def test_scalar_kernels_callable_from_other_kernels():
-    """cast_ray_exact / cast_ray_dda / the pair kernel inside a user @njit loop agree with RayCaster.cast."""
+    """cast_ray_exact / cast_ray_dda / the fan kernel inside a user @njit loop agree with RayCaster.cast."""
     from numba import njit
 
-    from dyngrid.grid.raycast import cast_cells_exact_pair, cast_ray_dda, cast_ray_exact
+    from dyngrid.grid.raycast import cast_fan_exact, cast_ray_dda, cast_ray_exact
 
     @njit
-    def user_kernel(code, occ, geom, xs, ys, cs, ss, out):
+    def user_kernel(code, occ, geom, xs, ys, ths, cos_a, sin_a, out, fan):
         inv = 1.0 / geom[2]
         flat = code.ravel()
+        nb = cos_a.shape[0]
+        lim = np.full(nb, geom[3] * inv)
+        t = np.empty(nb)
+        cells = np.empty(nb, np.uint64)
         for i in range(xs.shape[0]):
-            out[i, 0] = cast_ray_exact(code, geom, xs[i], ys[i], cs[i], ss[i])
-            out[i, 1] = cast_ray_dda(occ, geom, xs[i], ys[i], cs[i], ss[i])
-            t1, t2 = cast_cells_exact_pair(flat, code.shape[1], (xs[i] - geom[0]) * inv, (ys[i] - geom[1]) * inv,
-                                           cs[i], ss[i], -ss[i], cs[i], geom[3] * inv, geom[3] * inv)
-            out[i, 2] = min(t1 * geom[2], geom[3])
-            out[i, 3] = min(t2 * geom[2], geom[3])
+            c, s = math.cos(ths[i]), math.sin(ths[i])
+            out[i, 0] = cast_ray_exact(code, geom, xs[i], ys[i], c, s)
+            out[i, 1] = cast_ray_dda(occ, geom, xs[i], ys[i], c, s)
+            cast_fan_exact(flat, code.shape[1], (xs[i] - geom[0]) * inv, (ys[i] - geom[1]) * inv, c, s, cos_a,
+                           sin_a, lim, t, cells)
+            for j in range(nb):
+                fan[i, j] = min(t[j] * geom[2], geom[3])
 
     rng = np.random.default_rng(31)
     m = random_map(rng, 30, 25, 0.08, 0.1, (1.0, -2.0, 0.0))
     rc = RayCaster(m, max_range=2.5)
     n = 200
     poses = random_poses(rng, m, n)
-    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-    out = np.empty((n, 4))
-    user_kernel(rc.code, rc.occ, rc.geom, poses[:, 0], poses[:, 1], c, s, out)
-    ref = rc.cast(poses, np.array([0.0]))[:, 0]
-    ref90 = rc.cast(poses, np.array([math.pi / 2]))[:, 0]
-    np.testing.assert_allclose(out[:, 0], ref, atol=1e-12)
+    bearings = np.array([0.0, 0.4, 1.1, math.pi / 2, -2.0])  # four lanes and one beam alone
+    out = np.empty((n, 2))
+    fan = np.empty((n, bearings.size))
+    user_kernel(rc.code, rc.occ, rc.geom, poses[:, 0], poses[:, 1], poses[:, 2], np.cos(bearings),
+                np.sin(bearings), out, fan)
+    ref = rc.cast(poses, bearings)
+    np.testing.assert_allclose(out[:, 0], ref[:, 0], atol=1e-12)
     np.testing.assert_array_equal(out[:, 0], out[:, 1])
-    np.testing.assert_allclose(out[:, 2], ref, atol=1e-12)
-    np.testing.assert_allclose(out[:, 3], ref90, atol=1e-9)
+    np.testing.assert_allclose(fan, ref, atol=1e-9)
+
+
+def test_edge_radius_keeps_jumps_inside_the_map():
+    """No free radius of a ray code reaches the map's edge: from any point of a cell ``k`` cells from the
+    edge, a jump of ``(code − 1)/4`` cells stays inside (the fan kernel's jumps have no bounds test)."""
+    from dyngrid.grid.raycast import edge_radius, ray_code
+
+    occ = np.zeros((9, 14), bool)
+    code = ray_code(occ)
+    H, W = occ.shape
+    k = np.minimum.outer(np.minimum(np.arange(H), H - 1 - np.arange(H)), np.minimum(np.arange(W), W - 1 - np.arange(W)))
+    jump = (code[1:-1, 1:-1].astype(float) - 1) / 4
+    assert np.all(jump[k > 0] < k[k > 0])
+    assert np.all(jump[k == 0] <= 0)
+    assert edge_radius((9, 14))[4, 7] == 4 * 4 - 1
+    assert code[1 + 4, 1 + 7] == 1 + 15  # an empty map: the free radius is the edge's
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_fan_bit_identical_to_dda_rays_leaving_the_map(seed):
+    """Open maps (rays leave through every edge), many beams, starts near the edges: the fan kernel gives
+    exactly the Amanatides–Woo ranges, max range where the ray leaves the map."""
+    rng = np.random.default_rng(100 + seed)
+    m = random_map(rng, int(rng.integers(20, 60)), int(rng.integers(20, 60)), 0.01, 0.05, (0.3, -1.0, 0.0))
+    xmin, xmax, ymin, ymax = m.extent
+    n = 300
+    poses = np.column_stack([rng.uniform(xmin, xmax, n), rng.uniform(ymin, ymax, n), rng.uniform(-np.pi, np.pi, n)])
+    poses[: n // 3, 0] = xmin + rng.uniform(0, 0.2, n // 3)  # near the left edge
+    poses[n // 3: 2 * n // 3, 1] = ymax - rng.uniform(0, 0.2, n // 3)  # near the top edge
+    bearings = np.linspace(-np.pi, np.pi, 37)[:-1]
+    exact = RayCaster(m, max_range=10.0, method="exact").cast(poses, bearings)
+    dda = RayCaster(m, max_range=10.0, method="dda").cast(poses, bearings)
+    np.testing.assert_array_equal(exact, dda)
+    assert (exact == 10.0).mean() > 0.3  # many rays leave the map
 
 
 def test_own_occupancy_mask():

@@ -28,7 +28,9 @@ Methods
     cell (:func:`dyngrid.grid.distance.skip_field`: the exact distance from the cell's square to the
     nearest occupied square, rounded down to quarter cells) — sphere tracing (Hart 1996) — and falls back to the Amanatides–Woo steps near
     obstacles.  Because a jump never passes an occupied cell and the final crossing is computed by the same
-    boundary formula, the result is *bit-identical* to ``"dda"`` (tested).
+    boundary formula, the result is *bit-identical* to ``"dda"`` (tested).  All beams of a pose go through
+    :func:`cast_fan_exact`: four rays in flight at once, each move (jump or step) chosen without a branch;
+    free radii stop short of the map's edge (:func:`edge_radius`), so a jump needs no bounds test.
 ``"march"``
     Plain sphere tracing (as range_libc's ``RayMarching``): step by ``max(D − √2, 1)`` cells, ``D`` the
     centre-to-centre distance of the current cell, until the point stands in an occupied cell.
@@ -60,6 +62,10 @@ JUMP_MIN = 4
 
 #: Ray-code unit [cells] (:data:`dyngrid.grid.distance.SKIP_QUANTUM`).
 _Q = 0.25
+
+#: Jump length [cells] of each code value ``v``: ``(v − 1)·_Q`` (a table: one load instead of a conversion
+#: and two operations on the traversal's critical path; used only for ``v > JUMP_MIN``).
+_JUMP_LEN = (np.arange(256, dtype=np.float64) - 1.0) * _Q
 
 METHODS = ("exact", "dda", "march")
 
@@ -247,119 +253,54 @@ def _cast_cells_exact_idx(flat, stride, gx, gy, c, s, max_t):
     return r, idx
 
 
-@njit(**NJIT)
-def _pair_idx(flat, stride, gx, gy, c1, s1, c2, s2, m1, m2):
-    """Two rays from the same start point, traversed in lock step: ``(t1, t2)`` as :func:`cast_cells_exact`
-    with the limits ``m1``, ``m2`` [cells] (a ray that reaches its limit returns it).
+@njit(inline="always", **NJIT)
+def _lane_advance(flat, stride, gx, gy, c, s, v, t, idx, bx, by, tx, ty, invx, invy, stepx, stepy, ofx, ofy):
+    """One jump or one Amanatides–Woo step of a ray *without a branch*: both moves are computed and the
+    free radius ``v`` selects one (the choice is data-dependent, so a branch would be mispredicted about
+    as often as not).  Returns ``(v, t, idx, bx, by, tx, ty)`` after the move; ``idx`` int64.
 
-    Interleaving independent traversals lets the CPU overlap their memory loads and branch resolution
-    (each alone is latency-bound): about 1.3× the rays per second of one at a time.
+    The jump needs no bounds test: the codes of :func:`ray_code` (and the RBPF-HMM's stop-cell code) keep
+    every free radius short of the map's edge, so a jump always lands inside the map.  ``ofx``/``ofy`` are
+    ``1.0`` for a positive step, else ``0.0`` (the next grid line from a cell index).
     """
-    W = stride - 2
-    H = flat.shape[0] // stride - 2
-    if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
-        return m1, m2, np.uint64(0), np.uint64(0)
-    i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1 = _exact_start(stride, gx, gy, c1, s1)
-    v1 = flat[i1]
-    if v1 == 0:
-        return 0.0, 0.0, i1, i1
-    i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2 = _exact_start(stride, gx, gy, c2, s2)
-    v2 = v1
-    t1 = 0.0
-    t2 = 0.0
-    d1 = False
-    d2 = False
-    r1 = 0.0
-    r2 = 0.0
-    while not (d1 or d2):
-        d1, r1, v1, t1, i1, bx1, by1, tx1, ty1 = _exact_advance(flat, stride, W, H, gx, gy, c1, s1, m1, v1, t1,
-                                                                i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1)
-        d2, r2, v2, t2, i2, bx2, by2, tx2, ty2 = _exact_advance(flat, stride, W, H, gx, gy, c2, s2, m2, v2, t2,
-                                                                i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2)
-    while not d1:
-        d1, r1, v1, t1, i1, bx1, by1, tx1, ty1 = _exact_advance(flat, stride, W, H, gx, gy, c1, s1, m1, v1, t1,
-                                                                i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1)
-    while not d2:
-        d2, r2, v2, t2, i2, bx2, by2, tx2, ty2 = _exact_advance(flat, stride, W, H, gx, gy, c2, s2, m2, v2, t2,
-                                                                i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2)
-    return r1, r2, i1, i2
+    jump = v > JUMP_MIN
+    # jump: every occupied square is more than (v-1)/4 cells from every point of this cell
+    tj = t + _JUMP_LEN[v]
+    ixj = int(gx + tj * c)  # inside the map: truncation is floor
+    iyj = int(gy + tj * s)
+    idxj = (iyj + 1) * stride + ixj + 1
+    bxj = ixj + ofx
+    byj = iyj + ofy
+    txj = (bxj - gx) * invx if stepx != 0 else _INF
+    tyj = (byj - gy) * invy if stepy != 0 else _INF
+    # Amanatides–Woo step: x, y, or both (corner within TIE_EPS); crossings from the integer grid lines
+    mx = tx <= ty + TIE_EPS
+    my = ty <= tx + TIE_EPS
+    td = min(tx, ty)
+    idxd = idx + (stepx if mx else 0) + (stepy * stride if my else 0)
+    bx2 = bx + stepx
+    by2 = by + stepy
+    bxd = bx2 if mx else bx
+    byd = by2 if my else by
+    txd = (bx2 - gx) * invx if mx else tx
+    tyd = (by2 - gy) * invy if my else ty
+    t = tj if jump else td
+    idx = idxj if jump else idxd
+    bx = bxj if jump else bxd
+    by = byj if jump else byd
+    tx = txj if jump else txd
+    ty = tyj if jump else tyd
+    return flat[idx], t, idx, bx, by, tx, ty
 
 
-@njit(**NJIT)
-def cast_cells_exact_pair(flat, stride, gx, gy, c1, s1, c2, s2, m1, m2):
-    """Two rays from the same start point in lock step: ``(t1, t2)`` as :func:`cast_cells_exact`, with the
-    limits ``m1``, ``m2`` [cells]."""
-    r1, r2, _, _ = _pair_idx(flat, stride, gx, gy, c1, s1, c2, s2, m1, m2)
-    return r1, r2
-
-
-@njit(**NJIT)
-def _quad_idx(flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, m1, m2, m3, m4):
-    """Four rays from the same start point in lock step: ``(t1, t2, t3, t4)`` as :func:`cast_cells_exact`,
-    with the limits ``m1`` … ``m4`` [cells] (a ray that reaches its limit returns it).
-
-    For neighbouring beams (similar paths, shared cache lines) four interleaved traversals hide more of
-    the load latency than two; until the first of them ends all four advance together, then each finishes
-    alone.
-    """
-    W = stride - 2
-    H = flat.shape[0] // stride - 2
-    if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
-        z = np.uint64(0)
-        return m1, m2, m3, m4, z, z, z, z
-    i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1 = _exact_start(stride, gx, gy, c1, s1)
-    v0 = flat[i1]
-    if v0 == 0:
-        return 0.0, 0.0, 0.0, 0.0, i1, i1, i1, i1
-    i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2 = _exact_start(stride, gx, gy, c2, s2)
-    i3, bx3, by3, tx3, ty3, vx3, vy3, sx3, sy3 = _exact_start(stride, gx, gy, c3, s3)
-    i4, bx4, by4, tx4, ty4, vx4, vy4, sx4, sy4 = _exact_start(stride, gx, gy, c4, s4)
-    v1 = v0
-    v2 = v0
-    v3 = v0
-    v4 = v0
-    t1 = 0.0
-    t2 = 0.0
-    t3 = 0.0
-    t4 = 0.0
-    d1 = False
-    d2 = False
-    d3 = False
-    d4 = False
-    r1 = 0.0
-    r2 = 0.0
-    r3 = 0.0
-    r4 = 0.0
-    while not (d1 or d2 or d3 or d4):
-        d1, r1, v1, t1, i1, bx1, by1, tx1, ty1 = _exact_advance(flat, stride, W, H, gx, gy, c1, s1, m1, v1, t1,
-                                                                i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1)
-        d2, r2, v2, t2, i2, bx2, by2, tx2, ty2 = _exact_advance(flat, stride, W, H, gx, gy, c2, s2, m2, v2, t2,
-                                                                i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2)
-        d3, r3, v3, t3, i3, bx3, by3, tx3, ty3 = _exact_advance(flat, stride, W, H, gx, gy, c3, s3, m3, v3, t3,
-                                                                i3, bx3, by3, tx3, ty3, vx3, vy3, sx3, sy3)
-        d4, r4, v4, t4, i4, bx4, by4, tx4, ty4 = _exact_advance(flat, stride, W, H, gx, gy, c4, s4, m4, v4, t4,
-                                                                i4, bx4, by4, tx4, ty4, vx4, vy4, sx4, sy4)
-    while not d1:
-        d1, r1, v1, t1, i1, bx1, by1, tx1, ty1 = _exact_advance(flat, stride, W, H, gx, gy, c1, s1, m1, v1, t1,
-                                                                i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1)
-    while not d2:
-        d2, r2, v2, t2, i2, bx2, by2, tx2, ty2 = _exact_advance(flat, stride, W, H, gx, gy, c2, s2, m2, v2, t2,
-                                                                i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2)
-    while not d3:
-        d3, r3, v3, t3, i3, bx3, by3, tx3, ty3 = _exact_advance(flat, stride, W, H, gx, gy, c3, s3, m3, v3, t3,
-                                                                i3, bx3, by3, tx3, ty3, vx3, vy3, sx3, sy3)
-    while not d4:
-        d4, r4, v4, t4, i4, bx4, by4, tx4, ty4 = _exact_advance(flat, stride, W, H, gx, gy, c4, s4, m4, v4, t4,
-                                                                i4, bx4, by4, tx4, ty4, vx4, vy4, sx4, sy4)
-    return r1, r2, r3, r4, i1, i2, i3, i4
-
-
-@njit(**NJIT)
-def cast_cells_exact_quad(flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, m1, m2, m3, m4):
-    """Four rays from the same start point in lock step: ``(t1, t2, t3, t4)`` as :func:`cast_cells_exact`,
-    with the limits ``m1`` … ``m4`` [cells]."""
-    r1, r2, r3, r4, _, _, _, _ = _quad_idx(flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, m1, m2, m3, m4)
-    return r1, r2, r3, r4
+@njit(inline="always", **NJIT)
+def _lane_start(stride, gx, gy, ct, st, ca, sa):
+    """Direction and traversal state of one lane (:func:`_exact_start`, ``idx`` as int64, plus the grid-line
+    offsets of :func:`_lane_advance`)."""
+    c, s = ray_direction(ct, st, ca, sa)
+    idx, bx, by, tx, ty, invx, invy, stepx, stepy = _exact_start(stride, gx, gy, c, s)
+    return (c, s, np.int64(idx), bx, by, tx, ty, invx, invy, stepx, stepy, 1.0 if stepx > 0 else 0.0,
+            1.0 if stepy > 0 else 0.0)
 
 
 @njit(**NJIT)
@@ -369,30 +310,89 @@ def cast_fan_exact(flat, stride, gx, gy, ct, st, cos_a, sin_a, lim_t, out_t, out
     it gives the same likelihood, :func:`dyngrid.sensors.robust.bz_floor_distance`), ``out_idx[j]`` the
     framed index of the cell it stopped in (when ``out_t[j] < lim_t[j]``).
 
-    ``ct, st`` are ``cos θ, sin θ`` of the laser heading, ``cos_a, sin_a`` of the bearings.  Groups of four
-    neighbouring beams go through :func:`cast_cells_exact_quad`, the rest through the pair / single kernels.
+    ``ct, st`` are ``cos θ, sin θ`` of the laser heading, ``cos_a, sin_a`` of the bearings.  Four
+    neighbouring beams are in flight at once, each advanced by the branch-free :func:`_lane_advance` until
+    it stops: one traversal alone is latency-bound (each step waits for the cell it loads) and its
+    jump-or-step choice defeats the branch predictor; four independent ones fill the pipeline.  The last
+    ``B mod 4`` beams go through :func:`_cast_cells_exact_idx`.  Results are bit-identical to
+    :func:`cast_cells_exact` ray by ray (the same moves in the same order), hence to :func:`cast_cells_dda`.
+
+    ``flat`` must be a code whose free radii stop short of the map's edge (:func:`ray_code`, the RBPF-HMM's
+    ``free_radius_code``).
     """
     nb = cos_a.shape[0]
+    W = stride - 2
+    H = flat.shape[0] // stride - 2
+    if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
+        for j in range(nb):
+            out_t[j] = lim_t[j]
+            out_idx[j] = 0
+        return
+    i_s = np.int64((int(gy) + 1) * stride + int(gx) + 1)
+    v_s = flat[i_s]
+    if v_s == 0:
+        for j in range(nb):
+            out_t[j] = 0.0
+            out_idx[j] = i_s
+        return
     j = 0
     while j + 4 <= nb:
-        c1, s1 = ray_direction(ct, st, cos_a[j], sin_a[j])
-        c2, s2 = ray_direction(ct, st, cos_a[j + 1], sin_a[j + 1])
-        c3, s3 = ray_direction(ct, st, cos_a[j + 2], sin_a[j + 2])
-        c4, s4 = ray_direction(ct, st, cos_a[j + 3], sin_a[j + 3])
-        (out_t[j], out_t[j + 1], out_t[j + 2], out_t[j + 3],
-         out_idx[j], out_idx[j + 1], out_idx[j + 2], out_idx[j + 3]) = _quad_idx(
-            flat, stride, gx, gy, c1, s1, c2, s2, c3, s3, c4, s4, lim_t[j], lim_t[j + 1], lim_t[j + 2],
-            lim_t[j + 3])
+        c0, s0, i0, bx0, by0, tx0, ty0, vx0, vy0, sx0, sy0, ox0, oy0 = _lane_start(stride, gx, gy, ct, st,
+                                                                                  cos_a[j], sin_a[j])
+        c1, s1, i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1, ox1, oy1 = _lane_start(stride, gx, gy, ct, st,
+                                                                                  cos_a[j + 1], sin_a[j + 1])
+        c2, s2, i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2, ox2, oy2 = _lane_start(stride, gx, gy, ct, st,
+                                                                                  cos_a[j + 2], sin_a[j + 2])
+        c3, s3, i3, bx3, by3, tx3, ty3, vx3, vy3, sx3, sy3, ox3, oy3 = _lane_start(stride, gx, gy, ct, st,
+                                                                                  cos_a[j + 3], sin_a[j + 3])
+        m0 = lim_t[j]
+        m1 = lim_t[j + 1]
+        m2 = lim_t[j + 2]
+        m3 = lim_t[j + 3]
+        v0 = v_s
+        v1 = v_s
+        v2 = v_s
+        v3 = v_s
+        t0 = 0.0
+        t1 = 0.0
+        t2 = 0.0
+        t3 = 0.0
+        # a lane is live while below its limit in a free cell of the map (0 = occupied, 255 = the frame)
+        l0 = True
+        l1 = True
+        l2 = True
+        l3 = True
+        while l0 or l1 or l2 or l3:
+            if l0:
+                v0, t0, i0, bx0, by0, tx0, ty0 = _lane_advance(flat, stride, gx, gy, c0, s0, v0, t0, i0, bx0, by0,
+                                                               tx0, ty0, vx0, vy0, sx0, sy0, ox0, oy0)
+                l0 = t0 < m0 and v0 != 0 and v0 != 255
+            if l1:
+                v1, t1, i1, bx1, by1, tx1, ty1 = _lane_advance(flat, stride, gx, gy, c1, s1, v1, t1, i1, bx1, by1,
+                                                               tx1, ty1, vx1, vy1, sx1, sy1, ox1, oy1)
+                l1 = t1 < m1 and v1 != 0 and v1 != 255
+            if l2:
+                v2, t2, i2, bx2, by2, tx2, ty2 = _lane_advance(flat, stride, gx, gy, c2, s2, v2, t2, i2, bx2, by2,
+                                                               tx2, ty2, vx2, vy2, sx2, sy2, ox2, oy2)
+                l2 = t2 < m2 and v2 != 0 and v2 != 255
+            if l3:
+                v3, t3, i3, bx3, by3, tx3, ty3 = _lane_advance(flat, stride, gx, gy, c3, s3, v3, t3, i3, bx3, by3,
+                                                               tx3, ty3, vx3, vy3, sx3, sy3, ox3, oy3)
+                l3 = t3 < m3 and v3 != 0 and v3 != 255
+        # a ray that stopped in an occupied cell below its limit hit it; else (limit, frame) it gives the limit
+        out_t[j] = t0 if (t0 < m0 and v0 == 0) else m0
+        out_t[j + 1] = t1 if (t1 < m1 and v1 == 0) else m1
+        out_t[j + 2] = t2 if (t2 < m2 and v2 == 0) else m2
+        out_t[j + 3] = t3 if (t3 < m3 and v3 == 0) else m3
+        out_idx[j] = i0
+        out_idx[j + 1] = i1
+        out_idx[j + 2] = i2
+        out_idx[j + 3] = i3
         j += 4
-    if j + 2 <= nb:
-        c1, s1 = ray_direction(ct, st, cos_a[j], sin_a[j])
-        c2, s2 = ray_direction(ct, st, cos_a[j + 1], sin_a[j + 1])
-        out_t[j], out_t[j + 1], out_idx[j], out_idx[j + 1] = _pair_idx(flat, stride, gx, gy, c1, s1, c2, s2,
-                                                                       lim_t[j], lim_t[j + 1])
-        j += 2
-    if j < nb:
-        c1, s1 = ray_direction(ct, st, cos_a[j], sin_a[j])
-        out_t[j], out_idx[j] = _cast_cells_exact_idx(flat, stride, gx, gy, c1, s1, lim_t[j])
+    while j < nb:
+        c, s = ray_direction(ct, st, cos_a[j], sin_a[j])
+        out_t[j], out_idx[j] = _cast_cells_exact_idx(flat, stride, gx, gy, c, s, lim_t[j])
+        j += 1
 
 
 @njit(**NJIT)
@@ -471,8 +471,8 @@ def ray_direction(ct, st, ca, sa):
 def cast_batch_exact(code, geom, poses, cos_a, sin_a, out):
     """Cast all beams from all poses into ``out`` (N, B) [m] by the exact method; ``prange`` over poses.
 
-    Groups of four neighbouring beams are traversed in lock step (:func:`cast_fan_exact`): their paths are
-    similar in length (short tails) and share cache lines.
+    Four neighbouring beams are in flight at once (:func:`cast_fan_exact`): their paths are similar in
+    length and share cache lines.
 
     Parameters
     ----------
@@ -538,6 +538,15 @@ def cast_batch_march(occ, step, geom, poses, cos_a, sin_a, out):
             out[i, j] = _to_metres(cast_cells_march(occ, step, gx, gy, c, s, max_t), max_t, geom)
 
 
+def edge_radius(shape) -> np.ndarray:
+    """Largest free radius [quarter cells] that keeps a jump inside the map, per cell: ``4k − 1`` for a cell
+    ``k`` cells from the map's edge (the distance from its square to the outside is exactly ``k``), clipped
+    to ``[0, 253]``.  With it no jump lands on the frame, so :func:`_lane_advance` needs no bounds test."""
+    H, W = shape
+    k = np.minimum.outer(np.minimum(np.arange(H), np.arange(H)[::-1]), np.minimum(np.arange(W), np.arange(W)[::-1]))
+    return np.clip(4 * k.astype(np.int64) - 1, 0, 253)
+
+
 # ---------------------------------------------------------------------------------------------- front
 def ray_code(occupied, skip=None) -> np.ndarray:
     """The fast kernel's grid: occupancy and free radius in one uint8 array with a one-cell frame.
@@ -551,8 +560,9 @@ def ray_code(occupied, skip=None) -> np.ndarray:
     Returns
     -------
     uint8 (H+2, W+2)
-        ``code[iy+1, ix+1]`` is 0 for an occupied cell, else ``1 + skip`` (≤ 254, free radius in quarter
-        cells); the frame is 255 ("outside"), so the traversal needs no bounds test per step.
+        ``code[iy+1, ix+1]`` is 0 for an occupied cell, else ``1 + min(skip, edge)`` (≤ 254, free radius in
+        quarter cells, :func:`edge_radius`: a jump never leaves the map); the frame is 255 ("outside"), so
+        the traversal needs no bounds test per step.
     """
     from dyngrid.grid.distance import skip_field
 
@@ -560,7 +570,7 @@ def ray_code(occupied, skip=None) -> np.ndarray:
     if skip is None:
         skip = skip_field(occ)
     code = np.full((occ.shape[0] + 2, occ.shape[1] + 2), 255, dtype=np.uint8)
-    inner = (1 + np.minimum(np.asarray(skip, dtype=np.int64), 253)).astype(np.uint8)
+    inner = (1 + np.minimum(np.asarray(skip, dtype=np.int64), edge_radius(occ.shape))).astype(np.uint8)
     inner[occ] = 0
     code[1:-1, 1:-1] = inner
     return code

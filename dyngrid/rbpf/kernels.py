@@ -96,7 +96,8 @@ def squared_distance(mask, g, out):
 
 @njit(**NJIT_PARALLEL)
 def free_radius_code(mask, g, d2, code):
-    """Fill ``code`` (H+2, W+2): 0 on ``mask``, 255 on the frame, else ``1 + min(⌊4(D − √2)⌋, 253)``.
+    """Fill ``code`` (H+2, W+2): 0 on ``mask``, 255 on the frame, else ``1 + min(⌊4(D − √2)⌋, 4k − 1, 253)``
+    with ``k`` the cell's distance to the map's edge [cells].
 
     ``D`` is the exact Euclidean distance between cell centres to the nearest mask cell: every point of the
     cell is farther than ``D − √2`` from every point of a mask cell, so a jump of that length [cells] never
@@ -113,6 +114,10 @@ def free_radius_code(mask, g, d2, code):
                 code[y + 1, x + 1] = 0
             else:
                 r = int(math.floor((math.sqrt(d2[y, x]) - s2) / QUANTUM - 1e-6))
+                # and short of the map's edge (dyngrid.grid.raycast.edge_radius): jumps land inside the map
+                k = min(min(x, W - 1 - x), min(y, H - 1 - y))
+                if r > 4 * k - 1:
+                    r = 4 * k - 1
                 if r < 0:
                     r = 0
                 elif r > 253:
