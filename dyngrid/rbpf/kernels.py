@@ -125,28 +125,28 @@ def free_radius_code(mask, g, d2, code):
                 code[y + 1, x + 1] = 1 + r
 
 
-@njit(**NJIT)
+@njit(**NJIT_PARALLEL)
 def maybe_occupied(static_occ, cell_index, pi, shared, keys, pq, occ_thresh, touched, mask):
     """``mask`` (H, W) bool = static occupied ∪ dynamic cells possibly occupied for some particle;
-    ``touched`` (D,) = 1 where some particle holds an entry."""
-    H, W = static_occ.shape
+    ``touched`` (D,) = 1 where some particle holds an entry.  Parallel over particles: threads may set the
+    same flag at once, always to the same value."""
     D = cell_index.size
     mask[:, :] = static_occ
     touched[:] = 0
     flat = mask.ravel()
     occ_q = occ_thresh * PQ_SCALE
     hot = np.zeros(D, np.uint8)
-    for k in range(D):
+    for k in prange(D):
         if shared[k] > occ_thresh or pi[k] > occ_thresh:
             hot[k] = 1
-    for i in range(keys.shape[0]):
+    for i in prange(keys.shape[0]):
         for s in range(keys.shape[1]):
             k = keys[i, s]
             if k >= 0:
                 touched[k] = 1
                 if pq[i, s] > occ_q:
                     hot[k] = 1
-    for k in range(D):
+    for k in prange(D):
         if hot[k]:
             flat[cell_index[k]] = True
 
@@ -197,7 +197,7 @@ def mean_belief(keys, pq, tq, w, pi, rate, shared, times, now_t, acc, held):
 @njit(**NJIT)
 def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, t_miss, end_idx, record, max_misses,
                keys, pq, tq, touched, i, pi, rate, shared, times, now_t, occ_thresh,
-               buf_k, buf_h, stamp, slot_of, nbuf, serial):
+               buf_k, buf_h, stamp, slot_of, nbuf, serial, t_first=0.0, idx_first=-1):
     """Trace one beam of particle ``i``.
 
     Returns the ray parameter [cells] of the first cell occupied for the particle (``max_t`` if none).
@@ -207,6 +207,11 @@ def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, t_miss, end_
     appended to the particle's observation buffer as misses (deduplicated by ``stamp``/``slot_of``), and the
     trace goes on up to ``t_end`` or until they are found; it never passes a static obstacle.  Returns ``(t_hit, nbuf,
     t_static)``, ``t_static`` the parameter of the static obstacle that ended the trace (``max_t`` if none).
+
+    ``idx_first >= 0``: the ray's first stop cell (framed index) and its entry parameter ``t_first``, as
+    :func:`dyngrid.grid.raycast.cast_fan_exact` found them — the trace resumes there instead of walking the
+    free cells before it again.  The traversal state on entering a cell follows from the cell alone (the
+    crossings come from its integer grid lines), so the result is the same as tracing from the start.
     """
     t_hit = max_t
     found = False
@@ -215,8 +220,17 @@ def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, t_miss, end_
         return t_hit, nbuf, max_t
     # the grid caster's traversal state and step (jumps in quarter cells, branch-free Amanatides-Woo)
     idx, bx, by, tx, ty, invx, invy, stepx, stepy = _exact_start(stride, gx, gy, c, s)
-    v = code[idx]
     t = 0.0
+    if idx_first >= 0:  # resume at the first stop cell: the state on entering it, from its grid lines
+        idx = np.uint64(idx_first)
+        t = t_first
+        ix = idx_first % stride - 1
+        iy = idx_first // stride - 1
+        bx = ix + (1.0 if stepx > 0 else 0.0)
+        by = iy + (1.0 if stepy > 0 else 0.0)
+        tx = (bx - gx) * invx if stepx != 0 else _INF
+        ty = (by - gy) * invy if stepy != 0 else _INF
+    v = code[idx]
     while True:
         if v == 0:
             k = dyn[idx]
@@ -382,11 +396,11 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
                     elif rec and t < t_miss:
                         exact = False  # occupied, well before the end point: misses to record
                 jf += 1
-                if not exact:
+                if not exact:  # resumed at the stop cell (nothing before it can be occupied or missed)
                     t, nbuf, t_static = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, lim, t_end, t_miss,
                                                    end_idx, rec, max_misses, keys, pq, tq, touched, i, pi, rate,
                                                    shared, times, now_t, occ_thresh, buf_k, buf_h, stamp, slot_of,
-                                                   nbuf, i + N * step)
+                                                   nbuf, i + N * step, t, np.int64(cell_u[jf - 1]))
                 if weigh:
                     zhat = geom[3] if t >= max_t else min(t * geom[2], geom[3])
                     acc += bz_logp(z - zhat, inv_sigma2, c_bz)
