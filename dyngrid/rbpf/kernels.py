@@ -129,7 +129,7 @@ def free_radius_code(mask, g, d2, code):
 def maybe_occupied(static_occ, cell_index, pi, shared, keys, pq, occ_thresh, touched, mask):
     """``mask`` (H, W) bool = static occupied ∪ dynamic cells possibly occupied for some particle;
     ``touched`` (D,) = 1 where some particle holds an entry.  Parallel over particles: threads may set the
-    same flag at once, always to the same value."""
+    same flag at once, always to the same value (1)."""
     D = cell_index.size
     mask[:, :] = static_occ
     touched[:] = 0
@@ -142,9 +142,12 @@ def maybe_occupied(static_occ, cell_index, pi, shared, keys, pq, occ_thresh, tou
     for i in prange(keys.shape[0]):
         for s in range(keys.shape[1]):
             k = keys[i, s]
+            # write only a flag not yet set: particles share cells, and two threads writing the same cache
+            # line over and over would stall each other (a plain write made this 6x slower than serial)
             if k >= 0:
-                touched[k] = 1
-                if pq[i, s] > occ_q:
+                if touched[k] == 0:
+                    touched[k] = 1
+                if hot[k] == 0 and pq[i, s] > occ_q:
                     hot[k] = 1
     for k in prange(D):
         if hot[k]:
