@@ -416,3 +416,43 @@ def test_dynamic_rule_option():
     assert RBPFConfig(dynamic_rule="changed").dynamic_cells(dg).tolist() == [[True, True, False]]
     with pytest.raises(OptionError, match="dynamic_rule"):
         RBPFConfig(dynamic_rule="both")
+
+
+def test_map_update_of_the_survivors_only_equals_updating_all():
+    """When resampling keeps few parents, the map update runs after it on the survivors only; particles,
+    weights and every local map equal those of a filter that updates all particles in the weighing pass."""
+
+    class Eager(RBPFHMM):
+        def resample_if_needed(self, pending=None):
+            out = super().resample_if_needed(pending)
+            self._lazy_update = False  # never defer: the fused update of every particle
+            return out
+
+    g, qe, qx = _world()
+    truth = g.prob.copy()
+    truth[60:80, 70:110] = 1.0
+    true_map = g.with_prob(truth)
+    cfg = RBPFConfig(prior="map")
+    ang = np.linspace(-math.pi / 2, math.pi / 2, 91)
+    filters = []
+    for cls in (RBPFHMM, Eager):
+        sh = SharedBelief(g, qe, qx, config=cfg)
+        f = cls(sh, ang, 12.0, config=MCLConfig(particles=300), rbpf=cfg, rng=np.random.default_rng(5))
+        f.init_gaussian([2.0, 6.5, 0.0], np.diag([0.3, 0.3, 0.05]))
+        filters.append(f)
+    rng = np.random.default_rng(2)
+    pose, odom = np.array([2.0, 6.5, 0.0]), np.zeros(3)
+    for k in range(25):
+        pose = pose + [0.15, 0.0, 0.02]
+        odom = odom + [0.15, 0.0, 0.02]
+        z = np.clip(_scan(true_map, pose, ang) + rng.normal(0, 0.02, ang.size), 0, 12.0)
+        for f in filters:
+            f.update(odom, z, t=10.0 + k)
+    lazy, eager = filters
+    assert lazy.lazy_updates >= 10 and eager.lazy_updates == 0
+    np.testing.assert_array_equal(lazy.particles, eager.particles)
+    np.testing.assert_array_equal(lazy.weights, eager.weights)
+    for a in ("keys", "pq", "tq"):
+        np.testing.assert_array_equal(getattr(lazy.maps, a), getattr(eager.maps, a))
+    assert lazy.local_map_stats()["local_map_cells_mean"] == eager.local_map_stats()["local_map_cells_mean"]
+    assert lazy.maps.counts().sum() > 0  # the maps did change

@@ -281,6 +281,12 @@ class RBPFHMM(MCL):
         self.now = 0.0
         self._shared_now = shared.p_ref.copy()
         self._counts = np.zeros(config.particles, np.int64)
+        self._all = np.arange(config.particles, dtype=np.int64)
+        # update only the particles that survive resampling (see update()); decided from the last update
+        self._lazy_update = False
+        self._counts_fresh = False
+        #: updates whose map update waited for resampling and ran on the surviving particles only
+        self.lazy_updates = 0
         H, W = shared.shape
         self.code = np.empty((H + 2, W + 2), dtype=np.uint8)
         self._mask = np.empty((H, W), dtype=np.bool_)
@@ -329,11 +335,16 @@ class RBPFHMM(MCL):
             K.free_radius_code(mask, self._g, self._d2, self._code_m)
         return self._code_m
 
-    def _step(self, laser_poses, ranges, weigh: bool, update: bool) -> np.ndarray:
+    def _step(self, laser_poses, ranges, weigh: bool, update: bool, sel=None) -> np.ndarray:
+        """Weigh and/or update the local maps of the particles ``sel`` (default: all); returns the scan
+        log-likelihoods (zero where not weighed).  The live-entry counts of the updated particles land in
+        ``self._counts`` (:meth:`_record_counts` takes them into the statistics)."""
         from dyngrid.rbpf import kernels as K
 
         r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
         out = np.zeros(laser_poses.shape[0])
+        if sel is None:
+            sel = self._all
         m = self.maps
         sig2 = self.rbpf.sigma ** 2
         K.rbpf_step(self.code.ravel(), self.shared.dyn, self.shared.shape_arr, self.geom, laser_poses, self.cos_a,
@@ -341,12 +352,14 @@ class RBPFHMM(MCL):
                     self.rbpf.occ_thresh, 1.0 / sig2, self.rbpf.d_c ** 2 / sig2, weigh, update, self.upd_beam,
                     self.rbpf.max_misses, self.rbpf.miss_margin / self.shared.geom[2], self.rbpf.max_range_misses,
                     self.step, self.rbpf.h_o, self.rbpf.h_f, self.rbpf.store_eps,
-                    self.shared.horizon, self._n_chunks, out, self._counts)
-        if update:
-            self.cells_mean_history.append(float(self._counts.mean()))
-            self.cells_max = max(self.cells_max, int(self._counts.max()))
-            self.live_bytes_max = max(self.live_bytes_max, int(self._counts.sum()) * 8)
+                    self.shared.horizon, np.asarray(sel, dtype=np.int64), self._n_chunks, out, self._counts)
         return out
+
+    def _record_counts(self, counts: np.ndarray) -> None:
+        """Local-map statistics of the particle set after an update (and its resampling)."""
+        self.cells_mean_history.append(float(counts.mean()))
+        self.cells_max = max(self.cells_max, int(counts.max()))
+        self.live_bytes_max = max(self.live_bytes_max, int(counts.sum()) * 8)
 
     def _weigh(self, laser_poses, ranges, angles, weights):
         """Scan log-likelihood of every particle under its predicted map (no map update)."""
@@ -397,12 +410,25 @@ class RBPFHMM(MCL):
         return vals
 
     # ------------------------------------------------------------------ resampling
-    def resample_if_needed(self) -> tuple[bool, float]:
+    def resample_if_needed(self, pending=None) -> tuple[bool, float]:
+        """Low-variance resampling when ``N_eff < ratio·N``; local maps are copied with their particles.
+
+        ``pending = (laser_poses, ranges)``: this scan's map update has not been done yet — it is done here,
+        before the copies, for the particles that survive resampling only (for all when no resampling
+        happens).  A particle's update depends only on its pose, its local map and the scan, so the result
+        is the same as updating all particles first.
+        """
         from dyngrid.pf.resample import neff, resample_indexes
 
         ne = neff(self.weights)
         if self.config.resample_ratio >= 1.0 or ne < self.config.resample_ratio * self.weights.size:
             idx = resample_indexes(self.weights, self.rng, self.config.resampler)
+            parents = np.unique(idx)
+            if pending is not None:
+                self._step(pending[0], pending[1], False, True, parents)
+            self._lazy_update = parents.size <= self.weights.size // 2
+            if pending is not None or self._counts_fresh:
+                self._record_counts(self._counts[idx])
             self.particles[:] = self.particles[idx]
             self.maps.resample(idx)
             self.weights[:] = 1.0 / self.weights.size
@@ -411,12 +437,18 @@ class RBPFHMM(MCL):
             if hit.size:
                 self.maps.keys[hit] = EMPTY
             return True, ne
+        if pending is not None:
+            self._step(pending[0], pending[1], False, True)
+        if pending is not None or self._counts_fresh:
+            self._record_counts(self._counts)
+        self._lazy_update = False
         return False, ne
 
     # ------------------------------------------------------------------ the update
     def integrate(self, ranges) -> None:
         """HMM correction of every particle's local map with the scan, from its own pose (no weighting)."""
         self._step(self.laser_poses(), ranges, False, True)
+        self._record_counts(self._counts)
         self._refresh()
 
     def _concentrated(self) -> bool:
@@ -443,11 +475,17 @@ class RBPFHMM(MCL):
         self._odom_last = odom.copy()
         lp = self.laser_poses()
         upd = self.rbpf.map_update == "always" or self._concentrated()
+        # the map update: in the weighing traversal (one pass per beam), or — when the last resampling kept at
+        # most half of the particles, so this one likely will too — after resampling, for the survivors only
+        # (a 10,000-particle set often collapses onto a handful of parents); the same maps either way
+        lazy = upd and self._lazy_update
+        self.lazy_updates += int(lazy)
+        self._counts_fresh = upd and not lazy
         if self.rbpf.weight == "bz":
-            loglik = self._step(lp, ranges, True, upd)  # weight from the map before this scan, then update
+            loglik = self._step(lp, ranges, True, upd and not lazy)  # weight from the map before this scan
         else:
             loglik = self._weigh(lp, ranges, self.angles, self.weights)
-            if upd:
+            if upd and not lazy:
                 self._step(lp, ranges, False, True)
         loglik = self._map_prior(loglik)
         with np.errstate(divide="ignore"):
@@ -455,7 +493,8 @@ class RBPFHMM(MCL):
         lm = _normalise_log_kernel(lw, loglik, self.weights)
         if not math.isfinite(lm):
             self.weights[:] = 1.0 / self.weights.size
-        resampled, ne = self.resample_if_needed()
+        resampled, ne = self.resample_if_needed((lp, ranges) if lazy else None)
+        self._counts_fresh = False
         self._refresh()
         self._estimate()
         self.updates += 1
@@ -466,6 +505,8 @@ class RBPFHMM(MCL):
 
     # ------------------------------------------------------------------ outputs
     def local_map_stats(self) -> dict:
+        """Local-map sizes of the particle set as each update left it (after its resampling): mean and
+        maximum entries per particle, bytes allocated, and the peak of the live entries' bytes."""
         h = self.cells_mean_history
         return {
             "local_map_cells_mean": float(np.mean(h)) if h else 0.0,

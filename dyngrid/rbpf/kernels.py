@@ -295,8 +295,9 @@ def _apply_observations(keys, pq, tq, i, buf_k, buf_h, nbuf, pi, rate, shared, t
 @njit(**NJIT_PARALLEL)
 def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, touched, hmm, times, now_t,
               occ_thresh, inv_sigma2, c_bz, weigh, update, upd_beam, max_misses, miss_margin, nohit_misses, step,
-              h_o, h_f, store_eps, horizon, n_chunks, out_ll, counts):
-    """Weight and/or map update of every particle in one traversal per beam.
+              h_o, h_f, store_eps, horizon, sel, n_chunks, out_ll, counts):
+    """Weight and/or map update of the particles ``sel`` (int64 indexes; all of them, or those that survive
+    resampling) in one traversal per beam.
 
     ``weigh``: ``out_ll[i] = Σ_b log BZ(z_b − ẑ_b)`` under the particle's predicted map
     (:func:`dyngrid.sensors.robust.bz_logp`, ``c_bz = d_c²/σ²``; a max-range reading is compared with the
@@ -339,9 +340,10 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
     f_cos = cos_a[fb]
     f_sin = sin_a[fb]
     f_lim = lim_b[fb]
+    M = sel.size
     for ch in prange(n_chunks):
-        lo = (N * ch) // n_chunks
-        hi = (N * (ch + 1)) // n_chunks
+        lo = (M * ch) // n_chunks
+        hi = (M * (ch + 1)) // n_chunks
         stamp = np.full(D, -1, np.int64)
         slot_of = np.zeros(D, np.int64)
         cap = D + 1  # each dynamic cell at most once per particle and scan
@@ -352,7 +354,8 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
         st_ = np.empty(C, np.uint16)
         t_u = np.empty(nf)
         cell_u = np.empty(nf, np.uint64)
-        for i in range(lo, hi):
+        for ii in range(lo, hi):
+            i = sel[ii]
             ct = math.cos(poses[i, 2])
             stn = math.sin(poses[i, 2])
             gx = (poses[i, 0] - geom[0]) * inv
