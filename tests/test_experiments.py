@@ -467,6 +467,28 @@ def test_cli_errors(tiny_day, tmp_path):
         plan_experiment("tracking", tiny_day, tmp_path, dict(SMALL, methods=("mcl-s",)))
 
 
+def test_likelihood_scale_option_and_older_configs(tiny_day, tmp_path):
+    """--likelihood-scale reaches every method's filter (other rows than untempered); a config.json written
+    before the field existed reads it as its default (1), so those results resume; another scale is refused."""
+    ov = dict(SMALL, methods=("mcl-gt",), sessions=("s01_0700",))
+    base = plan_experiment("tracking", tiny_day, tmp_path / "a", ov)
+    run_experiment(base, workers=1, progress=False)
+    cfg = json.loads((base.dir / "config.json").read_text())
+    assert cfg["experiment"]["likelihood_scale"] == 1.0
+    del cfg["experiment"]["likelihood_scale"]  # as written by the code before the option
+    (base.dir / "config.json").write_text(json.dumps(cfg))
+    plan_experiment("tracking", tiny_day, tmp_path / "a", ov)  # resumes: no error
+    with pytest.raises(OptionError, match="likelihood_scale"):
+        plan_experiment("tracking", tiny_day, tmp_path / "a", dict(ov, likelihood_scale=0.1))
+    tempered = plan_experiment("tracking", tiny_day, tmp_path / "b", dict(ov, likelihood_scale=0.1))
+    run_experiment(tempered, workers=1, progress=False)
+    a, b = ex.read_rows(base.csv), ex.read_rows(tempered.csv)
+    assert len(a) == len(b) > 0
+    assert [r["error_m"] for r in a] != [r["error_m"] for r in b]
+    with pytest.raises(OptionError, match="likelihood_scale"):
+        resolve_spec("tracking", dict(SMALL, likelihood_scale=1.5))
+
+
 def test_paper_tables_are_the_seed_numbers():
     assert paper.TABLE1["Average"]["rbpf-hmm"] == (0.52, 0.11, 0.18)
     assert paper.TABLE2["Average"]["mcl-tm"] == (0.07, 0.41, 0.25)

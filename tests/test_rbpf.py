@@ -456,3 +456,38 @@ def test_map_update_of_the_survivors_only_equals_updating_all():
         np.testing.assert_array_equal(getattr(lazy.maps, a), getattr(eager.maps, a))
     assert lazy.local_map_stats()["local_map_cells_mean"] == eager.local_map_stats()["local_map_cells_mean"]
     assert lazy.maps.counts().sum() > 0  # the maps did change
+
+
+def test_likelihood_scale_and_recovery_averages_as_in_mcl():
+    """RBPF-HMM tempers its scan likelihood by MCLConfig.likelihood_scale and feeds the augmented-MCL
+    averages (Table 8.3) from its log-marginals, as MCL does (both were once ignored by RBPF-HMM)."""
+    g, qe, qx = _world()
+    cfg = RBPFConfig(prior="map")
+    ang = np.linspace(-math.pi / 2, math.pi / 2, 37)
+    pose = np.array([7.0, 8.0, 0.3])
+    z = np.clip(_scan(g, pose, ang), 0, 12.0)
+
+    def make(**kw):
+        sh = SharedBelief(g, qe, qx, config=cfg)
+        mc = MCLConfig(particles=60, resample_ratio=0.0, update_min_d=0.0, update_min_a=0.0, **kw)
+        f = RBPFHMM(sh, ang, 12.0, config=mc, rbpf=cfg, rng=np.random.default_rng(4))
+        f.init_gaussian(pose, np.diag([0.2, 0.2, 0.05]))
+        return f
+
+    f = make(likelihood_scale=0.25)
+    ll = f._step(f.laser_poses(), z, True, False)  # the particles' BZ log-likelihoods (no map update)
+    f.update(np.zeros(3), z, t=10.0)  # the first update weighs without moving the particles
+    expect = np.exp(0.25 * ll - np.logaddexp.reduce(0.25 * ll))
+    np.testing.assert_allclose(f.weights, expect, rtol=1e-12)
+
+    f = make(recovery_alpha_slow=0.1, recovery_alpha_fast=0.5)
+    lms = []
+    odom = np.zeros(3)
+    for k in range(4):
+        lms.append(f.update(odom, z, t=10.0 + k).log_marginal)
+        odom = odom + [0.05, 0.0, 0.0]
+    slow = fast = lms[0]
+    for lm in lms[1:]:
+        slow = np.logaddexp(math.log(0.9) + slow, math.log(0.1) + lm)
+        fast = np.logaddexp(math.log(0.5) + fast, math.log(0.5) + lm)
+    assert f._lw_slow == pytest.approx(slow, abs=1e-12) and f._lw_fast == pytest.approx(fast, abs=1e-12)

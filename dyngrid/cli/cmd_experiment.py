@@ -55,6 +55,8 @@ def add_parser(subparsers) -> None:
                         "(the paper's m0)")
     p.add_argument("--rbpf-weight", choices=("bz", "exact", "marginal"), default=None,
                    help="RBPF-HMM's scan likelihood (default bz, the paper's)")
+    p.add_argument("--likelihood-scale", type=float, default=None, metavar="S",
+                   help="temper every method's scan likelihood to p^S, 0 < S <= 1 (default 1: the paper's)")
     p.add_argument("--learn", choices=("em", "count"), default=None,
                    help="estimator of the leave-one-out dynamic grids (default em)")
     g = p.add_mutually_exclusive_group()
@@ -97,7 +99,7 @@ def run(args) -> int:
                  "particles_global": args.particles, "particles_tracking": args.particles,
                  "tracking_steps": args.steps, "global_steps": args.global_steps, "beams": args.beams,
                  "base_seed": args.seed, "learn_method": args.learn, "rbpf_prior": args.rbpf_prior,
-                 "rbpf_weight": args.rbpf_weight}
+                 "rbpf_weight": args.rbpf_weight, "likelihood_scale": args.likelihood_scale}
     # everything is checked (methods available, options valid, config consistent) before any run starts
     plans = [plan_experiment(n, args.data, out, overrides, progress=print) for n in names]
     for plan in plans:

@@ -28,6 +28,8 @@ Choices the paper leaves open (stated here, written next to every result in ``co
   in only 34 of the 72 spots (a log-odds map keeps a car only where its hits outnumber the misses of the
   whole day), while 66 are taken at noon; ``"map"`` reproduces the paper's choice.  ``rbpf_weight``: the paper's thresholded BZ
   (``"bz"``) or one of the alternatives of :class:`dyngrid.rbpf.filter.RBPFConfig`;
+* ``likelihood_scale`` (default 1, the paper's untempered product over beams): the exponent s of
+  :attr:`dyngrid.pf.mcl.MCLConfig.likelihood_scale`, the same for every method;
 * Error² is the squared position error [m²] over the scans after convergence (global) or over the run
   (tracking), σ² its variance; tables pool the scans of all successful runs of a session.
 
@@ -116,6 +118,8 @@ class ExperimentSpec:
         RBPF-HMM's initial shared belief of the dynamic cells (see the module docstring).
     rbpf_weight : {"bz", "exact", "marginal"}
         RBPF-HMM's scan likelihood (:class:`dyngrid.rbpf.filter.RBPFConfig`).
+    likelihood_scale : float
+        Tempering exponent of every method's scan likelihood (:class:`dyngrid.pf.mcl.MCLConfig`; 1 = none).
     """
 
     name: str
@@ -145,6 +149,7 @@ class ExperimentSpec:
     learn_method: str = "em"
     rbpf_prior: str = "stationary"
     rbpf_weight: str = "bz"
+    likelihood_scale: float = 1.0
     extra: dict = field(default_factory=dict, hash=False, compare=False)
 
     def __post_init__(self):
@@ -178,6 +183,8 @@ class ExperimentSpec:
             raise OptionError(f"rbpf_prior must be stationary or map, got {self.rbpf_prior!r}")
         if self.rbpf_weight not in ("bz", "exact", "marginal"):
             raise OptionError(f"rbpf_weight must be bz, exact or marginal, got {self.rbpf_weight!r}")
+        if not (isinstance(self.likelihood_scale, (int, float)) and 0.0 < self.likelihood_scale <= 1.0):
+            raise OptionError(f"likelihood_scale must lie in (0, 1], got {self.likelihood_scale!r}")
         if self.sessions is not None and not self.sessions:
             raise OptionError("sessions must be None (all) or a non-empty list")
 

@@ -344,7 +344,7 @@ def _common(task: Task):
     idx = select_beams(log.num_beams, spec.beams)
     config = MCLConfig(particles=spec.particles(task.mode), resample_ratio=spec.resample_ratio,
                        update_min_d=spec.update_min_d, update_min_a=spec.update_min_a,
-                       init_cov=tuple(spec.init_cov))
+                       init_cov=tuple(spec.init_cov), likelihood_scale=float(spec.likelihood_scale))
     motion = OdometryMotionConfig(*spec.alphas)
     criteria = ConvergenceCriteria(spec.max_det_xy, spec.max_var_theta, spec.min_travel_m)
     return log, idx, config, motion, criteria

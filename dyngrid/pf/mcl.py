@@ -278,6 +278,12 @@ class MCL:
                             dtype=np.float64)
         if loglik.shape != self.weights.shape:
             raise OptionError(f"sensor returned shape {loglik.shape}, expected {self.weights.shape}")
+        return self._incorporate(loglik)
+
+    def _incorporate(self, loglik: np.ndarray) -> float:
+        """Multiply the weights by the scan likelihoods ``exp(loglik)`` (tempered by ``likelihood_scale``,
+        zero off the map), normalise in log space, and feed the recovery averages; returns log p(z | ·).
+        Shared by every filter built on :class:`MCL` (RBPF-HMM computes its own ``loglik``)."""
         if self.config.likelihood_scale != 1.0:
             loglik = loglik * self.config.likelihood_scale
         loglik = self._map_prior(loglik)

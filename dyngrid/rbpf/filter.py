@@ -462,8 +462,6 @@ class RBPFHMM(MCL):
 
     def update(self, odom, ranges, t: float | None = None) -> UpdateInfo:
         """One scan at time ``t`` [s] with its odometry pose (filter update when the robot moved enough)."""
-        from dyngrid.pf.mcl import _normalise_log_kernel
-
         odom = np.asarray(odom, dtype=np.float64).reshape(3)
         if not self.moved_enough(odom):
             return UpdateInfo(False)
@@ -487,12 +485,8 @@ class RBPFHMM(MCL):
             loglik = self._weigh(lp, ranges, self.angles, self.weights)
             if upd and not lazy:
                 self._step(lp, ranges, False, True)
-        loglik = self._map_prior(loglik)
-        with np.errstate(divide="ignore"):
-            lw = np.log(self.weights)
-        lm = _normalise_log_kernel(lw, loglik, self.weights)
-        if not math.isfinite(lm):
-            self.weights[:] = 1.0 / self.weights.size
+        # tempering, map prior, normalisation and the recovery averages exactly as MCL (MCL._incorporate)
+        lm = self._incorporate(loglik)
         resampled, ne = self.resample_if_needed((lp, ranges) if lazy else None)
         self._counts_fresh = False
         self._refresh()
