@@ -144,6 +144,18 @@ def cast_cells_dda(occ, gx, gy, c, s, max_t):
 
 
 @njit(inline="always", **NJIT)
+def _cell_entry(ix, iy, gx, gy, invx, invy, stepx, stepy):
+    """Traversal state ``(bx, by, tx, ty)`` of a ray from ``(gx, gy)`` on entering cell ``(ix, iy)``: the next
+    grid lines it crosses (floats holding integers) and their ray parameters, computed from those lines
+    directly — so the state is the same however the ray got there (step by step, by a jump, or resumed)."""
+    bx = ix + (1.0 if stepx > 0 else 0.0)
+    by = iy + (1.0 if stepy > 0 else 0.0)
+    tx = (bx - gx) * invx if stepx != 0 else _INF
+    ty = (by - gy) * invy if stepy != 0 else _INF
+    return bx, by, tx, ty
+
+
+@njit(inline="always", **NJIT)
 def _exact_start(stride, gx, gy, c, s):
     """Traversal state of a ray starting in the framed cell of ``(gx, gy)`` (inside the map)."""
     ix = int(gx)  # gx >= 0: truncation is floor
@@ -154,11 +166,7 @@ def _exact_start(stride, gx, gy, c, s):
     stepy = 1 if s > 0.0 else (-1 if s < 0.0 else 0)
     invx = safe_inverse(c)
     invy = safe_inverse(s)
-    # next grid lines crossed, as floats holding integers; crossing parameters come from them directly
-    bx = ix + (1.0 if stepx > 0 else 0.0)
-    by = iy + (1.0 if stepy > 0 else 0.0)
-    tx = (bx - gx) * invx if stepx != 0 else _INF
-    ty = (by - gy) * invy if stepy != 0 else _INF
+    bx, by, tx, ty = _cell_entry(ix, iy, gx, gy, invx, invy, stepx, stepy)
     return idx, bx, by, tx, ty, invx, invy, stepx, stepy
 
 
@@ -179,12 +187,7 @@ def _exact_advance(flat, stride, W, H, gx, gy, c, s, max_t, v, t, idx, bx, by, t
         iy = int(py)
         idx = np.uint64((iy + 1) * stride + ix + 1)
         # the next crossings come from the integer grid lines, exactly as in the plain traversal
-        bx = ix + (1.0 if stepx > 0 else 0.0)
-        by = iy + (1.0 if stepy > 0 else 0.0)
-        if stepx != 0:
-            tx = (bx - gx) * invx
-        if stepy != 0:
-            ty = (by - gy) * invy
+        bx, by, tx, ty = _cell_entry(ix, iy, gx, gy, invx, invy, stepx, stepy)
         return False, 0.0, flat[idx], t, idx, bx, by, tx, ty
     # Amanatides–Woo step, branch-free: x, y, or both (corner within TIE_EPS)
     mx = tx <= ty + TIE_EPS
@@ -357,7 +360,9 @@ def cast_fan_exact(flat, stride, gx, gy, ct, st, cos_a, sin_a, lim_t, out_t, out
         t1 = 0.0
         t2 = 0.0
         t3 = 0.0
-        # a lane is live while below its limit in a free cell of the map (0 = occupied, 255 = the frame)
+        # four lanes written out: their state stays in registers (lane arrays ran 3x slower, a helper that
+        # also returned the liveness 3 % slower); a lane is live while below its limit in a free cell of the
+        # map (0 = occupied, 255 = the frame)
         l0 = True
         l1 = True
         l2 = True

@@ -284,7 +284,6 @@ class RBPFHMM(MCL):
         self._all = np.arange(config.particles, dtype=np.int64)
         # update only the particles that survive resampling (see update()); decided from the last update
         self._lazy_update = False
-        self._counts_fresh = False
         #: updates whose map update waited for resampling and ran on the surviving particles only
         self.lazy_updates = 0
         H, W = shared.shape
@@ -427,8 +426,7 @@ class RBPFHMM(MCL):
             if pending is not None:
                 self._step(pending[0], pending[1], False, True, parents)
             self._lazy_update = parents.size <= self.weights.size // 2
-            if pending is not None or self._counts_fresh:
-                self._record_counts(self._counts[idx])
+            self._counts = self._counts[idx]  # the live-entry counts go with their maps
             self.particles[:] = self.particles[idx]
             self.maps.resample(idx)
             self.weights[:] = 1.0 / self.weights.size
@@ -439,8 +437,6 @@ class RBPFHMM(MCL):
             return True, ne
         if pending is not None:
             self._step(pending[0], pending[1], False, True)
-        if pending is not None or self._counts_fresh:
-            self._record_counts(self._counts)
         self._lazy_update = False
         return False, ne
 
@@ -478,7 +474,6 @@ class RBPFHMM(MCL):
         # (a 10,000-particle set often collapses onto a handful of parents); the same maps either way
         lazy = upd and self._lazy_update
         self.lazy_updates += int(lazy)
-        self._counts_fresh = upd and not lazy
         if self.rbpf.weight == "bz":
             loglik = self._step(lp, ranges, True, upd and not lazy)  # weight from the map before this scan
         else:
@@ -488,7 +483,8 @@ class RBPFHMM(MCL):
         # tempering, map prior, normalisation and the recovery averages exactly as MCL (MCL._incorporate)
         lm = self._incorporate(loglik)
         resampled, ne = self.resample_if_needed((lp, ranges) if lazy else None)
-        self._counts_fresh = False
+        if upd:
+            self._record_counts(self._counts)
         self._refresh()
         self._estimate()
         self.updates += 1

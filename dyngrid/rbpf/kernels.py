@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit, prange
 
 from dyngrid.config import NJIT, NJIT_PARALLEL
-from dyngrid.grid.raycast import _exact_advance, _exact_start, cast_fan_exact, safe_inverse
+from dyngrid.grid.raycast import _cell_entry, _exact_advance, _exact_start, cast_fan_exact, safe_inverse
 from dyngrid.rbpf.localmap import PQ_SCALE, lm_compact, lm_delete, lm_put, lm_slot
 from dyngrid.sensors.robust import bz_floor_distance, bz_logp
 
@@ -227,12 +227,8 @@ def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, t_miss, end_
     if idx_first >= 0:  # resume at the first stop cell: the state on entering it, from its grid lines
         idx = np.uint64(idx_first)
         t = t_first
-        ix = idx_first % stride - 1
-        iy = idx_first // stride - 1
-        bx = ix + (1.0 if stepx > 0 else 0.0)
-        by = iy + (1.0 if stepy > 0 else 0.0)
-        tx = (bx - gx) * invx if stepx != 0 else _INF
-        ty = (by - gy) * invy if stepy != 0 else _INF
+        bx, by, tx, ty = _cell_entry(idx_first % stride - 1, idx_first // stride - 1, gx, gy, invx, invy, stepx,
+                                     stepy)
     v = code[idx]
     while True:
         if v == 0:
