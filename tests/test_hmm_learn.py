@@ -214,3 +214,74 @@ def test_belief_at_unseen_cells_can_be_unknown():
     assert np.isfinite(b[0]) and b[0] > 0.5 and np.isnan(b[1]) and np.isnan(b[2])
     b2 = belief_at(early, res, early.last_time)
     assert b2[1] == pytest.approx(stationary(res.entry_rate[1], res.exit_rate[1])) and b2[2] == pytest.approx(0.4)
+
+
+def _brute_smoothed(p0, q_e, q_x, times, hits, t_query, h_o, h_f):
+    """P(occ at t_query | records) by summing the joint over every state path at the record times and at
+    ``t_query`` (2^(K+1) paths; the transition matrices from scipy's matrix exponential).  The chain holds
+    ``p0`` at the earliest of those times."""
+    from itertools import product
+
+    from scipy.linalg import expm
+
+    Q = np.array([[-q_e, q_e], [q_x, -q_x]])
+    ts = np.r_[times, t_query]
+    order = np.argsort(ts, kind="stable")
+    ts = ts[order]
+    is_query = order == len(times)
+    emis = {}
+    for pos, o in enumerate(order):
+        if o < len(times):
+            emis[pos] = (h_f, h_o) if hits[o] else (1 - h_f, 1 - h_o)
+    P = [expm(Q * (ts[k] - ts[k - 1])) for k in range(1, len(ts))]
+    num = den = 0.0
+    for path in product((0, 1), repeat=len(ts)):
+        w = (1 - p0, p0)[path[0]]
+        for k in range(1, len(ts)):
+            w *= P[k - 1][path[k - 1], path[k]]
+        for pos, e in emis.items():
+            w *= e[path[pos]]
+        den += w
+        num += w * path[int(np.flatnonzero(is_query)[0])]
+    return num / den
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000), st.floats(1e-3, 0.3), st.floats(1e-3, 0.3), st.floats(0.05, 0.95),
+       st.integers(1, 7), st.floats(-0.2, 1.2))
+def test_smoothed_belief_matches_path_enumeration(seed, q_e, q_x, p0, n, where):
+    """``smoothed_belief_at`` (forward–backward joined at t) = the posterior by enumerating every state path,
+    with the query before, between and after the records (oracle: scipy ``expm`` transition matrices)."""
+    from types import SimpleNamespace
+
+    from dyngrid.hmm.learn import smoothed_belief_at
+
+    rng = np.random.default_rng(seed)
+    times = np.cumsum(rng.exponential(5.0, n))
+    hits = (rng.random(n) < 0.5).astype(int)
+    t_query = times[0] + where * (times[-1] - times[0]) + (where - 0.5) * 4.0
+    geom = GridGeometry(2, 1, 0.1)
+    obs = CellObservations.from_sequences(geom, np.zeros(n, int), times, hits, np.zeros(n, int))
+    res = SimpleNamespace(entry_rate=np.array([q_e, 0.0]), exit_rate=np.array([q_x, 0.0]),
+                          initial=np.array([p0, 0.5]), occupancy=np.array([p0, 0.25]),
+                          observed=np.array([n, 0]), hit_occupied=None, hit_free=None)
+    b = smoothed_belief_at(obs, res, t_query)
+    # p0 holds at the first record, or at t_query when that comes first (the belief before any record)
+    ref = _brute_smoothed(p0, q_e, q_x, times, hits, t_query, H_O, H_F)
+    assert b[0] == pytest.approx(ref, abs=1e-9)
+    assert b[1] == pytest.approx(0.25)  # never observed, no rates: the prior
+
+
+def test_smoothed_belief_after_the_last_record_is_the_filter():
+    """With no record after ``t`` the smoother is :func:`belief_at`'s forward filter."""
+    from dyngrid.hmm.learn import belief_at, smoothed_belief_at
+
+    rng = np.random.default_rng(2)
+    geom = GridGeometry(4, 1, 0.1)
+    cells = np.repeat(np.arange(3), 30)
+    times = np.tile(np.sort(rng.uniform(0, 600, 30)), 3)
+    hits = (rng.random(90) < 0.5).astype(int)
+    obs = CellObservations.from_sequences(geom, cells, times, hits, np.zeros(90, int))
+    res = learn_rates(obs, LearnOptions(method="em", prior_rate=1e-3, prior_time=100.0))
+    t = obs.last_time + 300.0
+    np.testing.assert_allclose(smoothed_belief_at(obs, res, t), belief_at(obs, res, t), atol=1e-12)

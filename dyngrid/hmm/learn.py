@@ -381,6 +381,62 @@ def _filter_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, q_e, q_x, p0
         out[j] = p
 
 
+@njit(**NJIT_PARALLEL)
+def _smooth_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, q_e, q_x, p0, h_o, h_f, t_query, out):
+    """P(occ at ``t_query`` | all records of the cell): forward filter up to ``t_query``, backward message of
+    the records after it (Rabiner 1989, eq. 27: γ ∝ α·β), joined at ``t_query``.  ``p0``: the belief before
+    the first record; per-cell arrays like :func:`_filter_cells`."""
+    for j in prange(cell_ids.shape[0]):
+        c = cell_ids[j]
+        lo = offsets[c]
+        hi = offsets[c + 1]
+        s = q_e[j] + q_x[j]
+        pi1 = q_e[j] / s if s > 0.0 else p0[j]
+        # ---- forward: filtered belief at the last record not after t_query, predicted to t_query
+        p = p0[j]
+        t = scan_times[rec_scan[lo]]
+        k = lo
+        while k < hi and scan_times[rec_scan[k]] <= t_query:
+            tk = scan_times[rec_scan[k]]
+            if tk > t and s > 0.0:
+                p = p + (pi1 - p) * (-math.expm1(-s * (tk - t)))
+            if rec_hit[k]:
+                a = p * h_o[j]
+                b = (1.0 - p) * h_f[j]
+            else:
+                a = p * (1.0 - h_o[j])
+                b = (1.0 - p) * (1.0 - h_f[j])
+            p = a / (a + b)
+            t = tk
+            k += 1
+        if t_query > t and s > 0.0:
+            p = p + (pi1 - p) * (-math.expm1(-s * (t_query - t)))
+        if k == hi:
+            out[j] = p
+            continue
+        # ---- backward: g(i) ∝ P(records after t_query | state i at t_query), from the last record down
+        g0 = 1.0
+        g1 = 1.0
+        for m in range(hi - 1, k - 1, -1):
+            if rec_hit[m]:
+                a0 = h_f[j] * g0
+                a1 = h_o[j] * g1
+            else:
+                a0 = (1.0 - h_f[j]) * g0
+                a1 = (1.0 - h_o[j]) * g1
+            t_prev = scan_times[rec_scan[m - 1]] if m > k else t_query
+            dt = scan_times[rec_scan[m]] - t_prev
+            om = -math.expm1(-s * dt) if (s > 0.0 and dt > 0.0) else 0.0
+            lam = 1.0 - om
+            # P_ij(dt) = π_j + (δ_ij − π_j)·λ
+            ng0 = ((1.0 - pi1) + pi1 * lam) * a0 + pi1 * om * a1
+            ng1 = (1.0 - pi1) * om * a0 + (pi1 + (1.0 - pi1) * lam) * a1
+            tot = ng0 + ng1
+            g0 = ng0 / tot
+            g1 = ng1 / tot
+        out[j] = p * g1 / (p * g1 + (1.0 - p) * g0)
+
+
 # ------------------------------------------------------------------------------------------------ front
 def learn_rates(obs, options: LearnOptions | None = None, prior_occupancy=None) -> LearnResult:
     """Learn ``(q_e, q_x)`` of every observed cell; unobserved cells get the static prior.
@@ -499,6 +555,44 @@ def belief_at(obs, result: LearnResult, t_end: float, unseen: float | None = Non
     return belief
 
 
+def smoothed_belief_at(obs, result, t: float) -> np.ndarray:
+    """Belief ``P(occupied at t)`` of every cell given *all* its records in ``obs``, before and after ``t``.
+
+    Forward–backward (Rabiner 1989, eq. 27) over each cell's records with its learned rates, evaluated at
+    ``t`` [s]: the dynamic grid's estimate of the map at a moment it did not observe — for instance the map
+    at the start of a session left out of the learning, from the sessions before and after it (the other
+    sessions are what experience maps store, Churchill & Newman 2012).  The learned initial belief holds at
+    the first record, or at ``t`` when ``t`` comes before it.  Cells without records get their stationary occupancy when they have rates,
+    else the prior ``result.occupancy``.
+
+    ``result``: a :class:`LearnResult`, or any object with ``entry_rate``, ``exit_rate``, ``initial``,
+    ``occupancy``, ``observed`` (and optionally ``hit_occupied``/``hit_free``) flat ``(C,)`` arrays.
+    Returns a flat ``(C,)`` array.
+    """
+    n_cells = obs.geometry.num_cells
+    if np.asarray(result.entry_rate).size != n_cells:
+        raise OptionError(f"the learned rates have {np.asarray(result.entry_rate).size} cells, the observations "
+                          f"{n_cells}")
+    entry = np.asarray(result.entry_rate, dtype=np.float64).ravel()
+    exit_ = np.asarray(result.exit_rate, dtype=np.float64).ravel()
+    counts = np.diff(obs.cell_offsets)
+    cell_ids = np.nonzero(counts > 0)[0].astype(np.int64)
+    ho = (np.asarray(result.hit_occupied, dtype=np.float64).ravel()[cell_ids]
+          if getattr(result, "hit_occupied", None) is not None else np.full(cell_ids.size, H_O))
+    hf = (np.asarray(result.hit_free, dtype=np.float64).ravel()[cell_ids]
+          if getattr(result, "hit_free", None) is not None else np.full(cell_ids.size, H_F))
+    out = np.empty(cell_ids.size)
+    _smooth_cells(cell_ids, obs.cell_offsets, obs.scan, obs.hit, obs.scan_times, entry[cell_ids],
+                  exit_[cell_ids], np.asarray(result.initial, dtype=np.float64).ravel()[cell_ids], ho, hf,
+                  float(t), out)
+    tot = entry + exit_
+    with np.errstate(invalid="ignore", divide="ignore"):
+        belief = np.where((np.asarray(result.observed).ravel() > 0) & (tot > 0), entry / tot,
+                          np.asarray(result.occupancy, dtype=np.float64).ravel())
+    belief[cell_ids] = out
+    return belief
+
+
 def em_objective(times, hits, q_e, q_x, p0, h_o, h_f, alpha, beta) -> float:
     """The quantity each EM iteration (fixed observation model) cannot decrease: log-likelihood plus the log
     Gamma prior terms."""
@@ -508,5 +602,5 @@ def em_objective(times, hits, q_e, q_x, p0, h_o, h_f, alpha, beta) -> float:
     return ll + alpha * (math.log(q_e) + math.log(q_x)) - beta * (q_e + q_x)
 
 
-__all__ = ["LearnOptions", "LearnResult", "learn_rates", "em_cell", "em_estep", "em_objective", "predict",
-           "filter_sequence"]
+__all__ = ["LearnOptions", "LearnResult", "learn_rates", "belief_at", "smoothed_belief_at", "em_cell", "em_estep",
+           "em_objective", "predict", "filter_sequence"]
