@@ -12,7 +12,10 @@ shared), and checks the learned map against the simulator's truth from ``manifes
 * spot cells: Pearson correlation between a cell's stationary occupancy and the fraction of the sessions
   its spot was occupied (manifest ``spots.occupied_fraction``), over the observed cells of all spots and over
   the spot cells hit at least once; the same against each cell's own ground-truth fraction (the sessions'
-  ground-truth maps); and per spot (mean over its hit cells).
+  ground-truth maps); and per spot (mean over its hit cells).  For scale, the same Pearson computed from the
+  simulator's *truth* (each cell's ground-truth fraction against its spot's fraction): the ceiling of any
+  per-cell map on this criterion — a car (1.6–2.0 m × 3.6–5.2 m) covers 49–80 % of its 2.5 m × 5 m spot, at a different offset each
+  time, and a 2D laser sees only the outline facing it.
 
 Usage::
 
@@ -88,6 +91,9 @@ def evaluate(dg, static, manifest, hits_per_session, gt_fraction):
     def pearson(mask, truth):
         return float(np.corrcoef(pi[mask], truth[mask])[0, 1]) if mask.sum() > 2 else float("nan")
 
+    def truth_pearson(mask, a, b):
+        return float(np.corrcoef(a[mask], b[mask])[0, 1]) if mask.sum() > 2 else float("nan")
+
     spot_frac = np.where(spot_id >= 0, frac[np.maximum(spot_id, 0)], np.nan)
     out = {
         "wall_cells_centre_in_wall": int(walls_centre.sum()),
@@ -103,6 +109,10 @@ def evaluate(dg, static, manifest, hits_per_session, gt_fraction):
         "spot_cells_hit": int(spot_hit.sum()),
         "spot_pearson_hit_vs_spot_fraction": pearson(spot_hit, spot_frac),
         "spot_pearson_hit_vs_cell_gt_fraction": pearson(spot_hit, gt_fraction),
+        # the ceiling of the per-cell criterion: the simulator's own per-cell truth against the spot fraction
+        "truth_pearson_observed_spot_cells_vs_spot_fraction": truth_pearson(spot_seen, gt_fraction, spot_frac),
+        "truth_pearson_ever_occupied_spot_cells_vs_spot_fraction":
+            truth_pearson(spot_seen & (gt_fraction > 0), gt_fraction, spot_frac),
         "dynamic_cells": int(dg.dynamic_mask().sum()),
         "dynamic_cells_in_spots": int((dg.dynamic_mask().ravel() & (spot_id >= 0)).sum()),
     }
@@ -198,6 +208,9 @@ def main(argv=None) -> int:
               f"{e['spot_pearson_hit_vs_spot_fraction']:.3f}, vs cell GT fraction "
               f"{e['spot_pearson_hit_vs_cell_gt_fraction']:.3f}; per spot {e['spot_mean_of_hit_cells_pearson_per_spot']:.3f};"
               f" dynamic cells {e['dynamic_cells']}")
+        print(f"         ceiling (the simulator's per-cell truth vs spot fraction): observed spot cells "
+              f"{e['truth_pearson_observed_spot_cells_vs_spot_fraction']:.3f}, ever-occupied spot cells "
+              f"{e['truth_pearson_ever_occupied_spot_cells_vs_spot_fraction']:.3f}")
     print(f"  peak RSS {report['peak_rss_mb']:.0f} MB, load average {report['machine']['load_avg_start']} → "
           f"{report['machine']['load_avg_end']}; JSON: {args.json}")
     return 0
