@@ -1,0 +1,89 @@
+"""Probe: does RBPF-HMM fail less in the 7 am / 8 am sessions when its dynamic cells start from the dynamic
+grid's *smoothed* belief at the session start instead of the stationary occupancy π?
+
+The smoothed belief (:func:`dyngrid.hmm.learn.smoothed_belief_at`) is each cell's posterior at the session's
+first scan given the records of the other 11 sessions, before and after it, with the leave-one-out grid's
+rates — the same information experience maps hold.  ``--rule changed`` also makes every cell that changed in
+the data dynamic (:func:`dyngrid.hmm.dynamic_grid.dynamic_cells`), so a car that came and stayed is not a
+static obstacle.  The tracking runs (seeds, starts, 500 particles, 100 updates) are the experiment's own; the
+probe patches RBPF-HMM's shared belief in this process, prints one line per run and writes nothing into the
+results directory (it reads its prepared cache).
+
+Usage::
+
+    python experiments/probes/morning_prior.py --data DAY --results experiments/results --session s02_0800
+        [--runs 15] [--rule flip|changed] [--prior smoothed|stationary]
+
+Result on the simulated day (seed 0), 15 runs each, failures at 7 am / 8 am: stationary prior 7 / 7 (the
+committed tracking rows), smoothed 7 / 5, smoothed with ``--rule changed`` 7 / 7.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data", required=True)
+    ap.add_argument("--results", required=True, help="results directory with the prepared cache")
+    ap.add_argument("--session", required=True)
+    ap.add_argument("--runs", type=int, default=15)
+    ap.add_argument("--rule", choices=("flip", "changed"), default="flip")
+    ap.add_argument("--prior", choices=("smoothed", "stationary"), default="smoothed")
+    a = ap.parse_args(argv)
+
+    import dyngrid.rbpf.filter as F
+    from dyngrid.experiments.plan import plan_experiment
+    from dyngrid.experiments.runs import run_one
+    from dyngrid.grid.traversal import GridGeometry
+    from dyngrid.hmm.dynamic_grid import DynamicGrid
+    from dyngrid.hmm.learn import smoothed_belief_at
+    from dyngrid.hmm.observations import collect_observations
+    from dyngrid.io.carmen import read_scanlog
+    from dyngrid.io.mapserver import load_map
+
+    plan = plan_experiment("tracking", a.data, a.results,
+                           {"methods": ["rbpf-hmm"], "sessions": [a.session], "runs": a.runs})
+    day = plan.day
+    names = list(day.session_names)
+    if a.prior == "smoothed":
+        geom = GridGeometry.of(load_map(day.mcl_s_map))
+        logs = [read_scanlog(s.log) for s in day.sessions]
+        obs = collect_observations(logs, geom, poses="auto").without([names.index(a.session)])
+        dg = DynamicGrid.load(day.dynamic_grid(a.session))
+        res = SimpleNamespace(entry_rate=dg.entry_rate.ravel(), exit_rate=dg.exit_rate.ravel(),
+                              initial=dg.stationary.ravel(), occupancy=dg.occupancy.ravel(),
+                              observed=dg.observations.ravel(), hit_occupied=None, hit_free=None)
+        t0 = float(logs[names.index(a.session)].timestamps[0])
+        belief = smoothed_belief_at(obs, res, t0)
+        init = F.SharedBelief.__init__
+
+        def patched(self, *args, **kw):
+            init(self, *args, **kw)
+            self.p_ref = np.clip(belief[self.cell_index], 0.02, 0.98)
+            self.t_ref = t0  # the belief is that of the session's start
+
+        F.SharedBelief.__init__ = patched
+    if a.rule == "changed":
+        F.RBPFConfig.dynamic_cells = lambda self, dg: dg.dynamic_mask(self.rate_threshold, rule="changed",
+                                                                      change_rate=self.change_rate)
+    fails = 0
+    for t in plan.tasks:
+        r = run_one(t)
+        fails += not r["success"]
+        print(json.dumps({"session": t.session, "run": t.run, "success": bool(r["success"]),
+                          "error_m": round(float(r["error_m"]), 3)}), flush=True)
+    print(f"{a.session}: prior {a.prior}, rule {a.rule}: {fails} failures in {len(plan.tasks)} runs")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+    sys.exit(main())
