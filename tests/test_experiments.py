@@ -552,3 +552,44 @@ def test_rows_shared_between_experiments_are_reused_not_recomputed(tiny_day, tmp
 
     (tmp_path / "r2" / "rejection" / "runs.csv").unlink()
     assert reuse_rows(rj2) == 0
+
+
+def test_smoothed_prior_is_prepared_and_used(tiny_day, tmp_path):
+    """``rbpf_prior="smoothed"``: the prepare step writes each session's smoothed belief at its first scan,
+    equal to :func:`smoothed_belief_at` on the other sessions' records with that session's leave-one-out
+    grid (from the stationary belief); RBPF-HMM runs from it, with the ``"changed"`` dynamic rule too."""
+    from types import SimpleNamespace
+
+    from dyngrid.experiments.prepare import prepare_day
+    from dyngrid.grid.traversal import GridGeometry
+    from dyngrid.hmm.dynamic_grid import load_dynamic
+    from dyngrid.hmm.learn import smoothed_belief_at
+    from dyngrid.hmm.observations import collect_observations
+    from dyngrid.io.carmen import read_scanlog
+    from dyngrid.io.mapserver import load_map
+
+    with pytest.raises(OptionError, match="rbpf_prior"):
+        default_spec("tracking").with_options(rbpf_prior="later")
+    with pytest.raises(OptionError, match="rbpf_dynamic_rule"):
+        default_spec("tracking").with_options(rbpf_dynamic_rule="some")
+    day = prepare_day(tiny_day, tmp_path, need=("mcl_s", "smoothed"), sessions=["s02_0800"])
+    path = day.smoothed_belief("s02_0800")
+    with np.load(path) as z:
+        belief, t0 = z["belief"], float(z["time"])
+    logs = [read_scanlog(s.log) for s in day.sessions]
+    assert t0 == float(logs[1].timestamps[0])
+    obs = collect_observations(logs, GridGeometry.of(load_map(day.mcl_s_map)), poses="auto").without([1])
+    dg = load_dynamic(day.dynamic_grid("s02_0800"))
+    ref = smoothed_belief_at(obs, SimpleNamespace(entry_rate=dg.entry_rate, exit_rate=dg.exit_rate,
+                                                  initial=dg.stationary, occupancy=dg.occupancy,
+                                                  observed=dg.observations, hit_occupied=None, hit_free=None),
+                             t0)
+    np.testing.assert_allclose(belief.ravel(), ref, atol=1e-12)
+    with pytest.raises(OptionError, match="no smoothed belief"):
+        day.smoothed_belief("s01_0700")
+    ov = dict(SMALL, runs=1, methods=("rbpf-hmm",), sessions=("s02_0800",), rbpf_prior="smoothed",
+              rbpf_dynamic_rule="changed", rbpf_weight="marginal")
+    plan = plan_experiment("tracking", tiny_day, tmp_path, ov)
+    run_experiment(plan, workers=1, progress=False)
+    rows = _rows(plan.csv)
+    assert len(rows) == 1 and rows[0]["error_m"] is not None and rows[0]["dynamic_cells"] > 0

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from dyngrid.errors import OptionError
+from dyngrid.errors import InputError, OptionError
 from hypothesis import given, settings, strategies as st
 
 from dyngrid.grid.gridmap import GridMap
@@ -491,3 +491,24 @@ def test_likelihood_scale_and_recovery_averages_as_in_mcl():
         slow = np.logaddexp(math.log(0.9) + slow, math.log(0.1) + lm)
         fast = np.logaddexp(math.log(0.5) + fast, math.log(0.5) + lm)
     assert f._lw_slow == pytest.approx(slow, abs=1e-12) and f._lw_fast == pytest.approx(fast, abs=1e-12)
+
+
+def test_shared_belief_from_a_given_initial_belief_at_its_time():
+    """``initial`` at ``t_initial`` replaces the prior and moves forward in closed form,
+    π + (b − π)·e^{−(q_e+q_x)(t − t_initial)} (clipped to prior_clip); a wrong shape is refused."""
+    g, qe, qx = _world()
+    cfg = RBPFConfig()
+    rng = np.random.default_rng(4)
+    b = rng.random(g.shape)
+    b[35, 50] = 0.0  # clipped to prior_clip
+    sh = SharedBelief(g, qe, qx, config=cfg, initial=b, t_initial=1000.0)
+    pi = np.where(qe + qx > 0, qe / np.maximum(qe + qx, 1e-300), 0.0)
+    want0 = np.clip(b, cfg.prior_clip, 1 - cfg.prior_clip).ravel()[sh.cell_index]
+    np.testing.assert_allclose(sh.shared_at(1000.0), want0, atol=1e-15)
+    dt = 900.0  # the run starts later than the belief's time: it has moved on by then
+    want = pi.ravel()[sh.cell_index] + (want0 - pi.ravel()[sh.cell_index]) * np.exp(-(qe + qx).ravel()[
+        sh.cell_index] * dt)
+    np.testing.assert_allclose(sh.shared_at(1000.0 + dt), want, atol=1e-15)
+    assert sh.shared_at(1000.0)[np.searchsorted(sh.cell_index, 35 * g.shape[1] + 50)] == pytest.approx(cfg.prior_clip)
+    with pytest.raises(InputError, match="initial belief has shape"):
+        SharedBelief(g, qe, qx, config=cfg, initial=b[:-1])

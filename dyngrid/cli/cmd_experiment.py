@@ -50,9 +50,13 @@ def add_parser(subparsers) -> None:
                    help="at most this many filter updates per global run (default 150)")
     p.add_argument("--beams", type=int, default=None, help="beams per scan, evenly spread (default all)")
     p.add_argument("--seed", type=int, default=None, help="base seed mixed into every run seed (default 0)")
-    p.add_argument("--rbpf-prior", choices=("stationary", "map"), default=None,
-                   help="RBPF-HMM's initial map: the learned stationary occupancy (default) or the MCL-S map "
-                        "(the paper's m0)")
+    p.add_argument("--rbpf-prior", choices=("stationary", "map", "smoothed"), default=None,
+                   help="RBPF-HMM's initial map: the learned stationary occupancy (default), the MCL-S map "
+                        "(the paper's m0), or the grid's smoothed belief at the session start given the other "
+                        "sessions")
+    p.add_argument("--rbpf-dynamic", choices=("flip", "changed"), default=None,
+                   help="RBPF-HMM's dynamic cells: those that flip back and forth (default) or every cell "
+                        "that changed in the data")
     p.add_argument("--rbpf-weight", choices=("bz", "exact", "marginal"), default=None,
                    help="RBPF-HMM's scan likelihood (default bz, the paper's)")
     p.add_argument("--likelihood-scale", type=float, default=None, metavar="S",
@@ -99,7 +103,8 @@ def run(args) -> int:
                  "particles_global": args.particles, "particles_tracking": args.particles,
                  "tracking_steps": args.steps, "global_steps": args.global_steps, "beams": args.beams,
                  "base_seed": args.seed, "learn_method": args.learn, "rbpf_prior": args.rbpf_prior,
-                 "rbpf_weight": args.rbpf_weight, "likelihood_scale": args.likelihood_scale}
+                 "rbpf_weight": args.rbpf_weight, "rbpf_dynamic_rule": args.rbpf_dynamic,
+                 "likelihood_scale": args.likelihood_scale}
     # everything is checked (methods available, options valid, config consistent) before any run starts
     plans = [plan_experiment(n, args.data, out, overrides, progress=print) for n in names]
     for plan in plans:

@@ -52,6 +52,8 @@ def needs(spec: ExperimentSpec) -> set:
         out.add("mapped")
     if "rbpf-hmm" in m:
         out.add("dynamic")
+        if spec.rbpf_prior == "smoothed":
+            out.add("smoothed")
     return out
 
 

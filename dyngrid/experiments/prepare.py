@@ -65,6 +65,7 @@ class PreparedDay:
     dynamic: tuple  # ((session, npz), ...)
     resolution: float
     mapped_maps: tuple = ()  # ((session, yaml), ...): each session mapped from its own log
+    smoothed: tuple = ()  # ((session, npz), ...): the dynamic grid's smoothed belief at the session's start
 
 
     def session(self, name: str) -> DaySession:
@@ -98,11 +99,18 @@ class PreparedDay:
         raise OptionError(f"no leave-one-out dynamic grid of session {name!r} was prepared "
                           "(prepare with need={'dynamic'})")
 
+    def smoothed_belief(self, name: str) -> str:
+        for k, v in self.smoothed:
+            if k == name:
+                return v
+        raise OptionError(f"no smoothed belief of session {name!r} was prepared (prepare with need={{'smoothed'}})")
+
     def to_dict(self) -> dict:
         return {"data_dir": self.data_dir, "manifest_sha256": self.manifest_sha256,
                 "sessions": [vars(s) for s in self.sessions], "static_map": self.static_map,
                 "mcl_s_map": self.mcl_s_map, "gt_maps": dict(self.gt_maps), "dynamic": dict(self.dynamic),
-                "resolution": self.resolution, "mapped_maps": dict(self.mapped_maps)}
+                "resolution": self.resolution, "mapped_maps": dict(self.mapped_maps),
+                **({"smoothed": dict(self.smoothed)} if self.smoothed else {})}
 
 
 def read_day(data_dir) -> tuple[dict, tuple, str]:
@@ -189,9 +197,13 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         Day directory with ``manifest.json``.
     results_dir : str or Path
         ``RESULTS``; the cache goes to ``RESULTS/cache``.
-    need : iterable of {"mcl_s", "gt", "mapped", "dynamic"}
+    need : iterable of {"mcl_s", "gt", "mapped", "dynamic", "smoothed"}
         What to build: the MCL-S map, MCL-GT maps of sessions without one, every session mapped from its log
-        (experience maps), leave-one-out dynamic grids.
+        (experience maps), leave-one-out dynamic grids, and (``"smoothed"``, implies ``"dynamic"``) each
+        session's smoothed belief at its first scan: every cell's posterior under the session's leave-one-out
+        grid given the other sessions' records before and after, from the stationary belief before a cell's
+        first record (:func:`dyngrid.hmm.learn.smoothed_belief_at`, written as ``cache/dynamic/<session>.smoothed.npz``
+        with ``belief`` (H, W) and ``time`` [s]).
     learn_method : {"em", "count"}
         Estimator of the dynamic grids.
     sessions : iterable of str, optional
@@ -205,7 +217,9 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
     PreparedDay
     """
     need = set(need)
-    bad = need - {"mcl_s", "gt", "mapped", "dynamic"}
+    if "smoothed" in need:
+        need.add("dynamic")
+    bad = need - {"mcl_s", "gt", "mapped", "dynamic", "smoothed"}
     if bad:
         raise OptionError(f"unknown artifacts {sorted(bad)}")
     if learn_method not in ("em", "count"):
@@ -336,5 +350,44 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
                                   "use another --out (or --learn " + made + ")")
             dynamic.append((s.name, str(p)))
 
+    # ---------------------------------------------------------------- smoothed beliefs at session starts
+    smoothed = []
+    all_obs = None
+    grids = dict(dynamic)
+    for s in day:
+        p = cache / "dynamic" / f"{s.name}.smoothed.npz"
+        if "smoothed" in need and s.name in wanted and s.name in grids and not rec.has(f"smoothed/{s.name}", p):
+            import time
+            from types import SimpleNamespace
+
+            import numpy as np
+
+            from dyngrid.grid.traversal import GridGeometry
+            from dyngrid.hmm.dynamic_grid import load_dynamic
+            from dyngrid.hmm.learn import smoothed_belief_at
+            from dyngrid.hmm.observations import collect_observations
+            from dyngrid.io.mapserver import load_map
+
+            tic = time.perf_counter()
+            if all_obs is None:  # every session's records once; each session drops its own
+                all_obs = collect_observations([log_of(o) for o in day], GridGeometry.of(load_map(mcl_s)),
+                                               poses="auto")
+            dg = load_dynamic(grids[s.name])
+            res = SimpleNamespace(entry_rate=dg.entry_rate.ravel(), exit_rate=dg.exit_rate.ravel(),
+                                  initial=dg.stationary.ravel(), occupancy=dg.occupancy.ravel(),
+                                  observed=dg.observations.ravel(),
+                                  hit_occupied=None if dg.hit_occupied is None else dg.hit_occupied.ravel(),
+                                  hit_free=None if dg.hit_free is None else dg.hit_free.ravel())
+            t0 = float(log_of(s).timestamps[0])
+            belief = smoothed_belief_at(all_obs.without([names.index(s.name)]), res, t0).reshape(dg.shape)
+            tmp = p.with_name(p.stem + ".tmp.npz")
+            np.savez_compressed(tmp, belief=belief, time=np.float64(t0))
+            os.replace(tmp, p)
+            rec.add(f"smoothed/{s.name}", p, grid=grids[s.name], time=t0)
+            say(f"smoothed belief of {s.name} at its start from the other sessions in "
+                f"{time.perf_counter() - tic:.1f} s -> {p}")
+        if rec.has(f"smoothed/{s.name}", p):
+            smoothed.append((s.name, str(p)))
+
     return PreparedDay(str(Path(data_dir)), sha, day, static_map, mcl_s, tuple(gt_maps), tuple(dynamic),
-                       float(doc.get("resolution", 0.1)), tuple(mapped))
+                       float(doc.get("resolution", 0.1)), tuple(mapped), tuple(smoothed))

@@ -26,7 +26,9 @@ Choices the paper leaves open (stated here, written next to every result in ``co
   (``"stationary"``, algorithms.md §2: "the stationary distribution or the prior moved forward").  The
   MCL-S map of the simulated day, built by a log-odds integrator from all sessions as one run, shows a car
   in only 34 of the 72 spots (a log-odds map keeps a car only where its hits outnumber the misses of the
-  whole day), while 66 are taken at noon; ``"map"`` reproduces the paper's choice.  ``rbpf_weight``: the paper's thresholded BZ
+  whole day), while 66 are taken at noon; ``"map"`` reproduces the paper's choice; ``"smoothed"`` starts
+  them from the grid's smoothed belief at the session's first scan given the other sessions before and
+  after it (the information experience maps hold; prepared as ``cache/dynamic/<session>.smoothed.npz``).  ``rbpf_weight``: the paper's thresholded BZ
   (``"bz"``) or one of the alternatives of :class:`dyngrid.rbpf.filter.RBPFConfig`;
 * ``likelihood_scale`` (default 1, the paper's untempered product over beams): the exponent s of
   :attr:`dyngrid.pf.mcl.MCLConfig.likelihood_scale`, the same for every method;
@@ -114,8 +116,10 @@ class ExperimentSpec:
         Mixed into every run seed (:func:`run_seed`).
     learn_method : {"em", "count"}
         Estimator of the leave-one-out dynamic grids.
-    rbpf_prior : {"stationary", "map"}
+    rbpf_prior : {"stationary", "map", "smoothed"}
         RBPF-HMM's initial shared belief of the dynamic cells (see the module docstring).
+    rbpf_dynamic_rule : {"flip", "changed"}
+        Which cells RBPF-HMM treats as dynamic (:func:`dyngrid.hmm.dynamic_grid.dynamic_cells`).
     rbpf_weight : {"bz", "exact", "marginal"}
         RBPF-HMM's scan likelihood (:class:`dyngrid.rbpf.filter.RBPFConfig`).
     likelihood_scale : float
@@ -149,6 +153,7 @@ class ExperimentSpec:
     learn_method: str = "em"
     rbpf_prior: str = "stationary"
     rbpf_weight: str = "bz"
+    rbpf_dynamic_rule: str = "flip"
     likelihood_scale: float = 1.0
     extra: dict = field(default_factory=dict, hash=False, compare=False)
 
@@ -179,8 +184,10 @@ class ExperimentSpec:
             raise OptionError("need 0 < occ_thresh < 1, sigma > 0, d_c > 0")
         if self.learn_method not in ("em", "count"):
             raise OptionError(f"learn_method must be em or count, got {self.learn_method!r}")
-        if self.rbpf_prior not in ("stationary", "map"):
-            raise OptionError(f"rbpf_prior must be stationary or map, got {self.rbpf_prior!r}")
+        if self.rbpf_prior not in ("stationary", "map", "smoothed"):
+            raise OptionError(f"rbpf_prior must be stationary, map or smoothed, got {self.rbpf_prior!r}")
+        if self.rbpf_dynamic_rule not in ("flip", "changed"):
+            raise OptionError(f"rbpf_dynamic_rule must be flip or changed, got {self.rbpf_dynamic_rule!r}")
         if self.rbpf_weight not in ("bz", "exact", "marginal"):
             raise OptionError(f"rbpf_weight must be bz, exact or marginal, got {self.rbpf_weight!r}")
         if not (isinstance(self.likelihood_scale, (int, float)) and 0.0 < self.likelihood_scale <= 1.0):

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dyngrid.errors import OptionError
+from dyngrid.errors import InputError, OptionError
 from dyngrid.experiments.protocol import ExperimentSpec, run_seed
 from dyngrid.experiments.prepare import PreparedDay
 
@@ -208,6 +208,18 @@ def _dynamic(path: str):
     return _cached("dynamic", path, lambda: load_dynamic(path))
 
 
+def _smoothed(path: str):
+    """``(belief (H, W), time [s])`` of a prepared smoothed-belief file (cached per process)."""
+    def make():
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                return np.array(z["belief"], dtype=np.float64), float(z["time"])
+        except (OSError, ValueError, KeyError) as err:
+            raise InputError(f"not a readable smoothed-belief file: {err}", path) from None
+
+    return _cached("smoothed", path, make)
+
+
 def _reset_peak_rss() -> bool:
     """Reset the kernel's peak-RSS mark of this process (Linux ``clear_refs`` 5); False where unsupported."""
     try:
@@ -368,7 +380,10 @@ def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion,
             options = {"dynamic": _dynamic(task.day.dynamic_grid(task.session)),
                        "dynamic_path": task.day.dynamic_grid(task.session),
                        "rbpf": {"occ_thresh": spec.occ_thresh, "sigma": spec.sigma, "d_c": spec.d_c,
-                                "prior": spec.rbpf_prior, "weight": spec.rbpf_weight}}
+                                "prior": "map" if spec.rbpf_prior == "map" else "stationary",
+                                "weight": spec.rbpf_weight, "dynamic_rule": spec.rbpf_dynamic_rule}}
+            if spec.rbpf_prior == "smoothed":  # the belief at the session's first scan, moved forward from then
+                options["initial"], options["t_initial"] = _smoothed(task.day.smoothed_belief(task.session))
         elif method == "mcl-tm":  # its temporary-map sensors get the same BZ parameters as the static one
             sensor = _sensor(map_path, spec, max_range)
             options = {"sensor": {"sigma_hit": spec.sigma, "d_c": spec.d_c, "threshold": spec.occ_thresh},
@@ -396,11 +411,16 @@ def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion,
         from dyngrid.rbpf.filter import RBPFHMM, RBPFConfig, SharedBelief
 
         dg = _dynamic(task.day.dynamic_grid(task.session))
-        rb = RBPFConfig(occ_thresh=spec.occ_thresh, sigma=spec.sigma, d_c=spec.d_c, prior=spec.rbpf_prior,
-                        weight=spec.rbpf_weight)
+        rb = RBPFConfig(occ_thresh=spec.occ_thresh, sigma=spec.sigma, d_c=spec.d_c,
+                        prior="map" if spec.rbpf_prior == "map" else "stationary", weight=spec.rbpf_weight,
+                        dynamic_rule=spec.rbpf_dynamic_rule)
+        initial = t_initial = None
+        if spec.rbpf_prior == "smoothed":  # the belief at the session's first scan, moved forward from then
+            initial, t_initial = _smoothed(task.day.smoothed_belief(task.session))
         # a fresh SharedBelief per run: it remembers the time of its first use (t_ref)
         shared = SharedBelief(gm, dg.entry_rate, dg.exit_rate, dg.stationary, config=rb,
-                              source=task.day.dynamic_grid(task.session), dynamic=rb.dynamic_cells(dg))
+                              source=task.day.dynamic_grid(task.session), dynamic=rb.dynamic_cells(dg),
+                              initial=initial, t_initial=t_initial)
         loc = RBPFHMM(shared, angles, max_range, log.laser.offset, motion, config, rb, rng)
     else:  # pragma: no cover - check_method already refused it
         raise MethodUnavailable(f"method {method} is not available")

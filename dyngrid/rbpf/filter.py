@@ -173,10 +173,17 @@ class SharedBelief:
         Stationary occupancy (default ``q_e / (q_e + q_x)``).
     dynamic : (H, W) bool array, optional
         Which cells are dynamic (default: the flip-rate rule of :class:`RBPFConfig`).
+    initial : (H, W) array, optional
+        Belief of the dynamic cells at time ``t_initial`` (overrides ``config.prior``; clipped to
+        ``[prior_clip, 1 − prior_clip]``), e.g. the dynamic grid's smoothed belief at the start of a session
+        (:func:`dyngrid.hmm.learn.smoothed_belief_at`).  Without ``t_initial`` it holds at the first update.
+    t_initial : float, optional
+        [s] the time ``initial`` refers to; the shared belief moves forward from it in closed form.
     """
 
     def __init__(self, prior_map: GridMap, entry_rate, exit_rate, stationary=None,
-                 config: RBPFConfig = RBPFConfig(), source: str | None = None, dynamic=None):
+                 config: RBPFConfig = RBPFConfig(), source: str | None = None, dynamic=None, initial=None,
+                 t_initial: float | None = None):
         qe = np.asarray(entry_rate, dtype=np.float64)
         qx = np.asarray(exit_rate, dtype=np.float64)
         if qe.shape != prior_map.shape or qx.shape != prior_map.shape:
@@ -217,7 +224,14 @@ class SharedBelief:
         self.shape_arr = np.array(self.shape, dtype=np.int64)
         self.pi = np.ascontiguousarray(pi.ravel()[self.cell_index])
         self.rate = np.ascontiguousarray(rate.ravel()[self.cell_index])
-        if config.prior == "map":
+        if initial is not None:
+            b = np.asarray(initial, dtype=np.float64)
+            if b.shape != prior_map.shape:
+                raise InputError(f"initial belief has shape {b.shape}, the map {prior_map.shape}", source,
+                                 field="initial")
+            b = b.ravel()[self.cell_index]
+            self.p_ref = np.clip(np.where(np.isfinite(b), b, self.pi), config.prior_clip, 1.0 - config.prior_clip)
+        elif config.prior == "map":
             p0 = prior.ravel()[self.cell_index]
             p0 = np.where(np.isfinite(p0), p0, self.pi)
             self.p_ref = np.clip(p0, config.prior_clip, 1.0 - config.prior_clip)
@@ -226,7 +240,7 @@ class SharedBelief:
         with np.errstate(divide="ignore"):
             self.horizon = np.where(self.rate > 0, -math.log(config.mix_eps) / self.rate, 1e12)
         self.geom = np.array([prior_map.origin[0], prior_map.origin[1], prior_map.resolution, 0.0])
-        self.t_ref: float | None = None
+        self.t_ref: float | None = None if t_initial is None else float(t_initial)
 
     def shared_at(self, t: float) -> np.ndarray:
         """Shared belief of every dynamic cell at time ``t`` [s]: the prior moved forward (closed form)."""

@@ -5,7 +5,9 @@ Registered into :mod:`dyngrid.pf.methods` (same factory signature as ``mcl``).  
 ``rbpf-hmm``
     ``dynamic``: a :class:`~dyngrid.hmm.dynamic_grid.DynamicGrid` or the path of its ``.npz`` (required; its
     grid must be the map's), ``rbpf``: :class:`~dyngrid.rbpf.filter.RBPFConfig` fields, ``sensor``: ``sigma_hit``
-    and ``d_c`` of the Blake–Zisserman function.  The map is the prior m0 (the paper: the MCL-S map).
+    and ``d_c`` of the Blake–Zisserman function, ``initial`` / ``t_initial``: the dynamic cells' belief (H, W)
+    at a time [s] (:class:`~dyngrid.rbpf.filter.SharedBelief`).  The map is the prior m0 (the paper: the
+    MCL-S map).
 ``mcl-tm``
     ``tm``: :class:`~dyngrid.baselines.temporary.TemporaryMapConfig` fields, ``sensor`` as for ``mcl``.
 ``experience``
@@ -56,7 +58,8 @@ def _rbpf_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, o
         rb.setdefault("d_c", s["d_c"])
     cfg = RBPFConfig(**rb)
     shared = SharedBelief(gridmap, dg.entry_rate, dg.exit_rate, dg.stationary, config=cfg, source=source,
-                          dynamic=cfg.dynamic_cells(dg))
+                          dynamic=cfg.dynamic_cells(dg), initial=options.get("initial"),
+                          t_initial=options.get("t_initial"))
     max_range = float(s.get("max_range", laser.max_range))
     return RBPFHMM(shared, angles, max_range, laser.offset, motion=motion, config=config, rbpf=cfg, rng=rng)
 

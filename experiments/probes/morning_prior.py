@@ -6,8 +6,8 @@ first scan given the records of the other 11 sessions, before and after it, with
 rates — the same information experience maps hold.  ``--rule changed`` also makes every cell that changed in
 the data dynamic (:func:`dyngrid.hmm.dynamic_grid.dynamic_cells`), so a car that came and stayed is not a
 static obstacle.  The tracking runs (seeds, starts, 500 particles, 100 updates) are the experiment's own; the
-probe patches RBPF-HMM's shared belief in this process, prints one line per run and writes nothing into the
-results directory (it reads its prepared cache).
+probe patches RBPF-HMM in this process, prints one line per run and writes nothing into the results
+directory (it plans in a scratch directory linked to RESULTS/cache).
 
 Usage::
 
@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -36,9 +37,16 @@ def main(argv=None) -> int:
     ap.add_argument("--session", required=True)
     ap.add_argument("--runs", type=int, default=15)
     ap.add_argument("--rule", choices=("flip", "changed"), default="flip")
-    ap.add_argument("--prior", choices=("smoothed", "stationary"), default="smoothed")
+    ap.add_argument("--prior", choices=("smoothed", "stationary", "free"), default="smoothed",
+                    help="free: every dynamic cell starts at 0.02 (a diagnostic: no dynamic obstacle at first)")
+    ap.add_argument("--static", choices=("mcl-s", "empty"), default="mcl-s",
+                    help="the map RBPF-HMM's static cells come from: the MCL-S map (the protocol) or the "
+                         "empty-lot map")
+    ap.add_argument("--map-update", choices=("always", "concentrated"), default="always")
+    ap.add_argument("--weight", choices=("bz", "marginal", "exact"), default="bz")
     a = ap.parse_args(argv)
 
+    import dyngrid.experiments.runs as R
     import dyngrid.rbpf.filter as F
     from dyngrid.experiments.plan import plan_experiment
     from dyngrid.experiments.runs import run_one
@@ -49,8 +57,11 @@ def main(argv=None) -> int:
     from dyngrid.io.carmen import read_scanlog
     from dyngrid.io.mapserver import load_map
 
-    plan = plan_experiment("tracking", a.data, a.results,
-                           {"methods": ["rbpf-hmm"], "sessions": [a.session], "runs": a.runs})
+    # plan in a scratch directory that shares the prepared cache, so no config.json of RESULTS is touched
+    scratch = Path(tempfile.mkdtemp(prefix="dyngrid-probe-"))
+    (scratch / "cache").symlink_to(Path(a.results).resolve() / "cache")
+    plan = plan_experiment("tracking", a.data, scratch, {"methods": ["rbpf-hmm"], "sessions": [a.session],
+                                                          "runs": a.runs, "rbpf_weight": a.weight})
     day = plan.day
     names = list(day.session_names)
     if a.prior == "smoothed":
@@ -71,6 +82,25 @@ def main(argv=None) -> int:
             self.t_ref = t0  # the belief is that of the session's start
 
         F.SharedBelief.__init__ = patched
+    elif a.prior == "free":
+        init = F.SharedBelief.__init__
+
+        def patched_free(self, *args, **kw):
+            init(self, *args, **kw)
+            self.p_ref = np.full_like(self.p_ref, 0.02)
+
+        F.SharedBelief.__init__ = patched_free
+    if a.static == "empty":
+        map_of = R._map_of
+        R._map_of = lambda task, method: task.day.static_map if method == "rbpf-hmm" else map_of(task, method)
+    if a.map_update != "always":
+        cfg_init = F.RBPFConfig.__init__
+
+        def cfg_patched(self, *args, **kw):
+            kw.setdefault("map_update", a.map_update)
+            cfg_init(self, *args, **kw)
+
+        F.RBPFConfig.__init__ = cfg_patched
     if a.rule == "changed":
         F.RBPFConfig.dynamic_cells = lambda self, dg: dg.dynamic_mask(self.rate_threshold, rule="changed",
                                                                       change_rate=self.change_rate)
@@ -80,7 +110,8 @@ def main(argv=None) -> int:
         fails += not r["success"]
         print(json.dumps({"session": t.session, "run": t.run, "success": bool(r["success"]),
                           "error_m": round(float(r["error_m"]), 3)}), flush=True)
-    print(f"{a.session}: prior {a.prior}, rule {a.rule}: {fails} failures in {len(plan.tasks)} runs")
+    print(f"{a.session}: prior {a.prior}, rule {a.rule}, static {a.static}, map update {a.map_update}, weight "
+          f"{a.weight}: {fails} failures in {len(plan.tasks)} runs")
     return 0
 
 
