@@ -558,8 +558,6 @@ def test_smoothed_prior_is_prepared_and_used(tiny_day, tmp_path):
     """``rbpf_prior="smoothed"``: the prepare step writes each session's smoothed belief at its first scan,
     equal to :func:`smoothed_belief_at` on the other sessions' records with that session's leave-one-out
     grid (from the stationary belief); RBPF-HMM runs from it, with the ``"changed"`` dynamic rule too."""
-    from types import SimpleNamespace
-
     from dyngrid.experiments.prepare import prepare_day
     from dyngrid.grid.traversal import GridGeometry
     from dyngrid.hmm.dynamic_grid import load_dynamic
@@ -580,10 +578,7 @@ def test_smoothed_prior_is_prepared_and_used(tiny_day, tmp_path):
     assert t0 == float(logs[1].timestamps[0])
     obs = collect_observations(logs, GridGeometry.of(load_map(day.mcl_s_map)), poses="auto").without([1])
     dg = load_dynamic(day.dynamic_grid("s02_0800"))
-    ref = smoothed_belief_at(obs, SimpleNamespace(entry_rate=dg.entry_rate, exit_rate=dg.exit_rate,
-                                                  initial=dg.stationary, occupancy=dg.occupancy,
-                                                  observed=dg.observations, hit_occupied=None, hit_free=None),
-                             t0)
+    ref = smoothed_belief_at(obs, dg, t0)
     np.testing.assert_allclose(belief.ravel(), ref, atol=1e-12)
     with pytest.raises(OptionError, match="no smoothed belief"):
         day.smoothed_belief("s01_0700")

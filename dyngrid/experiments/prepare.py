@@ -358,7 +358,6 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         p = cache / "dynamic" / f"{s.name}.smoothed.npz"
         if "smoothed" in need and s.name in wanted and s.name in grids and not rec.has(f"smoothed/{s.name}", p):
             import time
-            from types import SimpleNamespace
 
             import numpy as np
 
@@ -373,13 +372,8 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
                 all_obs = collect_observations([log_of(o) for o in day], GridGeometry.of(load_map(mcl_s)),
                                                poses="auto")
             dg = load_dynamic(grids[s.name])
-            res = SimpleNamespace(entry_rate=dg.entry_rate.ravel(), exit_rate=dg.exit_rate.ravel(),
-                                  initial=dg.stationary.ravel(), occupancy=dg.occupancy.ravel(),
-                                  observed=dg.observations.ravel(),
-                                  hit_occupied=None if dg.hit_occupied is None else dg.hit_occupied.ravel(),
-                                  hit_free=None if dg.hit_free is None else dg.hit_free.ravel())
             t0 = float(log_of(s).timestamps[0])
-            belief = smoothed_belief_at(all_obs.without([names.index(s.name)]), res, t0).reshape(dg.shape)
+            belief = smoothed_belief_at(all_obs.without([names.index(s.name)]), dg, t0).reshape(dg.shape)
             tmp = p.with_name(p.stem + ".tmp.npz")
             np.savez_compressed(tmp, belief=belief, time=np.float64(t0))
             os.replace(tmp, p)

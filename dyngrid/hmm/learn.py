@@ -565,8 +565,8 @@ def smoothed_belief_at(obs, result, t: float) -> np.ndarray:
     the first record, or at ``t`` when ``t`` comes before it.  Cells without records get their stationary occupancy when they have rates,
     else the prior ``result.occupancy``.
 
-    ``result``: a :class:`LearnResult`, or any object with ``entry_rate``, ``exit_rate``, ``initial``,
-    ``occupancy``, ``observed`` (and optionally ``hit_occupied``/``hit_free``) flat ``(C,)`` arrays.
+    ``result``: a :class:`LearnResult`, or a :class:`~dyngrid.hmm.dynamic_grid.DynamicGrid` (which keeps no
+    initial belief: its cells start from their stationary occupancy before their first record).
     Returns a flat ``(C,)`` array.
     """
     n_cells = obs.geometry.num_cells
@@ -575,6 +575,12 @@ def smoothed_belief_at(obs, result, t: float) -> np.ndarray:
                           f"{n_cells}")
     entry = np.asarray(result.entry_rate, dtype=np.float64).ravel()
     exit_ = np.asarray(result.exit_rate, dtype=np.float64).ravel()
+    initial = getattr(result, "initial", None)
+    if initial is None:
+        initial = stationary(entry, exit_, fallback=np.asarray(result.occupancy, dtype=np.float64).ravel())
+    observed = getattr(result, "observed", None)
+    if observed is None:
+        observed = result.observations
     counts = np.diff(obs.cell_offsets)
     cell_ids = np.nonzero(counts > 0)[0].astype(np.int64)
     ho = (np.asarray(result.hit_occupied, dtype=np.float64).ravel()[cell_ids]
@@ -583,11 +589,11 @@ def smoothed_belief_at(obs, result, t: float) -> np.ndarray:
           if getattr(result, "hit_free", None) is not None else np.full(cell_ids.size, H_F))
     out = np.empty(cell_ids.size)
     _smooth_cells(cell_ids, obs.cell_offsets, obs.scan, obs.hit, obs.scan_times, entry[cell_ids],
-                  exit_[cell_ids], np.asarray(result.initial, dtype=np.float64).ravel()[cell_ids], ho, hf,
+                  exit_[cell_ids], np.asarray(initial, dtype=np.float64).ravel()[cell_ids], ho, hf,
                   float(t), out)
     tot = entry + exit_
     with np.errstate(invalid="ignore", divide="ignore"):
-        belief = np.where((np.asarray(result.observed).ravel() > 0) & (tot > 0), entry / tot,
+        belief = np.where((np.asarray(observed).ravel() > 0) & (tot > 0), entry / tot,
                           np.asarray(result.occupancy, dtype=np.float64).ravel())
     belief[cell_ids] = out
     return belief

@@ -14,8 +14,26 @@ Usage::
     python experiments/probes/morning_prior.py --data DAY --results experiments/results --session s02_0800
         [--runs 15] [--rule flip|changed] [--prior smoothed|stationary]
 
-Result on the simulated day (seed 0), 15 runs each, failures at 7 am / 8 am: stationary prior 7 / 7 (the
-committed tracking rows), smoothed 7 / 5, smoothed with ``--rule changed`` 7 / 7.
+Results on the simulated day (seed 0), 15 runs each, failures at 7 am / 8 am (noon where given); the protocol
+default (``--prior stationary``, flip rule, MCL-S static cells, BZ weight) gives 7 / 7 (noon 0):
+
+==========================================================  =========
+options                                                     failures
+==========================================================  =========
+``--prior smoothed``                                        7 / 5
+``--prior smoothed --rule changed``                         7 / 7
+``--prior stationary --static empty``                       9 / 5
+``--prior smoothed --rule changed --static empty``          – / 4
+``--prior stationary --map-update concentrated``            – / 5
+``--prior free --static empty`` (no car anywhere at first)  – / 1
+``--prior free`` (MCL-S static cells)                       – / 6, noon 4
+``--prior smoothed --rule changed --weight marginal``       4 / 2, noon 0
+same, ``--static empty``                                    – / 1
+==========================================================  =========
+
+A car the map shows but the lot does not have (a phantom) costs far more than a car the map lacks; the
+marginal weight scores a beam through an uncertain cell by the chance the car is gone, which the smoothed
+start makes uncertain where it should be.
 """
 
 from __future__ import annotations
@@ -25,7 +43,6 @@ import json
 import sys
 import tempfile
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -69,11 +86,8 @@ def main(argv=None) -> int:
         logs = [read_scanlog(s.log) for s in day.sessions]
         obs = collect_observations(logs, geom, poses="auto").without([names.index(a.session)])
         dg = DynamicGrid.load(day.dynamic_grid(a.session))
-        res = SimpleNamespace(entry_rate=dg.entry_rate.ravel(), exit_rate=dg.exit_rate.ravel(),
-                              initial=dg.stationary.ravel(), occupancy=dg.occupancy.ravel(),
-                              observed=dg.observations.ravel(), hit_occupied=None, hit_free=None)
         t0 = float(logs[names.index(a.session)].timestamps[0])
-        belief = smoothed_belief_at(obs, res, t0)
+        belief = smoothed_belief_at(obs, dg, t0)
         init = F.SharedBelief.__init__
 
         def patched(self, *args, **kw):
