@@ -14,8 +14,8 @@ shared), and checks the learned map against the simulator's truth from ``manifes
   the spot cells hit at least once; the same against each cell's own ground-truth fraction (the sessions'
   ground-truth maps); and per spot (mean over its hit cells).  For scale, the same Pearson computed from the
   simulator's *truth* (each cell's ground-truth fraction against its spot's fraction): the ceiling of any
-  per-cell map on this criterion — a car (1.6–2.0 m × 3.6–5.2 m) covers 49–80 % of its 2.5 m × 5 m spot, at a different offset each
-  time, and a 2D laser sees only the outline facing it.
+  per-cell map on this criterion — a car (1.6–2.0 m × 3.6–5.2 m) covers 49–80 % of its 2.5 m × 5 m spot,
+  at a different offset each time, and a 2D laser sees only the outline facing it.
 
 Usage::
 

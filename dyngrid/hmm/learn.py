@@ -562,8 +562,8 @@ def smoothed_belief_at(obs, result, t: float) -> np.ndarray:
     ``t`` [s]: the dynamic grid's estimate of the map at a moment it did not observe — for instance the map
     at the start of a session left out of the learning, from the sessions before and after it (the other
     sessions are what experience maps store, Churchill & Newman 2012).  The learned initial belief holds at
-    the first record, or at ``t`` when ``t`` comes before it.  Cells without records get their stationary occupancy when they have rates,
-    else the prior ``result.occupancy``.
+    the first record, or at ``t`` when ``t`` comes before it.  Cells without records get their stationary
+    occupancy when they have rates, else the prior ``result.occupancy``.
 
     ``result``: a :class:`LearnResult`, or a :class:`~dyngrid.hmm.dynamic_grid.DynamicGrid` (which keeps no
     initial belief: its cells start from their stationary occupancy before their first record).
