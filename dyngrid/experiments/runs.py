@@ -220,6 +220,18 @@ def _smoothed(path: str):
     return _cached("smoothed", path, make)
 
 
+def _rbpf_settings(task: Task):
+    """RBPF-HMM's ``RBPFConfig`` fields from the spec, and its initial belief and that belief's time (both None
+    unless ``rbpf_prior == "smoothed"``: the belief at the session's first scan, moved forward from then)."""
+    spec = task.spec
+    fields = {"occ_thresh": spec.occ_thresh, "sigma": spec.sigma, "d_c": spec.d_c,
+              "prior": "map" if spec.rbpf_prior == "map" else "stationary", "weight": spec.rbpf_weight,
+              "dynamic_rule": spec.rbpf_dynamic_rule}
+    if spec.rbpf_prior != "smoothed":
+        return fields, None, None
+    return (fields, *_smoothed(task.day.smoothed_belief(task.session)))
+
+
 def _reset_peak_rss() -> bool:
     """Reset the kernel's peak-RSS mark of this process (Linux ``clear_refs`` 5); False where unsupported."""
     try:
@@ -377,13 +389,10 @@ def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion,
     if reg in method_names():
         if method == "rbpf-hmm":
             sensor = None
+            rb, initial, t_initial = _rbpf_settings(task)
             options = {"dynamic": _dynamic(task.day.dynamic_grid(task.session)),
-                       "dynamic_path": task.day.dynamic_grid(task.session),
-                       "rbpf": {"occ_thresh": spec.occ_thresh, "sigma": spec.sigma, "d_c": spec.d_c,
-                                "prior": "map" if spec.rbpf_prior == "map" else "stationary",
-                                "weight": spec.rbpf_weight, "dynamic_rule": spec.rbpf_dynamic_rule}}
-            if spec.rbpf_prior == "smoothed":  # the belief at the session's first scan, moved forward from then
-                options["initial"], options["t_initial"] = _smoothed(task.day.smoothed_belief(task.session))
+                       "dynamic_path": task.day.dynamic_grid(task.session), "rbpf": rb, "initial": initial,
+                       "t_initial": t_initial}
         elif method == "mcl-tm":  # its temporary-map sensors get the same BZ parameters as the static one
             sensor = _sensor(map_path, spec, max_range)
             options = {"sensor": {"sigma_hit": spec.sigma, "d_c": spec.d_c, "threshold": spec.occ_thresh},
@@ -411,12 +420,8 @@ def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion,
         from dyngrid.rbpf.filter import RBPFHMM, RBPFConfig, SharedBelief
 
         dg = _dynamic(task.day.dynamic_grid(task.session))
-        rb = RBPFConfig(occ_thresh=spec.occ_thresh, sigma=spec.sigma, d_c=spec.d_c,
-                        prior="map" if spec.rbpf_prior == "map" else "stationary", weight=spec.rbpf_weight,
-                        dynamic_rule=spec.rbpf_dynamic_rule)
-        initial = t_initial = None
-        if spec.rbpf_prior == "smoothed":  # the belief at the session's first scan, moved forward from then
-            initial, t_initial = _smoothed(task.day.smoothed_belief(task.session))
+        rb_fields, initial, t_initial = _rbpf_settings(task)
+        rb = RBPFConfig(**rb_fields)
         # a fresh SharedBelief per run: it remembers the time of its first use (t_ref)
         shared = SharedBelief(gm, dg.entry_rate, dg.exit_rate, dg.stationary, config=rb,
                               source=task.day.dynamic_grid(task.session), dynamic=rb.dynamic_cells(dg),

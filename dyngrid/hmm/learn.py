@@ -46,7 +46,7 @@ from numba import njit, prange
 
 from dyngrid.config import NJIT, NJIT_PARALLEL
 from dyngrid.errors import OptionError
-from dyngrid.hmm.model import H_F, H_O, filter_sequence, predict, stationary
+from dyngrid.hmm.model import H_F, H_O, correct_scalar, filter_sequence, predict, predict_scalar, stationary
 
 METHODS = ("em", "count")
 
@@ -352,33 +352,29 @@ def _count_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, scan_session,
         out_first[j] = first
 
 
+@njit(**NJIT)
+def _forward_to(lo, hi, rec_scan, rec_hit, scan_times, q_e, q_x, p, h_o, h_f, t_stop):
+    """Forward filter of one cell's records ``lo:hi`` (predict in closed form, correct with each hit or miss)
+    from belief ``p`` at the first record, over the records not after ``t_stop``, then predicted to ``t_stop``.
+    Returns ``(belief at t_stop, index of the first record after t_stop)``."""
+    t = scan_times[rec_scan[lo]]
+    k = lo
+    while k < hi and scan_times[rec_scan[k]] <= t_stop:
+        tk = scan_times[rec_scan[k]]
+        p = correct_scalar(predict_scalar(p, q_e, q_x, tk - t), rec_hit[k] != 0, h_o, h_f)
+        t = tk
+        k += 1
+    return predict_scalar(p, q_e, q_x, t_stop - t), k
+
+
 @njit(**NJIT_PARALLEL)
 def _filter_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, q_e, q_x, p0, h_o, h_f, t_end, out):
-    # h_o, h_f: per-cell arrays
-    """Belief of each cell at ``t_end``: forward filter over its records, then the closed-form prediction."""
+    """Belief of each cell at ``t_end`` (no record after it): forward filter over its records, then the
+    closed-form prediction.  ``q_e, q_x, p0, h_o, h_f``: per-cell arrays."""
     for j in prange(cell_ids.shape[0]):
         c = cell_ids[j]
-        lo = offsets[c]
-        hi = offsets[c + 1]
-        p = p0[j]
-        t = scan_times[rec_scan[lo]]
-        for k in range(lo, hi):
-            tk = scan_times[rec_scan[k]]
-            s = q_e[j] + q_x[j]
-            if tk > t and s > 0.0:
-                p = p + (q_e[j] / s - p) * (-math.expm1(-s * (tk - t)))
-            if rec_hit[k]:
-                a = p * h_o[j]
-                b = (1.0 - p) * h_f[j]
-            else:
-                a = p * (1.0 - h_o[j])
-                b = (1.0 - p) * (1.0 - h_f[j])
-            p = a / (a + b)
-            t = tk
-        s = q_e[j] + q_x[j]
-        if t_end > t and s > 0.0:
-            p = p + (q_e[j] / s - p) * (-math.expm1(-s * (t_end - t)))
-        out[j] = p
+        out[j] = _forward_to(offsets[c], offsets[c + 1], rec_scan, rec_hit, scan_times, q_e[j], q_x[j], p0[j],
+                             h_o[j], h_f[j], t_end)[0]
 
 
 @njit(**NJIT_PARALLEL)
@@ -393,24 +389,7 @@ def _smooth_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, q_e, q_x, p0
         s = q_e[j] + q_x[j]
         pi1 = q_e[j] / s if s > 0.0 else p0[j]
         # ---- forward: filtered belief at the last record not after t_query, predicted to t_query
-        p = p0[j]
-        t = scan_times[rec_scan[lo]]
-        k = lo
-        while k < hi and scan_times[rec_scan[k]] <= t_query:
-            tk = scan_times[rec_scan[k]]
-            if tk > t and s > 0.0:
-                p = p + (pi1 - p) * (-math.expm1(-s * (tk - t)))
-            if rec_hit[k]:
-                a = p * h_o[j]
-                b = (1.0 - p) * h_f[j]
-            else:
-                a = p * (1.0 - h_o[j])
-                b = (1.0 - p) * (1.0 - h_f[j])
-            p = a / (a + b)
-            t = tk
-            k += 1
-        if t_query > t and s > 0.0:
-            p = p + (pi1 - p) * (-math.expm1(-s * (t_query - t)))
+        p, k = _forward_to(lo, hi, rec_scan, rec_hit, scan_times, q_e[j], q_x[j], p0[j], h_o[j], h_f[j], t_query)
         if k == hi:
             out[j] = p
             continue
