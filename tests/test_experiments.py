@@ -465,6 +465,10 @@ def test_cli_errors(tiny_day, tmp_path):
     (tmp_path / "tracking" / "config.json").write_text(json.dumps({"experiment": old}))
     with pytest.raises(OptionError, match="particles_tracking=7"):
         plan_experiment("tracking", tiny_day, tmp_path, dict(SMALL, methods=("mcl-s",)))
+    # a results directory to reuse rows from that is missing: refused before any run (no rows written)
+    assert main(["experiment", "tracking", "--data", str(tiny_day), "--out", str(tmp_path / "r"), "--methods",
+                 "mcl-s", "--runs", "1", "--particles", "20", "--reuse-from", str(tmp_path / "none")]) == 1
+    assert not (tmp_path / "r" / "tracking" / "runs.csv").exists()
 
 
 def test_likelihood_scale_option_and_older_configs(tiny_day, tmp_path):
@@ -552,6 +556,41 @@ def test_rows_shared_between_experiments_are_reused_not_recomputed(tiny_day, tmp
 
     (tmp_path / "r2" / "rejection" / "runs.csv").unlink()
     assert reuse_rows(rj2) == 0
+
+
+def test_rows_are_reused_from_another_results_directory_per_method(tiny_day, tmp_path):
+    """``reuse_from``: RBPF-HMM's options do not enter an MCL row, so a results directory with other RBPF-HMM
+    settings lends its MCL-S rows (and only those) when it shares the prepared cache; the copies equal a
+    recomputation, and a directory with its own cache is refused."""
+    from dyngrid.experiments.plan import reuse_rows, row_settings
+
+    a = dict(SMALL, runs=1, sessions=("s01_0700", "s02_0800"), methods=("mcl-s", "rbpf-hmm"))
+    old = plan_experiment("tracking", tiny_day, tmp_path / "old", a)
+    run_experiment(old, workers=1, progress=False)
+    (tmp_path / "new").mkdir()
+    (tmp_path / "new" / "cache").symlink_to(tmp_path / "old" / "cache")
+    b = dict(a, rbpf_weight="marginal", rbpf_dynamic_rule="changed")
+    new = plan_experiment("tracking", tiny_day, tmp_path / "new", b)
+    s = run_experiment(new, workers=1, progress=False, reuse_from=[tmp_path / "old"])
+    assert s["reused"] == 2 and s["done"] == 2
+    rows = ex.read_rows(new.csv)
+    assert {r["method"] for r in rows if r["host"] == "reused:../old/tracking"} == {"mcl-s"}
+    assert len([r for r in rows if r["method"] == "rbpf-hmm" and not r["host"].startswith("reused:")]) == 2
+    fresh = plan_experiment("tracking", tiny_day, tmp_path / "fresh", b)
+    run_experiment(fresh, workers=1, progress=False, reuse=False)
+    assert _rows(new.csv) == _rows(fresh.csv)
+    # the RBPF-HMM rows of the two settings differ, so they were rightly not copied
+    by = {(r["method"], r["session"]): ex.comparable(r) for r in ex.read_rows(old.csv)}
+    assert any(by[("rbpf-hmm", r["session"])] != dict(ex.comparable(r), experiment="tracking")
+               for r in rows if r["method"] == "rbpf-hmm")
+    assert row_settings(old.spec.to_dict(), "mcl-s") == row_settings(new.spec.to_dict(), "mcl-s")
+    assert row_settings(old.spec.to_dict(), "rbpf-hmm") != row_settings(new.spec.to_dict(), "rbpf-hmm")
+    # a results directory with its own cache is refused, naming the link to make
+    other = plan_experiment("tracking", tiny_day, tmp_path / "own", b)
+    with pytest.raises(OptionError, match=r"its cache is not the one of .*own.*ln -s"):
+        reuse_rows(other, [tmp_path / "old"])
+    with pytest.raises(OptionError, match="no such results directory"):
+        reuse_rows(other, [tmp_path / "missing"])
 
 
 def test_smoothed_prior_is_prepared_and_used(tiny_day, tmp_path):

@@ -74,6 +74,9 @@ def add_parser(subparsers) -> None:
                    help="recompute runs that another experiment in OUT already has with the same settings "
                         "(by default their rows are copied: tracking, rejection, experience and memory share "
                         "tracking runs)")
+    p.add_argument("--reuse-from", type=_list, default=(), metavar="DIR1,DIR2",
+                   help="also copy rows from these results directories where a row's method ran with the same "
+                        "settings (each DIR/cache must be OUT/cache, e.g. a symbolic link to it)")
     p.set_defaults(func=run)
 
 
@@ -81,7 +84,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from dyngrid.errors import OptionError
-    from dyngrid.experiments.plan import plan_experiment, run_experiment
+    from dyngrid.experiments.plan import check_sources, plan_experiment, run_experiment
     from dyngrid.experiments.protocol import EXPERIMENTS
     from dyngrid.experiments.report import write_report
 
@@ -107,10 +110,11 @@ def run(args) -> int:
                  "likelihood_scale": args.likelihood_scale}
     # everything is checked (methods available, options valid, config consistent) before any run starts
     plans = [plan_experiment(n, args.data, out, overrides, progress=print) for n in names]
+    sources = check_sources(out, args.reuse_from) if not args.no_reuse else []
     for plan in plans:
         summary = run_experiment(plan, workers=args.workers, scheduler=args.scheduler,
                                  progress=not args.no_progress, command=["dyngrid", "experiment", args.which],
-                                 reuse=not args.no_reuse)
+                                 reuse=not args.no_reuse, reuse_from=sources)
         reused = f", {summary['reused']} copied from other experiments" if summary["reused"] else ""
         print(f"{plan.spec.name}: {summary['done']} runs done now, {summary['skipped']} were finished before"
               f"{reused}, {summary['total']} in all -> {plan.csv}")

@@ -26,6 +26,17 @@ EXTENSIBLE = ("runs", "methods", "sessions")
 #: Fields that do not enter a row (beyond its key): rows of two experiments that agree on every other field
 #: are the same computation (tracking, rejection, experience and memory share their tracking rows).
 NOT_IN_ROW = ("name", "modes", "methods", "runs", "sessions")
+#: Fields only one method reads (RBPF-HMM's options and the estimator of its dynamic grids): a row of any
+#: other method does not depend on them.
+METHOD_FIELDS = {"rbpf-hmm": ("learn_method", "rbpf_prior", "rbpf_weight", "rbpf_dynamic_rule")}
+
+
+def row_settings(spec: dict, method: str) -> dict:
+    """The fields of a resolved spec (:meth:`ExperimentSpec.to_dict`; fields it lacks read as their defaults)
+    that decide a row of ``method``: all but :data:`NOT_IN_ROW` and the other methods' :data:`METHOD_FIELDS`."""
+    defaults = ExperimentSpec(name="tracking", methods=("mcl-s",)).to_dict()
+    others = {f for m, fs in METHOD_FIELDS.items() if m != method for f in fs}
+    return {k: spec.get(k, v) for k, v in defaults.items() if k not in NOT_IN_ROW and k not in others}
 
 
 @dataclass
@@ -116,32 +127,57 @@ def write_config(plan: Plan, command=None) -> Path:
     return path
 
 
-def reuse_rows(plan: Plan) -> int:
-    """Copy into ``plan``'s ``runs.csv`` the rows its tasks would recompute and another experiment of the same
-    results directory already has: same day (manifest hash), same cache, and every spec field that enters a
-    row equal (:data:`NOT_IN_ROW` aside).  A row depends only on its task (the tests check this across
-    backends), so the copy is what the run would give; its ``experiment`` is set to this one and its ``host``
-    (a timing column) to ``reused:<experiment>``.  Returns the number of rows copied."""
+def check_sources(results_dir, sources) -> list[Path]:
+    """The results directories ``sources`` to copy rows from, checked: each exists and its ``cache`` is the
+    prepared cache of ``results_dir`` (the same directory once resolved, e.g. a symbolic link to it)."""
+    root = Path(results_dir)
+    out = []
+    for src in map(Path, sources):
+        if not src.is_dir():
+            raise OptionError(f"{src}: no such results directory to reuse rows from")
+        if (src / "cache").resolve() != (root / "cache").resolve():
+            raise OptionError(f"{src}: its cache is not the one of {root} (rows depend on the prepared maps and "
+                              f"grids); link it: ln -s {os.path.abspath(root / 'cache')} {src / 'cache'}")
+        out.append(src)
+    return out
+
+
+def reuse_rows(plan: Plan, sources=()) -> int:
+    """Copy into ``plan``'s ``runs.csv`` the rows its tasks would recompute and another experiment already has:
+    one of the same results directory, or of a results directory in ``sources`` that shares this one's
+    prepared cache (``<dir>/cache`` resolving to the same directory; the rows depend on its maps and grids).
+    A row is copied when its day (manifest hash) is this one's and every spec field that decides a row *of its
+    method* is equal (:func:`row_settings`: RBPF-HMM's options do not enter an MCL row).  A row depends only on
+    its task (the tests check this across backends and directories), so the copy is what the run would give;
+    its ``experiment`` is set to this one and its ``host`` (a timing column) to ``reused:<path>``, the
+    experiment directory it came from relative to this results directory.  Rows that are copies themselves
+    are not copied again.  Returns the number of rows copied."""
     from dyngrid.experiments.execute import RowLog, read_rows, row_key
 
-    mine = {k: v for k, v in plan.spec.to_dict().items() if k not in NOT_IN_ROW}
+    root = plan.dir.parent
+    mine = plan.spec.to_dict()
     log = RowLog(plan.csv)
     wanted = {t.key for t in plan.tasks} - log.done
+    dirs = [d for d in sorted(root.iterdir()) if d != plan.dir] if root.is_dir() else []
+    for src in check_sources(root, sources):
+        dirs += [d for d in sorted(src.iterdir()) if d.resolve() != plan.dir.resolve()]
     n = 0
-    for other in sorted(plan.dir.parent.iterdir()):
-        if not wanted or other == plan.dir or not (other / "runs.csv").exists():
+    for other in dirs:
+        if not wanted or not (other / "runs.csv").exists():
             continue
         try:
             cfg = json.loads((other / "config.json").read_text())
         except (OSError, ValueError):
             continue
-        theirs = {k: v for k, v in cfg.get("experiment", {}).items() if k not in NOT_IN_ROW}
-        if theirs != mine or cfg.get("day", {}).get("manifest_sha256") != plan.day.manifest_sha256:
+        if cfg.get("day", {}).get("manifest_sha256") != plan.day.manifest_sha256:
             continue
+        theirs = cfg.get("experiment", {})
+        same = {m: row_settings(theirs, m) == row_settings(mine, m) for m in plan.spec.methods}
+        label = os.path.relpath(other, root)
         for row in read_rows(other / "runs.csv"):
             k = row_key(row)
-            if k in wanted and not str(row.get("host") or "").startswith("reused:"):
-                row = dict(row, experiment=plan.spec.name, host=f"reused:{other.name}")
+            if k in wanted and same.get(row["method"]) and not str(row.get("host") or "").startswith("reused:"):
+                row = dict(row, experiment=plan.spec.name, host=f"reused:{label}")
                 log.append(row)
                 wanted.discard(k)
                 n += 1
@@ -149,13 +185,14 @@ def reuse_rows(plan: Plan) -> int:
 
 
 def run_experiment(plan: Plan, *, workers=None, scheduler=None, client=None, progress=True, command=None,
-                   reuse: bool = True) -> dict:
-    """Write the configuration, copy rows other experiments already computed (``reuse``), then run the
-    unfinished tasks of ``plan`` (see :func:`execute`); the summary gains ``reused``."""
+                   reuse: bool = True, reuse_from=()) -> dict:
+    """Write the configuration, copy rows other experiments already computed (``reuse``; also from the results
+    directories ``reuse_from``, see :func:`reuse_rows`), then run the unfinished tasks of ``plan`` (see
+    :func:`execute`); the summary gains ``reused``."""
     from dyngrid.experiments.execute import execute
 
     write_config(plan, command)
-    reused = reuse_rows(plan) if reuse else 0
+    reused = reuse_rows(plan, reuse_from) if reuse else 0
     summary = execute(plan.tasks, plan.csv, workers=workers, scheduler=scheduler, client=client,
                       progress=progress, desc=plan.spec.name)
     summary["reused"] = reused
@@ -163,4 +200,4 @@ def run_experiment(plan: Plan, *, workers=None, scheduler=None, client=None, pro
     return summary
 
 
-__all__ = ["Plan", "Task", "needs", "resolve_spec", "plan_experiment", "reuse_rows", "run_experiment", "write_config"]
+__all__ = ["Plan", "Task", "needs", "resolve_spec", "plan_experiment", "check_sources", "reuse_rows", "row_settings", "run_experiment", "write_config"]
