@@ -471,6 +471,22 @@ def test_cli_errors(tiny_day, tmp_path):
     assert not (tmp_path / "r" / "tracking" / "runs.csv").exists()
 
 
+def test_config_records_every_command_line(tiny_day, tmp_path):
+    """config.json keeps the exact command line of each part of an experiment (options included)."""
+    from dyngrid.cli.main import main
+
+    base = ["experiment", "tracking", "--data", str(tiny_day), "--out", str(tmp_path), "--methods", "mcl-s",
+            "--sessions", "s01_0700", "--particles", "20", "--steps", "3", "--no-progress", "--no-report"]
+    assert main(base + ["--runs", "1"]) == 0
+    assert main(base + ["--runs", "2"]) == 0
+    assert main(base + ["--runs", "2"]) == 0  # the same command again adds no entry
+    cfg = json.loads((tmp_path / "tracking" / "config.json").read_text())
+    assert [c["command"] for c in cfg["commands"]] == [["dyngrid", *base, "--runs", "1"],
+                                                       ["dyngrid", *base, "--runs", "2"]]
+    assert cfg["command"] == ["dyngrid", *base, "--runs", "2"]
+    assert len(ex.read_rows(tmp_path / "tracking" / "runs.csv")) == 2
+
+
 def test_likelihood_scale_option_and_older_configs(tiny_day, tmp_path):
     """--likelihood-scale reaches every method's filter (other rows than untempered); a config.json written
     before the field existed reads it as its default (1), so those results resume; another scale is refused."""

@@ -113,7 +113,8 @@ def run(args) -> int:
     sources = check_sources(out, args.reuse_from) if not args.no_reuse else []
     for plan in plans:
         summary = run_experiment(plan, workers=args.workers, scheduler=args.scheduler,
-                                 progress=not args.no_progress, command=["dyngrid", "experiment", args.which],
+                                 progress=not args.no_progress,
+                                 command=["dyngrid", *getattr(args, "argv", ["experiment", args.which])],
                                  reuse=not args.no_reuse, reuse_from=sources)
         reused = f", {summary['reused']} copied from other experiments" if summary["reused"] else ""
         print(f"{plan.spec.name}: {summary['done']} runs done now, {summary['skipped']} were finished before"

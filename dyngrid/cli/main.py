@@ -55,7 +55,9 @@ def main(argv: list[str] | None = None) -> int:
     from dyngrid.errors import DyngridError
 
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
+    args.argv = argv  # the command line as given (experiments record it with their results)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

@@ -111,14 +111,22 @@ def _check_config(path: Path, spec: ExperimentSpec) -> None:
 
 
 def write_config(plan: Plan, command=None) -> Path:
-    """``<experiment>/config.json``: resolved spec, day (paths, manifest hash), dyngrid version, command."""
+    """``<experiment>/config.json``: resolved spec, day (paths, manifest hash), dyngrid version, the command of
+    this part and ``commands``, every command that wrote rows here (an experiment may run in parts)."""
     from dyngrid import __version__
 
     plan.dir.mkdir(parents=True, exist_ok=True)
     path = plan.dir / "config.json"
+    now = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    try:
+        history = list(json.loads(path.read_text()).get("commands") or [])
+    except (OSError, ValueError, AttributeError):
+        history = []
+    if command and (not history or history[-1].get("command") != list(command)):
+        history.append({"command": list(command), "written": now})
     doc = {"experiment": plan.spec.to_dict(), "day": plan.day.to_dict(), "dyngrid_version": __version__,
-           "command": list(command) if command else None,
-           "written": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "tasks": len(plan.tasks),
+           "command": list(command) if command else None, "commands": history,
+           "written": now, "tasks": len(plan.tasks),
            "seed_rule": "sha256(f'{base_seed}/{session}/{run}')[:8] little-endian & (2**63-1); "
                         "start stream default_rng([seed, 0]), filter stream default_rng([seed, 1])"}
     tmp = path.with_suffix(".json.tmp")
