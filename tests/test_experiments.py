@@ -451,6 +451,11 @@ def test_global_reduced_and_report(tiny_day, tmp_path):
             assert rec["err2"] == ""
     avg = [rec for rec in tab if rec["session"] == "Average" and rec["method"] == "mcl-gt"][0]
     assert float(avg["paper_success"]) == paper.TABLE1["Average"]["mcl-gt"][0]
+    # beside the paper's (relative) rates, ours relative to MCL-GT: average success / MCL-GT's
+    s_gt = float(avg["success"])
+    s_s = float([rec for rec in tab if rec["session"] == "Average" and rec["method"] == "mcl-s"][0]["success"])
+    rel_row = f"| ours, relative to MCL-GT | {report._pct(1.0)} | {report._pct(s_s / s_gt)} |" if s_gt else None
+    assert (rel_row in md) if rel_row else ("relative to MCL-GT |" not in md)
 
 
 def test_cli_errors(tiny_day, tmp_path):
@@ -459,6 +464,7 @@ def test_cli_errors(tiny_day, tmp_path):
     assert main(["experiment", "tracking", "--data", str(tiny_day), "--out", str(tmp_path),
                  "--methods", "mcl-x"]) == 1
     assert main(["experiment", "tracking", "--out", str(tmp_path)]) == 1
+    assert main(["experiment", "report", "--out", str(tmp_path / "none")]) == 1
     assert main(["experiment", "tracking", "--data", str(tmp_path / "none"), "--out", str(tmp_path)]) == 1
     (tmp_path / "tracking").mkdir()
     old = resolve_spec("tracking", dict(SMALL, particles_tracking=7, methods=("mcl-s",))).to_dict()

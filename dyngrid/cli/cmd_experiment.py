@@ -90,6 +90,8 @@ def run(args) -> int:
 
     out = Path(args.out)
     if args.which == "report":
+        if not out.is_dir():
+            raise OptionError(f"{out}: no such results directory")
         path = write_report(out)
         print(f"{path}")
         return 0

@@ -206,6 +206,10 @@ def _table(results, rows, methods, key, title, stem, fig, fig_title, paper_table
               + [_num(ours.get(("Average", m), {}).get("err2")) for m in present],
               ["paper"] + [_pct(paper_table["Average"].get(m, (None,))[0]) for m in present]
               + [_num(paper_table["Average"].get(m, (None, None))[1]) for m in present]]
+        g = summ.get(("Average", gt), {}).get("success") if key == "success" and gt else None
+        if g:  # the paper's Table 1 is relative to MCL-GT ("used as baseline and thus has a 100% success rate")
+            pr.insert(1, ["ours, relative to MCL-GT"]
+                      + [_pct(ours.get(("Average", m), {}).get(key, 0.0) / g) for m in present] + [""] * len(present))
         md += "\nAverage, ours beside the paper's:\n\n" + _md_table(ph, pr)
     runs = sorted({st["runs"] for (s, m), st in summ.items() if s != "Average"})
     md += f"\nRuns per session and method: {', '.join(map(str, runs))}.\n"
