@@ -29,11 +29,16 @@ options                                                     failures
 ``--prior free`` (MCL-S static cells)                       – / 6, noon 4
 ``--prior smoothed --rule changed --weight marginal``       4 / 2, noon 0
 same, ``--static empty``                                    – / 1
+same, ``--static learned``                                  5 / 2
 ==========================================================  =========
 
 A car the map shows but the lot does not have (a phantom) costs far more than a car the map lacks; the
 marginal weight scores a beam through an uncertain cell by the chance the car is gone, which the smoothed
-start makes uncertain where it should be.
+start makes uncertain where it should be.  ``--static learned`` (static cells from the leave-one-out grid where
+it has records, so the test session's own cars and the MCL-S map's artefacts, such as a 1.5 m line of hits on
+the north lane, are not static obstacles) changes nothing: the 7 am phantoms are the smoothed start's dynamic
+cells (1,305 of the 1,475 it shows occupied are free at 7 am), extrapolated back from 8 am by rates that do not
+know the morning rush.
 """
 
 from __future__ import annotations
@@ -56,9 +61,10 @@ def main(argv=None) -> int:
     ap.add_argument("--rule", choices=("flip", "changed"), default="flip")
     ap.add_argument("--prior", choices=("smoothed", "stationary", "free"), default="smoothed",
                     help="free: every dynamic cell starts at 0.02 (a diagnostic: no dynamic obstacle at first)")
-    ap.add_argument("--static", choices=("mcl-s", "empty"), default="mcl-s",
-                    help="the map RBPF-HMM's static cells come from: the MCL-S map (the protocol) or the "
-                         "empty-lot map")
+    ap.add_argument("--static", choices=("mcl-s", "empty", "learned"), default="mcl-s",
+                    help="the map RBPF-HMM's static cells come from: the MCL-S map (the protocol), the "
+                         "empty-lot map, or the leave-one-out grid's stationary occupancy where it has records "
+                         "(the MCL-S map elsewhere)")
     ap.add_argument("--map-update", choices=("always", "concentrated"), default="always")
     ap.add_argument("--weight", choices=("bz", "marginal", "exact"), default="bz")
     a = ap.parse_args(argv)
@@ -104,6 +110,18 @@ def main(argv=None) -> int:
             self.p_ref = np.full_like(self.p_ref, 0.02)
 
         F.SharedBelief.__init__ = patched_free
+    if a.static == "learned":
+        dgl = DynamicGrid.load(day.dynamic_grid(a.session))
+        learned = np.where(dgl.observations > 0, dgl.stationary, np.nan)
+        init_s = F.SharedBelief.__init__
+
+        def patched_static(self, *args, **kw):
+            init_s(self, *args, **kw)
+            prior = np.nan_to_num(np.asarray(self.geom_map.prob, dtype=np.float64), nan=0.0)
+            src = np.where(np.isfinite(learned), learned, prior)
+            self.static_occ = (src > 0.6) & ~self.dynamic
+
+        F.SharedBelief.__init__ = patched_static
     if a.static == "empty":
         map_of = R._map_of
         R._map_of = lambda task, method: task.day.static_map if method == "rbpf-hmm" else map_of(task, method)
