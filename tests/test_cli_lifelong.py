@@ -48,7 +48,8 @@ def _run(d, *extra, name="a"):
     return rc, out, stats
 
 
-@pytest.mark.parametrize("weight,prior", [("bz", "stationary"), ("exact", "map"), ("marginal", "stationary")])
+@pytest.mark.parametrize("weight,prior", [("bz", "stationary"), ("exact", "map"), ("marginal", "stationary"),
+                                          ("bz", "learned")])
 def test_rbpf_hmm_tracks_and_writes_its_map(files, weight, prior):
     """(The planted block is floor with π = 0.5 and no car: the exact hit/miss weight, which scores every
     crossed cell, needs the map prior there.)"""
@@ -58,6 +59,7 @@ def test_rbpf_hmm_tracks_and_writes_its_map(files, weight, prior):
     assert rc == 0
     s = json.loads(stats.read_text())
     assert s["success"] and s["rmse_m"] < 0.3
+    assert s["config"]["rbpf"]["prior"] == prior and s["config"]["rbpf"]["weight"] == weight
     for key in ("local_map_cells_mean", "local_map_cells_max", "local_map_bytes_max", "peak_rss_mb"):
         assert key in s
     assert s["local_map_bytes_max"] == 150 * s["local_map_capacity"] * 8

@@ -649,3 +649,65 @@ def test_smoothed_prior_is_prepared_and_used(tiny_day, tmp_path):
     run_experiment(plan, workers=1, progress=False)
     rows = _rows(plan.csv)
     assert len(rows) == 1 and rows[0]["error_m"] is not None and rows[0]["dynamic_cells"] > 0
+
+
+def test_history_earlier_uses_only_the_sessions_before(tiny_day, tmp_path):
+    """The lifelong setting (``history="earlier"``): the first session is not run; each later one gets the map
+    of the sessions before it joined and the dynamic grid learned on them (equal to learning on them
+    directly), and RBPF-HMM starts from that grid's end-of-data belief; MCL-GT rows are those of the paper's
+    setting (``history`` does not enter them) and are reused from it."""
+    from dyngrid.experiments.plan import reuse_rows
+    from dyngrid.grid.traversal import GridGeometry
+    from dyngrid.hmm.dynamic_grid import from_learn_result, load_dynamic
+    from dyngrid.hmm.learn import LearnOptions, learn_rates
+    from dyngrid.hmm.observations import collect_observations
+    from dyngrid.io.carmen import read_scanlog
+    from dyngrid.io.mapserver import load_map
+
+    ov = dict(SMALL, runs=1, methods=("mcl-gt", "mcl-s", "rbpf-hmm"), history="earlier", rbpf_prior="learned")
+    plan = plan_experiment("tracking", tiny_day, tmp_path, ov)
+    assert sorted({t.session for t in plan.tasks}) == ["s02_0800", "s03_0900"]
+    day = plan.day
+    assert day.earlier_sessions("s03_0900") == ("s01_0700", "s02_0800")
+    rec = json.loads((tmp_path / "cache" / "prepare.json").read_text())["artifacts"]
+    assert rec["earlier_map/s03_0900"]["sessions"] == ["s01_0700", "s02_0800"]
+    assert rec["earlier_dynamic/s02_0800"]["learned_on"] == ["s01_0700"]
+    # the grid of s03 is EM on s01 + s02, as learned directly
+    base = load_map(day.static_map)
+    geom = GridGeometry.of(load_map(day.mcl_s_map))
+    obs = collect_observations([read_scanlog(day.session(n).log) for n in ("s01_0700", "s02_0800")], geom,
+                               poses="auto")
+    direct = from_learn_result(learn_rates(obs, LearnOptions(), prior_occupancy=base.prob), geom, LearnOptions(),
+                               origin=base.origin)
+    got = load_dynamic(day.earlier_grid("s03_0900"))
+    np.testing.assert_array_equal(got.entry_rate, direct.entry_rate)
+    np.testing.assert_array_equal(got.occupancy, direct.occupancy)
+    # the earlier map of s03 is not the all-session MCL-S map (the test session's own scans are not in it)
+    assert not np.array_equal(load_map(day.earlier_map("s03_0900")).prob, load_map(day.mcl_s_map).prob)
+    with pytest.raises(OptionError, match="first session has none"):
+        day.earlier_map("s01_0700")
+    # the paper's setting first: its MCL-GT rows are reused, MCL-S and RBPF-HMM rows computed anew
+    allh = plan_experiment("tracking", tiny_day, tmp_path / "all", dict(ov, history="all", rbpf_prior="stationary"))
+    run_experiment(allh, workers=1, progress=False)
+    (tmp_path / "life").mkdir()
+    (tmp_path / "life" / "cache").symlink_to(tmp_path / "all" / "cache")
+    life = plan_experiment("tracking", tiny_day, tmp_path / "life", ov)
+    assert reuse_rows(life, [tmp_path / "all"]) == 2
+    s = run_experiment(life, workers=1, progress=False)
+    assert s["done"] == 4
+    rows = {(r["session"], r["method"]): r for r in ex.read_rows(life.csv)}
+    assert set(rows) == {(a, b) for a in ("s02_0800", "s03_0900") for b in ("mcl-gt", "mcl-s", "rbpf-hmm")}
+    assert rows[("s02_0800", "mcl-gt")]["host"] == "reused:../all/tracking"
+    assert not rows[("s03_0900", "mcl-s")]["host"].startswith("reused:")
+    from dyngrid.experiments import runs as R
+
+    t3 = [t for t in life.tasks if t.session == "s03_0900" and t.method == "rbpf-hmm"][0]
+    assert R._map_of(t3, "mcl-s") == R._map_of(t3, "rbpf-hmm") == life.day.earlier_map("s03_0900")
+    fields, initial, t_init = R._rbpf_settings(t3)
+    assert fields["prior"] == "learned" and t_init == got.last_time
+    np.testing.assert_array_equal(initial, got.occupancy)
+    # the options that need the other history are refused
+    with pytest.raises(OptionError, match="rbpf_prior smoothed needs history all"):
+        resolve_spec("tracking", dict(ov, rbpf_prior="smoothed"))
+    with pytest.raises(OptionError, match="rbpf_prior learned needs history earlier"):
+        resolve_spec("tracking", dict(ov, history="all"))

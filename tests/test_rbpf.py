@@ -512,3 +512,31 @@ def test_shared_belief_from_a_given_initial_belief_at_its_time():
     assert sh.shared_at(1000.0)[np.searchsorted(sh.cell_index, 35 * g.shape[1] + 50)] == pytest.approx(cfg.prior_clip)
     with pytest.raises(InputError, match="initial belief has shape"):
         SharedBelief(g, qe, qx, config=cfg, initial=b[:-1])
+
+
+def test_learned_prior_starts_from_the_grids_end_of_data_belief():
+    """``prior="learned"`` (the lifelong case, ``localize --prior learned``): the registry starts the dynamic
+    cells from the grid's ``occupancy`` at its ``last_time`` and moves it forward in closed form to the scans'
+    times; SharedBelief alone refuses the prior without that belief."""
+    from dyngrid.hmm.dynamic_grid import DynamicGrid
+    import dyngrid.rbpf.methods  # noqa: F401  (registers rbpf-hmm)
+    from dyngrid.io.scanlog import LaserConfig
+    from dyngrid.pf.methods import get_method
+
+    g, qe, qx = _world()
+    occ = np.random.default_rng(5).uniform(0.05, 0.95, g.shape)
+    dg = DynamicGrid(qe, qx, occ, g.resolution, g.origin, last_time=5000.0)
+    laser = LaserConfig(num_beams=31, angle_min=-math.pi / 2, angle_increment=math.pi / 30, max_range=20.0)
+    rb = get_method("rbpf-hmm")(g, laser, angles=laser.angles, config=MCLConfig(particles=20), motion=None,
+                               rng=np.random.default_rng(0), options={"dynamic": dg, "rbpf": {"prior": "learned"}})
+    sh = rb.shared
+    k = sh.cell_index
+    assert k.size > 0 and sh.t_ref == 5000.0
+    p0 = np.clip(occ.ravel()[k], 0.02, 0.98)
+    pi = qe.ravel()[k] / (qe + qx).ravel()[k]
+    dt = 7200.0  # today's first scan, two hours after the learning data ended
+    want = pi + (p0 - pi) * np.exp(-(qe + qx).ravel()[k] * dt)
+    np.testing.assert_allclose(sh.shared_at(5000.0 + dt), want, rtol=0, atol=1e-15)
+    assert not np.allclose(want, pi)  # it is not the stationary start
+    with pytest.raises(OptionError, match="prior 'learned' needs"):
+        SharedBelief(g, qe, qx, config=RBPFConfig(prior="learned"))

@@ -50,10 +50,14 @@ def add_parser(subparsers) -> None:
                    help="at most this many filter updates per global run (default 150)")
     p.add_argument("--beams", type=int, default=None, help="beams per scan, evenly spread (default all)")
     p.add_argument("--seed", type=int, default=None, help="base seed mixed into every run seed (default 0)")
-    p.add_argument("--rbpf-prior", choices=("stationary", "map", "smoothed"), default=None,
+    p.add_argument("--rbpf-prior", choices=("stationary", "map", "smoothed", "learned"), default=None,
                    help="RBPF-HMM's initial map: the learned stationary occupancy (default), the MCL-S map "
-                        "(the paper's m0), or the grid's smoothed belief at the session start given the other "
-                        "sessions")
+                        "(the paper's m0), the grid's smoothed belief at the session start given the other "
+                        "sessions, or (--history earlier) the grid's belief at the end of the earlier sessions")
+    p.add_argument("--history", choices=("all", "earlier"), default=None,
+                   help="the other sessions MCL-S, MCL-TM, RBPF-HMM and experience maps may use: all of them "
+                        "(default, the paper's leave-one-out) or only the earlier ones (the lifelong setting; "
+                        "the first session is then not run)")
     p.add_argument("--rbpf-dynamic", choices=("flip", "changed"), default=None,
                    help="RBPF-HMM's dynamic cells: those that flip back and forth (default) or every cell "
                         "that changed in the data")
@@ -109,7 +113,7 @@ def run(args) -> int:
                  "tracking_steps": args.steps, "global_steps": args.global_steps, "beams": args.beams,
                  "base_seed": args.seed, "learn_method": args.learn, "rbpf_prior": args.rbpf_prior,
                  "rbpf_weight": args.rbpf_weight, "rbpf_dynamic_rule": args.rbpf_dynamic,
-                 "likelihood_scale": args.likelihood_scale}
+                 "likelihood_scale": args.likelihood_scale, "history": args.history}
     # everything is checked (methods available, options valid, config consistent) before any run starts
     plans = [plan_experiment(n, args.data, out, overrides, progress=print) for n in names]
     sources = check_sources(out, args.reuse_from) if not args.no_reuse else []

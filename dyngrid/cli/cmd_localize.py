@@ -56,9 +56,13 @@ def add_parser(subparsers) -> None:
     p.add_argument("--weight", choices=("bz", "exact", "marginal"), default="bz",
                    help="rbpf-hmm: Blake-Zisserman on ray-cast ranges (default, the paper's), the exact "
                         "hit/miss marginal likelihood, or Blake-Zisserman marginalised over the cells' beliefs")
-    p.add_argument("--prior", choices=("stationary", "map"), default="stationary",
+    p.add_argument("--prior", choices=("stationary", "map", "learned"), default="stationary",
                    help="rbpf-hmm: initial belief of the dynamic cells: the learned stationary occupancy "
-                        "(default) or MAP (the paper's m0)")
+                        "(default), MAP (the paper's m0), or the grid's belief at the end of its data moved "
+                        "forward to the first scan (learned: for a grid learned on earlier logs of the place)")
+    p.add_argument("--dynamic-rule", choices=("flip", "changed"), default="flip",
+                   help="rbpf-hmm: dynamic cells are those that flip back and forth (default) or every cell "
+                        "that changed in the learning data (also a car that came and stayed)")
     p.add_argument("--map-out", default=None, metavar="MAP.yaml",
                    help="rbpf-hmm: write the up-to-date map (YAML + PGM, and a PNG beside it)")
     p.add_argument("--experiences", default=None, metavar="DIR",
@@ -169,7 +173,7 @@ def run(args) -> int:
         if args.dynamic is None:
             raise OptionError("--method rbpf-hmm needs --dynamic DYN.npz (learn one with 'dyngrid learn')")
         options["dynamic"] = args.dynamic
-        options["rbpf"] = {"weight": args.weight, "prior": args.prior}
+        options["rbpf"] = {"weight": args.weight, "prior": args.prior, "dynamic_rule": args.dynamic_rule}
     elif args.map_out is not None:
         raise OptionError("--map-out needs --method rbpf-hmm (the only method that updates its map)")
     if args.method == "experience":
@@ -201,6 +205,8 @@ def run(args) -> int:
         stats["injected_particles"] = int(getattr(loc, "injected", 0))
     if hasattr(loc, "local_map_stats"):
         stats.update(loc.local_map_stats())
+    if args.method == "rbpf-hmm":
+        stats["config"]["rbpf"] = dict(options["rbpf"], dynamic=str(args.dynamic))
     if args.method == "experience" and reference is not None:
         ok = loc.successes(reference[res.scan_index])
         stats["experiences"] = {n: bool(v) for n, v in zip(loc.names, ok)}

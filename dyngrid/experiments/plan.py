@@ -26,17 +26,20 @@ EXTENSIBLE = ("runs", "methods", "sessions")
 #: Fields that do not enter a row (beyond its key): rows of two experiments that agree on every other field
 #: are the same computation (tracking, rejection, experience and memory share their tracking rows).
 NOT_IN_ROW = ("name", "modes", "methods", "runs", "sessions")
-#: Fields only one method reads (RBPF-HMM's options and the estimator of its dynamic grids): a row of any
-#: other method does not depend on them.
-METHOD_FIELDS = {"rbpf-hmm": ("learn_method", "rbpf_prior", "rbpf_weight", "rbpf_dynamic_rule")}
+#: Fields only some methods read (RBPF-HMM's options and the estimator of its dynamic grids; the sessions the
+#: history-using methods draw on): a row of any other method does not depend on them.
+FIELD_METHODS = {"learn_method": ("rbpf-hmm",), "rbpf_prior": ("rbpf-hmm",), "rbpf_weight": ("rbpf-hmm",),
+                 "rbpf_dynamic_rule": ("rbpf-hmm",),
+                 "history": ("mcl-s", "mcl-tm", "rbpf-hmm", "experience", "experience-gt")}
 
 
 def row_settings(spec: dict, method: str) -> dict:
     """The fields of a resolved spec (:meth:`ExperimentSpec.to_dict`; fields it lacks read as their defaults)
-    that decide a row of ``method``: all but :data:`NOT_IN_ROW` and the other methods' :data:`METHOD_FIELDS`."""
+    that decide a row of ``method``: all but :data:`NOT_IN_ROW` and the fields :data:`FIELD_METHODS` gives to
+    other methods only."""
     defaults = ExperimentSpec(name="tracking", methods=("mcl-s",)).to_dict()
-    others = {f for m, fs in METHOD_FIELDS.items() if m != method for f in fs}
-    return {k: spec.get(k, v) for k, v in defaults.items() if k not in NOT_IN_ROW and k not in others}
+    return {k: spec.get(k, v) for k, v in defaults.items()
+            if k not in NOT_IN_ROW and method in FIELD_METHODS.get(k, (method,))}
 
 
 @dataclass
@@ -54,15 +57,18 @@ class Plan:
 def needs(spec: ExperimentSpec) -> set:
     """Artifacts of :func:`~dyngrid.experiments.prepare.prepare_day` the methods of ``spec`` read."""
     m = set(spec.methods)
+    earlier = spec.history == "earlier"
     out = set()
     if m & {"mcl-s", "mcl-tm", "rbpf-hmm"}:
-        out.add("mcl_s")
+        out.add("mcl_s")  # the day's grid (and, with every session, the MCL-S map)
+        if earlier:
+            out.add("mcl_s_earlier")
     if m & {"mcl-gt", "experience-gt"}:
         out.add("gt")
     if "experience" in m:
         out.add("mapped")
     if "rbpf-hmm" in m:
-        out.add("dynamic")
+        out.add("dynamic_earlier" if earlier else "dynamic")
         if spec.rbpf_prior == "smoothed":
             out.add("smoothed")
     return out
@@ -208,4 +214,4 @@ def run_experiment(plan: Plan, *, workers=None, scheduler=None, client=None, pro
     return summary
 
 
-__all__ = ["Plan", "Task", "needs", "resolve_spec", "plan_experiment", "check_sources", "reuse_rows", "row_settings", "run_experiment", "write_config"]
+__all__ = ["Plan", "Task", "needs", "resolve_spec", "plan_experiment", "FIELD_METHODS", "check_sources", "reuse_rows", "row_settings", "run_experiment", "write_config"]

@@ -66,6 +66,8 @@ class PreparedDay:
     resolution: float
     mapped_maps: tuple = ()  # ((session, yaml), ...): each session mapped from its own log
     smoothed: tuple = ()  # ((session, npz), ...): the dynamic grid's smoothed belief at the session's start
+    earlier_maps: tuple = ()  # ((session, yaml), ...): the sessions before it joined and mapped (history earlier)
+    earlier_dynamic: tuple = ()  # ((session, npz), ...): the dynamic grid learned on the sessions before it
 
 
     def session(self, name: str) -> DaySession:
@@ -105,12 +107,34 @@ class PreparedDay:
                 return v
         raise OptionError(f"no smoothed belief of session {name!r} was prepared (prepare with need={{'smoothed'}})")
 
+    def earlier_sessions(self, name: str) -> tuple:
+        """The sessions listed before ``name`` in the manifest (the day's order: the earlier ones)."""
+        names = self.session_names
+        self.session(name)
+        return names[:names.index(name)]
+
+    def earlier_map(self, name: str) -> str:
+        for k, v in self.earlier_maps:
+            if k == name:
+                return v
+        raise OptionError(f"no map of the sessions before {name!r} was prepared (history earlier; the first "
+                          "session has none)")
+
+    def earlier_grid(self, name: str) -> str:
+        for k, v in self.earlier_dynamic:
+            if k == name:
+                return v
+        raise OptionError(f"no dynamic grid of the sessions before {name!r} was prepared (history earlier; the "
+                          "first session has none)")
+
     def to_dict(self) -> dict:
         return {"data_dir": self.data_dir, "manifest_sha256": self.manifest_sha256,
                 "sessions": [vars(s) for s in self.sessions], "static_map": self.static_map,
                 "mcl_s_map": self.mcl_s_map, "gt_maps": dict(self.gt_maps), "dynamic": dict(self.dynamic),
                 "resolution": self.resolution, "mapped_maps": dict(self.mapped_maps),
-                **({"smoothed": dict(self.smoothed)} if self.smoothed else {})}
+                **({"smoothed": dict(self.smoothed)} if self.smoothed else {}),
+                **({"earlier_maps": dict(self.earlier_maps)} if self.earlier_maps else {}),
+                **({"earlier_dynamic": dict(self.earlier_dynamic)} if self.earlier_dynamic else {})}
 
 
 def read_day(data_dir) -> tuple[dict, tuple, str]:
@@ -197,13 +221,16 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         Day directory with ``manifest.json``.
     results_dir : str or Path
         ``RESULTS``; the cache goes to ``RESULTS/cache``.
-    need : iterable of {"mcl_s", "gt", "mapped", "dynamic", "smoothed"}
+    need : iterable of {"mcl_s", "gt", "mapped", "dynamic", "smoothed", "mcl_s_earlier", "dynamic_earlier"}
         What to build: the MCL-S map, MCL-GT maps of sessions without one, every session mapped from its log
         (experience maps), leave-one-out dynamic grids, and (``"smoothed"``, implies ``"dynamic"``) each
         session's smoothed belief at its first scan: every cell's posterior under the session's leave-one-out
         grid given the other sessions' records before and after, from the stationary belief before a cell's
         first record (:func:`dyngrid.hmm.learn.smoothed_belief_at`, written as ``cache/dynamic/<session>.smoothed.npz``
-        with ``belief`` (H, W) and ``time`` [s]).
+        with ``belief`` (H, W) and ``time`` [s]); for the lifelong setting (``history="earlier"``), for each
+        session after the first, the sessions before it joined and mapped like MCL-S (``"mcl_s_earlier"``,
+        ``cache/earlier/<session>.yaml``) and the dynamic grid learned on them (``"dynamic_earlier"``,
+        ``cache/earlier/<session>.npz``).
     learn_method : {"em", "count"}
         Estimator of the dynamic grids.
     sessions : iterable of str, optional
@@ -219,7 +246,7 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
     need = set(need)
     if "smoothed" in need:
         need.add("dynamic")
-    bad = need - {"mcl_s", "gt", "mapped", "dynamic", "smoothed"}
+    bad = need - {"mcl_s", "gt", "mapped", "dynamic", "smoothed", "mcl_s_earlier", "dynamic_earlier"}
     if bad:
         raise OptionError(f"unknown artifacts {sorted(bad)}")
     if learn_method not in ("em", "count"):
@@ -270,7 +297,7 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
     # ---------------------------------------------------------------- MCL-S: all sessions as one run
     mcl_s = None
     mcl_s_path = cache / "mcl_s.yaml"
-    if "mcl_s" in need or "dynamic" in need:
+    if need & {"mcl_s", "dynamic", "mcl_s_earlier", "dynamic_earlier"}:
         if not rec.has("mcl_s", mcl_s_path):
             from dyngrid.io.carmen import read_scanlog
             from dyngrid.io.mapserver import save_map
@@ -311,6 +338,27 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         if p is not None:
             mapped.append((s.name, p))
 
+    def learn_to(sessions, p: Path) -> None:
+        """The dynamic grid learned (``learn_method``) on ``sessions``, written to ``p``: on the day's grid,
+        the prior for unobserved cells from the empty-place map (else the MCL-S map)."""
+        from dyngrid.grid.traversal import GridGeometry
+        from dyngrid.hmm.dynamic_grid import from_learn_result
+        from dyngrid.hmm.learn import LearnOptions, learn_rates
+        from dyngrid.hmm.observations import collect_observations
+        from dyngrid.io.mapserver import load_map
+
+        base = load_map(static_map) if static_map is not None else load_map(mcl_s)
+        geom = GridGeometry.of(load_map(mcl_s))
+        if GridGeometry.of(base) != geom:  # the prior must lie on the learning grid
+            base = load_map(mcl_s)
+        opt = LearnOptions(method=learn_method)
+        obs = collect_observations([log_of(o) for o in sessions], geom, poses="auto")
+        result = learn_rates(obs, opt, prior_occupancy=base.prob)
+        dg = from_learn_result(result, geom, opt, origin=base.origin)
+        tmp = p.with_name(p.stem + ".tmp.npz")
+        dg.save(tmp)
+        os.replace(tmp, p)
+
     # ---------------------------------------------------------------- leave-one-out dynamic grids
     dynamic = []
     if "dynamic" in need:
@@ -320,27 +368,10 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         if "dynamic" in need and s.name in wanted and not rec.has(f"dynamic/{s.name}", p):
             import time
 
-            from dyngrid.grid.traversal import GridGeometry
-            from dyngrid.hmm.dynamic_grid import from_learn_result
-            from dyngrid.hmm.learn import LearnOptions, learn_rates
-            from dyngrid.hmm.observations import collect_observations
-            from dyngrid.io.mapserver import load_map
-
             tic = time.perf_counter()
-            base = load_map(static_map) if static_map is not None else load_map(mcl_s)
-            geom = GridGeometry.of(load_map(mcl_s))
-            if GridGeometry.of(base) != geom:  # the prior must lie on the learning grid
-                base = load_map(mcl_s)
-            others = [log_of(o) for o in day if o.name != s.name]
-            opt = LearnOptions(method=learn_method)
-            obs = collect_observations(others, geom, poses="auto")
-            result = learn_rates(obs, opt, prior_occupancy=base.prob)
-            dg = from_learn_result(result, geom, opt, origin=base.origin)
-            tmp = p.with_name(p.stem + ".tmp.npz")
-            dg.save(tmp)
-            os.replace(tmp, p)
-            rec.add(f"dynamic/{s.name}", p, learned_on=[o.name for o in day if o.name != s.name],
-                    method=learn_method)
+            others = [o for o in day if o.name != s.name]
+            learn_to(others, p)
+            rec.add(f"dynamic/{s.name}", p, learned_on=[o.name for o in others], method=learn_method)
             say(f"dynamic grid without {s.name}: learned ({learn_method}) on {len(others)} sessions in "
                 f"{time.perf_counter() - tic:.1f} s -> {p}")
         if rec.has(f"dynamic/{s.name}", p):
@@ -383,5 +414,45 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         if rec.has(f"smoothed/{s.name}", p):
             smoothed.append((s.name, str(p)))
 
+    # ---------------------------------------------------------------- the lifelong setting: earlier sessions
+    earlier_maps, earlier_dynamic = [], []
+    for i, s in enumerate(day):
+        before = day[:i]
+        if not before:
+            continue
+        pm = cache / "earlier" / f"{s.name}.yaml"
+        pd = cache / "earlier" / f"{s.name}.npz"
+        if "mcl_s_earlier" in need and s.name in wanted and not rec.has(f"earlier_map/{s.name}", pm):
+            from dyngrid.io.carmen import read_scanlog
+            from dyngrid.io.mapserver import save_map
+            from dyngrid.sim.concat import concat_logs
+
+            pm.parent.mkdir(exist_ok=True)
+            joined = cache / "earlier" / f"{s.name}.joined.log"
+            concat_logs([o.log for o in before], joined)
+            log = read_scanlog(joined)
+            save_map(map_of(log), pm, mode="scale")
+            joined.unlink()
+            rec.add(f"earlier_map/{s.name}", pm, sessions=[o.name for o in before], scans=len(log))
+            say(f"map of the {len(before)} sessions before {s.name} as one run ({len(log)} scans) -> {pm}")
+        if rec.has(f"earlier_map/{s.name}", pm):
+            earlier_maps.append((s.name, str(pm)))
+        if "dynamic_earlier" in need and s.name in wanted and not rec.has(f"earlier_dynamic/{s.name}", pd):
+            import time
+
+            tic = time.perf_counter()
+            pd.parent.mkdir(exist_ok=True)
+            learn_to(before, pd)
+            rec.add(f"earlier_dynamic/{s.name}", pd, learned_on=[o.name for o in before], method=learn_method)
+            say(f"dynamic grid of the {len(before)} sessions before {s.name}: learned ({learn_method}) in "
+                f"{time.perf_counter() - tic:.1f} s -> {pd}")
+        if rec.has(f"earlier_dynamic/{s.name}", pd):
+            made = rec.doc["artifacts"][f"earlier_dynamic/{s.name}"].get("method")
+            if "dynamic_earlier" in need and made is not None and made != learn_method:
+                raise OptionError(f"the cached dynamic grid {pd} was learned with {made}, not {learn_method}; "
+                                  "use another --out (or --learn " + made + ")")
+            earlier_dynamic.append((s.name, str(pd)))
+
     return PreparedDay(str(Path(data_dir)), sha, day, static_map, mcl_s, tuple(gt_maps), tuple(dynamic),
-                       float(doc.get("resolution", 0.1)), tuple(mapped), tuple(smoothed))
+                       float(doc.get("resolution", 0.1)), tuple(mapped), tuple(smoothed), tuple(earlier_maps),
+                       tuple(earlier_dynamic))

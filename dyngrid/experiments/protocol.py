@@ -30,6 +30,13 @@ Choices the paper leaves open (stated here, written next to every result in ``co
   them from the grid's smoothed belief at the session's first scan given the other sessions before and
   after it (the information experience maps hold; prepared as ``cache/dynamic/<session>.smoothed.npz``).  ``rbpf_weight``: the paper's thresholded BZ
   (``"bz"``) or one of the alternatives of :class:`dyngrid.rbpf.filter.RBPFConfig`;
+* ``history`` (default ``"all"``, the paper's): which other sessions the methods may draw on.  ``"all"``: the
+  MCL-S map of every session joined (the test session included, as in the paper), the dynamic grid learned
+  on every other session (leave one out), experiences of every other session.  ``"earlier"`` — the lifelong
+  setting, beyond the paper: only the sessions that started before the test session, as a robot running
+  forward in time has them: MCL-S and MCL-TM on the map of the earlier sessions joined, RBPF-HMM on that map
+  with the grid learned on them (``rbpf_prior="learned"`` starts from the grid's belief at the end of its
+  data, moved forward), experiences of the earlier sessions; sessions with no earlier one are not run;
 * ``likelihood_scale`` (default 1, the paper's untempered product over beams): the exponent s of
   :attr:`dyngrid.pf.mcl.MCLConfig.likelihood_scale`, the same for every method;
 * Error² is the squared position error [m²] over the scans after convergence (global) or over the run
@@ -51,6 +58,11 @@ from dyngrid.errors import OptionError
 #: Experiments of Sec. 6 (``all`` on the command line runs them in this order).
 EXPERIMENTS = ("global", "tracking", "rejection", "experience", "memory")
 MODES = ("global", "tracking")
+
+#: ``ExperimentSpec.history``: the other sessions the methods may use (see the module docstring).
+HISTORIES = ("all", "earlier")
+#: RBPF-HMM's initial beliefs (``rbpf_prior``) and the histories they need.
+RBPF_PRIORS = {"stationary": HISTORIES, "map": HISTORIES, "smoothed": ("all",), "learned": ("earlier",)}
 
 #: Methods the harness knows: what each means is in :mod:`dyngrid.experiments.runs`.
 METHODS = ("mcl-gt", "mcl-s", "mcl-tm", "rbpf-hmm", "static-rejection", "static-robust", "experience",
@@ -116,14 +128,18 @@ class ExperimentSpec:
         Mixed into every run seed (:func:`run_seed`).
     learn_method : {"em", "count"}
         Estimator of the leave-one-out dynamic grids.
-    rbpf_prior : {"stationary", "map", "smoothed"}
-        RBPF-HMM's initial shared belief of the dynamic cells (see the module docstring).
+    rbpf_prior : {"stationary", "map", "smoothed", "learned"}
+        RBPF-HMM's initial shared belief of the dynamic cells (see the module docstring; ``"smoothed"`` needs
+        ``history="all"``, ``"learned"`` needs ``history="earlier"``).
     rbpf_dynamic_rule : {"flip", "changed"}
         Which cells RBPF-HMM treats as dynamic (:func:`dyngrid.hmm.dynamic_grid.dynamic_cells`).
     rbpf_weight : {"bz", "exact", "marginal"}
         RBPF-HMM's scan likelihood (:class:`dyngrid.rbpf.filter.RBPFConfig`).
     likelihood_scale : float
         Tempering exponent of every method's scan likelihood (:class:`dyngrid.pf.mcl.MCLConfig`; 1 = none).
+    history : {"all", "earlier"}
+        The other sessions the methods may use: all of them (the paper's) or only the earlier ones (the
+        lifelong setting; see the module docstring).
     """
 
     name: str
@@ -155,6 +171,7 @@ class ExperimentSpec:
     rbpf_weight: str = "bz"
     rbpf_dynamic_rule: str = "flip"
     likelihood_scale: float = 1.0
+    history: str = "all"
     extra: dict = field(default_factory=dict, hash=False, compare=False)
 
     def __post_init__(self):
@@ -184,8 +201,13 @@ class ExperimentSpec:
             raise OptionError("need 0 < occ_thresh < 1, sigma > 0, d_c > 0")
         if self.learn_method not in ("em", "count"):
             raise OptionError(f"learn_method must be em or count, got {self.learn_method!r}")
-        if self.rbpf_prior not in ("stationary", "map", "smoothed"):
-            raise OptionError(f"rbpf_prior must be stationary, map or smoothed, got {self.rbpf_prior!r}")
+        if self.history not in HISTORIES:
+            raise OptionError(f"history must be all or earlier, got {self.history!r}")
+        if self.rbpf_prior not in RBPF_PRIORS:
+            raise OptionError(f"rbpf_prior must be one of {', '.join(RBPF_PRIORS)}, got {self.rbpf_prior!r}")
+        if self.history not in RBPF_PRIORS[self.rbpf_prior]:
+            raise OptionError(f"rbpf_prior {self.rbpf_prior} needs history {RBPF_PRIORS[self.rbpf_prior][0]} "
+                              f"(got history {self.history})")
         if self.rbpf_dynamic_rule not in ("flip", "changed"):
             raise OptionError(f"rbpf_dynamic_rule must be flip or changed, got {self.rbpf_dynamic_rule!r}")
         if self.rbpf_weight not in ("bz", "exact", "marginal"):

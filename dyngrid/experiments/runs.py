@@ -8,6 +8,8 @@ Blake–Zisserman beam model (occupancy threshold 0.6, crossover 1 m), the same 
 ``mcl-s``              registry ``mcl`` on the MCL-S map (all sessions as one run)
 ``mcl-tm``             registry ``mcl-tm`` (temporary maps) on the MCL-S map
 ``rbpf-hmm``           registry ``rbpf-hmm`` with the leave-one-out dynamic grid, initial map the spec's ``rbpf_prior``
+                       (``history="earlier"``: the map and the grid of the earlier sessions only, as for
+                       ``mcl-s``, ``mcl-tm`` and the experiences)
 ``static-rejection``   registry ``static-rejection`` on the empty-place map
 ``static-robust``      registry ``static-robust`` on the empty-place map
 ``experience``         experience maps (Churchill & Newman 2012) as the paper ran them (Sec. 6.4): one
@@ -98,6 +100,8 @@ def make_tasks(spec: ExperimentSpec, day: PreparedDay) -> list[Task]:
     sessions = spec.sessions if spec.sessions is not None else day.session_names
     for s in sessions:
         day.session(s)
+    if spec.history == "earlier":  # the lifelong setting: a session needs an earlier one
+        sessions = [s for s in sessions if day.earlier_sessions(s)]
     out = []
     for run in range(spec.runs):
         for s in sessions:
@@ -220,13 +224,24 @@ def _smoothed(path: str):
     return _cached("smoothed", path, make)
 
 
+def _grid_path(task: Task) -> str:
+    """RBPF-HMM's dynamic grid: learned on the other sessions, or (``history="earlier"``) on the earlier ones."""
+    if task.spec.history == "earlier":
+        return task.day.earlier_grid(task.session)
+    return task.day.dynamic_grid(task.session)
+
+
 def _rbpf_settings(task: Task):
     """RBPF-HMM's ``RBPFConfig`` fields from the spec, and its initial belief and that belief's time (both None
-    unless ``rbpf_prior == "smoothed"``: the belief at the session's first scan, moved forward from then)."""
+    unless ``rbpf_prior`` is ``"smoothed"``: the belief at the session's first scan, or ``"learned"``: the
+    grid's belief at the end of its data; either moved forward from then)."""
     spec = task.spec
-    fields = {"occ_thresh": spec.occ_thresh, "sigma": spec.sigma, "d_c": spec.d_c,
-              "prior": "map" if spec.rbpf_prior == "map" else "stationary", "weight": spec.rbpf_weight,
-              "dynamic_rule": spec.rbpf_dynamic_rule}
+    prior = {"map": "map", "learned": "learned"}.get(spec.rbpf_prior, "stationary")
+    fields = {"occ_thresh": spec.occ_thresh, "sigma": spec.sigma, "d_c": spec.d_c, "prior": prior,
+              "weight": spec.rbpf_weight, "dynamic_rule": spec.rbpf_dynamic_rule}
+    if spec.rbpf_prior == "learned":
+        dg = _dynamic(_grid_path(task))
+        return fields, dg.occupancy, float(dg.last_time)
     if spec.rbpf_prior != "smoothed":
         return fields, None, None
     return (fields, *_smoothed(task.day.smoothed_belief(task.session)))
@@ -390,8 +405,8 @@ def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion,
         if method == "rbpf-hmm":
             sensor = None
             rb, initial, t_initial = _rbpf_settings(task)
-            options = {"dynamic": _dynamic(task.day.dynamic_grid(task.session)),
-                       "dynamic_path": task.day.dynamic_grid(task.session), "rbpf": rb, "initial": initial,
+            options = {"dynamic": _dynamic(_grid_path(task)), "dynamic_path": _grid_path(task), "rbpf": rb,
+                       "initial": initial,
                        "t_initial": t_initial}
         elif method == "mcl-tm":  # its temporary-map sensors get the same BZ parameters as the static one
             sensor = _sensor(map_path, spec, max_range)
@@ -419,12 +434,12 @@ def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion,
     elif method == "rbpf-hmm":
         from dyngrid.rbpf.filter import RBPFHMM, RBPFConfig, SharedBelief
 
-        dg = _dynamic(task.day.dynamic_grid(task.session))
+        dg = _dynamic(_grid_path(task))
         rb_fields, initial, t_initial = _rbpf_settings(task)
         rb = RBPFConfig(**rb_fields)
         # a fresh SharedBelief per run: it remembers the time of its first use (t_ref)
         shared = SharedBelief(gm, dg.entry_rate, dg.exit_rate, dg.stationary, config=rb,
-                              source=task.day.dynamic_grid(task.session), dynamic=rb.dynamic_cells(dg),
+                              source=_grid_path(task), dynamic=rb.dynamic_cells(dg),
                               initial=initial, t_initial=t_initial)
         loc = RBPFHMM(shared, angles, max_range, log.laser.offset, motion, config, rb, rng)
     else:  # pragma: no cover - check_method already refused it
@@ -441,6 +456,8 @@ def _map_of(task: Task, method: str) -> str:
     if method == "mcl-gt":
         return day.gt_map(task.session)
     if method in ("mcl-s", "mcl-tm", "rbpf-hmm"):
+        if task.spec.history == "earlier":
+            return day.earlier_map(task.session)
         if day.mcl_s_map is None:
             raise OptionError(f"{method} needs the MCL-S map; prepare the day with it")
         return day.mcl_s_map
@@ -483,7 +500,10 @@ def run_one(task: Task) -> dict:
     if task.method in ("experience", "experience-gt"):
         from dyngrid.baselines.experience import ExperienceLocalizer
 
-        others = [s for s in task.day.session_names if s != task.session]
+        if spec.history == "earlier":
+            others = list(task.day.earlier_sessions(task.session))
+        else:
+            others = [s for s in task.day.session_names if s != task.session]
         if not others:
             raise OptionError("experience maps need at least one other session")
         # one MCL per experience (every other session's map), every one with the run's seed

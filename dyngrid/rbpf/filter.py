@@ -35,7 +35,7 @@ from dyngrid.rbpf.localmap import EMPTY
 from dyngrid.motion.odometry import OdometryMotionConfig
 
 WEIGHTS = ("bz", "exact", "marginal")
-PRIORS = ("map", "stationary")
+PRIORS = ("map", "stationary", "learned")
 
 
 @dataclass(frozen=True)
@@ -82,9 +82,11 @@ class RBPFConfig:
         Cap on ``q_e + q_x`` [1/s] (π kept): the localizer models *semi-static* change; cells the learner
         found flipping faster than this (sensor noise on object edges, people walking) would forget the
         prior within a minute.  Default 1/600 s⁻¹ (mixing time ≈ 46 min at ε = 0.01).
-    prior : {"stationary", "map"}
-        Shared belief of the dynamic cells at the start: the learned stationary occupancy π (default), or the
-        prior map m0 (the paper: the MCL-S map).  On the simulated day the MCL-S map, a log-odds map of all
+    prior : {"stationary", "map", "learned"}
+        Shared belief of the dynamic cells at the start: the learned stationary occupancy π (default), the
+        prior map m0 (the paper: the MCL-S map), or ``"learned"``: the dynamic grid's own belief at the end of
+        its data (``occupancy`` at ``last_time``) moved forward in closed form — the lifelong case, a grid learned
+        on the earlier sessions of the place (the registry passes it as ``SharedBelief(initial=, t_initial=)``).  On the simulated day the MCL-S map, a log-odds map of all
         sessions as one run, shows a car in 34 of the 72 spots (66 are taken at noon), where π shows the
         spots as usually taken; tracking failures at 10 am and 2 pm: 4 of 15 runs each with m0,
         1 of 15 with π (experiments/README.md).
@@ -224,6 +226,9 @@ class SharedBelief:
         self.shape_arr = np.array(self.shape, dtype=np.int64)
         self.pi = np.ascontiguousarray(pi.ravel()[self.cell_index])
         self.rate = np.ascontiguousarray(rate.ravel()[self.cell_index])
+        if config.prior == "learned" and initial is None:
+            raise OptionError("prior 'learned' needs the dynamic grid's end-of-data belief: "
+                              "SharedBelief(initial=grid.occupancy, t_initial=grid.last_time)")
         if initial is not None:
             b = np.asarray(initial, dtype=np.float64)
             if b.shape != prior_map.shape:

@@ -6,7 +6,8 @@ Registered into :mod:`dyngrid.pf.methods` (same factory signature as ``mcl``).  
     ``dynamic``: a :class:`~dyngrid.hmm.dynamic_grid.DynamicGrid` or the path of its ``.npz`` (required; its
     grid must be the map's), ``rbpf``: :class:`~dyngrid.rbpf.filter.RBPFConfig` fields, ``sensor``: ``sigma_hit``
     and ``d_c`` of the Blake–Zisserman function, ``initial`` / ``t_initial``: the dynamic cells' belief (H, W)
-    at a time [s] (:class:`~dyngrid.rbpf.filter.SharedBelief`).  The map is the prior m0 (the paper: the
+    at a time [s] (:class:`~dyngrid.rbpf.filter.SharedBelief`; with ``rbpf={"prior": "learned"}`` and no
+    ``initial``, the grid's ``occupancy`` at its ``last_time``).  The map is the prior m0 (the paper: the
     MCL-S map).
 ``mcl-tm``
     ``tm``: :class:`~dyngrid.baselines.temporary.TemporaryMapConfig` fields, ``sensor`` as for ``mcl``.
@@ -57,9 +58,11 @@ def _rbpf_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, o
     if "d_c" in s:
         rb.setdefault("d_c", s["d_c"])
     cfg = RBPFConfig(**rb)
+    initial, t_initial = options.get("initial"), options.get("t_initial")
+    if cfg.prior == "learned" and initial is None:  # the grid's belief at the end of its data, moved forward
+        initial, t_initial = dg.occupancy, float(dg.last_time)
     shared = SharedBelief(gridmap, dg.entry_rate, dg.exit_rate, dg.stationary, config=cfg, source=source,
-                          dynamic=cfg.dynamic_cells(dg), initial=options.get("initial"),
-                          t_initial=options.get("t_initial"))
+                          dynamic=cfg.dynamic_cells(dg), initial=initial, t_initial=t_initial)
     max_range = float(s.get("max_range", laser.max_range))
     return RBPFHMM(shared, angles, max_range, laser.offset, motion=motion, config=config, rbpf=cfg, rng=rng)
 
