@@ -81,31 +81,27 @@ class PreparedDay:
     def session_names(self) -> tuple:
         return tuple(s.name for s in self.sessions)
 
-    def gt_map(self, name: str) -> str:
-        for k, v in self.gt_maps:
+    @staticmethod
+    def _lookup(pairs, name: str, missing: str) -> str:
+        for k, v in pairs:
             if k == name:
                 return v
-        raise OptionError(f"no ground-truth map of session {name!r} was prepared")
+        raise OptionError(missing)
+
+    def gt_map(self, name: str) -> str:
+        return self._lookup(self.gt_maps, name, f"no ground-truth map of session {name!r} was prepared")
 
     def mapped_map(self, name: str) -> str:
-        for k, v in self.mapped_maps:
-            if k == name:
-                return v
-        raise OptionError(f"no map of session {name!r} mapped from its log was prepared "
-                          "(prepare with need={'mapped'})")
+        return self._lookup(self.mapped_maps, name, f"no map of session {name!r} mapped from its log was "
+                            "prepared (prepare with need={'mapped'})")
 
     def dynamic_grid(self, name: str) -> str:
-        for k, v in self.dynamic:
-            if k == name:
-                return v
-        raise OptionError(f"no leave-one-out dynamic grid of session {name!r} was prepared "
-                          "(prepare with need={'dynamic'})")
+        return self._lookup(self.dynamic, name, f"no leave-one-out dynamic grid of session {name!r} was prepared "
+                            "(prepare with need={'dynamic'})")
 
     def smoothed_belief(self, name: str) -> str:
-        for k, v in self.smoothed:
-            if k == name:
-                return v
-        raise OptionError(f"no smoothed belief of session {name!r} was prepared (prepare with need={{'smoothed'}})")
+        return self._lookup(self.smoothed, name, f"no smoothed belief of session {name!r} was prepared (prepare "
+                            "with need={'smoothed'})")
 
     def earlier_sessions(self, name: str) -> tuple:
         """The sessions listed before ``name`` in the manifest (the day's order: the earlier ones)."""
@@ -114,18 +110,12 @@ class PreparedDay:
         return names[:names.index(name)]
 
     def earlier_map(self, name: str) -> str:
-        for k, v in self.earlier_maps:
-            if k == name:
-                return v
-        raise OptionError(f"no map of the sessions before {name!r} was prepared (history earlier; the first "
-                          "session has none)")
+        return self._lookup(self.earlier_maps, name, f"no map of the sessions before {name!r} was prepared "
+                            "(history earlier; the first session has none)")
 
     def earlier_grid(self, name: str) -> str:
-        for k, v in self.earlier_dynamic:
-            if k == name:
-                return v
-        raise OptionError(f"no dynamic grid of the sessions before {name!r} was prepared (history earlier; the "
-                          "first session has none)")
+        return self._lookup(self.earlier_dynamic, name, f"no dynamic grid of the sessions before {name!r} was "
+                            "prepared (history earlier; the first session has none)")
 
     def to_dict(self) -> dict:
         return {"data_dir": self.data_dir, "manifest_sha256": self.manifest_sha256,
@@ -294,21 +284,32 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         return build_occupancy_map(log, poses="true_pose" if log.true_pose is not None else "pose",
                                    options=_mapping_options(res, log.laser.max_range), geometry=geom)
 
+    def joined_map(sessions, joined: Path, path: Path) -> int:
+        """``sessions`` joined into one run (the log ``joined``) and mapped like MCL-S to ``path``; the scans."""
+        from dyngrid.io.carmen import read_scanlog
+        from dyngrid.io.mapserver import save_map
+        from dyngrid.sim.concat import concat_logs
+
+        concat_logs([o.log for o in sessions], joined)
+        log = read_scanlog(joined)
+        save_map(map_of(log), path, mode="scale")
+        return len(log)
+
+    def learned_with(key: str, p: Path, wanted_here: bool) -> None:
+        """Refuse a cached grid learned with another estimator than the one asked for."""
+        made = rec.doc["artifacts"][key].get("method")
+        if wanted_here and made is not None and made != learn_method:
+            raise OptionError(f"the cached dynamic grid {p} was learned with {made}, not {learn_method}; "
+                              "use another --out (or --learn " + made + ")")
+
     # ---------------------------------------------------------------- MCL-S: all sessions as one run
     mcl_s = None
     mcl_s_path = cache / "mcl_s.yaml"
     if need & {"mcl_s", "dynamic", "mcl_s_earlier", "dynamic_earlier"}:
         if not rec.has("mcl_s", mcl_s_path):
-            from dyngrid.io.carmen import read_scanlog
-            from dyngrid.io.mapserver import save_map
-            from dyngrid.sim.concat import concat_logs
-
-            joined = cache / "all_sessions.log"
-            concat_logs([s.log for s in day], joined)
-            log = read_scanlog(joined)
-            save_map(map_of(log), mcl_s_path, mode="scale")
-            rec.add("mcl_s", mcl_s_path, sessions=names, scans=len(log))
-            say(f"MCL-S map: {len(day)} sessions as one run ({len(log)} scans) -> {mcl_s_path}")
+            n = joined_map(day, cache / "all_sessions.log", mcl_s_path)
+            rec.add("mcl_s", mcl_s_path, sessions=names, scans=n)
+            say(f"MCL-S map: {len(day)} sessions as one run ({n} scans) -> {mcl_s_path}")
         mcl_s = str(mcl_s_path)
 
     def mapped_from_log(kind: str, s: DaySession, what: str) -> str | None:
@@ -375,10 +376,7 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
             say(f"dynamic grid without {s.name}: learned ({learn_method}) on {len(others)} sessions in "
                 f"{time.perf_counter() - tic:.1f} s -> {p}")
         if rec.has(f"dynamic/{s.name}", p):
-            made = rec.doc["artifacts"][f"dynamic/{s.name}"].get("method")
-            if "dynamic" in need and made is not None and made != learn_method:
-                raise OptionError(f"the cached dynamic grid {p} was learned with {made}, not {learn_method}; "
-                                  "use another --out (or --learn " + made + ")")
+            learned_with(f"dynamic/{s.name}", p, "dynamic" in need)
             dynamic.append((s.name, str(p)))
 
     # ---------------------------------------------------------------- smoothed beliefs at session starts
@@ -423,18 +421,12 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         pm = cache / "earlier" / f"{s.name}.yaml"
         pd = cache / "earlier" / f"{s.name}.npz"
         if "mcl_s_earlier" in need and s.name in wanted and not rec.has(f"earlier_map/{s.name}", pm):
-            from dyngrid.io.carmen import read_scanlog
-            from dyngrid.io.mapserver import save_map
-            from dyngrid.sim.concat import concat_logs
-
             pm.parent.mkdir(exist_ok=True)
             joined = cache / "earlier" / f"{s.name}.joined.log"
-            concat_logs([o.log for o in before], joined)
-            log = read_scanlog(joined)
-            save_map(map_of(log), pm, mode="scale")
+            n = joined_map(before, joined, pm)
             joined.unlink()
-            rec.add(f"earlier_map/{s.name}", pm, sessions=[o.name for o in before], scans=len(log))
-            say(f"map of the {len(before)} sessions before {s.name} as one run ({len(log)} scans) -> {pm}")
+            rec.add(f"earlier_map/{s.name}", pm, sessions=[o.name for o in before], scans=n)
+            say(f"map of the {len(before)} sessions before {s.name} as one run ({n} scans) -> {pm}")
         if rec.has(f"earlier_map/{s.name}", pm):
             earlier_maps.append((s.name, str(pm)))
         if "dynamic_earlier" in need and s.name in wanted and not rec.has(f"earlier_dynamic/{s.name}", pd):
@@ -447,10 +439,7 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
             say(f"dynamic grid of the {len(before)} sessions before {s.name}: learned ({learn_method}) in "
                 f"{time.perf_counter() - tic:.1f} s -> {pd}")
         if rec.has(f"earlier_dynamic/{s.name}", pd):
-            made = rec.doc["artifacts"][f"earlier_dynamic/{s.name}"].get("method")
-            if "dynamic_earlier" in need and made is not None and made != learn_method:
-                raise OptionError(f"the cached dynamic grid {pd} was learned with {made}, not {learn_method}; "
-                                  "use another --out (or --learn " + made + ")")
+            learned_with(f"earlier_dynamic/{s.name}", pd, "dynamic_earlier" in need)
             earlier_dynamic.append((s.name, str(pd)))
 
     return PreparedDay(str(Path(data_dir)), sha, day, static_map, mcl_s, tuple(gt_maps), tuple(dynamic),
