@@ -68,6 +68,25 @@ def test_rbpf_hmm_tracks_and_writes_its_map(files, weight, prior):
     assert (files / f"cur_{weight}.png").exists()
 
 
+def test_learned_prior_notes_a_grid_learned_after_the_log(files, capsys):
+    """``--prior learned`` on a grid whose data end after the log starts (today's log among the learning data)
+    runs, but says so in one line; STATS.json records the gap (negative here)."""
+    from dyngrid.hmm.dynamic_grid import load_dynamic
+
+    dg = load_dynamic(files / "dyn.npz")
+    dg.last_time = 1e10
+    dg.save(files / "late.npz")
+    rc, _, stats = _run(files, "--method", "rbpf-hmm", "--dynamic", str(files / "late.npz"), "--prior", "learned",
+                        name="late")
+    err = capsys.readouterr().err
+    assert rc == 0 and "before the end of the grid's learning data" in err
+    assert json.loads(stats.read_text())["config"]["rbpf"]["start_after_grid_s"] < 0
+    rc, _, stats = _run(files, "--method", "rbpf-hmm", "--dynamic", str(files / "dyn.npz"), "--prior", "learned",
+                        name="early")
+    assert rc == 0 and "learning data" not in capsys.readouterr().err
+    assert json.loads(stats.read_text())["config"]["rbpf"]["start_after_grid_s"] >= 0
+
+
 def test_mcl_tm_and_experience(files):
     rc, _, stats = _run(files, "--method", "mcl-tm", name="tm")
     assert rc == 0 and json.loads(stats.read_text())["success"]

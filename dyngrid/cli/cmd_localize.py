@@ -113,6 +113,7 @@ def add_parser(subparsers) -> None:
 
 def run(args) -> int:
     import json
+    import sys
     from pathlib import Path
 
     import numpy as np
@@ -183,6 +184,10 @@ def run(args) -> int:
     rng = np.random.default_rng(args.seed)
     loc = factory(gridmap, log.laser, angles=log.laser.angles[idx], config=config, motion=motion, rng=rng,
                   options=options)
+    if args.method == "rbpf-hmm" and args.prior == "learned" and float(log.timestamps[start]) < loc.shared.t_ref:
+        print(f"dyngrid: note: the log starts {loc.shared.t_ref - float(log.timestamps[start]):.0f} s before the end "
+              "of the grid's learning data; --prior learned starts from that end-of-data belief as it is (learn "
+              "the grid on earlier logs only)", file=sys.stderr)
     res = run_localizer(loc, log, mode=args.mode, init_pose=init, reference=reference, start=start,
                         stop=args.stop, beam_index=idx, progress=args.progress)
 
@@ -207,6 +212,9 @@ def run(args) -> int:
         stats.update(loc.local_map_stats())
     if args.method == "rbpf-hmm":
         stats["config"]["rbpf"] = dict(options["rbpf"], dynamic=str(args.dynamic))
+        if args.prior == "learned":
+            gap = float(log.timestamps[start]) - float(loc.shared.t_ref)
+            stats["config"]["rbpf"]["start_after_grid_s"] = gap
     if args.method == "experience" and reference is not None:
         ok = loc.successes(reference[res.scan_index])
         stats["experiences"] = {n: bool(v) for n, v in zip(loc.names, ok)}
