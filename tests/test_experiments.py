@@ -706,6 +706,8 @@ def test_history_earlier_uses_only_the_sessions_before(tiny_day, tmp_path):
     fields, initial, t_init = R._rbpf_settings(t3)
     assert fields["prior"] == "learned" and t_init == got.last_time
     np.testing.assert_array_equal(initial, got.occupancy)
+    with pytest.raises(OptionError, match="no runs: with history earlier"):
+        plan_experiment("tracking", tiny_day, tmp_path, dict(ov, sessions=("s01_0700",)))
     # the options that need the other history are refused
     with pytest.raises(OptionError, match="rbpf_prior smoothed needs history all"):
         resolve_spec("tracking", dict(ov, rbpf_prior="smoothed"))

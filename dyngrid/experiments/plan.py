@@ -96,7 +96,11 @@ def plan_experiment(name: str, data_dir, results_dir, overrides: dict | None = N
     sessions = spec.sessions if not {"experience", "experience-gt"} & set(spec.methods) else None
     day = prepare_day(data_dir, results_dir, need=need, learn_method=spec.learn_method, sessions=sessions,
                       progress=progress)
-    return Plan(spec, day, make_tasks(spec, day), d)
+    tasks = make_tasks(spec, day)
+    if not tasks:  # only with history "earlier": every selected session is the day's first
+        raise OptionError(f"no runs: with history earlier a session needs an earlier one, and "
+                          f"{', '.join(spec.sessions or day.session_names)} has none")
+    return Plan(spec, day, tasks, d)
 
 
 def _check_config(path: Path, spec: ExperimentSpec) -> None:
