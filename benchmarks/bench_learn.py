@@ -12,8 +12,10 @@ shared), and checks the learned map against the simulator's truth from ``manifes
 * spot cells: Pearson correlation between a cell's stationary occupancy and the fraction of the sessions
   its spot was occupied (manifest ``spots.occupied_fraction``), over the observed cells of all spots and over
   the spot cells hit at least once; the same against each cell's own ground-truth fraction (the sessions'
-  ground-truth maps); and per spot (mean over its hit cells).  For scale, the same Pearson computed from the
-  simulator's *truth* (each cell's ground-truth fraction against its spot's fraction): the ceiling of any
+  ground-truth maps); and per spot (mean over its hit cells, and over all its observed cells, beside the
+  same mean of the truth).  Occlusion: of the (spot cell, session) pairs a car covers, the share that has any
+  record and the share that has a hit (a 2D laser sees a parked car's near outline only).  For scale, the
+  same Pearson computed from the simulator's *truth* (each cell's ground-truth fraction against its spot's fraction): the ceiling of any
   per-cell map on this criterion — a car (1.6–2.0 m × 3.6–5.2 m) covers 49–80 % of its 2.5 m × 5 m spot,
   at a different offset each time, and a 2D laser sees only the outline facing it.
 
@@ -61,11 +63,13 @@ def inside_any(points, polygons):
     return m
 
 
-def evaluate(dg, static, manifest, hits_per_session, gt_fraction):
+def evaluate(dg, static, manifest, hits_per_session, gt_fraction, records_per_session=None, gt_per_session=None):
     """The issue's checks on one learned grid; returns a dict of figures.
 
     ``hits_per_session`` (C, S): hit records per cell and session; ``gt_fraction`` (C,): fraction of the
-    sessions each cell is occupied in the simulator's ground-truth maps.
+    sessions each cell is occupied in the simulator's ground-truth maps.  With ``records_per_session`` (C, S)
+    and ``gt_per_session`` (C, S, bool) it also measures occlusion: of the (cell, session) pairs in which a
+    spot cell is covered by a car, the share with any record and the share with a hit.
     """
     from matplotlib.path import Path as MPath
 
@@ -121,6 +125,20 @@ def evaluate(dg, static, manifest, hits_per_session, gt_fraction):
                       for k in range(len(frac))])
     ok = np.isfinite(means)
     out["spot_mean_of_hit_cells_pearson_per_spot"] = float(np.corrcoef(means[ok], frac[ok])[0, 1])
+    # per spot, over all its observed cells: the learned map's mean and the simulator's truth's mean
+    learned = np.array([pi[(spot_id == k) & spot_seen].mean() if ((spot_id == k) & spot_seen).any() else np.nan
+                        for k in range(len(frac))])
+    truth = np.array([gt_fraction[spot_id == k].mean() if (spot_id == k).any() else np.nan
+                      for k in range(len(frac))])
+    ok = np.isfinite(learned) & np.isfinite(truth)
+    out["spot_mean_of_observed_cells_pearson_per_spot"] = float(np.corrcoef(learned[ok], frac[ok])[0, 1])
+    out["truth_spot_mean_pearson_per_spot"] = float(np.corrcoef(truth[ok], frac[ok])[0, 1])
+    if records_per_session is not None and gt_per_session is not None:
+        cover = gt_per_session[spot_id >= 0] & ~static_occ[spot_id >= 0, None]
+        n = int(cover.sum())
+        out["spot_cell_sessions_covered"] = n
+        out["covered_share_with_records"] = float((records_per_session[spot_id >= 0] > 0)[cover].sum() / n)
+        out["covered_share_with_hits"] = float((hits_per_session[spot_id >= 0] > 0)[cover].sum() / n)
     return out
 
 
@@ -164,10 +182,12 @@ def main(argv=None) -> int:
     n_cells = geom.num_cells
     cell_of = np.repeat(np.arange(n_cells), np.diff(obs.cell_offsets))
     sess_of = obs.scan_session[obs.scan]
-    hits_ps = np.zeros((n_cells, len(logs)), dtype=np.int32)
-    np.add.at(hits_ps, (cell_of[obs.hit == 1], sess_of[obs.hit == 1]), 1)
-    del cell_of, sess_of
-    gt = np.mean([load_map(data / s["map"]).occupied_mask().ravel() for s in manifest["sessions"]], axis=0)
+    flat = cell_of * len(logs) + sess_of  # (cell, session) of each record
+    recs_ps = np.bincount(flat, minlength=n_cells * len(logs)).reshape(n_cells, len(logs))
+    hits_ps = np.bincount(flat[obs.hit == 1], minlength=n_cells * len(logs)).reshape(n_cells, len(logs))
+    del cell_of, sess_of, flat
+    gt_ps = np.stack([load_map(data / s["map"]).occupied_mask().ravel() for s in manifest["sessions"]], axis=1)
+    gt = gt_ps.mean(axis=1)
     report.update(data=str(data), sessions=len(logs), scans=int(sum(len(g) for g in logs)),
                   records=obs.num_records, cells=geom.num_cells, resolution=geom.resolution,
                   read_s={"wall": w_read, "cpu": c_read}, trace_s={"wall": w_tr, "cpu": c_tr})
@@ -188,7 +208,7 @@ def main(argv=None) -> int:
                 from dyngrid.hmm.plot import show_dynamic
 
                 show_dynamic(p, args.png, title=f"parking-lot day, 12 sessions, EM ({geom.resolution:g} m)")
-        entry.update(evaluate(dg, static, manifest, hits_ps, gt))
+        entry.update(evaluate(dg, static, manifest, hits_ps, gt, recs_ps, gt_ps))
         report[method] = entry
     report["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     report["machine"]["load_avg_end"] = os.getloadavg()
@@ -211,6 +231,10 @@ def main(argv=None) -> int:
         print(f"         ceiling (the simulator's per-cell truth vs spot fraction): observed spot cells "
               f"{e['truth_pearson_observed_spot_cells_vs_spot_fraction']:.3f}, ever-occupied spot cells "
               f"{e['truth_pearson_ever_occupied_spot_cells_vs_spot_fraction']:.3f}")
+        print(f"         per spot (mean over its observed cells): learned {e['spot_mean_of_observed_cells_pearson_per_spot']:.3f}, "
+              f"the truth {e['truth_spot_mean_pearson_per_spot']:.3f}; of the {e['spot_cell_sessions_covered']:,} "
+              f"(spot cell, session) pairs a car covers, {e['covered_share_with_records']:.1%} have a record, "
+              f"{e['covered_share_with_hits']:.1%} a hit")
     print(f"  peak RSS {report['peak_rss_mb']:.0f} MB, load average {report['machine']['load_avg_start']} → "
           f"{report['machine']['load_avg_end']}; JSON: {args.json}")
     return 0
