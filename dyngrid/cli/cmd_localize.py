@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from dyngrid.cli.bagopts import add_bag_arguments
+
 HELP = "localize a CARMEN log on a map (RBPF-HMM, MCL and the baselines)"
 
 DESCRIPTION = """\
@@ -47,7 +49,8 @@ def _recovery(text):
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("localize", help=HELP, description=DESCRIPTION,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("log", help="CARMEN log (.log, .gz, .bz2) with odometry and laser scans")
+    p.add_argument("log", help="CARMEN log (.log, .gz, .bz2) or ROS bag (.bag, ROS 2 bag directory, "
+                                  ".db3, .mcap) with odometry and laser scans")
     p.add_argument("--map", required=True, help="ROS map_server YAML")
     p.add_argument("--method", default="mcl",
                    help="mcl, static-rejection, static-robust, rbpf-hmm, mcl-tm or experience (default mcl)")
@@ -108,6 +111,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--lenient", action="store_true", help="skip (and count) malformed log lines")
     p.add_argument("--plot", default=None, metavar="PNG", help="also draw map, estimate and reference")
     p.add_argument("--progress", action="store_true", help="show a progress bar")
+    add_bag_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -119,7 +123,8 @@ def run(args) -> int:
     import numpy as np
 
     from dyngrid.errors import OptionError
-    from dyngrid.io.carmen import read_scanlog
+    from dyngrid.cli.bagopts import bag_topics
+    from dyngrid.io.logs import read_log
     from dyngrid.io.mapserver import load_map
     from dyngrid.io.tum import write_tum
     from dyngrid.motion.odometry import OdometryMotionConfig
@@ -142,7 +147,7 @@ def run(args) -> int:
                        **_recovery(args.recovery))
 
     gridmap = load_map(args.map)
-    log = read_scanlog(args.log, lenient=args.lenient, max_range=args.max_range)
+    log = read_log(args.log, lenient=args.lenient, max_range=args.max_range, topics=bag_topics(args))
     if args.reference is not None:
         reference = load_reference(args.reference, log, lenient=args.lenient)
     elif log.true_pose is not None and np.isfinite(log.true_pose).all(axis=1).any():

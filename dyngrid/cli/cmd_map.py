@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dyngrid.cli.bagopts import add_bag_arguments
+
 
 def add_parser(subparsers):
     p = subparsers.add_parser(
@@ -9,7 +11,7 @@ def add_parser(subparsers):
         description="Log-odds occupancy mapping with known poses (Probabilistic Robotics, Table 9.1) from a "
                     "CARMEN log: a corrected log's poses, or TRUEPOS for simulated logs. Writes ROS "
                     "map_server YAML + PGM.")
-    p.add_argument("log", help="CARMEN log (.log, .gz, .bz2)")
+    p.add_argument("log", help="CARMEN log (.log, .gz, .bz2) or ROS bag (.bag, ROS 2 bag directory, .db3, .mcap)")
     p.add_argument("--out", required=True, help="output map YAML (the PGM is written next to it)")
     p.add_argument("--resolution", type=float, default=0.05, help="cell size [m] (default 0.05)")
     p.add_argument("--poses", choices=("pose", "true", "odom"), default="pose",
@@ -25,6 +27,7 @@ def add_parser(subparsers):
                    help="map_server mode of the written map (default trinary)")
     p.add_argument("--png", default=None, help="also save a picture of the map to this PNG")
     p.add_argument("--lenient", action="store_true", help="skip (and count) malformed log lines")
+    add_bag_arguments(p)
     p.set_defaults(func=run)
     return p
 
@@ -32,12 +35,13 @@ def add_parser(subparsers):
 def run(args) -> int:
     import time
 
-    from dyngrid.io.carmen import read_scanlog
+    from dyngrid.cli.bagopts import bag_topics
+    from dyngrid.io.logs import read_log
     from dyngrid.io.mapserver import save_map
     from dyngrid.mapping.occupancy import MappingOptions, build_occupancy_map
 
     t0 = time.perf_counter()
-    log = read_scanlog(args.log, lenient=args.lenient)
+    log = read_log(args.log, lenient=args.lenient, topics=bag_topics(args))
     t1 = time.perf_counter()
     opt = MappingOptions(resolution=args.resolution, max_range=args.max_range, miss_range=args.miss_range,
                          margin=args.margin)

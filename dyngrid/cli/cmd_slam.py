@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dyngrid.cli.bagopts import add_bag_arguments
+
 
 def add_parser(subparsers):
     p = subparsers.add_parser(
@@ -10,7 +12,7 @@ def add_parser(subparsers):
                     "loop closures verified by single-cluster spectral partitioning, sparse LM back end. "
                     "rbpf: GMapping-style Rao-Blackwellized particle filter with scan-matched proposal. "
                     "Writes the robot pose of every scan as a TUM trajectory.")
-    p.add_argument("log", help="CARMEN log (.log, .gz, .bz2)")
+    p.add_argument("log", help="CARMEN log (.log, .gz, .bz2) or ROS bag (.bag, ROS 2 bag directory, .db3, .mcap)")
     p.add_argument("--method", choices=("graph", "rbpf"), default="graph", help="SLAM method (default graph)")
     p.add_argument("--out", required=True, help="output trajectory (TUM: t x y z qx qy qz qw)")
     p.add_argument("--corrected-log", default=None, help="write the log with the SLAM poses (CARMEN)")
@@ -23,6 +25,7 @@ def add_parser(subparsers):
     p.add_argument("--seed", type=int, default=0, help="rbpf: random seed (default 0)")
     p.add_argument("--no-refine", action="store_true", help="graph: skip the final re-matching on the map")
     p.add_argument("--lenient", action="store_true", help="skip (and count) malformed log lines")
+    add_bag_arguments(p)
     p.set_defaults(func=run)
     return p
 
@@ -36,7 +39,9 @@ def run(args) -> int:
     import numpy as np
 
     from dyngrid.errors import OptionError
-    from dyngrid.io.carmen import read_scanlog, write_scanlog
+    from dyngrid.cli.bagopts import bag_topics
+    from dyngrid.io.carmen import write_scanlog
+    from dyngrid.io.logs import read_log
     from dyngrid.io.tum import write_tum
 
     if args.max_scans is not None and args.max_scans < 2:
@@ -46,7 +51,7 @@ def run(args) -> int:
     if args.map_out and not args.map_out.endswith((".yaml", ".yml")):
         raise OptionError(f"--map-out must name a .yaml file, got {args.map_out}")
     t0 = time.perf_counter()
-    log = read_scanlog(args.log, lenient=args.lenient)
+    log = read_log(args.log, lenient=args.lenient, topics=bag_topics(args))
     if args.max_scans is not None:
         log = log.subset(slice(0, args.max_scans))
     print(f"dyngrid slam: {len(log)} scans, method {args.method}", file=sys.stderr)

@@ -21,6 +21,7 @@ import sys
 COMMANDS = [
     "dyngrid.cli.cmd_demo",
     "dyngrid.cli.cmd_map",
+    "dyngrid.cli.cmd_convert",
     "dyngrid.cli.cmd_localize",
     "dyngrid.cli.cmd_bench",
     "dyngrid.cli.cmd_evaluate",

@@ -512,35 +512,69 @@ class CarmenWriter:
         rs = " ".join(f"{v:.{d}f}" for v in r)
         self._fh.write(f"{kind} {r.size} {rs} {self._pose(pose)} {self._pose(odom)} {self._stamp(t)}\n")
 
+    def robotlaser1(self, ranges, angle_min: float, angle_increment: float, max_range: float, laser_pose,
+                    robot_pose, t: float):
+        """A ROBOTLASER1 record: any field of view, the laser and robot poses explicit, no remissions."""
+        r = np.asarray(ranges, dtype=np.float64)
+        if r.ndim != 1 or not np.all(np.isfinite(r)) or np.any(r < 0):
+            raise ValueError("ranges must be a 1-D array of finite, non-negative numbers")
+        d = self.range_digits
+        rs = " ".join(f"{v:.{d}f}" for v in r)
+        fov = angle_increment * max(r.size - 1, 1)
+        self._fh.write(f"ROBOTLASER1 0 {angle_min!r} {fov!r} {angle_increment!r} {float(max_range)!r} 0.01 0 "
+                       f"{r.size} {rs} 0 {self._pose(laser_pose)} {self._pose(robot_pose)} 0 0 0 0 0 "
+                       f"{self._stamp(t)}\n")
+
     def truepos(self, true_pose, odom, t: float):
         self._fh.write(f"TRUEPOS {self._pose(true_pose)} {self._pose(odom)} {self._stamp(t)}\n")
 
 
-def write_scanlog(path: str | Path, log: ScanLog, *, hostname: str = "dyngrid", odom: bool = True,
-                  truepos: bool = True):
-    """Write a :class:`ScanLog` as FLASER (+ ODOM, + TRUEPOS where known) records.
+def flaser_layout(laser: LaserConfig, tol: float = 1e-6) -> bool:
+    """Whether FLASER can hold this laser: beams over 180° in CARMEN's layout (to ``tol`` rad: a ROS
+    LaserScan stores its angles as float32) and a forward-only offset."""
+    amin, inc = flaser_angles(laser.num_beams)
+    return (abs(laser.angle_min - amin) <= tol and abs(laser.angle_increment - inc) <= tol / laser.num_beams
+            and abs(laser.offset[1]) <= 1e-12 and abs(laser.offset[2]) <= 1e-12)
 
-    The laser pose (robot pose ⊕ laser offset) goes into FLASER ``x y theta`` as CARMEN does, and
-    ``PARAM robot_frontlaser_offset`` / ``robot_front_laser_max`` record the laser geometry.  Only 180° lasers
-    (the FLASER layout) can be written.
+
+def write_scanlog(path: str | Path, log: ScanLog, *, hostname: str = "dyngrid", odom: bool = True,
+                  truepos: bool = True, kind: str = "auto"):
+    """Write a :class:`ScanLog` as FLASER or ROBOTLASER1 (+ ODOM, + TRUEPOS where known) records.
+
+    FLASER (``kind="FLASER"``, and ``"auto"`` when :func:`flaser_layout` allows it): the laser pose (robot pose
+    ⊕ laser offset) goes into ``x y theta`` as CARMEN does, and ``PARAM robot_frontlaser_offset`` /
+    ``robot_front_laser_max`` record the laser geometry.  ROBOTLASER1 (any other laser, e.g. a 270° scanner
+    from a ROS bag): start angle, resolution, maximum range and the laser and robot poses in every record; the
+    robot pose written is ``log.pose``, and since the reader takes ROBOTLASER1's robot pose as the odometry too,
+    a log whose ``pose`` differs from its ``odom`` reads back with ``odom = pose`` (the ODOM records keep the
+    odometry in the file).
     """
+    if kind not in ("auto", "FLASER", "ROBOTLASER1"):
+        raise ValueError(f"kind must be auto, FLASER or ROBOTLASER1, got {kind!r}")
+    if kind == "auto":
+        kind = "FLASER" if flaser_layout(log.laser) else "ROBOTLASER1"
     n = log.num_beams
     amin, inc = flaser_angles(n)
-    if abs(log.laser.angle_min - amin) > 1e-9 or abs(log.laser.angle_increment - inc) > 1e-9:
+    if kind == "FLASER" and not flaser_layout(log.laser):
+        if abs(log.laser.offset[1]) > 1e-12 or abs(log.laser.offset[2]) > 1e-12:
+            raise ValueError("FLASER supports only a forward laser offset (y = theta = 0)")
         raise ValueError(f"FLASER needs beams spread over 180° ({n} beams: angle_min {amin}, increment {inc})")
-    if abs(log.laser.offset[1]) > 1e-12 or abs(log.laser.offset[2]) > 1e-12:
-        raise ValueError("FLASER supports only a forward laser offset (y = theta = 0)")
     laser_pose = log.laser_poses("pose")
     t0 = float(log.logger_timestamps[0]) if log.logger_timestamps is not None else None
     t0 = float(log.timestamps[0]) - (t0 if t0 is not None else 0.0)
     with CarmenWriter(path, hostname=hostname, t0=t0) as w:
         w.header()
-        w.param("robot_frontlaser_offset", repr(float(log.laser.offset[0])))
-        w.param("robot_front_laser_max", repr(float(log.laser.max_range)))
+        if kind == "FLASER":
+            w.param("robot_frontlaser_offset", repr(float(log.laser.offset[0])))
+            w.param("robot_front_laser_max", repr(float(log.laser.max_range)))
         for i in range(len(log)):
             t = float(log.timestamps[i])
             if odom:
                 w.odom(log.odom[i], 0.0, 0.0, t)
             if truepos and log.true_pose is not None and np.all(np.isfinite(log.true_pose[i])):
                 w.truepos(log.true_pose[i], log.odom[i], t)
-            w.flaser(log.ranges[i], laser_pose[i], log.odom[i], t)
+            if kind == "FLASER":
+                w.flaser(log.ranges[i], laser_pose[i], log.odom[i], t)
+            else:
+                w.robotlaser1(log.ranges[i], log.laser.angle_min, log.laser.angle_increment,
+                              log.laser.max_range, laser_pose[i], log.pose[i], t)

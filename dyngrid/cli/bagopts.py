@@ -1,0 +1,50 @@
+"""The ROS bag options shared by the commands that read one log (``localize``, ``map``, ``slam``, ``convert``).
+
+Imports nothing heavy, so ``--help`` stays instant.
+"""
+
+from __future__ import annotations
+
+OPTIONS = ("scan_topic", "odom_topic", "pose_topic", "truth_topic", "base_frame", "laser_offset")
+
+
+def add_bag_arguments(p) -> None:
+    g = p.add_argument_group(
+        "ROS bag input", "when LOG is a ROS 1 .bag, a ROS 2 bag directory, .db3 or .mcap (REP 117 readings: inf, "
+                         "NaN, <= range_min and >= range_max are no-return beams, as in ROS AMCL)")
+    g.add_argument("--scan-topic", default=None, help="sensor_msgs/LaserScan topic (default: the only one)")
+    g.add_argument("--odom-topic", default=None,
+                   help="nav_msgs/Odometry topic (default: the only one, else the odom -> base transforms of /tf)")
+    g.add_argument("--pose-topic", default=None,
+                   help="corrected robot poses (Odometry, PoseStamped or PoseWithCovarianceStamped), as a "
+                        "SLAM-corrected log holds them (default: the odometry)")
+    g.add_argument("--truth-topic", default=None, help="ground-truth poses (as CARMEN TRUEPOS)")
+    g.add_argument("--base-frame", default=None,
+                   help="robot frame (default: the odometry's child_frame_id, or base_link)")
+    g.add_argument("--laser-offset", default=None, metavar="X,Y,THETA",
+                   help="laser pose in the base frame (default: from /tf_static)")
+
+
+def bag_topics(args):
+    """The :class:`~dyngrid.io.rosbag.BagTopics` of ``args`` (None when no bag option is given); bag options
+    on a CARMEN log are an :class:`~dyngrid.errors.OptionError`."""
+    from dyngrid.errors import OptionError
+    from dyngrid.io.rosbag import BagTopics, is_rosbag
+
+    given = {k: getattr(args, k, None) for k in OPTIONS if getattr(args, k, None) is not None}
+    if not given:
+        return None
+    if not is_rosbag(args.log):
+        flags = ", ".join("--" + k.replace("_", "-") for k in given)
+        raise OptionError(f"{flags} apply to ROS bags only; {args.log} is read as a CARMEN log")
+    offset = None
+    if "laser_offset" in given:
+        parts = given["laser_offset"].replace(" ", "").split(",")
+        try:
+            offset = tuple(float(v) for v in parts)
+        except ValueError:
+            offset = ()
+        if len(offset) != 3 or not all(abs(v) < float("inf") for v in offset):
+            raise OptionError(f"--laser-offset must be 3 comma-separated finite numbers, got {given['laser_offset']!r}")
+    return BagTopics(scan=given.get("scan_topic"), odom=given.get("odom_topic"), pose=given.get("pose_topic"),
+                     truth=given.get("truth_topic"), base_frame=given.get("base_frame"), laser_offset=offset)
