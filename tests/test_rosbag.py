@@ -287,9 +287,52 @@ def test_cli_bag_errors_are_one_line(sim_bag, tmp_path, capsys):
         (["localize", str(d / "run.bag"), "--scan-topic", "/front", *base], "no topic /front in the bag"),
         (["map", str(d / "run.bag"), "--out", str(tmp_path / "m.yaml"), "--laser-offset", "1,2"],
          "--laser-offset must be 3 comma-separated finite numbers"),
-        (["convert", str(tmp_path / "run.log"), "--out", str(tmp_path / "y.log")], "is not a ROS bag"),
+        (["convert", str(tmp_path / "run.log"), "--out", str(tmp_path / "y.log")], "--out must end in .bag"),
+        (["convert", str(tmp_path / "run.log"), "--out", str(d / "run.bag")], "exists; the bag writers do not"),
+        (["convert", str(d / "run.bag"), "--out", str(tmp_path / "z.log"), "--ros2"], "--ros2 applies to writing"),
     ]
     for argv, needle in cases:
         assert main(argv) == 1
         err = capsys.readouterr().err.strip()
         assert needle in err and err.startswith("dyngrid: error:") and "\n" not in err
+
+
+def test_convert_carmen_to_bag_and_back_keeps_corrected_poses(tmp_path, capsys):
+    gm = naive_pf.world_map()
+    log, truth = naive_pf.simulate(gm, n_steps=20, seed=4)
+    corrected = dataclasses.replace(log, pose=truth + 0.01)  # a "SLAM-corrected" log: pose != odom
+    from dyngrid.io.carmen import write_scanlog
+
+    write_scanlog(tmp_path / "c.log", corrected)
+    for argv, path in ((["--out", str(tmp_path / "c.bag")], tmp_path / "c.bag"),
+                       (["--out", str(tmp_path / "c2"), "--ros2"], tmp_path / "c2")):
+        assert main(["convert", str(tmp_path / "c.log"), *argv]) == 0
+        assert "20 scans on /scan" in capsys.readouterr().err
+        back = read_rosbag(path, BagTopics(pose="/pose", truth="/ground_truth"))
+        carmen = read_scanlog(tmp_path / "c.log")
+        np.testing.assert_allclose(back.pose[:, :2], carmen.pose[:, :2], atol=1e-9)
+        np.testing.assert_allclose(back.odom[:, :2], carmen.odom[:, :2], atol=1e-9)
+        want = np.where(carmen.ranges <= 0.0, carmen.laser.max_range, carmen.ranges)
+        np.testing.assert_allclose(back.ranges, want, rtol=1e-6)
+        assert back.true_pose is not None
+        np.testing.assert_allclose(back.true_pose[:, :2], carmen.true_pose[:, :2], atol=1e-9)
+
+
+@pytest.mark.data
+def test_real_fr079_log_through_a_ros1_bag(shared_data, tmp_path):
+    """fr079 (raw: the laser pose in FLASER x y theta, an offset PARAM): CARMEN → ROS 1 bag → ScanLog keeps
+    every scan, the laser offset, the odometry, the robot poses and the ranges (float32)."""
+    carmen = read_scanlog(shared_data / "fr079" / "fr079.clf.bz2")
+    assert carmen.laser.offset[0] != 0.0
+    write_rosbag(tmp_path / "fr079.bag", carmen)
+    topics = BagTopics(pose="/pose") if not np.array_equal(carmen.pose, carmen.odom) else None
+    back = read_rosbag(tmp_path / "fr079.bag", topics)
+    assert len(back) == len(carmen) and back.skipped == 0
+    np.testing.assert_allclose(back.laser.offset, carmen.laser.offset, atol=1e-9)
+    np.testing.assert_allclose(back.timestamps, carmen.timestamps, atol=1e-6)
+    for a, b in ((back.odom, carmen.odom), (back.pose, carmen.pose)):
+        np.testing.assert_allclose(a[:, :2], b[:, :2], atol=1e-6)
+        assert np.abs(wrap_angle(a[:, 2] - b[:, 2])).max() < 1e-6
+    mx = carmen.laser.max_range  # at or beyond it: no return in both (CARMEN keeps the value, a bag inf)
+    want = np.where((carmen.ranges <= 0.0) | (carmen.ranges >= mx), mx, carmen.ranges)
+    np.testing.assert_allclose(back.ranges, want, rtol=1e-6)

@@ -319,7 +319,8 @@ def _read(reader, path, topics, max_range, odom_max_gap, truth_max_gap) -> ScanL
 
 # --------------------------------------------------------------------------------------------- writer
 def write_rosbag(path: str | Path, log: ScanLog, *, version: int = 1, scan_topic: str = "/scan",
-                 odom_topic: str = "/odom", truth_topic: str = "/ground_truth", base_frame: str = "base_link",
+                 odom_topic: str = "/odom", truth_topic: str = "/ground_truth", pose_topic: str = "/pose",
+                 base_frame: str = "base_link",
                  laser_frame: str = "laser", odom_frame: str = "odom", tf: bool = False) -> None:
     """Write a :class:`ScanLog` as a ROS bag (``version=1``: a ROS 1 ``.bag`` file; ``2``: a ROS 2 sqlite3 bag
     directory), so ROS tools (AMCL, slam_toolbox, rviz) replay dyngrid's simulated sessions.
@@ -327,8 +328,9 @@ def write_rosbag(path: str | Path, log: ScanLog, *, version: int = 1, scan_topic
     ``scan_topic``: ``sensor_msgs/LaserScan`` in ``laser_frame``, no-return readings as ``+inf`` (REP 117);
     ``odom_topic``: ``nav_msgs/Odometry`` ``odom_frame → base_frame`` at every scan (or, with ``tf=True``,
     those transforms on ``/tf`` instead); ``/tf_static``: ``base_frame → laser_frame`` (the laser offset);
-    ``truth_topic``: ``geometry_msgs/PoseStamped`` in ``map`` where the log has true poses.  Bag time is each
-    scan's stamp.
+    ``truth_topic``: ``geometry_msgs/PoseStamped`` in ``map`` where the log has true poses; ``pose_topic``: the
+    log's corrected poses (``PoseStamped`` in ``map``) when they differ from its odometry (a SLAM-corrected
+    log).  Bag time is each scan's stamp.
     """
     from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 
@@ -388,6 +390,8 @@ def write_rosbag(path: str | Path, log: ScanLog, *, version: int = 1, scan_topic
         c_odom = conn("/tf" if tf else odom_topic, "tf2_msgs/msg/TFMessage" if tf else ODOM_TYPE)
         c_static = conn("/tf_static", "tf2_msgs/msg/TFMessage", latching=1)
         c_truth = conn(truth_topic, "geometry_msgs/msg/PoseStamped") if log.true_pose is not None else None
+        corrected = not np.array_equal(log.pose, log.odom)
+        c_pose = conn(pose_topic, "geometry_msgs/msg/PoseStamped") if corrected else None
         t0 = float(log.timestamps[0])
         w.write(c_static, int(round(t0 * 1e9)), ser(T["tf2_msgs/msg/TFMessage"](
             transforms=[transform(t0, base_frame, laser_frame, las.offset)])))
@@ -411,6 +415,9 @@ def write_rosbag(path: str | Path, log: ScanLog, *, version: int = 1, scan_topic
                 angle_max=float(las.angle_min + las.angle_increment * (n - 1)),
                 angle_increment=float(las.angle_increment), time_increment=0.0, scan_time=0.0, range_min=0.0,
                 range_max=float(las.max_range), ranges=r, intensities=np.zeros(0, dtype=np.float32))))
+            if c_pose is not None:
+                w.write(c_pose, ns, ser(T["geometry_msgs/msg/PoseStamped"](header=header(t, "map"),
+                                                                           pose=pose(log.pose[i]))))
             if c_truth is not None and np.all(np.isfinite(log.true_pose[i])):
                 w.write(c_truth, ns, ser(T["geometry_msgs/msg/PoseStamped"](
                     header=header(t, "map"), pose=pose(log.true_pose[i]))))
