@@ -336,3 +336,33 @@ def test_real_fr079_log_through_a_ros1_bag(shared_data, tmp_path):
     mx = carmen.laser.max_range  # at or beyond it: no return in both (CARMEN keeps the value, a bag inf)
     want = np.where((carmen.ranges <= 0.0) | (carmen.ranges >= mx), mx, carmen.ranges)
     np.testing.assert_allclose(back.ranges, want, rtol=1e-6)
+
+
+def test_learn_reads_bags_like_carmen_logs(tmp_path, capsys):
+    """Two sessions (a box present in the second only) as CARMEN logs and as ROS bags learn the same grid."""
+    from dyngrid.hmm.dynamic_grid import DynamicGrid
+    from dyngrid.io.carmen import write_scanlog
+
+    gm = naive_pf.world_map()
+    save_map(gm, tmp_path / "map.yaml")
+    paths = {"log": [], "bag": []}
+    for k, obstacle in enumerate([None, (slice(40, 50), slice(60, 70))]):
+        log, truth = naive_pf.simulate(gm, n_steps=40, seed=10 + k, obstacle=obstacle)
+        log = dataclasses.replace(log, timestamps=log.timestamps + 3600.0 * k, true_pose=truth)
+        write_scanlog(tmp_path / f"s{k}.log", log)
+        write_rosbag(tmp_path / f"s{k}.bag", log)
+        paths["log"].append(str(tmp_path / f"s{k}.log"))
+        paths["bag"].append(str(tmp_path / f"s{k}.bag"))
+    base = ["--map", str(tmp_path / "map.yaml"), "--method", "count"]
+    assert main(["learn", *paths["log"], *base, "--out", str(tmp_path / "a.npz")]) == 0
+    assert main(["learn", *paths["bag"], "--truth-topic", "/ground_truth", *base, "--out", str(tmp_path / "b.npz")]) == 0
+    a, b = DynamicGrid.load(tmp_path / "a.npz"), DynamicGrid.load(tmp_path / "b.npz")
+    # ranges differ only by rounding (CARMEN millimetres, bag float32): a handful of end cells at most
+    assert np.mean(np.abs(a.stationary - b.stationary) > 1e-3) < 0.005
+    # the box that came in the second session is occupied at the end of the data in both
+    na, nb = (int((g.occupancy[40:50, 60:70] > 0.5).sum()) for g in (a, b))
+    assert na >= 10 and abs(na - nb) <= 2, (na, nb)
+    assert (a.occupancy[30:38, 60:70] > 0.5).sum() == 0  # free floor beside it stays free
+    # a bag without corrected poses cannot be learned from: one line
+    assert main(["learn", paths["bag"][0], *base, "--out", str(tmp_path / "c.npz")]) == 1
+    assert "no corrected poses" in capsys.readouterr().err

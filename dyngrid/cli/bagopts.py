@@ -25,18 +25,19 @@ def add_bag_arguments(p) -> None:
                    help="laser pose in the base frame (default: from /tf_static)")
 
 
-def bag_topics(args):
+def bag_topics(args, logs=None):
     """The :class:`~dyngrid.io.rosbag.BagTopics` of ``args`` (None when no bag option is given); bag options
-    on a CARMEN log are an :class:`~dyngrid.errors.OptionError`."""
+    with a CARMEN log among ``logs`` (default ``[args.log]``) are an :class:`~dyngrid.errors.OptionError`."""
     from dyngrid.errors import OptionError
     from dyngrid.io.rosbag import BagTopics, is_rosbag
 
     given = {k: getattr(args, k, None) for k in OPTIONS if getattr(args, k, None) is not None}
     if not given:
         return None
-    if not is_rosbag(args.log):
-        flags = ", ".join("--" + k.replace("_", "-") for k in given)
-        raise OptionError(f"{flags} apply to ROS bags only; {args.log} is read as a CARMEN log")
+    for log in ([args.log] if logs is None else logs):
+        if not is_rosbag(log):
+            flags = ", ".join("--" + k.replace("_", "-") for k in given)
+            raise OptionError(f"{flags} apply to ROS bags only; {log} is read as a CARMEN log")
     offset = None
     if "laser_offset" in given:
         parts = given["laser_offset"].replace(" ", "").split(",")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dyngrid.cli.bagopts import add_bag_arguments
+
 
 def add_parser(subparsers):
     p = subparsers.add_parser(
@@ -11,7 +13,8 @@ def add_parser(subparsers):
                     "continuous time) or by counting state changes between sessions. Writes a .npz "
                     "(see dyngrid.hmm.dynamic_grid).")
     p.add_argument("logs", nargs="+", metavar="LOG",
-                   help="CARMEN logs of the sessions, or a directory with a manifest.json (simulated day)")
+                   help="CARMEN logs or ROS bags of the sessions, or a directory with a manifest.json "
+                        "(simulated day)")
     p.add_argument("--map", required=True, help="static map YAML: gives the grid (and the prior of unseen cells)")
     p.add_argument("--out", required=True, help="output .npz")
     p.add_argument("--method", default="em", choices=("em", "count"), help="estimator (default em)")
@@ -32,6 +35,7 @@ def add_parser(subparsers):
     p.add_argument("--miss-range", type=float, default=0.0,
                    help="metres of misses a no-return beam gives (default 0: dropouts are not free space)")
     p.add_argument("--png", default=None, help="also draw the result (as 'dyngrid show') to this PNG")
+    add_bag_arguments(p)
     p.set_defaults(func=run)
     return p
 
@@ -42,11 +46,12 @@ def _expand_logs(items):
     from pathlib import Path
 
     from dyngrid.errors import InputError
+    from dyngrid.io.rosbag import is_rosbag
 
     out = []
     for it in items:
         p = Path(it)
-        if p.is_dir():
+        if p.is_dir() and not is_rosbag(p):
             man = p / "manifest.json"
             if not man.exists():
                 raise InputError("a directory argument needs a manifest.json (or list the logs)", p)
@@ -88,7 +93,8 @@ def run(args) -> int:
     from dyngrid.hmm.dynamic_grid import from_learn_result
     from dyngrid.hmm.learn import LearnOptions, learn_rates
     from dyngrid.hmm.observations import collect_observations
-    from dyngrid.io.carmen import read_scanlog
+    from dyngrid.cli.bagopts import bag_topics
+    from dyngrid.io.logs import read_log
     from dyngrid.io.mapserver import load_map
 
     opt = LearnOptions(method=args.method, h_o=args.h_o, h_f=args.h_f, prior_rate=args.prior_rate,
@@ -116,7 +122,8 @@ def run(args) -> int:
             raise InputError(f"the map's resolution is {static.resolution:g} m but the sessions' grid ({man}) "
                              f"is {res:g} m; learn on a map of that resolution", args.map, field="resolution")
     t0 = time.perf_counter()
-    logs = [read_scanlog(p) for p in keep]
+    topics = bag_topics(args, keep)
+    logs = [read_log(p, topics=topics) for p in keep]
     t1 = time.perf_counter()
     # every pose must lie on the map: a map of another place or frame would learn garbage
     from dyngrid.hmm.observations import corrected_poses
