@@ -273,6 +273,13 @@ def test_localize_reads_a_bag(sim_bag, tmp_path):
     assert rc == 0
     st = json.loads(stats.read_text())
     assert st["updates"] == len(log) and st["success"] and st["rmse_m"] < 0.2
+    # the same poses as the reference (--reference BAG with the truth topic): the same run
+    stats2 = tmp_path / "b.json"
+    rc = main(["localize", str(d / "run.bag"), "--map", str(d / "map.yaml"), "--truth-topic", "/ground_truth",
+               "--reference", str(d / "run.bag"), "--out", str(tmp_path / "b.tum"), "--stats", str(stats2),
+               "--particles", "200", "--beams", "45", "--alphas", "0.1,0.1,0.1,0.05", "--update-min-d", "0",
+               "--update-min-a", "0", "--seed", "3"])
+    assert rc == 0 and json.loads(stats2.read_text())["rmse_m"] == st["rmse_m"]
 
 
 def test_cli_bag_errors_are_one_line(sim_bag, tmp_path, capsys):
@@ -285,6 +292,8 @@ def test_cli_bag_errors_are_one_line(sim_bag, tmp_path, capsys):
         (["localize", str(tmp_path / "run.log"), "--scan-topic", "/scan", *base],
          "--scan-topic apply to ROS bags only"),
         (["localize", str(d / "run.bag"), "--scan-topic", "/front", *base], "no topic /front in the bag"),
+        (["localize", str(tmp_path / "run.log"), "--reference", str(d / "run.bag"), *base],
+         "a ROS bag as reference needs --truth-topic or --pose-topic"),
         (["map", str(d / "run.bag"), "--out", str(tmp_path / "m.yaml"), "--laser-offset", "1,2"],
          "--laser-offset must be 3 comma-separated finite numbers"),
         (["convert", str(tmp_path / "run.log"), "--out", str(tmp_path / "y.log")], "--out must end in .bag"),

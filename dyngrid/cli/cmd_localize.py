@@ -147,9 +147,10 @@ def run(args) -> int:
                        **_recovery(args.recovery))
 
     gridmap = load_map(args.map)
-    log = read_log(args.log, lenient=args.lenient, max_range=args.max_range, topics=bag_topics(args))
+    topics = bag_topics(args)
+    log = read_log(args.log, lenient=args.lenient, max_range=args.max_range, topics=topics)
     if args.reference is not None:
-        reference = load_reference(args.reference, log, lenient=args.lenient)
+        reference = load_reference(args.reference, log, lenient=args.lenient, topics=topics)
     elif log.true_pose is not None and np.isfinite(log.true_pose).all(axis=1).any():
         reference = log.true_pose
     else:

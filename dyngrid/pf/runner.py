@@ -249,13 +249,28 @@ def _looks_like_tum(path) -> bool:
     return False
 
 
-def load_reference(path, log, tol: float = 0.01, lenient: bool = False) -> np.ndarray:
+def load_reference(path, log, tol: float = 0.01, lenient: bool = False, topics=None) -> np.ndarray:
     """Reference robot pose per scan of ``log`` from ``path`` (NaN rows where none matches).
 
     ``path`` is a TUM file, or a CARMEN log with TRUEPOS lines (their poses, interpolated to its scans), or a
     CARMEN log with corrected poses in its laser messages (e.g. ``intel-corrected.log.gz``, whose timestamps
-    are the raw log's logger timestamps); joined to the scans of ``log`` on timestamps (:func:`match_reference`).
+    are the raw log's logger timestamps), or a ROS bag read with ``topics``
+    (:class:`~dyngrid.io.rosbag.BagTopics`): its truth topic, else its pose topic, at its scans; joined to
+    the scans of ``log`` on timestamps (:func:`match_reference`).
     """
+    from dyngrid.io.rosbag import is_rosbag
+
+    if is_rosbag(path):
+        from dyngrid.errors import InputError
+        from dyngrid.io.rosbag import read_rosbag
+
+        if topics is None or (topics.truth is None and topics.pose is None):
+            raise InputError("a ROS bag as reference needs --truth-topic or --pose-topic (the poses to compare "
+                             "with)", path, field="--reference")
+        ref = read_rosbag(path, topics)
+        poses = ref.true_pose if ref.true_pose is not None else ref.pose
+        have = np.isfinite(poses).all(axis=1)
+        return match_reference(log, ref.timestamps[have], poses[have], tol)
     if _looks_like_tum(path):
         from dyngrid.io.tum import read_tum
 
