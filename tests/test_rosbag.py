@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 
 from dyngrid.cli.main import main
@@ -18,7 +19,7 @@ from dyngrid.geometry import wrap_angle
 from dyngrid.io.carmen import read_scanlog
 from dyngrid.io.logs import read_log
 from dyngrid.io.rosbag import BagTopics, read_rosbag, write_rosbag
-from dyngrid.io.scanlog import LaserConfig
+from dyngrid.io.scanlog import LaserConfig, ScanLog
 from dyngrid.io.mapserver import save_map
 
 import naive_pf
@@ -375,3 +376,30 @@ def test_learn_reads_bags_like_carmen_logs(tmp_path, capsys):
     # a bag without corrected poses cannot be learned from: one line
     assert main(["learn", paths["bag"][0], *base, "--out", str(tmp_path / "c.npz")]) == 1
     assert "no corrected poses" in capsys.readouterr().err
+
+
+
+@settings(max_examples=20, deadline=None)
+@given(n=st.integers(2, 50), beams=st.integers(1, 40), version=st.sampled_from([1, 2]),
+       offset=st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-3.1, 3.1)),
+       amin=st.floats(-3.1, 0.0), fov=st.floats(0.1, 6.2), seed=st.integers(0, 2**16))
+def test_any_scanlog_round_trips_through_a_bag(tmp_path_factory, n, beams, version, offset, amin, fov, seed):
+    rng = np.random.default_rng(seed)
+    inc = fov / max(beams - 1, 1)
+    laser = LaserConfig(num_beams=beams, angle_min=amin, angle_increment=inc, max_range=25.0, offset=offset)
+    t = 1_700_000_000.0 + np.cumsum(rng.uniform(0.01, 2.0, n))
+    odom = np.column_stack([rng.uniform(-50, 50, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
+    ranges = rng.uniform(0.01, 30.0, (n, beams))  # some beyond the maximum: no return
+    log = ScanLog(timestamps=t, ranges=ranges, odom=odom, pose=odom.copy(), laser=laser,
+                  logger_timestamps=t - t[0])
+    path = tmp_path_factory.mktemp("rt") / ("x.bag" if version == 1 else "x")
+    write_rosbag(path, log, version=version)
+    back = read_rosbag(path)
+    assert len(back) == n and back.skipped == 0
+    np.testing.assert_allclose(back.timestamps, t, atol=2e-6)  # nanosecond stamps of a 1.7e9 s clock
+    np.testing.assert_allclose(back.odom[:, :2], odom[:, :2], atol=1e-9)
+    assert np.abs(wrap_angle(back.odom[:, 2] - odom[:, 2])).max() < 1e-9
+    np.testing.assert_allclose(back.laser.offset[:2], offset[:2], atol=1e-9)
+    assert abs(wrap_angle(back.laser.offset[2] - offset[2])) < 1e-9
+    assert back.laser.angle_min == pytest.approx(amin, abs=1e-6)
+    np.testing.assert_allclose(back.ranges, np.where(ranges >= 25.0, 25.0, ranges), rtol=1e-6)
