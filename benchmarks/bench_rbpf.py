@@ -8,7 +8,11 @@ each timed update is the full ``update()`` (motion, weighting, resampling, and f
 
 Writes JSON (``--out``, default ``benchmarks/results/bench_rbpf.json``) and prints medians.
 
-    python benchmarks/bench_rbpf.py [--data DAY_DIR] [--updates 15]
+    python benchmarks/bench_rbpf.py [--data DAY_DIR] [--updates 15] [--weight bz|marginal|exact]
+                                    [--dynamic-rule flip|changed]
+
+``--weight``/``--dynamic-rule`` time the RBPF-HMM options of the experiments' variants (the smoothed-start
+report uses ``--weight marginal --dynamic-rule changed``); the default is the paper's BZ weight.
 """
 
 from __future__ import annotations
@@ -56,6 +60,8 @@ def main(argv=None) -> int:
     ap.add_argument("--dynamic", help="learned dynamic grid .npz (default: synthetic spot rates)")
     ap.add_argument("--session", type=int, default=5, help="session index whose scans are used")
     ap.add_argument("--updates", type=int, default=15, help="timed updates per setting")
+    ap.add_argument("--weight", choices=("bz", "marginal", "exact"), default="bz", help="RBPF-HMM scan likelihood")
+    ap.add_argument("--dynamic-rule", choices=("flip", "changed"), default="flip", help="which cells are dynamic")
     ap.add_argument("--out", default="benchmarks/results/bench_rbpf.json")
     a = ap.parse_args(argv)
 
@@ -89,7 +95,8 @@ def main(argv=None) -> int:
                "map": {"shape": list(prior.shape), "resolution": prior.resolution},
                "dynamic": dyn_src, "beams": int(angles.size), "settings": []}
 
-    rbcfg = RBPFConfig()
+    rbcfg = RBPFConfig(weight=a.weight, dynamic_rule=a.dynamic_rule)
+    results["rbpf"] = {"weight": a.weight, "dynamic_rule": a.dynamic_rule}
     shared = SharedBelief(prior, qe, qx, config=rbcfg)
     results["dynamic_cells"] = shared.num_dynamic
     sensor = BeamModel(BeamModelConfig(), RayCaster(prior, threshold=0.6, max_range=maxr))
