@@ -403,3 +403,25 @@ def test_any_scanlog_round_trips_through_a_bag(tmp_path_factory, n, beams, versi
     assert abs(wrap_angle(back.laser.offset[2] - offset[2])) < 1e-9
     assert back.laser.angle_min == pytest.approx(amin, abs=1e-6)
     np.testing.assert_allclose(back.ranges, np.where(ranges >= 25.0, 25.0, ranges), rtol=1e-6)
+
+
+def test_map_and_slam_read_a_bag(sim_bag, tmp_path):
+    """``dyngrid map`` on the bag (true poses from --truth-topic) gives the map of the CARMEN log; ``dyngrid
+    slam`` runs on the bag and writes one pose per scan."""
+    from dyngrid.io.carmen import write_scanlog
+    from dyngrid.io.mapserver import load_map
+    from dyngrid.io.tum import read_tum
+
+    d, log, truth = sim_bag
+    write_scanlog(tmp_path / "run.log", log)
+    assert main(["map", str(d / "run.bag"), "--truth-topic", "/ground_truth", "--poses", "true", "--resolution",
+                 "0.1", "--out", str(tmp_path / "bag.yaml")]) == 0
+    assert main(["map", str(tmp_path / "run.log"), "--poses", "true", "--resolution", "0.1",
+                 "--out", str(tmp_path / "log.yaml")]) == 0
+    a, b = load_map(tmp_path / "bag.yaml"), load_map(tmp_path / "log.yaml")
+    assert a.shape == b.shape and a.origin == pytest.approx(b.origin)
+    assert np.mean(a.occupied_mask() != b.occupied_mask()) < 0.002  # ranges differ by rounding only
+    assert a.occupied_mask().sum() > 100
+    assert main(["slam", str(d / "run.bag"), "--max-scans", "20", "--out", str(tmp_path / "slam.tum")]) == 0
+    t, p = read_tum(tmp_path / "slam.tum")
+    assert t.size == 20 and np.isfinite(p).all()
