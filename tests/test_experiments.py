@@ -54,6 +54,7 @@ def test_paper_defaults():
     assert (LOOSE.max_error_m, LOOSE.max_error_rad, TIGHT.max_error_m, TIGHT.max_error_rad) == (1.0, 0.5, 0.2, 0.1)
     assert (g.max_det_xy, g.max_var_theta, g.min_travel_m, g.occ_thresh, g.d_c) == (0.5, 0.3, 0.2, 0.6, 1.0)
     assert set(default_spec("tracking").methods) == {"mcl-gt", "rbpf-hmm", "mcl-s", "mcl-tm"}
+    assert set(default_spec("global").methods) == {"mcl-gt", "rbpf-hmm", "mcl-s", "mcl-tm"}
     assert set(default_spec("rejection").methods) == {"static-rejection", "static-robust", "mcl-s", "rbpf-hmm"}
     assert default_spec("memory").modes == ("global", "tracking")
 
@@ -421,11 +422,11 @@ def test_killed_pool_experiment_leaves_no_workers(tiny_day, tmp_path):
 
 
 def test_global_reduced_and_report(tiny_day, tmp_path):
-    ov = dict(SMALL, methods=("mcl-gt", "mcl-s"))
+    ov = dict(SMALL, methods=("mcl-gt", "mcl-s", "mcl-tm"))
     g = plan_experiment("global", tiny_day, tmp_path, ov)
     run_experiment(g, workers=1, progress=False)
     rows = ex.read_rows(g.csv)
-    assert len(rows) == 12 and all(r["mode"] == "global" and r["particles"] == 60 for r in rows)
+    assert len(rows) == 18 and all(r["mode"] == "global" and r["particles"] == 60 for r in rows)
     assert all(r["updates"] == SMALL["global_steps"] for r in rows)
     t = plan_experiment("rejection", tiny_day, tmp_path, dict(SMALL, methods=("static-robust", "mcl-s")))
     run_experiment(t, workers=1, progress=False)
@@ -451,6 +452,9 @@ def test_global_reduced_and_report(tiny_day, tmp_path):
             assert rec["err2"] == ""
     avg = [rec for rec in tab if rec["session"] == "Average" and rec["method"] == "mcl-gt"][0]
     assert float(avg["paper_success"]) == paper.TABLE1["Average"]["mcl-gt"][0]
+    # the paper's one column "MCL-S / MCL-TM" stands beside both
+    tm = [rec for rec in tab if rec["session"] == "Average" and rec["method"] == "mcl-tm"][0]
+    assert float(tm["paper_success"]) == paper.TABLE1["Average"]["mcl-s"][0] == 0.36
     # beside the paper's (relative) rates, ours relative to MCL-GT: average success / MCL-GT's
     s_gt = float(avg["success"])
     s_s = float([rec for rec in tab if rec["session"] == "Average" and rec["method"] == "mcl-s"][0]["success"])

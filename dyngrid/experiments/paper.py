@@ -28,6 +28,11 @@ TABLE1 = {
     "12": {"mcl-gt": (1.00, 0.19, 0.32), "rbpf-hmm": (0.20, 0.16, 0.14), "mcl-s": (0.22, 0.27, 0.38)},
     "Average": {"mcl-gt": (1.00, 0.11, 0.19), "rbpf-hmm": (0.52, 0.11, 0.18), "mcl-s": (0.36, 0.17, 0.22)},
 }
+# The paper's one column "MCL-S / MCL-TM" ("in global localization, MCL-TM relies on MCL-S before convergence,
+# hence we aggregate the two results"): the same published numbers stand beside our MCL-TM rows.
+for _row in TABLE1.values():
+    _row["mcl-tm"] = _row["mcl-s"]
+del _row
 
 #: Table 2: data set -> method -> (failure, Error² [m²], σ²).
 TABLE2 = {

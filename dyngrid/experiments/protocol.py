@@ -235,14 +235,15 @@ class ExperimentSpec:
 def default_spec(name: str) -> ExperimentSpec:
     """The paper's setting of experiment ``name``.
 
-    ``global`` (Table 1, Fig. 7): MCL-GT, RBPF-HMM, MCL-S (the paper merges MCL-TM into MCL-S here: it runs
-    MCL-S until convergence), 10,000 particles.  ``tracking`` (Table 2, Fig. 9): MCL-GT, RBPF-HMM, MCL-S,
+    ``global`` (Table 1, Fig. 7): MCL-GT, RBPF-HMM, MCL-S, MCL-TM, 10,000 particles (the paper shows one
+    column "MCL-S / MCL-TM": MCL-TM runs MCL-S until convergence and starts temporary maps only then; we run
+    and report both, beside that one published column).  ``tracking`` (Table 2, Fig. 9): MCL-GT, RBPF-HMM, MCL-S,
     MCL-TM, 500 particles.  ``rejection`` (Fig. 12): Static + Rejection, Static + Robust, MCL-S, RBPF-HMM in the
     tracking setting.  ``experience`` (Fig. 13): experience maps and RBPF-HMM, the tracking runs.
     ``memory``: RBPF-HMM's local maps in both settings (3 runs per session).
     """
     if name == "global":
-        return ExperimentSpec("global", ("global",), ("mcl-gt", "rbpf-hmm", "mcl-s"))
+        return ExperimentSpec("global", ("global",), ("mcl-gt", "rbpf-hmm", "mcl-s", "mcl-tm"))
     if name == "tracking":
         return ExperimentSpec("tracking", ("tracking",), ("mcl-gt", "rbpf-hmm", "mcl-s", "mcl-tm"))
     if name == "rejection":
