@@ -1,4 +1,4 @@
-"""The ROS bag options shared by the commands that read one log (``localize``, ``map``, ``slam``, ``convert``).
+"""The ROS bag options shared by the commands that read logs (``localize``, ``map``, ``slam``, ``learn``, ``convert``).
 
 Imports nothing heavy, so ``--help`` stays instant.
 """
@@ -25,27 +25,31 @@ def add_bag_arguments(p) -> None:
                    help="laser pose in the base frame (default: from /tf_static)")
 
 
+def given_options(args) -> dict:
+    """The bag options set on the command line (attribute name → value)."""
+    return {k: getattr(args, k) for k in OPTIONS if getattr(args, k, None) is not None}
+
+
+def flags(given) -> str:
+    """``--scan-topic, --laser-offset`` for the attribute names in ``given``."""
+    return ", ".join("--" + k.replace("_", "-") for k in given)
+
+
 def bag_topics(args, logs=None):
     """The :class:`~dyngrid.io.rosbag.BagTopics` of ``args`` (None when no bag option is given); bag options
     with a CARMEN log among ``logs`` (default ``[args.log]``) are an :class:`~dyngrid.errors.OptionError`."""
+    from dyngrid.cli.options import numbers
     from dyngrid.errors import OptionError
     from dyngrid.io.rosbag import BagTopics, is_rosbag
 
-    given = {k: getattr(args, k, None) for k in OPTIONS if getattr(args, k, None) is not None}
+    given = given_options(args)
     if not given:
         return None
     for log in ([args.log] if logs is None else logs):
         if not is_rosbag(log):
-            flags = ", ".join("--" + k.replace("_", "-") for k in given)
-            raise OptionError(f"{flags} apply to ROS bags only; {log} is read as a CARMEN log")
+            raise OptionError(f"{flags(given)} apply to ROS bags only; {log} is read as a CARMEN log")
     offset = None
     if "laser_offset" in given:
-        parts = given["laser_offset"].replace(" ", "").split(",")
-        try:
-            offset = tuple(float(v) for v in parts)
-        except ValueError:
-            offset = ()
-        if len(offset) != 3 or not all(abs(v) < float("inf") for v in offset):
-            raise OptionError(f"--laser-offset must be 3 comma-separated finite numbers, got {given['laser_offset']!r}")
+        offset = tuple(numbers(given["laser_offset"], "--laser-offset"))
     return BagTopics(scan=given.get("scan_topic"), odom=given.get("odom_topic"), pose=given.get("pose_topic"),
                      truth=given.get("truth_topic"), base_frame=given.get("base_frame"), laser_offset=offset)

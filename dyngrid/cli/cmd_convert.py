@@ -59,14 +59,16 @@ def _to_bag(args) -> int:
     import sys
     from pathlib import Path
 
-    from dyngrid.cli.bagopts import OPTIONS
+    import numpy as np
+
+    from dyngrid.cli.bagopts import flags, given_options
     from dyngrid.errors import OptionError
     from dyngrid.io.carmen import read_scanlog
     from dyngrid.io.rosbag import write_rosbag
 
-    given = ["--" + k.replace("_", "-") for k in OPTIONS if getattr(args, k, None) is not None]
+    given = given_options(args)
     if given:
-        raise OptionError(f"{', '.join(given)} apply to reading a ROS bag; {args.log} is read as a CARMEN log")
+        raise OptionError(f"{flags(given)} apply to reading a ROS bag; {args.log} is read as a CARMEN log")
     out = Path(args.out)
     if args.ros2 == (out.suffix.lower() == ".bag"):
         raise OptionError("--out must end in .bag for a ROS 1 bag, or name a directory with --ros2 for ROS 2"
@@ -75,7 +77,7 @@ def _to_bag(args) -> int:
         raise OptionError(f"{out} exists; the bag writers do not overwrite")
     log = read_scanlog(args.log, max_range=args.max_range)
     write_rosbag(out, log, version=2 if args.ros2 else 1)
-    truth = 0 if log.true_pose is None else int((log.true_pose == log.true_pose).all(axis=1).sum())
+    truth = 0 if log.true_pose is None else int(np.isfinite(log.true_pose).all(axis=1).sum())
     print(f"{out}: {len(log)} scans on /scan, /odom, /tf_static, {truth} poses on /ground_truth "
           f"(ROS {2 if args.ros2 else 1})", file=sys.stderr)
     return 0

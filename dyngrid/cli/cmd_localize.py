@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from dyngrid.cli.bagopts import add_bag_arguments
+from dyngrid.cli.options import numbers
 
 HELP = "localize a CARMEN log on a map (RBPF-HMM, MCL and the baselines)"
 
@@ -25,24 +26,11 @@ in LOG serve. Tracking without --init starts at the first scan that has a refere
 """
 
 
-def _triple(text: str, name: str, n: int = 3):
-    from dyngrid.errors import OptionError
-
-    parts = [p for p in text.replace(" ", "").split(",") if p != ""]
-    try:
-        vals = [float(p) for p in parts]
-    except ValueError:
-        raise OptionError(f"{name} must be {n} comma-separated numbers, got {text!r}") from None
-    if len(vals) != n or not all(v == v and abs(v) != float("inf") for v in vals):
-        raise OptionError(f"{name} must be {n} comma-separated finite numbers, got {text!r}")
-    return vals
-
-
 def _recovery(text):
     """``--recovery SLOW,FAST`` as MCLConfig fields (empty when not given)."""
     if text is None:
         return {}
-    slow, fast = _triple(text, "--recovery", 2)
+    slow, fast = numbers(text, "--recovery", 2)
     return {"recovery_alpha_slow": slow, "recovery_alpha_fast": fast}
 
 
@@ -137,9 +125,9 @@ def run(args) -> int:
         raise OptionError(f"--particles must be >= 1, got {args.particles}")
     if args.beams is not None and args.beams < 1:
         raise OptionError(f"--beams must be >= 1, got {args.beams}")
-    init = _triple(args.init, "--init") if args.init is not None else None
-    init_cov = _triple(args.init_cov, "--init-cov")
-    alphas = _triple(args.alphas, "--alphas", 4)
+    init = numbers(args.init, "--init") if args.init is not None else None
+    init_cov = numbers(args.init_cov, "--init-cov")
+    alphas = numbers(args.alphas, "--alphas", 4)
     motion = OdometryMotionConfig(*alphas)
     config = MCLConfig(particles=args.particles, resample_ratio=args.resample_ratio,
                        update_min_d=args.update_min_d, update_min_a=args.update_min_a,
@@ -190,10 +178,13 @@ def run(args) -> int:
     rng = np.random.default_rng(args.seed)
     loc = factory(gridmap, log.laser, angles=log.laser.angles[idx], config=config, motion=motion, rng=rng,
                   options=options)
-    if args.method == "rbpf-hmm" and args.prior == "learned" and float(log.timestamps[start]) < loc.shared.t_ref:
-        print(f"dyngrid: note: the log starts {loc.shared.t_ref - float(log.timestamps[start]):.0f} s before the end "
-              "of the grid's learning data; --prior learned starts from that end-of-data belief as it is (learn "
-              "the grid on earlier logs only)", file=sys.stderr)
+    gap = None  # --prior learned: how long after the grid's learning data the log starts [s]
+    if args.method == "rbpf-hmm" and args.prior == "learned":
+        gap = float(log.timestamps[start]) - float(loc.shared.t_ref)
+        if gap < 0:
+            print(f"dyngrid: note: the log starts {-gap:.0f} s before the end of the grid's learning data; "
+                  "--prior learned starts from that end-of-data belief as it is (learn the grid on earlier logs "
+                  "only)", file=sys.stderr)
     res = run_localizer(loc, log, mode=args.mode, init_pose=init, reference=reference, start=start,
                         stop=args.stop, beam_index=idx, progress=args.progress)
 
@@ -218,8 +209,7 @@ def run(args) -> int:
         stats.update(loc.local_map_stats())
     if args.method == "rbpf-hmm":
         stats["config"]["rbpf"] = dict(options["rbpf"], dynamic=str(args.dynamic))
-        if args.prior == "learned":
-            gap = float(log.timestamps[start]) - float(loc.shared.t_ref)
+        if gap is not None:
             stats["config"]["rbpf"]["start_after_grid_s"] = gap
     if args.method == "experience" and reference is not None:
         ok = loc.successes(reference[res.scan_index])

@@ -504,25 +504,25 @@ class CarmenWriter:
     def odom(self, pose, tv: float, rv: float, t: float, accel: float = 0.0):
         self._fh.write(f"ODOM {self._pose(pose)} {_f(tv)} {_f(rv)} {_f(accel)} {self._stamp(t)}\n")
 
-    def flaser(self, ranges, pose, odom, t: float, kind: str = "FLASER"):
+    def _ranges(self, ranges) -> tuple[int, str]:
+        """Number of readings and their text (``range_digits`` decimals); checks them."""
         r = np.asarray(ranges, dtype=np.float64)
         if r.ndim != 1 or not np.all(np.isfinite(r)) or np.any(r < 0):
             raise ValueError("ranges must be a 1-D array of finite, non-negative numbers")
         d = self.range_digits
-        rs = " ".join(f"{v:.{d}f}" for v in r)
-        self._fh.write(f"{kind} {r.size} {rs} {self._pose(pose)} {self._pose(odom)} {self._stamp(t)}\n")
+        return r.size, " ".join(f"{v:.{d}f}" for v in r)
+
+    def flaser(self, ranges, pose, odom, t: float, kind: str = "FLASER"):
+        n, rs = self._ranges(ranges)
+        self._fh.write(f"{kind} {n} {rs} {self._pose(pose)} {self._pose(odom)} {self._stamp(t)}\n")
 
     def robotlaser1(self, ranges, angle_min: float, angle_increment: float, max_range: float, laser_pose,
                     robot_pose, t: float):
         """A ROBOTLASER1 record: any field of view, the laser and robot poses explicit, no remissions."""
-        r = np.asarray(ranges, dtype=np.float64)
-        if r.ndim != 1 or not np.all(np.isfinite(r)) or np.any(r < 0):
-            raise ValueError("ranges must be a 1-D array of finite, non-negative numbers")
-        d = self.range_digits
-        rs = " ".join(f"{v:.{d}f}" for v in r)
-        fov = angle_increment * max(r.size - 1, 1)
+        n, rs = self._ranges(ranges)
+        fov = angle_increment * max(n - 1, 1)
         self._fh.write(f"ROBOTLASER1 0 {angle_min!r} {fov!r} {angle_increment!r} {float(max_range)!r} 0.01 0 "
-                       f"{r.size} {rs} 0 {self._pose(laser_pose)} {self._pose(robot_pose)} 0 0 0 0 0 "
+                       f"{n} {rs} 0 {self._pose(laser_pose)} {self._pose(robot_pose)} 0 0 0 0 0 "
                        f"{self._stamp(t)}\n")
 
     def truepos(self, true_pose, odom, t: float):
