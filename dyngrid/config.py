@@ -20,6 +20,10 @@ import os
 NJIT = dict(cache=True, nogil=True, fastmath=False)
 NJIT_PARALLEL = dict(cache=True, nogil=True, fastmath=False, parallel=True)
 
+#: RBPF-HMM scan likelihoods (:class:`dyngrid.rbpf.filter.RBPFConfig` ``weight``); here so the CLI and the
+#: experiment protocol name them without importing numba.
+RBPF_WEIGHTS = ("bz", "exact", "marginal", "objects")
+
 #: Absolute tolerance used by tests comparing float64 kernels with their oracles.
 TEST_ATOL = 1e-9
 

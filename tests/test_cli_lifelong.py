@@ -48,18 +48,20 @@ def _run(d, *extra, name="a"):
     return rc, out, stats
 
 
-@pytest.mark.parametrize("weight,prior", [("bz", "stationary"), ("exact", "map"), ("marginal", "stationary"),
-                                          ("bz", "learned")])
-def test_rbpf_hmm_tracks_and_writes_its_map(files, weight, prior):
+@pytest.mark.parametrize("weight,prior,static", [("bz", "stationary", "map"), ("exact", "map", "map"),
+                                                 ("marginal", "stationary", "map"), ("bz", "learned", "map"),
+                                                 ("objects", "stationary", "learned")])
+def test_rbpf_hmm_tracks_and_writes_its_map(files, weight, prior, static):
     """(The planted block is floor with π = 0.5 and no car: the exact hit/miss weight, which scores every
     crossed cell, needs the map prior there.)"""
     rc, out, stats = _run(files, "--method", "rbpf-hmm", "--dynamic", str(files / "dyn.npz"), "--weight", weight,
-                          "--prior", prior,
+                          "--prior", prior, "--static-cells", static,
                           "--map-out", str(files / f"cur_{weight}.yaml"), name=f"rb_{weight}")
     assert rc == 0
     s = json.loads(stats.read_text())
     assert s["success"] and s["rmse_m"] < 0.3
     assert s["config"]["rbpf"]["prior"] == prior and s["config"]["rbpf"]["weight"] == weight
+    assert s["config"]["rbpf"]["static_source"] == static
     for key in ("local_map_cells_mean", "local_map_cells_max", "local_map_bytes_max", "peak_rss_mb"):
         assert key in s
     assert s["local_map_bytes_max"] == 150 * s["local_map_capacity"] * 8

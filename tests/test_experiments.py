@@ -635,6 +635,10 @@ def test_smoothed_prior_is_prepared_and_used(tiny_day, tmp_path):
         default_spec("tracking").with_options(rbpf_prior="later")
     with pytest.raises(OptionError, match="rbpf_dynamic_rule"):
         default_spec("tracking").with_options(rbpf_dynamic_rule="some")
+    with pytest.raises(OptionError, match="rbpf_static"):
+        default_spec("tracking").with_options(rbpf_static="walls")
+    with pytest.raises(OptionError, match="rbpf_weight"):
+        default_spec("tracking").with_options(rbpf_weight="some")
     day = prepare_day(tiny_day, tmp_path, need=("mcl_s", "smoothed"), sessions=["s02_0800"])
     path = day.smoothed_belief("s02_0800")
     with np.load(path) as z:
@@ -653,6 +657,13 @@ def test_smoothed_prior_is_prepared_and_used(tiny_day, tmp_path):
     run_experiment(plan, workers=1, progress=False)
     rows = _rows(plan.csv)
     assert len(rows) == 1 and rows[0]["error_m"] is not None and rows[0]["dynamic_cells"] > 0
+    # the object weight with static cells from the leave-one-out grid: another row, same start
+    ov2 = dict(ov, rbpf_weight="objects", rbpf_static="learned")
+    plan2 = plan_experiment("tracking", tiny_day, tmp_path / "objects", ov2)
+    run_experiment(plan2, workers=1, progress=False, reuse=False)
+    rows2 = _rows(plan2.csv)
+    assert len(rows2) == 1 and rows2[0]["start_scan"] == rows[0]["start_scan"]
+    assert rows2[0]["error_m"] is not None
 
 
 def test_history_earlier_uses_only_the_sessions_before(tiny_day, tmp_path):

@@ -251,9 +251,11 @@ def _certain_filter(n, angles, **kw):
     return f, g
 
 
-def test_marginal_weight_equals_bz_where_beliefs_are_certain():
-    """Beliefs 0 / 1 only: the first return is certain, so the marginal weight is the BZ weight."""
-    f, g = _certain_filter(40, np.linspace(-math.pi / 2, math.pi / 2, 61), weight="marginal")
+@pytest.mark.parametrize("weight", ["marginal", "objects"])
+def test_marginal_weight_equals_bz_where_beliefs_are_certain(weight):
+    """Beliefs 0 / 1 only: the first return is certain, so the marginal weight (cells independent or runs as
+    objects) is the BZ weight."""
+    f, g = _certain_filter(40, np.linspace(-math.pi / 2, math.pi / 2, 61), weight=weight)
     rng = np.random.default_rng(4)
     f.init_gaussian([7.0, 8.0, 0.3], np.diag([4.0, 4.0, 3.0]))
     for i in range(40):
@@ -307,6 +309,106 @@ def test_marginal_weight_equals_enumeration_over_uncertain_cells():
         f.particles[0] = pose
         got = f._weigh(f.laser_poses(), z, f.angles, f.weights)[0]
         assert got == pytest.approx(ref, abs=1e-9), (trial, pose, z)
+
+
+def test_objects_weight_equals_enumeration_over_comonotone_runs():
+    """Dynamic cells: a run of five adjacent cells on the beam (one object) and one cell 0.7 m beyond it.  The
+    "objects" weight is log(E[BZ(z − ẑ)] + ε) with the run's cells occupied where their belief exceeds one
+    uniform u (comonotone) and the lone cell independent: enumerated over the u-intervals × its 2 states, ẑ
+    from the exact grid caster on each materialised map (the oracle).  The independent-cell weight differs."""
+    sigma, d_c = 0.2, 1.0
+    g, _, _ = _world()
+    H, W = g.shape
+    iy = int((8.0 - 2.0) / 0.1)
+    run = [(50, 0.3), (51, 0.5), (52, 0.5), (53, 0.4), (54, 0.2)]  # x = 4.0 … 4.4 m on the row y = 8 m
+    lone = (61, 0.85)
+    dynamic = np.zeros((H, W), bool)
+    prior = np.array(g.prob, np.float32)
+    prior[iy, 20:150] = 0.0  # no static obstacle on the beam's row before max range
+    for ix, _ in run + [lone]:
+        dynamic[iy, ix] = True
+        prior[iy, ix] = 0.0
+    qe = np.where(dynamic, 2e-4, 0.0)
+    qx = np.where(dynamic, 3e-4, 0.0)
+    gm = g.with_prob(prior)
+    out = {}
+    for weight in ("objects", "marginal"):
+        cfg = RBPFConfig(prior="map", prior_clip=0.0, weight=weight, sigma=sigma, d_c=d_c)
+        sh = SharedBelief(gm, qe, qx, config=cfg, dynamic=dynamic)
+        f = RBPFHMM(sh, np.array([0.0]), 12.0, config=MCLConfig(particles=1), rbpf=cfg,
+                    rng=np.random.default_rng(2))
+        f._set_time(100.0)
+        for ix, p in run + [lone]:
+            lm_put(f.maps.keys, f.maps.pq, f.maps.tq, 0, int(np.searchsorted(sh.cell_index, iy * W + ix)), p,
+                   f.step)
+        f._refresh()
+        out[weight] = f
+    f = out["objects"]
+    q = np.array([f.maps.lookup(0, int(np.searchsorted(f.shared.cell_index, iy * W + ix)))[0]
+                  for ix, _ in run + [lone]])  # quantised beliefs
+    q_run, q_lone = q[:-1], q[-1]
+    cuts = np.unique(np.concatenate([[0.0, 1.0], q_run]))
+    static = np.array(gm.prob) > 0.5
+    rng = np.random.default_rng(9)
+    for trial in range(20):
+        pose = np.array([rng.uniform(1.0, 3.5), 8.05 + rng.uniform(-0.03, 0.03), rng.uniform(-0.002, 0.002)])
+        z = np.array([rng.choice([rng.uniform(2.0, 7.0), 12.0])])
+        lik = 0.0
+        for a, b in zip(cuts[:-1], cuts[1:]):  # u in (a, b): run cell j occupied iff q_j > u
+            u = 0.5 * (a + b)
+            for on_lone in (False, True):
+                occ = static.copy()
+                for (ix, _), qj in zip(run, q_run):
+                    occ[iy, ix] = qj > u
+                occ[iy, lone[0]] = on_lone
+                prob = (b - a) * (q_lone if on_lone else 1.0 - q_lone)
+                rc = RayCaster(g.with_prob(occ.astype(np.float32)), threshold=0.5, max_range=12.0,
+                               method="exact")
+                zhat = rc.cast(pose[None], f.angles)[0, 0]
+                lik += prob * math.exp(-((z[0] - zhat) / sigma) ** 2)
+        ref = math.log(lik + math.exp(-(d_c / sigma) ** 2))
+        for w, fw in out.items():
+            fw.particles[0] = pose
+        got = f._weigh(f.laser_poses(), z, f.angles, f.weights)[0]
+        assert got == pytest.approx(ref, abs=1e-9), (trial, pose, z)
+    # a no-return reading: the object model lets the beam through the run with 1 − max q, independent cells
+    # with Π(1 − q) — here 0.5 against 0.168, times 1 − q_lone for both
+    pose = np.array([2.0, 8.05, 0.0])
+    z = np.array([12.0])
+    eps = math.exp(-(d_c / sigma) ** 2)
+    for w, expect in (("objects", (1 - q_run.max()) * (1 - q_lone)), ("marginal", np.prod(1 - q))):
+        fw = out[w]
+        fw.particles[0] = pose
+        got = fw._weigh(fw.laser_poses(), z, fw.angles, fw.weights)[0]
+        assert got == pytest.approx(math.log(expect + eps), abs=1e-9), w
+
+
+def test_static_cells_from_the_learned_grid_where_it_has_observations():
+    """static_source="learned": a prior-map obstacle the grid saw free is not static, a cell the grid saw
+    occupied is, and where the grid has no observations the prior map decides."""
+    from types import SimpleNamespace
+
+    g, qe, qx = _world()
+    H, W = g.shape
+    prior = np.array(g.prob, np.float32)
+    prior[10, 10] = 1.0  # the map's obstacle, free in the grid's data
+    prior[12, 12] = 0.0  # free in the map, occupied in the grid's data
+    prior[14, 14] = 1.0  # the map's obstacle, never observed by the grid
+    stationary = np.zeros((H, W))
+    stationary[12, 12] = 0.95
+    stationary[14, 14] = 0.0
+    obs = np.ones((H, W), np.int64)
+    obs[14, 14] = 0
+    dg = SimpleNamespace(observations=obs, stationary=stationary)
+    gm = g.with_prob(prior)
+    for source, expect in (("map", (True, False, True)), ("learned", (False, True, True))):
+        cfg = RBPFConfig(prior="map", static_source=source)
+        sh = SharedBelief(gm, qe, qx, config=cfg, static_prob=cfg.static_prob(dg))
+        assert (sh.static_occ[10, 10], sh.static_occ[12, 12], sh.static_occ[14, 14]) == expect, source
+    with pytest.raises(OptionError, match="static_source"):
+        RBPFConfig(static_source="walls")
+    with pytest.raises(InputError, match="static occupancy has shape"):
+        SharedBelief(gm, qe, qx, config=RBPFConfig(), static_prob=np.zeros((3, 3)))
 
 
 def _one_particle_with_a_car(**kw):

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from dyngrid.config import RBPF_WEIGHTS
+
 HELP = "run the paper's experiments (global, tracking, rejection, experience, memory) on a day of sessions"
 
 DESCRIPTION = """\
@@ -61,8 +63,11 @@ def add_parser(subparsers) -> None:
     p.add_argument("--rbpf-dynamic", choices=("flip", "changed"), default=None,
                    help="RBPF-HMM's dynamic cells: those that flip back and forth (default) or every cell "
                         "that changed in the data")
-    p.add_argument("--rbpf-weight", choices=("bz", "exact", "marginal"), default=None,
-                   help="RBPF-HMM's scan likelihood (default bz, the paper's)")
+    p.add_argument("--rbpf-static", choices=("map", "learned"), default=None,
+                   help="RBPF-HMM's static obstacles: from the MCL-S map (default, the paper's m0) or from the "
+                        "leave-one-out dynamic grid where it has observations")
+    p.add_argument("--rbpf-weight", choices=RBPF_WEIGHTS, default=None,
+                   help="RBPF-HMM's scan likelihood (default bz, the paper's; see dyngrid localize --help)")
     p.add_argument("--likelihood-scale", type=float, default=None, metavar="S",
                    help="temper every method's scan likelihood to p^S, 0 < S <= 1 (default 1: the paper's)")
     p.add_argument("--learn", choices=("em", "count"), default=None,
@@ -113,6 +118,7 @@ def run(args) -> int:
                  "tracking_steps": args.steps, "global_steps": args.global_steps, "beams": args.beams,
                  "base_seed": args.seed, "learn_method": args.learn, "rbpf_prior": args.rbpf_prior,
                  "rbpf_weight": args.rbpf_weight, "rbpf_dynamic_rule": args.rbpf_dynamic,
+                 "rbpf_static": args.rbpf_static,
                  "likelihood_scale": args.likelihood_scale, "history": args.history}
     # everything is checked (methods available, options valid, config consistent) before any run starts
     plans = [plan_experiment(n, args.data, out, overrides, progress=print) for n in names]

@@ -6,6 +6,7 @@ import argparse
 
 from dyngrid.cli.bagopts import add_bag_arguments
 from dyngrid.cli.options import numbers
+from dyngrid.config import RBPF_WEIGHTS
 
 HELP = "localize a CARMEN log on a map (RBPF-HMM, MCL and the baselines)"
 
@@ -44,9 +45,11 @@ def add_parser(subparsers) -> None:
                    help="mcl, static-rejection, static-robust, rbpf-hmm, mcl-tm or experience (default mcl)")
     p.add_argument("--dynamic", default=None, metavar="DYN.npz",
                    help="rbpf-hmm: the dynamic grid learned with 'dyngrid learn' on MAP's grid")
-    p.add_argument("--weight", choices=("bz", "exact", "marginal"), default="bz",
+    p.add_argument("--weight", choices=RBPF_WEIGHTS, default="bz",
                    help="rbpf-hmm: Blake-Zisserman on ray-cast ranges (default, the paper's), the exact "
-                        "hit/miss marginal likelihood, or Blake-Zisserman marginalised over the cells' beliefs")
+                        "hit/miss marginal likelihood, Blake-Zisserman marginalised over the cells' beliefs "
+                        "(marginal), or that with each run of dynamic cells on a beam one object, there or "
+                        "not (objects)")
     p.add_argument("--prior", choices=("stationary", "map", "learned"), default="stationary",
                    help="rbpf-hmm: initial belief of the dynamic cells: the learned stationary occupancy "
                         "(default), MAP (the paper's m0), or the grid's belief at the end of its data moved "
@@ -54,6 +57,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--dynamic-rule", choices=("flip", "changed"), default="flip",
                    help="rbpf-hmm: dynamic cells are those that flip back and forth (default) or every cell "
                         "that changed in the learning data (also a car that came and stayed)")
+    p.add_argument("--static-cells", choices=("map", "learned"), default="map",
+                   help="rbpf-hmm: static obstacles from MAP (default, the paper's m0) or from the dynamic grid's "
+                        "stationary occupancy where it has observations (MAP only where it has none)")
     p.add_argument("--map-out", default=None, metavar="MAP.yaml",
                    help="rbpf-hmm: write the up-to-date map (YAML + PGM, and a PNG beside it)")
     p.add_argument("--experiences", default=None, metavar="DIR",
@@ -168,7 +174,8 @@ def run(args) -> int:
         if args.dynamic is None:
             raise OptionError("--method rbpf-hmm needs --dynamic DYN.npz (learn one with 'dyngrid learn')")
         options["dynamic"] = args.dynamic
-        options["rbpf"] = {"weight": args.weight, "prior": args.prior, "dynamic_rule": args.dynamic_rule}
+        options["rbpf"] = {"weight": args.weight, "prior": args.prior, "dynamic_rule": args.dynamic_rule,
+                           "static_source": args.static_cells}
     elif args.map_out is not None:
         raise OptionError("--map-out needs --method rbpf-hmm (the only method that updates its map)")
     if args.method == "experience":

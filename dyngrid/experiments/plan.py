@@ -29,7 +29,7 @@ NOT_IN_ROW = ("name", "modes", "methods", "runs", "sessions")
 #: Fields only some methods read (RBPF-HMM's options and the estimator of its dynamic grids; the sessions the
 #: history-using methods draw on): a row of any other method does not depend on them.
 FIELD_METHODS = {"learn_method": ("rbpf-hmm",), "rbpf_prior": ("rbpf-hmm",), "rbpf_weight": ("rbpf-hmm",),
-                 "rbpf_dynamic_rule": ("rbpf-hmm",),
+                 "rbpf_dynamic_rule": ("rbpf-hmm",), "rbpf_static": ("rbpf-hmm",),
                  "history": ("mcl-s", "mcl-tm", "rbpf-hmm", "experience", "experience-gt")}
 
 

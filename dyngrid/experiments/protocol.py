@@ -53,6 +53,7 @@ import hashlib
 import json
 from dataclasses import asdict, dataclass, field, replace
 
+from dyngrid.config import RBPF_WEIGHTS
 from dyngrid.errors import OptionError
 
 #: Experiments of Sec. 6 (``all`` on the command line runs them in this order).
@@ -133,8 +134,11 @@ class ExperimentSpec:
         ``history="all"``, ``"learned"`` needs ``history="earlier"``).
     rbpf_dynamic_rule : {"flip", "changed"}
         Which cells RBPF-HMM treats as dynamic (:func:`dyngrid.hmm.dynamic_grid.dynamic_cells`).
-    rbpf_weight : {"bz", "exact", "marginal"}
+    rbpf_weight : {"bz", "exact", "marginal", "objects"}
         RBPF-HMM's scan likelihood (:class:`dyngrid.rbpf.filter.RBPFConfig`).
+    rbpf_static : {"map", "learned"}
+        Where RBPF-HMM's static obstacles come from: the MCL-S map (the paper's m0) or the leave-one-out grid
+        where it has observations (``RBPFConfig.static_source``).
     likelihood_scale : float
         Tempering exponent of every method's scan likelihood (:class:`dyngrid.pf.mcl.MCLConfig`; 1 = none).
     history : {"all", "earlier"}
@@ -170,6 +174,7 @@ class ExperimentSpec:
     rbpf_prior: str = "stationary"
     rbpf_weight: str = "bz"
     rbpf_dynamic_rule: str = "flip"
+    rbpf_static: str = "map"
     likelihood_scale: float = 1.0
     history: str = "all"
     extra: dict = field(default_factory=dict, hash=False, compare=False)
@@ -210,8 +215,10 @@ class ExperimentSpec:
                               f"(got history {self.history})")
         if self.rbpf_dynamic_rule not in ("flip", "changed"):
             raise OptionError(f"rbpf_dynamic_rule must be flip or changed, got {self.rbpf_dynamic_rule!r}")
-        if self.rbpf_weight not in ("bz", "exact", "marginal"):
-            raise OptionError(f"rbpf_weight must be bz, exact or marginal, got {self.rbpf_weight!r}")
+        if self.rbpf_static not in ("map", "learned"):
+            raise OptionError(f"rbpf_static must be map or learned, got {self.rbpf_static!r}")
+        if self.rbpf_weight not in RBPF_WEIGHTS:
+            raise OptionError(f"rbpf_weight must be one of {', '.join(RBPF_WEIGHTS)}, got {self.rbpf_weight!r}")
         if not (isinstance(self.likelihood_scale, (int, float)) and 0.0 < self.likelihood_scale <= 1.0):
             raise OptionError(f"likelihood_scale must lie in (0, 1], got {self.likelihood_scale!r}")
         if self.sessions is not None and not self.sessions:

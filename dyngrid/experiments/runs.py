@@ -238,7 +238,7 @@ def _rbpf_settings(task: Task):
     spec = task.spec
     prior = {"map": "map", "learned": "learned"}.get(spec.rbpf_prior, "stationary")
     fields = {"occ_thresh": spec.occ_thresh, "sigma": spec.sigma, "d_c": spec.d_c, "prior": prior,
-              "weight": spec.rbpf_weight, "dynamic_rule": spec.rbpf_dynamic_rule}
+              "weight": spec.rbpf_weight, "dynamic_rule": spec.rbpf_dynamic_rule, "static_source": spec.rbpf_static}
     if spec.rbpf_prior == "learned":
         dg = _dynamic(_grid_path(task))
         return fields, dg.occupancy, float(dg.last_time)
@@ -440,7 +440,7 @@ def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion,
         # a fresh SharedBelief per run: it remembers the time of its first use (t_ref)
         shared = SharedBelief(gm, dg.entry_rate, dg.exit_rate, dg.stationary, config=rb,
                               source=_grid_path(task), dynamic=rb.dynamic_cells(dg),
-                              initial=initial, t_initial=t_initial)
+                              initial=initial, t_initial=t_initial, static_prob=rb.static_prob(dg))
         loc = RBPFHMM(shared, angles, max_range, log.laser.offset, motion, config, rb, rng)
     else:  # pragma: no cover - check_method already refused it
         raise MethodUnavailable(f"method {method} is not available")

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dyngrid.config import RBPF_WEIGHTS
 from dyngrid.errors import InputError, OptionError
 from dyngrid.grid.gridmap import GridMap
 from dyngrid.hmm.dynamic_grid import DEFAULT_CHANGE_RATE, DYNAMIC_RULES, dynamic_cells
@@ -34,7 +35,7 @@ from dyngrid.pf.mcl import MCL, MCLConfig, UpdateInfo
 from dyngrid.rbpf.localmap import EMPTY
 from dyngrid.motion.odometry import OdometryMotionConfig
 
-WEIGHTS = ("bz", "exact", "marginal")
+WEIGHTS = RBPF_WEIGHTS
 PRIORS = ("map", "stationary", "learned")
 
 
@@ -50,11 +51,13 @@ class RBPFConfig:
         Blake–Zisserman σ [m].
     d_c : float
         Blake–Zisserman crossover [m] (paper: 1 m): ε = exp(−d_c²/σ²).
-    weight : {"bz", "exact", "marginal"}
+    weight : {"bz", "exact", "marginal", "objects"}
         Scan likelihood: ray cast in the thresholded predicted map + BZ (the paper); the marginal hit/miss
         likelihood ("exact", algorithms.md §2); or BZ marginalised over the particle's belief of the cells on
         the beam ("marginal": the first return is at each possibly occupied cell with its probability —
-        :func:`dyngrid.rbpf.kernels.weigh_marginal`), which equals "bz" on a map of beliefs 0 / 1.
+        :func:`dyngrid.rbpf.kernels.weigh_marginal`), which equals "bz" on a map of beliefs 0 / 1;
+        "objects": the same, with each run of dynamic cells a beam crosses taken as one object that is there
+        or not (a parked car), not as independent cells.
     h_o, h_f : float
         P(hit | occupied), P(hit | free) of the cell observation model.
     store_eps : float
@@ -90,6 +93,12 @@ class RBPFConfig:
         sessions as one run, shows a car in 34 of the 72 spots (66 are taken at noon), where π shows the
         spots as usually taken; tracking failures at 10 am and 2 pm: 4 of 15 runs each with m0,
         1 of 15 with π (experiments/README.md).
+    static_source : {"map", "learned"}
+        Where the static obstacles (every non-dynamic cell occupied above ``occ_thresh``) come from: the prior
+        map m0 (default; the paper: the MCL-S map, which holds the test session's own scans), or
+        ``"learned"``: the dynamic grid's stationary occupancy where the grid has observations, m0 only where
+        it has none — with a leave-one-out grid, the other sessions alone, so a car that stood in the test
+        session only is not a wall, nor is an artefact of a log-odds map of the whole day.
     prior_clip : float
         Prior-map beliefs of dynamic cells are clipped to ``[prior_clip, 1 − prior_clip]``: a trinary map
         says 0 or 1, and a belief of exactly 0 or 1 could never be corrected by observations.
@@ -133,6 +142,7 @@ class RBPFConfig:
     max_rate: float = 1.0 / 600.0
     prior: str = "stationary"
     prior_clip: float = 0.02
+    static_source: str = "map"
     map_beams: int | None = 60
     max_misses: int = 3
     max_range_misses: bool = True
@@ -147,6 +157,8 @@ class RBPFConfig:
             raise OptionError(f"map_update must be always or concentrated, got {self.map_update!r}")
         if self.prior not in PRIORS:
             raise OptionError(f"unknown prior {self.prior!r}; valid: {', '.join(PRIORS)}")
+        if self.static_source not in ("map", "learned"):
+            raise OptionError(f"static_source must be map or learned, got {self.static_source!r}")
         if self.dynamic_rule not in DYNAMIC_RULES:
             raise OptionError(f"dynamic_rule must be one of {', '.join(DYNAMIC_RULES)}, got {self.dynamic_rule!r}")
         if not (0.0 < self.occ_thresh < 1.0):
@@ -160,6 +172,13 @@ class RBPFConfig:
         """The dynamic-cell mask of the :class:`~dyngrid.hmm.dynamic_grid.DynamicGrid` ``dg`` under this
         configuration's rule."""
         return dg.dynamic_mask(self.rate_threshold, rule=self.dynamic_rule, change_rate=self.change_rate)
+
+    def static_prob(self, dg) -> np.ndarray | None:
+        """Occupancy (H, W) the static obstacles are taken from instead of the prior map (NaN: the map's), or
+        None for ``static_source="map"``; ``dg`` is the :class:`~dyngrid.hmm.dynamic_grid.DynamicGrid`."""
+        if self.static_source == "map":
+            return None
+        return np.where(np.asarray(dg.observations) > 0, np.asarray(dg.stationary, dtype=np.float64), np.nan)
 
 
 class SharedBelief:
@@ -185,7 +204,7 @@ class SharedBelief:
 
     def __init__(self, prior_map: GridMap, entry_rate, exit_rate, stationary=None,
                  config: RBPFConfig = RBPFConfig(), source: str | None = None, dynamic=None, initial=None,
-                 t_initial: float | None = None):
+                 t_initial: float | None = None, static_prob=None):
         qe = np.asarray(entry_rate, dtype=np.float64)
         qx = np.asarray(exit_rate, dtype=np.float64)
         if qe.shape != prior_map.shape or qx.shape != prior_map.shape:
@@ -215,7 +234,14 @@ class SharedBelief:
         self.cell_index = np.flatnonzero(dynamic.ravel())  # dynamic id -> flat (iy*W+ix)
         self.num_dynamic = int(self.cell_index.size)
         prior = np.asarray(prior_map.prob, dtype=np.float64)
-        static_occ = (np.nan_to_num(prior, nan=0.0) > config.occ_thresh) & ~dynamic
+        src = prior
+        if static_prob is not None:
+            sp = np.asarray(static_prob, dtype=np.float64)
+            if sp.shape != prior_map.shape:
+                raise InputError(f"static occupancy has shape {sp.shape}, the map {prior_map.shape}", source,
+                                 field="static_prob")
+            src = np.where(np.isfinite(sp), sp, prior)
+        static_occ = (np.nan_to_num(src, nan=0.0) > config.occ_thresh) & ~dynamic
         self.static_occ = static_occ
         H, W = self.shape
         dyn = np.full((H + 2, W + 2), -1, dtype=np.int32)
@@ -388,12 +414,12 @@ class RBPFHMM(MCL):
         r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
         out = np.empty(laser_poses.shape[0])
         m = self.maps
-        if self.rbpf.weight == "marginal":
+        if self.rbpf.weight in ("marginal", "objects"):
             sig2 = self.rbpf.sigma ** 2
             K.weigh_marginal(self._code_marginal().ravel(), self.shared.dyn, self.shared.shape_arr, self.geom,
                              laser_poses, self.cos_a, self.sin_a, r, m.keys, m.pq, m.tq, self.touched,
                              self._hmm(), self.times, self.now, 1.0 / sig2, self.rbpf.d_c ** 2 / sig2,
-                             self.rbpf.d_c, out)
+                             self.rbpf.d_c, self.rbpf.weight == "objects", out)
             return out
         log_eps = -(self.rbpf.d_c ** 2) / (self.rbpf.sigma ** 2)
         K.weigh_exact(self.shared.dyn, self.shared.prior_static, self.shared.shape_arr, self.geom, laser_poses,

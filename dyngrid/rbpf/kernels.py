@@ -551,7 +551,7 @@ def weigh_exact(dyn, prior, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, 
 # ------------------------------------------------------------------ the marginal (forward-model) likelihood
 @njit(**NJIT)
 def _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z, cut_t, keys, pq, tq, touched, i,
-                      pi, rate, shared, times, now_t, inv_sigma2, eps):
+                      pi, rate, shared, times, now_t, inv_sigma2, eps, objects):
     """``log(Σ_k w_k·exp(−(z − r_k)²/σ²) + ε)`` for one beam: Blake–Zisserman marginalised over the map.
 
     Along the beam, the cells that may be occupied (``code == 0``: static obstacles and every dynamic cell)
@@ -562,6 +562,14 @@ def _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z, cut_
     with the BZ residual of algorithms.md §3).  Σ w_k = 1, so ε is the same floor as in
     :func:`dyngrid.sensors.robust.bz_logp`, and on a map of beliefs 0 / 1 the two are equal.  Candidates
     beyond ``cut_t`` [cells] (z + 1.5·d_c) add less than ε^2.25 each and are not visited.
+
+    ``objects``: a run of dynamic cells the beam crosses one after the other (no gap over 1.5 cells) is one
+    object — a parked car is there or not, its cells are not independent coins — so the run's cells are
+    coupled comonotonically (cell j occupied when its belief exceeds a uniform u shared by the run): the return
+    comes at the run's j-th cell with probability ``mass·(q_j − max_{l<j} q_l)⁺`` and the beam leaves the run
+    with ``mass·(1 − max q)``.  Independent cells (``objects`` False) let a car believed present with 0.3
+    block the beam with 1 − 0.7ⁿ over its n ≈ 20–45 cells — nearly surely — where the object model gives 0.3.
+    On beliefs 0 / 1, and on runs of one cell, the two are equal.
     """
     mass = 1.0
     lik = 0.0
@@ -572,6 +580,9 @@ def _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z, cut_
     idx, bx, by, tx, ty, invx, invy, stepx, stepy = _exact_start(stride, gx, gy, c, s)
     v = code[idx]
     t = 0.0
+    t_prev = -2.0  # entry parameter of the previous dynamic cell [cells]
+    mass_run = 1.0  # mass on entering the current run of dynamic cells
+    q_run = 0.0  # largest belief of the run so far
     while True:
         if v == 0:
             k = dyn[idx]
@@ -582,8 +593,18 @@ def _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z, cut_
                 mass = 0.0
                 break
             q = _belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t)
-            lik += mass * q * g
-            mass *= 1.0 - q
+            if objects:
+                if t - t_prev > 1.5:  # a gap: a new object
+                    mass_run = mass
+                    q_run = 0.0
+                t_prev = t
+                if q > q_run:
+                    lik += mass_run * (q - q_run) * g
+                    q_run = q
+                    mass = mass_run * (1.0 - q_run)
+            else:
+                lik += mass * q * g
+                mass *= 1.0 - q
             if mass < 1e-12:
                 break
         if t > cut_t:
@@ -599,9 +620,10 @@ def _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z, cut_
 
 @njit(**NJIT_PARALLEL)
 def weigh_marginal(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, touched, hmm, times,
-                   now_t, inv_sigma2, c_bz, d_c, out):
-    """Scan log-likelihood of every particle, BZ marginalised over its map belief (:func:`_beam_marginal_ll`);
-    ``code`` is the free-radius code of static obstacles ∪ all dynamic cells."""
+                   now_t, inv_sigma2, c_bz, d_c, objects, out):
+    """Scan log-likelihood of every particle, BZ marginalised over its map belief (:func:`_beam_marginal_ll`,
+    runs of dynamic cells as objects when ``objects``); ``code`` is the free-radius code of static obstacles ∪
+    all dynamic cells."""
     H, W = shape[0], shape[1]
     stride = W + 2
     pi, rate, shared = hmm
@@ -621,7 +643,7 @@ def weigh_marginal(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq
             z = ranges[b]
             acc += _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z,
                                      (z + 1.5 * d_c) * inv, keys, pq, tq, touched, i, pi, rate, shared, times,
-                                     now_t, inv_sigma2, eps)
+                                     now_t, inv_sigma2, eps, objects)
         out[i] = acc
 
 

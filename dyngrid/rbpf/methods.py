@@ -62,7 +62,8 @@ def _rbpf_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, o
     if cfg.prior == "learned" and initial is None:  # the grid's belief at the end of its data, moved forward
         initial, t_initial = dg.occupancy, float(dg.last_time)
     shared = SharedBelief(gridmap, dg.entry_rate, dg.exit_rate, dg.stationary, config=cfg, source=source,
-                          dynamic=cfg.dynamic_cells(dg), initial=initial, t_initial=t_initial)
+                          dynamic=cfg.dynamic_cells(dg), initial=initial, t_initial=t_initial,
+                          static_prob=cfg.static_prob(dg))
     max_range = float(s.get("max_range", laser.max_range))
     return RBPFHMM(shared, angles, max_range, laser.offset, motion=motion, config=config, rbpf=cfg, rng=rng)
 
