@@ -30,6 +30,10 @@ options                                                     failures
 ``--prior smoothed --rule changed --weight marginal``       4 / 2, noon 0
 same, ``--static empty``                                    – / 1
 same, ``--static learned``                                  5 / 2
+``--prior free --rule changed --weight marginal``           4 / –
+same, ``--static empty``                                    0 / –
+``--prior smoothed --rule changed --weight objects``        3 / –
+same, ``--static learned``                                  1 / 1, 10 am 0
 ==========================================================  =========
 
 A car the map shows but the lot does not have (a phantom) costs far more than a car the map lacks; the
@@ -39,6 +43,15 @@ it has records, so the test session's own cars and the MCL-S map's artefacts, su
 the north lane, are not static obstacles) changes nothing: the 7 am phantoms are the smoothed start's dynamic
 cells (1,305 of the 1,475 it shows occupied are free at 7 am), extrapolated back from 8 am by rates that do not
 know the morning rush.
+
+The failing 7 am runs start on the north lane, where the lot is empty then: 160 of 180 beams return nothing,
+and with independent cells a no-return beam through a spot the start believes taken with 0.3 scores
+0.7ⁿ over the car's n ≈ 20–45 cells — the BZ floor — so the particles turn towards the headings whose beams
+cross the fewest spots (the estimate's heading drifted 2.5 rad in 90 scans while the robot drove straight).
+``--weight objects`` takes each run of dynamic cells on a beam as one object (there or not: 0.7); it fixes that,
+and what is left at 7 am goes with ``--static learned``: 293 cells of the MCL-S map that RBPF-HMM would keep as
+static obstacles are free at 7 am (a log-odds map of the whole day, the test session included), and the
+leave-one-out grid's own occupancy does not hold them.
 """
 
 from __future__ import annotations
@@ -66,7 +79,7 @@ def main(argv=None) -> int:
                          "empty-lot map, or the leave-one-out grid's stationary occupancy where it has records "
                          "(the MCL-S map elsewhere)")
     ap.add_argument("--map-update", choices=("always", "concentrated"), default="always")
-    ap.add_argument("--weight", choices=("bz", "marginal", "exact"), default="bz")
+    ap.add_argument("--weight", choices=("bz", "marginal", "exact", "objects"), default="bz")
     a = ap.parse_args(argv)
 
     import dyngrid.experiments.runs as R
@@ -84,7 +97,8 @@ def main(argv=None) -> int:
     scratch = Path(tempfile.mkdtemp(prefix="dyngrid-probe-"))
     (scratch / "cache").symlink_to(Path(a.results).resolve() / "cache")
     plan = plan_experiment("tracking", a.data, scratch, {"methods": ["rbpf-hmm"], "sessions": [a.session],
-                                                          "runs": a.runs, "rbpf_weight": a.weight})
+                                                          "runs": a.runs, "rbpf_weight": a.weight,
+                                                          "rbpf_static": "learned" if a.static == "learned" else "map"})
     day = plan.day
     names = list(day.session_names)
     if a.prior == "smoothed":
@@ -110,18 +124,6 @@ def main(argv=None) -> int:
             self.p_ref = np.full_like(self.p_ref, 0.02)
 
         F.SharedBelief.__init__ = patched_free
-    if a.static == "learned":
-        dgl = DynamicGrid.load(day.dynamic_grid(a.session))
-        learned = np.where(dgl.observations > 0, dgl.stationary, np.nan)
-        init_s = F.SharedBelief.__init__
-
-        def patched_static(self, *args, **kw):
-            init_s(self, *args, **kw)
-            prior = np.nan_to_num(np.asarray(self.geom_map.prob, dtype=np.float64), nan=0.0)
-            src = np.where(np.isfinite(learned), learned, prior)
-            self.static_occ = (src > 0.6) & ~self.dynamic
-
-        F.SharedBelief.__init__ = patched_static
     if a.static == "empty":
         map_of = R._map_of
         R._map_of = lambda task, method: task.day.static_map if method == "rbpf-hmm" else map_of(task, method)
