@@ -8,11 +8,12 @@ each timed update is the full ``update()`` (motion, weighting, resampling, and f
 
 Writes JSON (``--out``, default ``benchmarks/results/bench_rbpf.json``) and prints medians.
 
-    python benchmarks/bench_rbpf.py [--data DAY_DIR] [--updates 15] [--weight bz|marginal|exact]
+    python benchmarks/bench_rbpf.py [--data DAY_DIR] [--updates 15] [--weight bz|marginal|exact|objects] [--static-source map|learned]
                                     [--dynamic-rule flip|changed]
 
 ``--weight``/``--dynamic-rule`` time the RBPF-HMM options of the experiments' variants (the smoothed-start
-report uses ``--weight marginal --dynamic-rule changed``); the default is the paper's BZ weight.
+report uses ``--weight marginal --dynamic-rule changed``, the objects report ``--weight objects --dynamic-rule
+changed --static-source learned``); the default is the paper's BZ weight.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from dyngrid.config import RBPF_WEIGHTS
 
 
 def _day(data: str | None) -> Path:
@@ -60,7 +63,9 @@ def main(argv=None) -> int:
     ap.add_argument("--dynamic", help="learned dynamic grid .npz (default: synthetic spot rates)")
     ap.add_argument("--session", type=int, default=5, help="session index whose scans are used")
     ap.add_argument("--updates", type=int, default=15, help="timed updates per setting")
-    ap.add_argument("--weight", choices=("bz", "marginal", "exact"), default="bz", help="RBPF-HMM scan likelihood")
+    ap.add_argument("--weight", choices=RBPF_WEIGHTS, default="bz", help="RBPF-HMM scan likelihood")
+    ap.add_argument("--static-source", choices=("map", "learned"), default="map",
+                    help="RBPF-HMM's static obstacles: the map's, or the dynamic grid's where it has observations")
     ap.add_argument("--dynamic-rule", choices=("flip", "changed"), default="flip", help="which cells are dynamic")
     ap.add_argument("--out", default="benchmarks/results/bench_rbpf.json")
     a = ap.parse_args(argv)
@@ -95,9 +100,11 @@ def main(argv=None) -> int:
                "map": {"shape": list(prior.shape), "resolution": prior.resolution},
                "dynamic": dyn_src, "beams": int(angles.size), "settings": []}
 
-    rbcfg = RBPFConfig(weight=a.weight, dynamic_rule=a.dynamic_rule)
-    results["rbpf"] = {"weight": a.weight, "dynamic_rule": a.dynamic_rule}
-    shared = SharedBelief(prior, qe, qx, config=rbcfg)
+    rbcfg = RBPFConfig(weight=a.weight, dynamic_rule=a.dynamic_rule, static_source=a.static_source)
+    results["rbpf"] = {"weight": a.weight, "dynamic_rule": a.dynamic_rule, "static_source": a.static_source}
+    if a.static_source == "learned" and not a.dynamic:
+        ap.error("--static-source learned needs --dynamic DYN.npz")
+    shared = SharedBelief(prior, qe, qx, config=rbcfg, static_prob=rbcfg.static_prob(dg) if a.dynamic else None)
     results["dynamic_cells"] = shared.num_dynamic
     sensor = BeamModel(BeamModelConfig(), RayCaster(prior, threshold=0.6, max_range=maxr))
     step = max(1, len(log) // (a.updates + 3))
