@@ -9,6 +9,9 @@
 # protocol's results instead of recomputed:
 #   OUT=experiments/results/variants/smoothed REUSE_FROM=experiments/results \
 #   RBPF="--rbpf-prior smoothed --rbpf-dynamic changed --rbpf-weight marginal" experiments/run_full.sh
+# The objects variant (experiments/results/variants/objects; global at 3 runs per session):
+#   OUT=experiments/results/variants/objects REUSE_FROM=experiments/results GLOBAL_RUNS=3 RBPF="--rbpf-prior \
+#   smoothed --rbpf-dynamic changed --rbpf-weight objects --rbpf-static learned" experiments/run_full.sh
 # (OUT/cache must then be a symbolic link to experiments/results/cache.)
 set -eu
 PY=${PY:-python}
