@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dyngrid.config import RBPF_WEIGHTS
+from dyngrid.config import RBPF_STATIC_SOURCES, RBPF_WEIGHTS
 
 
 def _day(data: str | None) -> Path:
@@ -64,7 +64,7 @@ def main(argv=None) -> int:
     ap.add_argument("--session", type=int, default=5, help="session index whose scans are used")
     ap.add_argument("--updates", type=int, default=15, help="timed updates per setting")
     ap.add_argument("--weight", choices=RBPF_WEIGHTS, default="bz", help="RBPF-HMM scan likelihood")
-    ap.add_argument("--static-source", choices=("map", "learned"), default="map",
+    ap.add_argument("--static-source", choices=RBPF_STATIC_SOURCES, default="map",
                     help="RBPF-HMM's static obstacles: the map's, or the dynamic grid's where it has observations")
     ap.add_argument("--dynamic-rule", choices=("flip", "changed"), default="flip", help="which cells are dynamic")
     ap.add_argument("--out", default="benchmarks/results/bench_rbpf.json")

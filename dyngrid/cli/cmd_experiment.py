@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from dyngrid.config import RBPF_WEIGHTS
+from dyngrid.config import RBPF_STATIC_SOURCES, RBPF_WEIGHTS
 
 HELP = "run the paper's experiments (global, tracking, rejection, experience, memory) on a day of sessions"
 
@@ -63,7 +63,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--rbpf-dynamic", choices=("flip", "changed"), default=None,
                    help="RBPF-HMM's dynamic cells: those that flip back and forth (default) or every cell "
                         "that changed in the data")
-    p.add_argument("--rbpf-static", choices=("map", "learned"), default=None,
+    p.add_argument("--rbpf-static", choices=RBPF_STATIC_SOURCES, default=None,
                    help="RBPF-HMM's static obstacles: from the MCL-S map (default, the paper's m0) or from the "
                         "leave-one-out dynamic grid where it has observations")
     p.add_argument("--rbpf-weight", choices=RBPF_WEIGHTS, default=None,

@@ -6,7 +6,7 @@ import argparse
 
 from dyngrid.cli.bagopts import add_bag_arguments
 from dyngrid.cli.options import numbers
-from dyngrid.config import RBPF_WEIGHTS
+from dyngrid.config import RBPF_STATIC_SOURCES, RBPF_WEIGHTS
 
 HELP = "localize a CARMEN log on a map (RBPF-HMM, MCL and the baselines)"
 
@@ -57,7 +57,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--dynamic-rule", choices=("flip", "changed"), default="flip",
                    help="rbpf-hmm: dynamic cells are those that flip back and forth (default) or every cell "
                         "that changed in the learning data (also a car that came and stayed)")
-    p.add_argument("--static-cells", choices=("map", "learned"), default="map",
+    p.add_argument("--static-cells", choices=RBPF_STATIC_SOURCES, default="map",
                    help="rbpf-hmm: static obstacles from MAP (default, the paper's m0) or from the dynamic grid's "
                         "stationary occupancy where it has observations (MAP only where it has none)")
     p.add_argument("--map-out", default=None, metavar="MAP.yaml",

@@ -53,7 +53,7 @@ import hashlib
 import json
 from dataclasses import asdict, dataclass, field, replace
 
-from dyngrid.config import RBPF_WEIGHTS
+from dyngrid.config import RBPF_STATIC_SOURCES, RBPF_WEIGHTS
 from dyngrid.errors import OptionError
 
 #: Experiments of Sec. 6 (``all`` on the command line runs them in this order).
@@ -215,7 +215,7 @@ class ExperimentSpec:
                               f"(got history {self.history})")
         if self.rbpf_dynamic_rule not in ("flip", "changed"):
             raise OptionError(f"rbpf_dynamic_rule must be flip or changed, got {self.rbpf_dynamic_rule!r}")
-        if self.rbpf_static not in ("map", "learned"):
+        if self.rbpf_static not in RBPF_STATIC_SOURCES:
             raise OptionError(f"rbpf_static must be map or learned, got {self.rbpf_static!r}")
         if self.rbpf_weight not in RBPF_WEIGHTS:
             raise OptionError(f"rbpf_weight must be one of {', '.join(RBPF_WEIGHTS)}, got {self.rbpf_weight!r}")

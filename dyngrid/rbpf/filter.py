@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dyngrid.config import RBPF_WEIGHTS
+from dyngrid.config import RBPF_STATIC_SOURCES, RBPF_WEIGHTS
 from dyngrid.errors import InputError, OptionError
 from dyngrid.grid.gridmap import GridMap
 from dyngrid.hmm.dynamic_grid import DEFAULT_CHANGE_RATE, DYNAMIC_RULES, dynamic_cells
@@ -157,7 +157,7 @@ class RBPFConfig:
             raise OptionError(f"map_update must be always or concentrated, got {self.map_update!r}")
         if self.prior not in PRIORS:
             raise OptionError(f"unknown prior {self.prior!r}; valid: {', '.join(PRIORS)}")
-        if self.static_source not in ("map", "learned"):
+        if self.static_source not in RBPF_STATIC_SOURCES:
             raise OptionError(f"static_source must be map or learned, got {self.static_source!r}")
         if self.dynamic_rule not in DYNAMIC_RULES:
             raise OptionError(f"dynamic_rule must be one of {', '.join(DYNAMIC_RULES)}, got {self.dynamic_rule!r}")
