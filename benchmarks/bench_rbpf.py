@@ -8,7 +8,7 @@ each timed update is the full ``update()`` (motion, weighting, resampling, and f
 
 Writes JSON (``--out``, default ``benchmarks/results/bench_rbpf.json``) and prints medians.
 
-    python benchmarks/bench_rbpf.py [--data DAY_DIR] [--updates 15] [--weight bz|marginal|exact|objects] [--static-source map|learned]
+    python benchmarks/bench_rbpf.py [--data DAY_DIR] [--updates 15] [--weight bz|marginal|exact|objects] [--static-source map|learned|place]
                                     [--dynamic-rule flip|changed]
 
 ``--weight``/``--dynamic-rule`` time the RBPF-HMM options of the experiments' variants (the smoothed-start
@@ -65,7 +65,8 @@ def main(argv=None) -> int:
     ap.add_argument("--updates", type=int, default=15, help="timed updates per setting")
     ap.add_argument("--weight", choices=RBPF_WEIGHTS, default="bz", help="RBPF-HMM scan likelihood")
     ap.add_argument("--static-source", choices=RBPF_STATIC_SOURCES, default="map",
-                    help="RBPF-HMM's static obstacles: the map's, or the dynamic grid's where it has observations")
+                    help="RBPF-HMM's static obstacles: the map's, the dynamic grid's where it has observations, "
+                         "or the empty place's (the day's static_map)")
     ap.add_argument("--dynamic-rule", choices=("flip", "changed"), default="flip", help="which cells are dynamic")
     ap.add_argument("--out", default="benchmarks/results/bench_rbpf.json")
     a = ap.parse_args(argv)
@@ -102,9 +103,11 @@ def main(argv=None) -> int:
 
     rbcfg = RBPFConfig(weight=a.weight, dynamic_rule=a.dynamic_rule, static_source=a.static_source)
     results["rbpf"] = {"weight": a.weight, "dynamic_rule": a.dynamic_rule, "static_source": a.static_source}
-    if a.static_source == "learned" and not a.dynamic:
-        ap.error("--static-source learned needs --dynamic DYN.npz")
-    shared = SharedBelief(prior, qe, qx, config=rbcfg, static_prob=rbcfg.static_prob(dg) if a.dynamic else None)
+    if a.static_source != "map" and not a.dynamic:
+        ap.error(f"--static-source {a.static_source} needs --dynamic DYN.npz")
+    place = load_map(day / man["static_map"]) if a.static_source == "place" else None  # the empty place
+    shared = SharedBelief(prior, qe, qx, config=rbcfg, static_prob=rbcfg.static_prob(dg, place) if a.dynamic else None,
+                          dynamic=rbcfg.dynamic_cells(dg, place) if place is not None else None)
     results["dynamic_cells"] = shared.num_dynamic
     sensor = BeamModel(BeamModelConfig(), RayCaster(prior, threshold=0.6, max_range=maxr))
     step = max(1, len(log) // (a.updates + 3))

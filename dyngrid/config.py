@@ -24,7 +24,7 @@ NJIT_PARALLEL = dict(cache=True, nogil=True, fastmath=False, parallel=True)
 #: experiment protocol name them without importing numba.
 RBPF_WEIGHTS = ("bz", "exact", "marginal", "objects")
 #: Where RBPF-HMM's static obstacles come from (``RBPFConfig.static_source``).
-RBPF_STATIC_SOURCES = ("map", "learned")
+RBPF_STATIC_SOURCES = ("map", "learned", "place")
 
 #: Absolute tolerance used by tests comparing float64 kernels with their oracles.
 TEST_ATOL = 1e-9

@@ -33,6 +33,7 @@ def files(tmp_path_factory):
     dg.save(d / "dyn.npz")
     small = DynamicGrid(qe[:-3], qe[:-3].copy(), np.full((H - 3, W), 0.5), gm.resolution, gm.origin, 0.0)
     small.save(d / "small.npz")
+    save_map(gm.with_prob(gm.prob[:-3]), d / "small_place.yaml")  # a map of the empty place on another grid
     (d / "exp").mkdir()
     save_map(gm, d / "exp" / "a.yaml")
     other = gm.prob.copy()
@@ -50,12 +51,14 @@ def _run(d, *extra, name="a"):
 
 @pytest.mark.parametrize("weight,prior,static", [("bz", "stationary", "map"), ("exact", "map", "map"),
                                                  ("marginal", "stationary", "map"), ("bz", "learned", "map"),
-                                                 ("objects", "stationary", "learned")])
+                                                 ("objects", "stationary", "learned"),
+                                                 ("objects", "stationary", "place")])
 def test_rbpf_hmm_tracks_and_writes_its_map(files, weight, prior, static):
     """(The planted block is floor with π = 0.5 and no car: the exact hit/miss weight, which scores every
     crossed cell, needs the map prior there.)"""
     rc, out, stats = _run(files, "--method", "rbpf-hmm", "--dynamic", str(files / "dyn.npz"), "--weight", weight,
                           "--prior", prior, "--static-cells", static,
+                          *(["--static-map", str(files / "map.yaml")] if static == "place" else []),
                           "--map-out", str(files / f"cur_{weight}.yaml"), name=f"rb_{weight}")
     assert rc == 0
     s = json.loads(stats.read_text())
@@ -104,9 +107,14 @@ def test_mcl_tm_and_experience(files):
     (["--method", "rbpf-hmm", "--dynamic", "SMALL"], "dynamic grid is"),
     (["--method", "experience"], "needs --experiences"),
     (["--method", "mcl", "--map-out", "x.yaml"], "--map-out needs --method rbpf-hmm"),
+    (["--method", "rbpf-hmm", "--dynamic", "DYN", "--static-cells", "place"], "go together"),
+    (["--method", "rbpf-hmm", "--dynamic", "DYN", "--static-map", "MAP"], "go together"),
+    (["--method", "rbpf-hmm", "--dynamic", "DYN", "--static-cells", "place", "--static-map", "SMALLMAP"],
+     "small_place.yaml: shape: map of the empty place is 97 x 120"),
 ])
 def test_lifelong_errors_are_one_line(files, capsys, extra, needle):
-    extra = [str(files / "small.npz") if e == "SMALL" else e for e in extra]
+    names = {"SMALL": "small.npz", "DYN": "dyn.npz", "MAP": "map.yaml", "SMALLMAP": "small_place.yaml"}
+    extra = [str(files / names[e]) if e in names else e for e in extra]
     rc, _, _ = _run(files, *extra, name="err")
     err = capsys.readouterr().err.strip()
     assert rc == 1 and needle in err and "\n" not in err and "Traceback" not in err

@@ -664,6 +664,17 @@ def test_smoothed_prior_is_prepared_and_used(tiny_day, tmp_path):
     rows2 = _rows(plan2.csv)
     assert len(rows2) == 1 and rows2[0]["start_scan"] == rows[0]["start_scan"]
     assert rows2[0]["error_m"] is not None
+    # static cells from the empty place: its row has as many dynamic cells as the rule plus the cells the
+    # grid saw occupied where the empty place is free
+    from dyngrid.rbpf.filter import RBPFConfig
+
+    plan3 = plan_experiment("tracking", tiny_day, tmp_path / "place", dict(ov2, rbpf_static="place"))
+    run_experiment(plan3, workers=1, progress=False, reuse=False)
+    rows3 = _rows(plan3.csv)
+    cfg = RBPFConfig(dynamic_rule="changed", static_source="place")
+    expect = int(cfg.dynamic_cells(dg, load_map(plan3.day.static_map)).sum())
+    assert rows3[0]["dynamic_cells"] == expect > rows2[0]["dynamic_cells"]
+    assert rows3[0]["start_scan"] == rows[0]["start_scan"] and rows3[0]["error_m"] is not None
 
 
 def test_history_earlier_uses_only_the_sessions_before(tiny_day, tmp_path):

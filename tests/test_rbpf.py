@@ -411,6 +411,39 @@ def test_static_cells_from_the_learned_grid_where_it_has_observations():
         SharedBelief(gm, qe, qx, config=RBPFConfig(), static_prob=np.zeros((3, 3)))
 
 
+def test_static_cells_from_the_empty_place():
+    """static_source="place": the empty place's obstacles are the static cells; a cell the grid saw occupied
+    through all its data (rates at the prior, so static under every rate rule) is dynamic where the place is
+    free; an unobserved or free cell is neither; a missing or misshapen place map is refused."""
+    from dyngrid.grid.gridmap import GridMap
+    from dyngrid.hmm.dynamic_grid import DynamicGrid
+
+    # cells: 0 wall (place and grid occupied), 1 car all day (place free, grid occupied), 2 lane,
+    #        3 occupied in the grid's prior but never observed, 4 a spot that flips
+    qe = np.array([[1e-5, 1e-5, 1e-7, 1e-5, 1e-3]])
+    qx = np.array([[1e-7, 1e-7, 1e-5, 1e-7, 1e-3]])
+    obs = np.array([[50, 50, 50, 0, 50]])
+    dg = DynamicGrid(qe, qx, qe / (qe + qx), 0.1, (0.0, 0.0, 0.0), 0.0, 0.9, 0.1, obs, "em")
+    place = GridMap(np.array([[1.0, 0.0, 0.0, 0.0, 0.0]], np.float32), 0.1)
+    prior = GridMap(np.array([[1.0, 1.0, 0.0, 1.0, 0.5]], np.float32), 0.1)
+    expect_dyn = {"map": [False, False, False, False, True], "learned": [False, False, False, False, True],
+                  "place": [False, True, False, False, True]}
+    expect_static = {"map": [True, True, False, True, False], "learned": [True, True, False, True, False],
+                     "place": [True, False, False, False, False]}
+    for source in ("map", "learned", "place"):
+        for rule in ("flip", "changed"):
+            cfg = RBPFConfig(prior="map", static_source=source, dynamic_rule=rule)
+            dyn = cfg.dynamic_cells(dg, place)
+            assert dyn[0].tolist() == expect_dyn[source], (source, rule)
+            sh = SharedBelief(prior, qe, qx, config=cfg, dynamic=dyn, static_prob=cfg.static_prob(dg, place))
+            assert sh.static_occ[0].tolist() == expect_static[source], (source, rule)
+    cfg = RBPFConfig(static_source="place")
+    with pytest.raises(OptionError, match="empty place"):
+        cfg.dynamic_cells(dg)
+    with pytest.raises(InputError, match="empty place has shape"):
+        cfg.static_prob(dg, np.zeros((2, 5)))
+
+
 def _one_particle_with_a_car(**kw):
     """One particle at (2, 8) looking along +x through the dynamic block; it believes the cell at x = 5 m
     occupied (0.9).  Returns the filter and that cell's dynamic id."""

@@ -64,8 +64,9 @@ def add_parser(subparsers) -> None:
                    help="RBPF-HMM's dynamic cells: those that flip back and forth (default) or every cell "
                         "that changed in the data")
     p.add_argument("--rbpf-static", choices=RBPF_STATIC_SOURCES, default=None,
-                   help="RBPF-HMM's static obstacles: from the MCL-S map (default, the paper's m0) or from the "
-                        "leave-one-out dynamic grid where it has observations")
+                   help="RBPF-HMM's static obstacles: from the MCL-S map (default, the paper's m0), from the "
+                        "leave-one-out dynamic grid where it has observations, or from the map of the empty "
+                        "place (the manifest's static_map; every other cell the grid saw occupied is dynamic)")
     p.add_argument("--rbpf-weight", choices=RBPF_WEIGHTS, default=None,
                    help="RBPF-HMM's scan likelihood (default bz, the paper's; see dyngrid localize --help)")
     p.add_argument("--likelihood-scale", type=float, default=None, metavar="S",

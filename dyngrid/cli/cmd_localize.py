@@ -58,8 +58,12 @@ def add_parser(subparsers) -> None:
                    help="rbpf-hmm: dynamic cells are those that flip back and forth (default) or every cell "
                         "that changed in the learning data (also a car that came and stayed)")
     p.add_argument("--static-cells", choices=RBPF_STATIC_SOURCES, default="map",
-                   help="rbpf-hmm: static obstacles from MAP (default, the paper's m0) or from the dynamic grid's "
-                        "stationary occupancy where it has observations (MAP only where it has none)")
+                   help="rbpf-hmm: static obstacles from MAP (default, the paper's m0), from the dynamic grid's "
+                        "stationary occupancy where it has observations (learned; MAP only where it has none), "
+                        "or from the map of the empty place given by --static-map (place; every other cell "
+                        "the grid saw occupied is then dynamic)")
+    p.add_argument("--static-map", default=None, metavar="PLACE.yaml",
+                   help="rbpf-hmm --static-cells place: map_server map of the empty place, on MAP's grid")
     p.add_argument("--map-out", default=None, metavar="MAP.yaml",
                    help="rbpf-hmm: write the up-to-date map (YAML + PGM, and a PNG beside it)")
     p.add_argument("--experiences", default=None, metavar="DIR",
@@ -176,6 +180,9 @@ def run(args) -> int:
         options["dynamic"] = args.dynamic
         options["rbpf"] = {"weight": args.weight, "prior": args.prior, "dynamic_rule": args.dynamic_rule,
                            "static_source": args.static_cells}
+        if (args.static_cells == "place") != (args.static_map is not None):
+            raise OptionError("--static-cells place and --static-map PLACE.yaml go together")
+        options["static_map"] = args.static_map
     elif args.map_out is not None:
         raise OptionError("--map-out needs --method rbpf-hmm (the only method that updates its map)")
     if args.method == "experience":

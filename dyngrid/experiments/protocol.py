@@ -136,9 +136,11 @@ class ExperimentSpec:
         Which cells RBPF-HMM treats as dynamic (:func:`dyngrid.hmm.dynamic_grid.dynamic_cells`).
     rbpf_weight : {"bz", "exact", "marginal", "objects"}
         RBPF-HMM's scan likelihood (:class:`dyngrid.rbpf.filter.RBPFConfig`).
-    rbpf_static : {"map", "learned"}
-        Where RBPF-HMM's static obstacles come from: the MCL-S map (the paper's m0) or the leave-one-out grid
-        where it has observations (``RBPFConfig.static_source``).
+    rbpf_static : {"map", "learned", "place"}
+        Where RBPF-HMM's static obstacles come from: the MCL-S map (the paper's m0), the leave-one-out grid
+        where it has observations, or the map of the empty place (the manifest's ``static_map``, which Static +
+        Rejection localizes on), every other cell the grid saw occupied being dynamic
+        (``RBPFConfig.static_source``).
     likelihood_scale : float
         Tempering exponent of every method's scan likelihood (:class:`dyngrid.pf.mcl.MCLConfig`; 1 = none).
     history : {"all", "earlier"}
@@ -216,7 +218,8 @@ class ExperimentSpec:
         if self.rbpf_dynamic_rule not in ("flip", "changed"):
             raise OptionError(f"rbpf_dynamic_rule must be flip or changed, got {self.rbpf_dynamic_rule!r}")
         if self.rbpf_static not in RBPF_STATIC_SOURCES:
-            raise OptionError(f"rbpf_static must be map or learned, got {self.rbpf_static!r}")
+            raise OptionError(f"rbpf_static must be one of {', '.join(RBPF_STATIC_SOURCES)}, "
+                              f"got {self.rbpf_static!r}")
         if self.rbpf_weight not in RBPF_WEIGHTS:
             raise OptionError(f"rbpf_weight must be one of {', '.join(RBPF_WEIGHTS)}, got {self.rbpf_weight!r}")
         if not (isinstance(self.likelihood_scale, (int, float)) and 0.0 < self.likelihood_scale <= 1.0):

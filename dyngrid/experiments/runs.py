@@ -231,6 +231,16 @@ def _grid_path(task: Task) -> str:
     return task.day.dynamic_grid(task.session)
 
 
+def _place_map(task: Task):
+    """The empty place's map for RBPF-HMM's ``rbpf_static="place"`` (else None)."""
+    if task.spec.rbpf_static != "place":
+        return None
+    if task.day.static_map is None:
+        raise OptionError(f"rbpf_static 'place' needs the map of the empty place: the manifest of "
+                          f"{task.day.data_dir} has no static_map")
+    return _map(task.day.static_map)
+
+
 def _rbpf_settings(task: Task):
     """RBPF-HMM's ``RBPFConfig`` fields from the spec, and its initial belief and that belief's time (both None
     unless ``rbpf_prior`` is ``"smoothed"``: the belief at the session's first scan, or ``"learned"``: the
@@ -406,8 +416,7 @@ def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion,
             sensor = None
             rb, initial, t_initial = _rbpf_settings(task)
             options = {"dynamic": _dynamic(_grid_path(task)), "dynamic_path": _grid_path(task), "rbpf": rb,
-                       "initial": initial,
-                       "t_initial": t_initial}
+                       "initial": initial, "t_initial": t_initial, "static_map": _place_map(task)}
         elif method == "mcl-tm":  # its temporary-map sensors get the same BZ parameters as the static one
             sensor = _sensor(map_path, spec, max_range)
             options = {"sensor": {"sigma_hit": spec.sigma, "d_c": spec.d_c, "threshold": spec.occ_thresh},
@@ -438,9 +447,10 @@ def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion,
         rb_fields, initial, t_initial = _rbpf_settings(task)
         rb = RBPFConfig(**rb_fields)
         # a fresh SharedBelief per run: it remembers the time of its first use (t_ref)
+        place = _place_map(task)
         shared = SharedBelief(gm, dg.entry_rate, dg.exit_rate, dg.stationary, config=rb,
-                              source=_grid_path(task), dynamic=rb.dynamic_cells(dg),
-                              initial=initial, t_initial=t_initial, static_prob=rb.static_prob(dg))
+                              source=_grid_path(task), dynamic=rb.dynamic_cells(dg, place),
+                              initial=initial, t_initial=t_initial, static_prob=rb.static_prob(dg, place))
         loc = RBPFHMM(shared, angles, max_range, log.laser.offset, motion, config, rb, rng)
     else:  # pragma: no cover - check_method already refused it
         raise MethodUnavailable(f"method {method} is not available")

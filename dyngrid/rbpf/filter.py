@@ -98,7 +98,12 @@ class RBPFConfig:
         map m0 (default; the paper: the MCL-S map, which holds the test session's own scans), or
         ``"learned"``: the dynamic grid's stationary occupancy where the grid has observations, m0 only where
         it has none — with a leave-one-out grid, the other sessions alone, so a car that stood in the test
-        session only is not a wall, nor is an artefact of a log-odds map of the whole day.
+        session only is not a wall, nor is an artefact of a log-odds map of the whole day.  ``"place"``: the
+        map of the empty place (the one Static + Rejection localizes on, the paper's Fig. 11) — its obstacles
+        are the static ones, and every other cell the grid saw occupied (stationary occupancy above
+        ``occ_thresh``) is dynamic whatever its rates, so a car that stood through all the learning sessions
+        is a parked car that may be gone, not a wall (:meth:`dynamic_cells`, :meth:`static_prob` with
+        ``place=``).
     prior_clip : float
         Prior-map beliefs of dynamic cells are clipped to ``[prior_clip, 1 − prior_clip]``: a trinary map
         says 0 or 1, and a belief of exactly 0 or 1 could never be corrected by observations.
@@ -158,7 +163,8 @@ class RBPFConfig:
         if self.prior not in PRIORS:
             raise OptionError(f"unknown prior {self.prior!r}; valid: {', '.join(PRIORS)}")
         if self.static_source not in RBPF_STATIC_SOURCES:
-            raise OptionError(f"static_source must be map or learned, got {self.static_source!r}")
+            raise OptionError(f"static_source must be one of {', '.join(RBPF_STATIC_SOURCES)}, "
+                              f"got {self.static_source!r}")
         if self.dynamic_rule not in DYNAMIC_RULES:
             raise OptionError(f"dynamic_rule must be one of {', '.join(DYNAMIC_RULES)}, got {self.dynamic_rule!r}")
         if not (0.0 < self.occ_thresh < 1.0):
@@ -168,16 +174,39 @@ class RBPFConfig:
         if not (self.sigma > 0 and self.d_c > 0 and 0 < self.mix_eps < 1 and self.max_misses >= 0):
             raise OptionError("sigma, d_c must be > 0, mix_eps in (0, 1), max_misses >= 0")
 
-    def dynamic_cells(self, dg) -> np.ndarray:
-        """The dynamic-cell mask of the :class:`~dyngrid.hmm.dynamic_grid.DynamicGrid` ``dg`` under this
-        configuration's rule."""
-        return dg.dynamic_mask(self.rate_threshold, rule=self.dynamic_rule, change_rate=self.change_rate)
+    def _place(self, dg, place) -> np.ndarray | None:
+        """The empty place's occupancy (H, W) for ``static_source="place"`` (else None), checked on ``dg``."""
+        if self.static_source != "place":
+            return None
+        if place is None:
+            raise OptionError("static_source 'place' needs the map of the empty place (--static-map PLACE.yaml)")
+        p = np.asarray(getattr(place, "prob", place), dtype=np.float64)
+        if p.shape != tuple(dg.shape):
+            raise InputError(f"map of the empty place has shape {p.shape}, the dynamic grid {tuple(dg.shape)}",
+                             getattr(place, "source", None), field="shape")
+        return p
 
-    def static_prob(self, dg) -> np.ndarray | None:
+    def dynamic_cells(self, dg, place=None) -> np.ndarray:
+        """The dynamic-cell mask of the :class:`~dyngrid.hmm.dynamic_grid.DynamicGrid` ``dg`` under this
+        configuration's rule; with ``static_source="place"`` also every cell the grid saw occupied (stationary
+        occupancy above ``occ_thresh``, at least one observation) that the empty place ``place`` (GridMap or
+        (H, W) occupancy) shows free."""
+        mask = dg.dynamic_mask(self.rate_threshold, rule=self.dynamic_rule, change_rate=self.change_rate)
+        p = self._place(dg, place)
+        if p is None:
+            return mask
+        seen_occ = (np.asarray(dg.observations) > 0) & (np.asarray(dg.stationary, dtype=np.float64) > self.occ_thresh)
+        return mask | (seen_occ & (np.nan_to_num(p, nan=1.0) <= self.occ_thresh))
+
+    def static_prob(self, dg, place=None) -> np.ndarray | None:
         """Occupancy (H, W) the static obstacles are taken from instead of the prior map (NaN: the map's), or
-        None for ``static_source="map"``; ``dg`` is the :class:`~dyngrid.hmm.dynamic_grid.DynamicGrid`."""
+        None for ``static_source="map"``; ``dg`` is the :class:`~dyngrid.hmm.dynamic_grid.DynamicGrid`,
+        ``place`` the empty place (``static_source="place"`` only)."""
         if self.static_source == "map":
             return None
+        p = self._place(dg, place)
+        if p is not None:
+            return p
         return np.where(np.asarray(dg.observations) > 0, np.asarray(dg.stationary, dtype=np.float64), np.nan)
 
 

@@ -7,8 +7,9 @@ Registered into :mod:`dyngrid.pf.methods` (same factory signature as ``mcl``).  
     grid must be the map's), ``rbpf``: :class:`~dyngrid.rbpf.filter.RBPFConfig` fields, ``sensor``: ``sigma_hit``
     and ``d_c`` of the Blake–Zisserman function, ``initial`` / ``t_initial``: the dynamic cells' belief (H, W)
     at a time [s] (:class:`~dyngrid.rbpf.filter.SharedBelief`; with ``rbpf={"prior": "learned"}`` and no
-    ``initial``, the grid's ``occupancy`` at its ``last_time``).  The map is the prior m0 (the paper: the
-    MCL-S map).
+    ``initial``, the grid's ``occupancy`` at its ``last_time``), ``static_map``: the map of the empty place
+    (GridMap or YAML path; needed by ``rbpf={"static_source": "place"}``, on the map's grid).  The map is the
+    prior m0 (the paper: the MCL-S map).
 ``mcl-tm``
     ``tm``: :class:`~dyngrid.baselines.temporary.TemporaryMapConfig` fields, ``sensor`` as for ``mcl``.
 ``experience``
@@ -24,16 +25,17 @@ from dyngrid.errors import InputError, OptionError
 from dyngrid.pf.methods import default_sensor, register_method
 
 
-def _check_grid(dg, gridmap, source) -> None:
+def _check_grid(dg, gridmap, source, what: str = "dynamic grid") -> None:
+    """``dg`` (a dynamic grid, or the map of the empty place: ``what``) must lie on ``gridmap``'s grid."""
     if dg.shape != gridmap.shape:
-        raise InputError(f"dynamic grid is {dg.shape[0]} x {dg.shape[1]} cells, the map {gridmap.shape[0]} x "
-                         f"{gridmap.shape[1]} ({gridmap.source}); learn it on this map's grid", source,
+        raise InputError(f"{what} is {dg.shape[0]} x {dg.shape[1]} cells, the map {gridmap.shape[0]} x "
+                         f"{gridmap.shape[1]} ({gridmap.source}); it must lie on this map's grid", source,
                          field="shape")
     if abs(dg.resolution - gridmap.resolution) > 1e-9:
-        raise InputError(f"dynamic grid resolution {dg.resolution} m, the map's {gridmap.resolution} m", source,
+        raise InputError(f"{what} resolution {dg.resolution} m, the map's {gridmap.resolution} m", source,
                          field="resolution")
     if max(abs(dg.origin[0] - gridmap.origin[0]), abs(dg.origin[1] - gridmap.origin[1])) > 1e-6:
-        raise InputError(f"dynamic grid origin {tuple(dg.origin[:2])}, the map's {gridmap.origin[:2]}", source,
+        raise InputError(f"{what} origin {tuple(dg.origin[:2])}, the map's {gridmap.origin[:2]}", source,
                          field="origin")
 
 
@@ -61,9 +63,16 @@ def _rbpf_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, o
     initial, t_initial = options.get("initial"), options.get("t_initial")
     if cfg.prior == "learned" and initial is None:  # the grid's belief at the end of its data, moved forward
         initial, t_initial = dg.occupancy, float(dg.last_time)
+    place = options.get("static_map")
+    if isinstance(place, (str, Path)):
+        from dyngrid.io.mapserver import load_map
+
+        place = load_map(place)
+    if place is not None and cfg.static_source == "place":
+        _check_grid(place, gridmap, place.source, "map of the empty place")
     shared = SharedBelief(gridmap, dg.entry_rate, dg.exit_rate, dg.stationary, config=cfg, source=source,
-                          dynamic=cfg.dynamic_cells(dg), initial=initial, t_initial=t_initial,
-                          static_prob=cfg.static_prob(dg))
+                          dynamic=cfg.dynamic_cells(dg, place), initial=initial, t_initial=t_initial,
+                          static_prob=cfg.static_prob(dg, place))
     max_range = float(s.get("max_range", laser.max_range))
     return RBPFHMM(shared, angles, max_range, laser.offset, motion=motion, config=config, rbpf=cfg, rng=rng)
 
