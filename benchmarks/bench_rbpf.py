@@ -106,8 +106,11 @@ def main(argv=None) -> int:
     if a.static_source != "map" and not a.dynamic:
         ap.error(f"--static-source {a.static_source} needs --dynamic DYN.npz")
     place = load_map(day / man["static_map"]) if a.static_source == "place" else None  # the empty place
-    shared = SharedBelief(prior, qe, qx, config=rbcfg, static_prob=rbcfg.static_prob(dg, place) if a.dynamic else None,
-                          dynamic=rbcfg.dynamic_cells(dg, place) if place is not None else None)
+    if a.dynamic:  # as the experiments build it: the grid's stationary occupancy and dynamic cells
+        shared = SharedBelief(prior, qe, qx, dg.stationary, config=rbcfg, dynamic=rbcfg.dynamic_cells(dg, place),
+                              static_prob=rbcfg.static_prob(dg, place))
+    else:
+        shared = SharedBelief(prior, qe, qx, config=rbcfg)
     results["dynamic_cells"] = shared.num_dynamic
     sensor = BeamModel(BeamModelConfig(), RayCaster(prior, threshold=0.6, max_range=maxr))
     step = max(1, len(log) // (a.updates + 3))
