@@ -12,6 +12,9 @@
 # The objects variant (experiments/results/variants/objects; global at 3 runs per session):
 #   OUT=experiments/results/variants/objects REUSE_FROM=experiments/results GLOBAL_RUNS=3 RBPF="--rbpf-prior \
 #   smoothed --rbpf-dynamic changed --rbpf-weight objects --rbpf-static learned" experiments/run_full.sh
+# The place variant (experiments/results/variants/place; static cells from the empty place's map):
+#   OUT=experiments/results/variants/place REUSE_FROM=experiments/results GLOBAL_RUNS=3 RBPF="--rbpf-prior \
+#   smoothed --rbpf-dynamic changed --rbpf-weight objects --rbpf-static place" experiments/run_full.sh
 # (OUT/cache must then be a symbolic link to experiments/results/cache.)
 set -eu
 PY=${PY:-python}
