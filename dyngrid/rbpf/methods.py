@@ -63,12 +63,12 @@ def _rbpf_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, o
     initial, t_initial = options.get("initial"), options.get("t_initial")
     if cfg.prior == "learned" and initial is None:  # the grid's belief at the end of its data, moved forward
         initial, t_initial = dg.occupancy, float(dg.last_time)
-    place = options.get("static_map")
+    place = options.get("static_map") if cfg.static_source == "place" else None  # read only when used
     if isinstance(place, (str, Path)):
         from dyngrid.io.mapserver import load_map
 
         place = load_map(place)
-    if place is not None and cfg.static_source == "place":
+    if place is not None:
         _check_grid(place, gridmap, place.source, "map of the empty place")
     shared = SharedBelief(gridmap, dg.entry_rate, dg.exit_rate, dg.stationary, config=cfg, source=source,
                           dynamic=cfg.dynamic_cells(dg, place), initial=initial, t_initial=t_initial,
