@@ -25,6 +25,9 @@ NJIT_PARALLEL = dict(cache=True, nogil=True, fastmath=False, parallel=True)
 RBPF_WEIGHTS = ("bz", "exact", "marginal", "objects")
 #: Where RBPF-HMM's static obstacles come from (``RBPFConfig.static_source``).
 RBPF_STATIC_SOURCES = ("map", "learned", "place")
+#: What a beam model does with max-range readings (no return): compare them with the expected range, or skip
+#: them (``BeamModelConfig``, ``LikelihoodFieldConfig``, ``RBPFConfig`` ``max_range_policy``).
+MAX_RANGE_POLICIES = ("compare", "skip")
 
 #: Absolute tolerance used by tests comparing float64 kernels with their oracles.
 TEST_ATOL = 1e-9

@@ -519,6 +519,33 @@ def test_likelihood_scale_option_and_older_configs(tiny_day, tmp_path):
         resolve_spec("tracking", dict(SMALL, likelihood_scale=1.5))
 
 
+def test_max_range_policy_option_and_older_configs(tiny_day, tmp_path):
+    """--max-range skip reaches every method's scan likelihood (MCL-S and RBPF-HMM rows differ from compare),
+    enters every method's row settings (so no row is reused across policies), and a config.json written
+    before the field existed reads it as compare, so those results resume."""
+    from dyngrid.experiments.plan import row_settings
+
+    ov = dict(SMALL, runs=2, methods=("mcl-s", "rbpf-hmm"), sessions=("s01_0700",))
+    base = plan_experiment("tracking", tiny_day, tmp_path / "a", ov)
+    run_experiment(base, workers=1, progress=False)
+    cfg = json.loads((base.dir / "config.json").read_text())
+    assert cfg["experiment"]["max_range_policy"] == "compare"
+    del cfg["experiment"]["max_range_policy"]  # as written by the code before the option
+    (base.dir / "config.json").write_text(json.dumps(cfg))
+    plan_experiment("tracking", tiny_day, tmp_path / "a", ov)  # resumes: no error
+    with pytest.raises(OptionError, match="max_range_policy"):
+        plan_experiment("tracking", tiny_day, tmp_path / "a", dict(ov, max_range_policy="skip"))
+    skip = plan_experiment("tracking", tiny_day, tmp_path / "b", dict(ov, max_range_policy="skip"))
+    run_experiment(skip, workers=1, progress=False)
+    a, b = ex.read_rows(base.csv), ex.read_rows(skip.csv)
+    assert len(a) == len(b) == 4
+    for m in ("mcl-s", "rbpf-hmm"):
+        assert [r["err2_mean"] for r in a if r["method"] == m] != [r["err2_mean"] for r in b if r["method"] == m]
+        assert row_settings(base.spec.to_dict(), m) != row_settings(skip.spec.to_dict(), m)
+    with pytest.raises(OptionError, match="max_range_policy"):
+        resolve_spec("tracking", dict(SMALL, max_range_policy="drop"))
+
+
 def test_paper_tables_are_the_seed_numbers():
     assert paper.TABLE1["Average"]["rbpf-hmm"] == (0.52, 0.11, 0.18)
     assert paper.TABLE2["Average"]["mcl-tm"] == (0.07, 0.41, 0.25)

@@ -675,3 +675,81 @@ def test_learned_prior_starts_from_the_grids_end_of_data_belief():
     assert not np.allclose(want, pi)  # it is not the stationary start
     with pytest.raises(OptionError, match="prior 'learned' needs"):
         SharedBelief(g, qe, qx, config=RBPFConfig(prior="learned"))
+
+
+def _filter_on(angles, n, **kw):
+    """A filter of the test world on the given beam angles, its particles and local maps drawn from seed 21
+    (the same for every call), at time 100 s."""
+    g, qe, qx = _world()
+    cfg = RBPFConfig(prior="map", **kw)
+    sh = SharedBelief(g, qe, qx, config=cfg)
+    f = RBPFHMM(sh, np.asarray(angles, float), 12.0, config=MCLConfig(particles=n), rbpf=cfg,
+                rng=np.random.default_rng(3))
+    rng = np.random.default_rng(21)
+    f.init_gaussian([7.0, 8.0, 0.3], np.diag([4.0, 4.0, 3.0]))
+    f._set_time(100.0)
+    for i in range(n):
+        for k in rng.choice(sh.num_dynamic, 300, replace=False):
+            lm_put(f.maps.keys, f.maps.pq, f.maps.tq, i, int(k), float(rng.random()), 0)
+    f._refresh()
+    return f
+
+
+@pytest.mark.parametrize("weight", ["bz", "exact", "marginal", "objects"])
+def test_skip_policy_weighs_only_the_readings_that_returned(weight):
+    """``max_range_policy="skip"``: each particle's weight equals the compare-policy weight of the same filter
+    built on the beams that returned only (same particles, same local maps); with the no-return readings
+    compared the weights differ (they cross cells the particles believe occupied)."""
+    angles = np.linspace(-math.pi / 2, math.pi / 2, 61)
+    skip = _filter_on(angles, 30, weight=weight, max_range_policy="skip")
+    lp = skip.laser_poses()
+    rng = np.random.default_rng(5)
+    z = np.clip(skip.expected_ranges()[4] + rng.normal(0, 0.3, angles.size), 0.05, 11.9)
+    z[::4] = 12.0  # 16 no-return readings
+    keep = z < 12.0
+    only = _filter_on(angles[keep], 30, weight=weight)
+    np.testing.assert_array_equal(only.particles, skip.particles)
+    got = skip._weigh(lp, z, skip.angles, skip.weights)
+    ref = only._weigh(only.laser_poses(), z[keep], only.angles, only.weights)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-9)
+    compare = _filter_on(angles, 30, weight=weight)
+    assert np.abs(compare._weigh(lp, z, compare.angles, compare.weights) - got).max() > 1.0
+
+
+@pytest.mark.parametrize("weight", ["bz", "objects"])
+def test_skip_policy_still_clears_a_car_with_no_return_readings(weight):
+    """The skip policy changes the weight only: a no-return scan still gives misses to the car cell the
+    particle believed occupied, as under compare (one particle, so resampling keeps it)."""
+    beliefs = []
+    for policy in ("compare", "skip"):
+        f, k = _one_particle_with_a_car(weight=weight, max_range_policy=policy)
+        info = f.update(np.zeros(3), np.full(f.angles.size, 12.0), t=50.0)
+        assert info.updated
+        beliefs.append(f.maps.lookup(0, k)[0])
+    h_o, h_f = RBPFConfig().h_o, RBPFConfig().h_f
+    assert beliefs[1] == pytest.approx(beliefs[0], abs=1e-12)
+    assert beliefs[1] == pytest.approx(0.9 * (1 - h_o) / (0.9 * (1 - h_o) + 0.1 * (1 - h_f)), abs=5e-5)
+
+
+def test_max_range_policy_option():
+    with pytest.raises(OptionError, match="max_range_policy"):
+        RBPFConfig(max_range_policy="drop")
+
+
+@pytest.mark.parametrize("policy", ["compare", "skip"])
+def test_factory_takes_the_no_return_policy_of_the_sensor_options(policy):
+    """``dyngrid localize --max-range-policy`` reaches RBPF-HMM's weight as it reaches the MCL beam model."""
+    from types import SimpleNamespace
+
+    import dyngrid.rbpf.methods  # noqa: F401  (registers rbpf-hmm)
+    from dyngrid.hmm.dynamic_grid import DynamicGrid
+    from dyngrid.pf.methods import get_method
+
+    g, qe, qx = _world()
+    dg = DynamicGrid(qe, qx, np.where(qe + qx > 0, qe / np.maximum(qe + qx, 1e-300), 0.0), g.resolution,
+                     g.origin, 0.0, 0.9, 0.1, np.ones(g.shape, int), "em")
+    laser = SimpleNamespace(max_range=12.0, offset=(0.0, 0.0, 0.0))
+    f = get_method("rbpf-hmm")(g, laser, angles=np.linspace(-1, 1, 5), config=MCLConfig(particles=4),
+                               motion=None, rng=np.random.default_rng(0),
+                               options={"dynamic": dg, "sensor": {"max_range_policy": policy}})
+    assert f.rbpf.max_range_policy == policy

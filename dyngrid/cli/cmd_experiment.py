@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from dyngrid.config import RBPF_STATIC_SOURCES, RBPF_WEIGHTS
+from dyngrid.config import MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
 
 HELP = "run the paper's experiments (global, tracking, rejection, experience, memory) on a day of sessions"
 
@@ -71,6 +71,9 @@ def add_parser(subparsers) -> None:
                    help="RBPF-HMM's scan likelihood (default bz, the paper's; see dyngrid localize --help)")
     p.add_argument("--likelihood-scale", type=float, default=None, metavar="S",
                    help="temper every method's scan likelihood to p^S, 0 < S <= 1 (default 1: the paper's)")
+    p.add_argument("--max-range", choices=MAX_RANGE_POLICIES, default=None, dest="max_range_policy",
+                   help="every method's no-return readings: compare them with the expected range (default) "
+                        "or leave them out of the scan likelihood (RBPF-HMM still clears its maps with them)")
     p.add_argument("--learn", choices=("em", "count"), default=None,
                    help="estimator of the leave-one-out dynamic grids (default em)")
     g = p.add_mutually_exclusive_group()
@@ -120,7 +123,8 @@ def run(args) -> int:
                  "base_seed": args.seed, "learn_method": args.learn, "rbpf_prior": args.rbpf_prior,
                  "rbpf_weight": args.rbpf_weight, "rbpf_dynamic_rule": args.rbpf_dynamic,
                  "rbpf_static": args.rbpf_static,
-                 "likelihood_scale": args.likelihood_scale, "history": args.history}
+                 "likelihood_scale": args.likelihood_scale, "max_range_policy": args.max_range_policy,
+                 "history": args.history}
     # everything is checked (methods available, options valid, config consistent) before any run starts
     plans = [plan_experiment(n, args.data, out, overrides, progress=print) for n in names]
     sources = check_sources(out, args.reuse_from) if not args.no_reuse else []

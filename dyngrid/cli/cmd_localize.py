@@ -98,7 +98,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--max-range", type=float, default=None,
                    help="readings at or beyond this [m] are no-return (default: the log's)")
     p.add_argument("--max-range-policy", choices=("skip", "compare"), default="skip",
-                   help="no-return readings: skip them (default) or compare them with the expected range")
+                   help="no-return readings in every method's scan likelihood: skip them (default) or compare "
+                        "them with the expected range (rbpf-hmm clears its local maps with them either way)")
     p.add_argument("--reject-prob", type=float, default=0.5,
                    help="static-rejection: reject beams short with probability above this (0.5)")
     p.add_argument("--reject-delta", type=float, default=None,

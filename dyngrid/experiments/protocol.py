@@ -53,7 +53,7 @@ import hashlib
 import json
 from dataclasses import asdict, dataclass, field, replace
 
-from dyngrid.config import RBPF_STATIC_SOURCES, RBPF_WEIGHTS
+from dyngrid.config import MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
 from dyngrid.errors import OptionError
 
 #: Experiments of Sec. 6 (``all`` on the command line runs them in this order).
@@ -143,6 +143,10 @@ class ExperimentSpec:
         (``RBPFConfig.static_source``).
     likelihood_scale : float
         Tempering exponent of every method's scan likelihood (:class:`dyngrid.pf.mcl.MCLConfig`; 1 = none).
+    max_range_policy : {"compare", "skip"}
+        Every method's max-range readings (no return): compared with the expected range (default), or left out
+        of the scan likelihood (as the likelihood field and AMCL); RBPF-HMM still integrates them into its
+        local maps (``BeamModelConfig`` / ``RBPFConfig.max_range_policy``).
     history : {"all", "earlier"}
         The other sessions the methods may use: all of them (the paper's) or only the earlier ones (the
         lifelong setting; see the module docstring).
@@ -178,6 +182,7 @@ class ExperimentSpec:
     rbpf_dynamic_rule: str = "flip"
     rbpf_static: str = "map"
     likelihood_scale: float = 1.0
+    max_range_policy: str = "compare"
     history: str = "all"
     extra: dict = field(default_factory=dict, hash=False, compare=False)
 
@@ -224,6 +229,9 @@ class ExperimentSpec:
             raise OptionError(f"rbpf_weight must be one of {', '.join(RBPF_WEIGHTS)}, got {self.rbpf_weight!r}")
         if not (isinstance(self.likelihood_scale, (int, float)) and 0.0 < self.likelihood_scale <= 1.0):
             raise OptionError(f"likelihood_scale must lie in (0, 1], got {self.likelihood_scale!r}")
+        if self.max_range_policy not in MAX_RANGE_POLICIES:
+            raise OptionError(f"max_range_policy must be one of {', '.join(MAX_RANGE_POLICIES)}, "
+                              f"got {self.max_range_policy!r}")
         if self.sessions is not None and not self.sessions:
             raise OptionError("sessions must be None (all) or a non-empty list")
 

@@ -197,13 +197,20 @@ def _map(path: str):
 def _sensor(path: str, spec: ExperimentSpec, max_range: float):
     """The BZ beam model of every method on the map at ``path`` (cached per map and parameters)."""
     from dyngrid.grid.raycast import RayCaster
-    from dyngrid.sensors.beam import BeamModel, BeamModelConfig
+    from dyngrid.sensors.beam import BeamModel
 
     def make():
         rc = RayCaster(_map(path), threshold=spec.occ_thresh, max_range=max_range)
-        return BeamModel(BeamModelConfig(robust="bz", sigma_hit=spec.sigma, d_c=spec.d_c), rc)
+        return BeamModel(_beam_config(spec), rc)
 
-    return _cached("sensor", (path, spec.occ_thresh, spec.sigma, spec.d_c, max_range), make)
+    return _cached("sensor", (path, spec.occ_thresh, spec.sigma, spec.d_c, spec.max_range_policy, max_range), make)
+
+
+def _beam_config(spec: ExperimentSpec):
+    """The BZ beam-model parameters every method shares (:class:`~dyngrid.sensors.beam.BeamModelConfig`)."""
+    from dyngrid.sensors.beam import BeamModelConfig
+
+    return BeamModelConfig(robust="bz", sigma_hit=spec.sigma, d_c=spec.d_c, max_range_policy=spec.max_range_policy)
 
 
 def _dynamic(path: str):
@@ -248,7 +255,8 @@ def _rbpf_settings(task: Task):
     spec = task.spec
     prior = {"map": "map", "learned": "learned"}.get(spec.rbpf_prior, "stationary")
     fields = {"occ_thresh": spec.occ_thresh, "sigma": spec.sigma, "d_c": spec.d_c, "prior": prior,
-              "weight": spec.rbpf_weight, "dynamic_rule": spec.rbpf_dynamic_rule, "static_source": spec.rbpf_static}
+              "weight": spec.rbpf_weight, "dynamic_rule": spec.rbpf_dynamic_rule, "static_source": spec.rbpf_static,
+              "max_range_policy": spec.max_range_policy}
     if spec.rbpf_prior == "learned":
         dg = _dynamic(_grid_path(task))
         return fields, dg.occupancy, float(dg.last_time)
@@ -419,7 +427,8 @@ def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion,
                        "initial": initial, "t_initial": t_initial, "static_map": _place_map(task)}
         elif method == "mcl-tm":  # its temporary-map sensors get the same BZ parameters as the static one
             sensor = _sensor(map_path, spec, max_range)
-            options = {"sensor": {"sigma_hit": spec.sigma, "d_c": spec.d_c, "threshold": spec.occ_thresh},
+            options = {"sensor": {"sigma_hit": spec.sigma, "d_c": spec.d_c, "threshold": spec.occ_thresh,
+                                  "max_range_policy": spec.max_range_policy},
                        "tm": {"occ_thresh": spec.occ_thresh}}
         else:
             sensor, options = _sensor(map_path, spec, max_range), {}
@@ -428,15 +437,14 @@ def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion,
     elif method == "mcl-tm":
         from dyngrid.baselines.temporary import TemporaryMapConfig, TemporaryMapMCL
         from dyngrid.grid.raycast import RayCaster
-        from dyngrid.sensors.beam import BeamModel, BeamModelConfig
+        from dyngrid.sensors.beam import BeamModel
 
         static_sensor = _sensor(map_path, spec, max_range)
 
         def factory(m):
             if m is gm:
                 return static_sensor
-            return BeamModel(BeamModelConfig(robust="bz", sigma_hit=spec.sigma, d_c=spec.d_c),
-                             RayCaster(m, threshold=spec.occ_thresh, max_range=max_range))
+            return BeamModel(_beam_config(spec), RayCaster(m, threshold=spec.occ_thresh, max_range=max_range))
 
         loc = TemporaryMapMCL(gm, factory, angles, max_range, log.laser.offset, motion, config,
                               TemporaryMapConfig(occ_thresh=spec.occ_thresh), rng)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dyngrid.config import RBPF_STATIC_SOURCES, RBPF_WEIGHTS
+from dyngrid.config import MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
 from dyngrid.errors import InputError, OptionError
 from dyngrid.grid.gridmap import GridMap
 from dyngrid.hmm.dynamic_grid import DEFAULT_CHANGE_RATE, DYNAMIC_RULES, dynamic_cells
@@ -120,6 +120,13 @@ class RBPFConfig:
         A max-range reading (no return) gives misses to the cells the particle believed occupied along its
         whole length (algorithms.md §1: "a max-range beam gives misses only") — the evidence that clears a
         parked car that has left when nothing stands behind it.  False: no-return readings update nothing.
+    max_range_policy : {"compare", "skip"}
+        Max-range readings (no return) in the weight: compared with the expected range like any reading
+        (default, as :class:`~dyngrid.sensors.beam.BeamModelConfig`'s ``"compare"``), or left out of it
+        (``"skip"``, as the likelihood field of Thrun et al., *Probabilistic Robotics*, Table 6.3, and AMCL).
+        Either way they still update the local maps (``max_range_misses``).  A no-return beam through a car the
+        predicted map holds scores the chance that the car is gone; where the start belief holds cars the lot
+        does not have, the beams that see nothing would otherwise outvote the few that return.
     map_update : {"always", "concentrated"}
         When particles integrate scans into their local maps: at every update (the paper), or only once the
         particle set has concentrated (the paper's convergence thresholds on the covariance: det Σ_xy < 0.5,
@@ -151,6 +158,7 @@ class RBPFConfig:
     map_beams: int | None = 60
     max_misses: int = 3
     max_range_misses: bool = True
+    max_range_policy: str = "compare"
     miss_margin: float = 0.3
     map_update: str = "always"
     map_every: int = 5
@@ -158,6 +166,9 @@ class RBPFConfig:
     def __post_init__(self):
         if self.weight not in WEIGHTS:
             raise OptionError(f"unknown weight {self.weight!r}; valid: {', '.join(WEIGHTS)}")
+        if self.max_range_policy not in MAX_RANGE_POLICIES:
+            raise OptionError(f"max_range_policy must be one of {', '.join(MAX_RANGE_POLICIES)}, "
+                              f"got {self.max_range_policy!r}")
         if self.map_update not in ("always", "concentrated"):
             raise OptionError(f"map_update must be always or concentrated, got {self.map_update!r}")
         if self.prior not in PRIORS:
@@ -408,20 +419,22 @@ class RBPFHMM(MCL):
             K.free_radius_code(mask, self._g, self._d2, self._code_m)
         return self._code_m
 
-    def _step(self, laser_poses, ranges, weigh: bool, update: bool, sel=None) -> np.ndarray:
+    def _step(self, laser_poses, ranges, weigh: bool, update: bool, sel=None, beams=None) -> np.ndarray:
         """Weigh and/or update the local maps of the particles ``sel`` (default: all); returns the scan
         log-likelihoods (zero where not weighed).  The live-entry counts of the updated particles land in
-        ``self._counts`` (:meth:`_record_counts` takes them into the statistics)."""
+        ``self._counts`` (:meth:`_record_counts` takes them into the statistics).  ``beams``: the (cos, sin)
+        of the beams ``ranges`` holds, when a subset (weighing only)."""
         from dyngrid.rbpf import kernels as K
 
         r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
+        cos_a, sin_a = (self.cos_a, self.sin_a) if beams is None else beams
         out = np.zeros(laser_poses.shape[0])
         if sel is None:
             sel = self._all
         m = self.maps
         sig2 = self.rbpf.sigma ** 2
-        K.rbpf_step(self.code.ravel(), self.shared.dyn, self.shared.shape_arr, self.geom, laser_poses, self.cos_a,
-                    self.sin_a, r, m.keys, m.pq, m.tq, self.touched, self._hmm(), self.times, self.now,
+        K.rbpf_step(self.code.ravel(), self.shared.dyn, self.shared.shape_arr, self.geom, laser_poses, cos_a,
+                    sin_a, r, m.keys, m.pq, m.tq, self.touched, self._hmm(), self.times, self.now,
                     self.rbpf.occ_thresh, 1.0 / sig2, self.rbpf.d_c ** 2 / sig2, weigh, update, self.upd_beam,
                     self.rbpf.max_misses, self.rbpf.miss_margin / self.shared.geom[2], self.rbpf.max_range_misses,
                     self.step, self.rbpf.h_o, self.rbpf.h_f, self.rbpf.store_eps,
@@ -434,25 +447,35 @@ class RBPFHMM(MCL):
         self.cells_max = max(self.cells_max, int(counts.max()))
         self.live_bytes_max = max(self.live_bytes_max, int(counts.sum()) * 8)
 
+    def _weighed_beams(self, ranges):
+        """The readings the weight uses, clipped to max range, and their beams' (cos, sin): all of them, or
+        with ``max_range_policy="skip"`` those that returned."""
+        r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
+        if self.rbpf.max_range_policy == "skip":
+            keep = r < self.max_range
+            if not keep.all():
+                return np.ascontiguousarray(r[keep]), self.cos_a[keep], self.sin_a[keep]
+        return r, self.cos_a, self.sin_a
+
     def _weigh(self, laser_poses, ranges, angles, weights):
         """Scan log-likelihood of every particle under its predicted map (no map update)."""
         from dyngrid.rbpf import kernels as K
 
+        r, cos_a, sin_a = self._weighed_beams(ranges)
         if self.rbpf.weight == "bz":
-            return self._step(laser_poses, ranges, True, False)
-        r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
+            return self._step(laser_poses, r, True, False, beams=(cos_a, sin_a))
         out = np.empty(laser_poses.shape[0])
         m = self.maps
         if self.rbpf.weight in ("marginal", "objects"):
             sig2 = self.rbpf.sigma ** 2
             K.weigh_marginal(self._code_marginal().ravel(), self.shared.dyn, self.shared.shape_arr, self.geom,
-                             laser_poses, self.cos_a, self.sin_a, r, m.keys, m.pq, m.tq, self.touched,
+                             laser_poses, cos_a, sin_a, r, m.keys, m.pq, m.tq, self.touched,
                              self._hmm(), self.times, self.now, 1.0 / sig2, self.rbpf.d_c ** 2 / sig2,
                              self.rbpf.d_c, self.rbpf.weight == "objects", out)
             return out
         log_eps = -(self.rbpf.d_c ** 2) / (self.rbpf.sigma ** 2)
         K.weigh_exact(self.shared.dyn, self.shared.prior_static, self.shared.shape_arr, self.geom, laser_poses,
-                      self.cos_a, self.sin_a, r, m.keys, m.pq, m.tq, self.touched, self._hmm(), self.times,
+                      cos_a, sin_a, r, m.keys, m.pq, m.tq, self.touched, self._hmm(), self.times,
                       self.now, self.rbpf.h_o, self.rbpf.h_f, log_eps, out)
         return out
 
@@ -548,7 +571,7 @@ class RBPFHMM(MCL):
         # (a 10,000-particle set often collapses onto a handful of parents); the same maps either way
         lazy = upd and self._lazy_update
         self.lazy_updates += int(lazy)
-        if self.rbpf.weight == "bz":
+        if self.rbpf.weight == "bz" and self.rbpf.max_range_policy == "compare":
             loglik = self._step(lp, ranges, True, upd and not lazy)  # weight from the map before this scan
         else:
             loglik = self._weigh(lp, ranges, self.angles, self.weights)

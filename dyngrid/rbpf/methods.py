@@ -59,6 +59,8 @@ def _rbpf_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, o
         rb.setdefault("sigma", s["sigma_hit"])
     if "d_c" in s:
         rb.setdefault("d_c", s["d_c"])
+    if "max_range_policy" in s:  # the same no-return policy as the MCL baselines' beam model
+        rb.setdefault("max_range_policy", s["max_range_policy"])
     cfg = RBPFConfig(**rb)
     initial, t_initial = options.get("initial"), options.get("t_initial")
     if cfg.prior == "learned" and initial is None:  # the grid's belief at the end of its data, moved forward

@@ -43,13 +43,12 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numba import njit, prange
 
-from dyngrid.config import NJIT, NJIT_PARALLEL
+from dyngrid.config import MAX_RANGE_POLICIES, NJIT, NJIT_PARALLEL
 from dyngrid.errors import InputError, OptionError
 from dyngrid.grid.raycast import _to_metres, cast_fan_exact, check_angles, check_poses
 from dyngrid.sensors.robust import bz_floor_distance, bz_logp, check_bz
 
 ROBUST = ("bz", "mixture")
-MAX_RANGE_POLICIES = ("compare", "skip")
 
 _SQRT2 = math.sqrt(2.0)
 _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
