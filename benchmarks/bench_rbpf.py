@@ -9,11 +9,12 @@ each timed update is the full ``update()`` (motion, weighting, resampling, and f
 Writes JSON (``--out``, default ``benchmarks/results/bench_rbpf.json``) and prints medians.
 
     python benchmarks/bench_rbpf.py [--data DAY_DIR] [--updates 15] [--weight bz|marginal|exact|objects] [--static-source map|learned|place]
-                                    [--dynamic-rule flip|changed]
+                                    [--dynamic-rule flip|changed] [--max-range-policy compare|skip]
 
 ``--weight``/``--dynamic-rule`` time the RBPF-HMM options of the experiments' variants (the smoothed-start
 report uses ``--weight marginal --dynamic-rule changed``, the objects report ``--weight objects --dynamic-rule
-changed --static-source learned``); the default is the paper's BZ weight.
+changed --static-source learned``); the default is the paper's BZ weight.  ``--max-range-policy skip``
+leaves the no-return readings out of both filters' weights (the skip report, ``--max-range skip``).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dyngrid.config import RBPF_STATIC_SOURCES, RBPF_WEIGHTS
+from dyngrid.config import MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
 
 
 def _day(data: str | None) -> Path:
@@ -68,6 +69,8 @@ def main(argv=None) -> int:
                     help="RBPF-HMM's static obstacles: the map's, the dynamic grid's where it has observations, "
                          "or the empty place's (the day's static_map)")
     ap.add_argument("--dynamic-rule", choices=("flip", "changed"), default="flip", help="which cells are dynamic")
+    ap.add_argument("--max-range-policy", choices=MAX_RANGE_POLICIES, default="compare",
+                    help="no-return readings in both filters' weights: compared (default) or left out")
     ap.add_argument("--out", default="benchmarks/results/bench_rbpf.json")
     a = ap.parse_args(argv)
 
@@ -101,8 +104,10 @@ def main(argv=None) -> int:
                "map": {"shape": list(prior.shape), "resolution": prior.resolution},
                "dynamic": dyn_src, "beams": int(angles.size), "settings": []}
 
-    rbcfg = RBPFConfig(weight=a.weight, dynamic_rule=a.dynamic_rule, static_source=a.static_source)
-    results["rbpf"] = {"weight": a.weight, "dynamic_rule": a.dynamic_rule, "static_source": a.static_source}
+    rbcfg = RBPFConfig(weight=a.weight, dynamic_rule=a.dynamic_rule, static_source=a.static_source,
+                       max_range_policy=a.max_range_policy)
+    results["rbpf"] = {"weight": a.weight, "dynamic_rule": a.dynamic_rule, "static_source": a.static_source,
+                       "max_range_policy": a.max_range_policy}
     if a.static_source != "map" and not a.dynamic:
         ap.error(f"--static-source {a.static_source} needs --dynamic DYN.npz")
     place = load_map(day / man["static_map"]) if a.static_source == "place" else None  # the empty place
@@ -112,7 +117,8 @@ def main(argv=None) -> int:
     else:
         shared = SharedBelief(prior, qe, qx, config=rbcfg)
     results["dynamic_cells"] = shared.num_dynamic
-    sensor = BeamModel(BeamModelConfig(), RayCaster(prior, threshold=0.6, max_range=maxr))
+    sensor = BeamModel(BeamModelConfig(max_range_policy=a.max_range_policy),
+                       RayCaster(prior, threshold=0.6, max_range=maxr))
     step = max(1, len(log) // (a.updates + 3))
     for mode, n in (("tracking", 500), ("global", 10_000)):
         cfg = MCLConfig(particles=n, update_min_d=0.0, update_min_a=0.0)

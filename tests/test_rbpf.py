@@ -753,3 +753,24 @@ def test_factory_takes_the_no_return_policy_of_the_sensor_options(policy):
                                motion=None, rng=np.random.default_rng(0),
                                options={"dynamic": dg, "sensor": {"max_range_policy": policy}})
     assert f.rbpf.max_range_policy == policy
+
+
+def test_skip_policy_in_the_fused_bz_pass():
+    """BZ weight with ``skip``: the one-traversal weigh + update gives the weights of the filter on the
+    returning beams only and the local maps of an update-only pass over every beam (no-return ones included)."""
+    angles = np.linspace(-math.pi / 2, math.pi / 2, 61)
+    fused = _filter_on(angles, 30, max_range_policy="skip", map_beams=None)
+    lp = fused.laser_poses()
+    rng = np.random.default_rng(6)
+    z = np.clip(fused.expected_ranges()[2] + rng.normal(0, 0.3, angles.size), 0.05, 11.9)
+    z[1::3] = 12.0
+    keep = z < 12.0
+    only = _filter_on(angles[keep], 30)
+    ref_w = only._weigh(only.laser_poses(), z[keep], only.angles, only.weights)
+    upd = _filter_on(angles, 30, max_range_policy="skip", map_beams=None)
+    upd._step(lp, z, False, True)
+    got_w = fused._step(lp, z, True, True)
+    np.testing.assert_allclose(got_w, ref_w, rtol=1e-12, atol=1e-9)
+    for a in ("keys", "pq", "tq"):
+        np.testing.assert_array_equal(getattr(fused.maps, a), getattr(upd.maps, a))
+    assert not np.array_equal(fused.maps.keys, _filter_on(angles, 30).maps.keys)  # the scan did update them

@@ -419,23 +419,23 @@ class RBPFHMM(MCL):
             K.free_radius_code(mask, self._g, self._d2, self._code_m)
         return self._code_m
 
-    def _step(self, laser_poses, ranges, weigh: bool, update: bool, sel=None, beams=None) -> np.ndarray:
+    def _step(self, laser_poses, ranges, weigh: bool, update: bool, sel=None) -> np.ndarray:
         """Weigh and/or update the local maps of the particles ``sel`` (default: all); returns the scan
-        log-likelihoods (zero where not weighed).  The live-entry counts of the updated particles land in
-        ``self._counts`` (:meth:`_record_counts` takes them into the statistics).  ``beams``: the (cos, sin)
-        of the beams ``ranges`` holds, when a subset (weighing only)."""
+        log-likelihoods (zero where not weighed; max-range readings left out of them under
+        ``max_range_policy="skip"``).  The live-entry counts of the updated particles land in
+        ``self._counts`` (:meth:`_record_counts` takes them into the statistics)."""
         from dyngrid.rbpf import kernels as K
 
         r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
-        cos_a, sin_a = (self.cos_a, self.sin_a) if beams is None else beams
         out = np.zeros(laser_poses.shape[0])
         if sel is None:
             sel = self._all
         m = self.maps
         sig2 = self.rbpf.sigma ** 2
-        K.rbpf_step(self.code.ravel(), self.shared.dyn, self.shared.shape_arr, self.geom, laser_poses, cos_a,
-                    sin_a, r, m.keys, m.pq, m.tq, self.touched, self._hmm(), self.times, self.now,
-                    self.rbpf.occ_thresh, 1.0 / sig2, self.rbpf.d_c ** 2 / sig2, weigh, update, self.upd_beam,
+        K.rbpf_step(self.code.ravel(), self.shared.dyn, self.shared.shape_arr, self.geom, laser_poses, self.cos_a,
+                    self.sin_a, r, m.keys, m.pq, m.tq, self.touched, self._hmm(), self.times, self.now,
+                    self.rbpf.occ_thresh, 1.0 / sig2, self.rbpf.d_c ** 2 / sig2, weigh,
+                    self.rbpf.max_range_policy == "skip", update, self.upd_beam,
                     self.rbpf.max_misses, self.rbpf.miss_margin / self.shared.geom[2], self.rbpf.max_range_misses,
                     self.step, self.rbpf.h_o, self.rbpf.h_f, self.rbpf.store_eps,
                     self.shared.horizon, np.asarray(sel, dtype=np.int64), self._n_chunks, out, self._counts)
@@ -461,9 +461,9 @@ class RBPFHMM(MCL):
         """Scan log-likelihood of every particle under its predicted map (no map update)."""
         from dyngrid.rbpf import kernels as K
 
-        r, cos_a, sin_a = self._weighed_beams(ranges)
         if self.rbpf.weight == "bz":
-            return self._step(laser_poses, r, True, False, beams=(cos_a, sin_a))
+            return self._step(laser_poses, ranges, True, False)
+        r, cos_a, sin_a = self._weighed_beams(ranges)
         out = np.empty(laser_poses.shape[0])
         m = self.maps
         if self.rbpf.weight in ("marginal", "objects"):
@@ -571,7 +571,7 @@ class RBPFHMM(MCL):
         # (a 10,000-particle set often collapses onto a handful of parents); the same maps either way
         lazy = upd and self._lazy_update
         self.lazy_updates += int(lazy)
-        if self.rbpf.weight == "bz" and self.rbpf.max_range_policy == "compare":
+        if self.rbpf.weight == "bz":
             loglik = self._step(lp, ranges, True, upd and not lazy)  # weight from the map before this scan
         else:
             loglik = self._weigh(lp, ranges, self.angles, self.weights)

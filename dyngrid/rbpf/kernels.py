@@ -290,14 +290,15 @@ def _apply_observations(keys, pq, tq, i, buf_k, buf_h, nbuf, pi, rate, shared, t
 
 @njit(**NJIT_PARALLEL)
 def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, touched, hmm, times, now_t,
-              occ_thresh, inv_sigma2, c_bz, weigh, update, upd_beam, max_misses, miss_margin, nohit_misses, step,
-              h_o, h_f, store_eps, horizon, sel, n_chunks, out_ll, counts):
+              occ_thresh, inv_sigma2, c_bz, weigh, skip_max, update, upd_beam, max_misses, miss_margin, nohit_misses,
+              step, h_o, h_f, store_eps, horizon, sel, n_chunks, out_ll, counts):
     """Weight and/or map update of the particles ``sel`` (int64 indexes; all of them, or those that survive
     resampling) in one traversal per beam.
 
     ``weigh``: ``out_ll[i] = Σ_b log BZ(z_b − ẑ_b)`` under the particle's predicted map
     (:func:`dyngrid.sensors.robust.bz_logp`, ``c_bz = d_c²/σ²``; a max-range reading is compared with the
-    expected range truncated at max range); a trace stops at ``z_b +``
+    expected range truncated at max range, or with ``skip_max`` left out of the weight — it still updates the
+    map); a trace stops at ``z_b +``
     :func:`~dyngrid.sensors.robust.bz_floor_distance`, beyond which every ẑ gives the same (floor) term.  ``update``: for the beams with ``upd_beam[b]``, the first
     ``max_misses`` cells the particle believed occupied on the way, more than ``miss_margin`` [cells] before
     the end point, get a miss and the end cell — the cell half a cell beyond the
@@ -319,6 +320,7 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
     cut_t = bz_floor_distance(inv_sigma2, c_bz) * inv
     lim_b = np.full(B, max_t)
     rec_b = np.zeros(B, np.bool_)
+    w_b = np.zeros(B, np.bool_)  # beams that enter the weight
     # every traced beam (fb) is first cast in lock step, four at a time, on the stop cells of all particles
     # (cast_fan_exact); only where the first stop cell leaves the outcome open (a dynamic cell free for the
     # particle, or one occupied for it where a map-update beam would record a miss) is it traced cell by cell
@@ -327,9 +329,10 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
     for b in range(B):
         z = ranges[b]
         rec_b[b] = update and upd_beam[b] and (z < geom[3] or nohit_misses)
-        if weigh:
+        w_b[b] = weigh and not (skip_max and z >= geom[3])
+        if w_b[b]:
             lim_b[b] = min(max_t, z * inv + cut_t)
-        if weigh or rec_b[b]:
+        if w_b[b] or rec_b[b]:
             fb[nf] = b
             nf += 1
     fb = fb[:nf]
@@ -363,7 +366,8 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
             jf = 0
             for b in range(B):
                 rec = rec_b[b]
-                if not weigh and not rec:
+                wgt = w_b[b]
+                if not wgt and not rec:
                     continue
                 c = ct * cos_a[b] - stn * sin_a[b]
                 s = stn * cos_a[b] + ct * sin_a[b]
@@ -403,7 +407,7 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
                                                    end_idx, rec, max_misses, keys, pq, tq, touched, i, pi, rate,
                                                    shared, times, now_t, occ_thresh, buf_k, buf_h, stamp, slot_of,
                                                    nbuf, i + N * step, t, np.int64(cell_u[jf - 1]))
-                if weigh:
+                if wgt:
                     zhat = geom[3] if t >= max_t else min(t * geom[2], geom[3])
                     acc += bz_logp(z - zhat, inv_sigma2, c_bz)
                 if end_k >= 0 and t_static > t_end - 1.0:
