@@ -497,6 +497,28 @@ def test_config_records_every_command_line(tiny_day, tmp_path):
     assert len(ex.read_rows(tmp_path / "tracking" / "runs.csv")) == 2
 
 
+def test_config_keeps_the_maps_an_earlier_part_prepared(tiny_day, tmp_path):
+    """A later part that needs fewer prepared maps (a rerun of a finished experiment on a rebuilt cache, say)
+    keeps config.json's record of the maps the earlier parts used; a record of another day is not kept."""
+    from dyngrid.experiments.plan import write_config
+
+    plan = plan_experiment("tracking", tiny_day, tmp_path, dict(SMALL, methods=("mcl-gt",), sessions=("s01_0700",)))
+    path = write_config(plan)
+    cfg = json.loads(path.read_text())
+    assert "s01_0700" not in cfg["day"]["mapped_maps"]
+    cfg["day"]["mapped_maps"] = {"s01_0700": "cache/mapped/s01_0700.yaml"}
+    cfg["day"]["earlier_maps"] = {"s02_0800": "cache/earlier/s02_0800.yaml"}
+    path.write_text(json.dumps(cfg))
+    day = json.loads(write_config(plan).read_text())["day"]
+    assert day["mapped_maps"] == {"s01_0700": "cache/mapped/s01_0700.yaml"}
+    assert day["earlier_maps"] == {"s02_0800": "cache/earlier/s02_0800.yaml"}
+    assert day["gt_maps"] == plan.day.to_dict()["gt_maps"]
+    cfg["day"]["manifest_sha256"] = "0" * 64  # another day's record
+    path.write_text(json.dumps(cfg))
+    day = json.loads(write_config(plan).read_text())["day"]
+    assert "s01_0700" not in day["mapped_maps"] and "earlier_maps" not in day
+
+
 def test_likelihood_scale_option_and_older_configs(tiny_day, tmp_path):
     """--likelihood-scale reaches every method's filter (other rows than untempered); a config.json written
     before the field existed reads it as its default (1), so those results resume; another scale is refused."""

@@ -129,12 +129,20 @@ def write_config(plan: Plan, command=None) -> Path:
     path = plan.dir / "config.json"
     now = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     try:
-        history = list(json.loads(path.read_text()).get("commands") or [])
+        old = json.loads(path.read_text())
+        history = list(old.get("commands") or [])
+        old_day = old.get("day") or {}
     except (OSError, ValueError, AttributeError):
-        history = []
+        history, old_day = [], {}
     if command and (not history or history[-1].get("command") != list(command)):
         history.append({"command": list(command), "written": now})
-    doc = {"experiment": plan.spec.to_dict(), "day": plan.day.to_dict(), "dyngrid_version": __version__,
+    day = plan.day.to_dict()
+    if isinstance(old_day, dict) and old_day.get("manifest_sha256") == day["manifest_sha256"]:
+        # the same day: keep the record of maps an earlier part prepared that this part did not need
+        for k, v in old_day.items():
+            if isinstance(v, dict) and isinstance(day.get(k, {}), dict):
+                day[k] = {**v, **day.get(k, {})}
+    doc = {"experiment": plan.spec.to_dict(), "day": day, "dyngrid_version": __version__,
            "command": list(command) if command else None, "commands": history,
            "written": now, "tasks": len(plan.tasks),
            "seed_rule": "sha256(f'{base_seed}/{session}/{run}')[:8] little-endian & (2**63-1); "
