@@ -16,8 +16,8 @@
 #   OUT=experiments/results/variants/place REUSE_FROM=experiments/results GLOBAL_RUNS=3 RBPF="--rbpf-prior \
 #   smoothed --rbpf-dynamic changed --rbpf-weight objects --rbpf-static place" experiments/run_full.sh
 # The skip variant (experiments/results/variants/skip; no-return readings out of every method's weight, so no
-# row is reused; tracking, rejection and experience only were run):
-#   OUT=experiments/results/variants/skip RBPF="--rbpf-prior smoothed --rbpf-dynamic changed \
+# row is reused; global was run at 1 run per session, GLOBAL_RUNS=1):
+#   OUT=experiments/results/variants/skip GLOBAL_RUNS=1 RBPF="--rbpf-prior smoothed --rbpf-dynamic changed \
 #   --rbpf-weight objects --rbpf-static place --max-range skip" experiments/run_full.sh
 # (OUT/cache must then be a symbolic link to experiments/results/cache.)
 set -eu
