@@ -6,7 +6,7 @@ import argparse
 
 from dyngrid.cli.bagopts import add_bag_arguments
 from dyngrid.cli.options import numbers
-from dyngrid.config import RBPF_STATIC_SOURCES, RBPF_WEIGHTS
+from dyngrid.config import MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
 
 HELP = "localize a CARMEN log on a map (RBPF-HMM, MCL and the baselines)"
 
@@ -97,7 +97,7 @@ def add_parser(subparsers) -> None:
                    help="Blake-Zisserman crossover d_c [m] (the paper's 1 m)")
     p.add_argument("--max-range", type=float, default=None,
                    help="readings at or beyond this [m] are no-return (default: the log's)")
-    p.add_argument("--max-range-policy", choices=("skip", "compare"), default="skip",
+    p.add_argument("--max-range-policy", choices=MAX_RANGE_POLICIES, default="skip",
                    help="no-return readings in every method's scan likelihood: skip them (default) or compare "
                         "them with the expected range (rbpf-hmm clears its local maps with them either way)")
     p.add_argument("--reject-prob", type=float, default=0.5,

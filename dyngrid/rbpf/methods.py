@@ -55,12 +55,10 @@ def _rbpf_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, o
     _check_grid(dg, gridmap, source or getattr(dg, "source", None))
     s = dict(options.get("sensor") or {})
     rb = dict(options.get("rbpf") or {})
-    if "sigma_hit" in s:
-        rb.setdefault("sigma", s["sigma_hit"])
-    if "d_c" in s:
-        rb.setdefault("d_c", s["d_c"])
-    if "max_range_policy" in s:  # the same no-return policy as the MCL baselines' beam model
-        rb.setdefault("max_range_policy", s["max_range_policy"])
+    # the beam-model options the MCL baselines read, under RBPFConfig's names (explicit rbpf options win)
+    for sensor_key, rb_key in (("sigma_hit", "sigma"), ("d_c", "d_c"), ("max_range_policy", "max_range_policy")):
+        if sensor_key in s:
+            rb.setdefault(rb_key, s[sensor_key])
     cfg = RBPFConfig(**rb)
     initial, t_initial = options.get("initial"), options.get("t_initial")
     if cfg.prior == "learned" and initial is None:  # the grid's belief at the end of its data, moved forward
