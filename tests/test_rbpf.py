@@ -383,6 +383,62 @@ def test_objects_weight_equals_enumeration_over_comonotone_runs():
         assert got == pytest.approx(math.log(expect + eps), abs=1e-9), w
 
 
+@pytest.mark.parametrize("objects", [True, False])
+def test_marginal_weight_two_pass_equals_cell_by_cell_trace(objects):
+    """The lock-step candidate pass + the weighing pass (:func:`weigh_marginal`) give, bit for bit, the sum of
+    the cell-by-cell trace :func:`_beam_marginal_ll` over the beams — with local-map entries on many cells, a
+    beam count that is no multiple of four, max-range readings, particles outside the map, and beams along
+    the dynamic block with more candidates than the lock-step record holds (traced again)."""
+    from dyngrid.rbpf import kernels as K
+
+    beams = 37
+    f, g = _filter(n=60, beams=beams, weight="objects" if objects else "marginal")
+    rng = np.random.default_rng(11)
+    f._set_time(200.0)
+    f.init_gaussian([6.0, 8.0, 0.0], np.diag([6.0, 6.0, 3.0]))
+    f.particles[:7] = [[4.2, 6.0, 0.0], [4.2, 6.0, 0.02], [4.3, 7.5, 3.1], [0.0, 12.6, 0.0], [5.0, 6.5, 1.57],
+                       [-5.0, 8.0, 0.0], [6.0, 40.0, 1.0]]
+    # along the block (x 3–11 m, y 5–11 m), then across the 16 m map (past max range); the last two outside
+    for i in range(f.weights.size):
+        for k in rng.choice(f.shared.num_dynamic, 200, replace=False):
+            lm_put(f.maps.keys, f.maps.pq, f.maps.tq, i, int(k), float(rng.uniform()), f.step)
+    f._refresh()
+    lp = f.laser_poses()
+    z = rng.uniform(0.3, 12.0, beams)
+    z[::5] = 12.0
+    z[18] = 12.0  # straight ahead (particle 3: free for 14.8 m)
+    got = f._weigh(lp, z, f.angles, f.weights)
+    sh, m = f.shared, f.maps
+    H, W = sh.shape
+    code = f._code_marginal().ravel()
+    inv = 1.0 / f.geom[2]
+    sig2 = f.rbpf.sigma ** 2
+    ref = np.zeros(lp.shape[0])
+    for i, (x, y, th) in enumerate(lp):
+        gx, gy = (x - f.geom[0]) * inv, (y - f.geom[1]) * inv
+        for b in range(beams):
+            c = math.cos(th) * f.cos_a[b] - math.sin(th) * f.sin_a[b]
+            s = math.sin(th) * f.cos_a[b] + math.cos(th) * f.sin_a[b]
+            ref[i] += K._beam_marginal_ll(code, sh.dyn, W + 2, H, W, gx, gy, c, s, f.max_range * inv, f.geom[2],
+                                          z[b], (z[b] + 1.5 * f.rbpf.d_c) * inv, m.keys, m.pq, m.tq, f.touched,
+                                          i, sh.pi, sh.rate, f._shared_now, f.times, f.now, 1.0 / sig2,
+                                          math.exp(-f.rbpf.d_c ** 2 / sig2), objects)
+    np.testing.assert_array_equal(got, ref)
+    # the cases are there: beams whose record filled up, and beams that returned nothing
+    rec_t = np.empty((beams, K.STOPS_MAX))
+    rec_i = np.empty((beams, K.STOPS_MAX), np.int64)
+    n_rec = np.empty(beams, np.int64)
+    no_ret = np.empty(beams, np.bool_)
+    full = returned_none = 0
+    cut = (z + 1.5 * f.rbpf.d_c) * inv
+    for x, y, th in lp[:5]:
+        K.cast_fan_stops(code, sh.dyn, W + 2, (x - f.geom[0]) * inv, (y - f.geom[1]) * inv, math.cos(th),
+                         math.sin(th), f.cos_a, f.sin_a, cut, f.max_range * inv, rec_t, rec_i, n_rec, no_ret)
+        full += int((n_rec >= K.STOPS_MAX).sum())
+        returned_none += int(no_ret.sum())
+    assert full > 0 and returned_none > 0
+
+
 def test_static_cells_from_the_learned_grid_where_it_has_observations():
     """static_source="learned": a prior-map obstacle the grid saw free is not static, a cell the grid saw
     occupied is, and where the grid has no observations the prior map decides."""

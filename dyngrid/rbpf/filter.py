@@ -471,7 +471,7 @@ class RBPFHMM(MCL):
             K.weigh_marginal(self._code_marginal().ravel(), self.shared.dyn, self.shared.shape_arr, self.geom,
                              laser_poses, cos_a, sin_a, r, m.keys, m.pq, m.tq, self.touched,
                              self._hmm(), self.times, self.now, 1.0 / sig2, self.rbpf.d_c ** 2 / sig2,
-                             self.rbpf.d_c, self.rbpf.weight == "objects", out)
+                             self.rbpf.d_c, self.rbpf.weight == "objects", self._n_chunks, out)
             return out
         log_eps = -(self.rbpf.d_c ** 2) / (self.rbpf.sigma ** 2)
         K.weigh_exact(self.shared.dyn, self.shared.prior_static, self.shared.shape_arr, self.geom, laser_poses,

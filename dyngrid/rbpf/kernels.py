@@ -29,7 +29,8 @@ import numpy as np
 from numba import njit, prange
 
 from dyngrid.config import NJIT, NJIT_PARALLEL
-from dyngrid.grid.raycast import _cell_entry, _exact_advance, _exact_start, cast_fan_exact, safe_inverse
+from dyngrid.grid.raycast import (_cell_entry, _exact_advance, _exact_start, _lane_advance, _lane_start,
+                                  cast_fan_exact, safe_inverse)
 from dyngrid.rbpf.localmap import PQ_SCALE, lm_compact, lm_delete, lm_put, lm_slot
 from dyngrid.sensors.robust import bz_floor_distance, bz_logp
 
@@ -622,33 +623,246 @@ def _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z, cut_
     return math.log(lik + eps)
 
 
+#: Stop cells one beam may record in the lock-step pass of :func:`weigh_marginal`; a beam with more is
+#: traced again cell by cell (:func:`_beam_marginal_ll`).
+STOPS_MAX = 48
+
+
+@njit(inline="always", **NJIT)
+def _stop_test(dyn, v, t, idx, cut, max_t, j, n, rec_t, rec_i):
+    """The candidate test of :func:`_beam_marginal_ll` at one position of lane ``j``, for the start cell
+    (:func:`cast_fan_stops` writes it out in its lanes: a call there ran 2× slower).  The position is
+    written to the record's next slot, which a stop cell (``v == 0``) keeps.  The lane ends at max range or
+    the map's edge (the beam returns nothing; the position is no candidate), at a static obstacle, beyond
+    ``cut`` [cells], or when the record is full.  Returns ``(n, live)``."""
+    rec_t[j, n] = t
+    rec_i[j, n] = idx
+    n += t < max_t and v == 0
+    live = t < max_t and v != 255 and t <= cut and n < STOPS_MAX and not (v == 0 and dyn[idx] < 0)
+    return n, live
+
+
+@njit(**NJIT)
+def cast_fan_stops(code, dyn, stride, gx, gy, ct, st, cos_a, sin_a, cut_t, max_t, rec_t, rec_i, n_rec, no_ret):
+    """Every candidate of :func:`_beam_marginal_ll` of all beams of one pose, four beams in lock step.
+
+    Each beam moves as :func:`dyngrid.grid.raycast.cast_fan_exact` moves it (the same jumps and steps,
+    :func:`~dyngrid.grid.raycast._lane_advance`), but goes on through dynamic stop cells, recording each one
+    it enters — ``rec_t[j, :n_rec[j]]`` [cells], ``rec_i[j, :n_rec[j]]`` (framed cell index; the last is a
+    static obstacle when it ended the beam) — until a static obstacle, the first position beyond
+    ``cut_t[j]``, or max range / the map's edge (``no_ret[j]``: the beam returns nothing there).  These are
+    exactly the positions at which the cell-by-cell trace tests for a candidate, so
+    :func:`_marginal_from_stops` gives its result bit for bit; ``n_rec[j] == STOPS_MAX`` means the record is
+    full and the beam must be traced again.  The belief lookups are left to the second pass, so the four
+    traversals stay in registers.  Needs a code whose free radii stop short of the map's edge
+    (:func:`free_radius_code`) and a pose inside the map."""
+    nb = cos_a.shape[0]
+    i_s = np.int64((int(gy) + 1) * stride + int(gx) + 1)
+    v_s = code[i_s]
+    j = 0
+    while j < nb:
+        lanes = min(4, nb - j)
+        # pad lanes (beyond the last beam) repeat it and are never live
+        j1 = min(j + 1, nb - 1)
+        j2 = min(j + 2, nb - 1)
+        j3 = min(j + 3, nb - 1)
+        c0, s0, i0, bx0, by0, tx0, ty0, vx0, vy0, sx0, sy0, ox0, oy0 = _lane_start(stride, gx, gy, ct, st,
+                                                                                  cos_a[j], sin_a[j])
+        c1, s1, i1, bx1, by1, tx1, ty1, vx1, vy1, sx1, sy1, ox1, oy1 = _lane_start(stride, gx, gy, ct, st,
+                                                                                  cos_a[j1], sin_a[j1])
+        c2, s2, i2, bx2, by2, tx2, ty2, vx2, vy2, sx2, sy2, ox2, oy2 = _lane_start(stride, gx, gy, ct, st,
+                                                                                  cos_a[j2], sin_a[j2])
+        c3, s3, i3, bx3, by3, tx3, ty3, vx3, vy3, sx3, sy3, ox3, oy3 = _lane_start(stride, gx, gy, ct, st,
+                                                                                  cos_a[j3], sin_a[j3])
+        m0 = cut_t[j]
+        m1 = cut_t[j1]
+        m2 = cut_t[j2]
+        m3 = cut_t[j3]
+        v0 = v_s
+        v1 = v_s
+        v2 = v_s
+        v3 = v_s
+        t0 = 0.0
+        t1 = 0.0
+        t2 = 0.0
+        t3 = 0.0
+        # the start cell is every beam's first position
+        n0, l0 = _stop_test(dyn, v0, t0, i0, m0, max_t, j, 0, rec_t, rec_i)
+        n1, l1 = _stop_test(dyn, v1, t1, i1, m1, max_t, j1, 0, rec_t, rec_i)
+        n2, l2 = _stop_test(dyn, v2, t2, i2, m2, max_t, j2, 0, rec_t, rec_i)
+        n3, l3 = _stop_test(dyn, v3, t3, i3, m3, max_t, j3, 0, rec_t, rec_i)
+        l1 = l1 and lanes > 1
+        l2 = l2 and lanes > 2
+        l3 = l3 and lanes > 3
+        while l0 or l1 or l2 or l3:
+            if l0:
+                v0, t0, i0, bx0, by0, tx0, ty0 = _lane_advance(code, stride, gx, gy, c0, s0, v0, t0, i0, bx0, by0,
+                                                               tx0, ty0, vx0, vy0, sx0, sy0, ox0, oy0)
+                rec_t[j, n0] = t0
+                rec_i[j, n0] = i0
+                n0 += t0 < max_t and v0 == 0
+                l0 = (t0 < max_t and v0 != 255 and t0 <= m0 and n0 < STOPS_MAX
+                      and not (v0 == 0 and dyn[i0] < 0))
+            if l1:
+                v1, t1, i1, bx1, by1, tx1, ty1 = _lane_advance(code, stride, gx, gy, c1, s1, v1, t1, i1, bx1, by1,
+                                                               tx1, ty1, vx1, vy1, sx1, sy1, ox1, oy1)
+                rec_t[j1, n1] = t1
+                rec_i[j1, n1] = i1
+                n1 += t1 < max_t and v1 == 0
+                l1 = (t1 < max_t and v1 != 255 and t1 <= m1 and n1 < STOPS_MAX
+                      and not (v1 == 0 and dyn[i1] < 0))
+            if l2:
+                v2, t2, i2, bx2, by2, tx2, ty2 = _lane_advance(code, stride, gx, gy, c2, s2, v2, t2, i2, bx2, by2,
+                                                               tx2, ty2, vx2, vy2, sx2, sy2, ox2, oy2)
+                rec_t[j2, n2] = t2
+                rec_i[j2, n2] = i2
+                n2 += t2 < max_t and v2 == 0
+                l2 = (t2 < max_t and v2 != 255 and t2 <= m2 and n2 < STOPS_MAX
+                      and not (v2 == 0 and dyn[i2] < 0))
+            if l3:
+                v3, t3, i3, bx3, by3, tx3, ty3 = _lane_advance(code, stride, gx, gy, c3, s3, v3, t3, i3, bx3, by3,
+                                                               tx3, ty3, vx3, vy3, sx3, sy3, ox3, oy3)
+                rec_t[j3, n3] = t3
+                rec_i[j3, n3] = i3
+                n3 += t3 < max_t and v3 == 0
+                l3 = (t3 < max_t and v3 != 255 and t3 <= m3 and n3 < STOPS_MAX
+                      and not (v3 == 0 and dyn[i3] < 0))
+        n_rec[j] = n0
+        no_ret[j] = t0 >= max_t or v0 == 255  # (else: an obstacle, the cut or a full record)
+        if lanes > 1:
+            n_rec[j1] = n1
+            no_ret[j1] = t1 >= max_t or v1 == 255  # (else: an obstacle, the cut or a full record)
+        if lanes > 2:
+            n_rec[j2] = n2
+            no_ret[j2] = t2 >= max_t or v2 == 255  # (else: an obstacle, the cut or a full record)
+        if lanes > 3:
+            n_rec[j3] = n3
+            no_ret[j3] = t3 >= max_t or v3 == 255  # (else: an obstacle, the cut or a full record)
+        j += lanes
+
+
+@njit(**NJIT)
+def _scatter_beliefs(keys, pq, tq, i, pi, rate, times, now_t, belief):
+    """Write particle ``i``'s local-map entries, moved forward to ``now_t`` as :func:`cell_belief` does, into
+    ``belief`` (D,), which holds the shared belief elsewhere: every lookup is then one load instead of a
+    hash probe (a candidate cell is one some particle holds about one time in five)."""
+    for sl in range(keys.shape[1]):
+        k = keys[i, sl]
+        if k >= 0:
+            belief[k] = _predict(pq[i, sl] / PQ_SCALE, pi[k], rate[k] * (now_t - times[tq[i, sl]]))
+
+
+@njit(**NJIT)
+def _unscatter_beliefs(keys, i, shared, belief):
+    """Undo :func:`_scatter_beliefs`: the shared belief again at particle ``i``'s cells."""
+    for sl in range(keys.shape[1]):
+        k = keys[i, sl]
+        if k >= 0:
+            belief[k] = shared[k]
+
+
+@njit(**NJIT)
+def _marginal_from_stops(dyn, rec_t, rec_i, j, n, no_ret, z, res, zmax, belief, inv_sigma2, eps, objects):
+    """:func:`_beam_marginal_ll` of beam ``j`` from its recorded candidates (:func:`cast_fan_stops`), with
+    ``belief`` (D,) the particle's predicted beliefs (:func:`_scatter_beliefs`): the same sums in the same
+    order."""
+    mass = 1.0
+    lik = 0.0
+    t_prev = -2.0
+    mass_run = 1.0
+    q_run = 0.0
+    for m in range(n):
+        t = rec_t[j, m]
+        k = dyn[rec_i[j, m]]
+        d = z - t * res
+        x = d * d * inv_sigma2
+        g = 0.0 if x > 746.0 else math.exp(-x)  # exp(-x) is 0.0 in float64 there: skipped, bit for bit
+        if k < 0:  # static obstacle: the beam ends here
+            lik += mass * g
+            mass = 0.0
+            return math.log(lik + eps)
+        q = belief[k]
+        if objects:
+            if t - t_prev > 1.5:
+                mass_run = mass
+                q_run = 0.0
+            t_prev = t
+            if q > q_run:
+                lik += mass_run * (q - q_run) * g
+                q_run = q
+                mass = mass_run * (1.0 - q_run)
+        else:
+            lik += mass * q * g
+            mass *= 1.0 - q
+        if mass < 1e-12:
+            return math.log(lik + eps)
+    if no_ret:
+        d = z - zmax
+        lik += mass * math.exp(-d * d * inv_sigma2)
+    return math.log(lik + eps)
+
+
 @njit(**NJIT_PARALLEL)
 def weigh_marginal(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, touched, hmm, times,
-                   now_t, inv_sigma2, c_bz, d_c, objects, out):
+                   now_t, inv_sigma2, c_bz, d_c, objects, n_chunks, out):
     """Scan log-likelihood of every particle, BZ marginalised over its map belief (:func:`_beam_marginal_ll`,
     runs of dynamic cells as objects when ``objects``); ``code`` is the free-radius code of static obstacles ∪
-    all dynamic cells."""
+    all dynamic cells.
+
+    Two passes per particle: its beams' candidates are found four beams at a time (:func:`cast_fan_stops`),
+    then weighed with the particle's beliefs, scattered into a dense copy of the shared belief
+    (:func:`_scatter_beliefs`, :func:`_marginal_from_stops`); a beam with more than
+    ``STOPS_MAX`` candidates is traced again cell by cell.  Equal bit for bit to :func:`_beam_marginal_ll`
+    beam by beam (tested), 3–4× faster: one traversal alone waits on each cell it loads."""
     H, W = shape[0], shape[1]
     stride = W + 2
     pi, rate, shared = hmm
     res = geom[2]
     inv = 1.0 / res
     max_t = geom[3] * inv
+    zmax = max_t * res
     eps = math.exp(-c_bz)
-    for i in prange(poses.shape[0]):
-        ct = math.cos(poses[i, 2])
-        st = math.sin(poses[i, 2])
-        gx = (poses[i, 0] - geom[0]) * inv
-        gy = (poses[i, 1] - geom[1]) * inv
-        acc = 0.0
-        for b in range(cos_a.size):
-            c = ct * cos_a[b] - st * sin_a[b]
-            s = st * cos_a[b] + ct * sin_a[b]
-            z = ranges[b]
-            acc += _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z,
-                                     (z + 1.5 * d_c) * inv, keys, pq, tq, touched, i, pi, rate, shared, times,
-                                     now_t, inv_sigma2, eps, objects)
-        out[i] = acc
+    B = cos_a.size
+    N = poses.shape[0]
+    cut_t = np.empty(B)
+    for b in range(B):
+        cut_t[b] = (ranges[b] + 1.5 * d_c) * inv
+    for ch in prange(n_chunks):
+        lo = (N * ch) // n_chunks
+        hi = (N * (ch + 1)) // n_chunks
+        rec_t = np.empty((B, STOPS_MAX))
+        rec_i = np.empty((B, STOPS_MAX), np.int64)
+        n_rec = np.empty(B, np.int64)
+        no_ret = np.empty(B, np.bool_)
+        belief = shared.copy()
+        for i in range(lo, hi):
+            ct = math.cos(poses[i, 2])
+            st = math.sin(poses[i, 2])
+            gx = (poses[i, 0] - geom[0]) * inv
+            gy = (poses[i, 1] - geom[1]) * inv
+            acc = 0.0
+            if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
+                for b in range(B):  # outside the map: every beam returns nothing (as _beam_marginal_ll)
+                    d = ranges[b] - zmax
+                    acc += math.log(math.exp(-d * d * inv_sigma2) + eps)
+                out[i] = acc
+                continue
+            cast_fan_stops(code, dyn, stride, gx, gy, ct, st, cos_a, sin_a, cut_t, max_t, rec_t, rec_i, n_rec,
+                           no_ret)
+            _scatter_beliefs(keys, pq, tq, i, pi, rate, times, now_t, belief)
+            for b in range(B):
+                z = ranges[b]
+                if n_rec[b] >= STOPS_MAX:  # more candidates than the record holds: cell by cell
+                    c = ct * cos_a[b] - st * sin_a[b]
+                    s = st * cos_a[b] + ct * sin_a[b]
+                    acc += _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z, cut_t[b], keys,
+                                             pq, tq, touched, i, pi, rate, shared, times, now_t, inv_sigma2, eps,
+                                             objects)
+                else:
+                    acc += _marginal_from_stops(dyn, rec_t, rec_i, b, n_rec[b], no_ret[b], z, res, zmax, belief,
+                                                inv_sigma2, eps, objects)
+            _unscatter_beliefs(keys, i, shared, belief)
+            out[i] = acc
 
 
 @njit(**NJIT_PARALLEL)
