@@ -482,7 +482,8 @@ def test_cli_errors(tiny_day, tmp_path):
 
 
 def test_config_records_every_command_line(tiny_day, tmp_path):
-    """config.json keeps the exact command line of each part of an experiment (options included)."""
+    """config.json keeps the exact command line of each part of an experiment that wrote rows (options
+    included); a rerun with nothing left to do leaves it as it was."""
     from dyngrid.cli.main import main
 
     base = ["experiment", "tracking", "--data", str(tiny_day), "--out", str(tmp_path), "--methods", "mcl-s",
@@ -490,7 +491,13 @@ def test_config_records_every_command_line(tiny_day, tmp_path):
     assert main(base + ["--runs", "1"]) == 0
     assert main(base + ["--runs", "2"]) == 0
     assert main(base + ["--runs", "2"]) == 0  # the same command again adds no entry
-    cfg = json.loads((tmp_path / "tracking" / "config.json").read_text())
+    path = tmp_path / "tracking" / "config.json"
+    text = path.read_text()
+    # a finished experiment run again with another command line (here: with progress) writes no rows, so
+    # config.json is left as it was
+    assert main([a for a in base if a != "--no-progress"] + ["--runs", "2"]) == 0
+    assert path.read_text() == text
+    cfg = json.loads(text)
     assert [c["command"] for c in cfg["commands"]] == [["dyngrid", *base, "--runs", "1"],
                                                        ["dyngrid", *base, "--runs", "2"]]
     assert cfg["command"] == ["dyngrid", *base, "--runs", "2"]

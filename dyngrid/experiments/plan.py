@@ -212,12 +212,14 @@ def reuse_rows(plan: Plan, sources=()) -> int:
 
 def run_experiment(plan: Plan, *, workers=None, scheduler=None, client=None, progress=True, command=None,
                    reuse: bool = True, reuse_from=()) -> dict:
-    """Write the configuration, copy rows other experiments already computed (``reuse``; also from the results
+    """Write the configuration (unless every task is done already), copy rows other experiments already computed (``reuse``; also from the results
     directories ``reuse_from``, see :func:`reuse_rows`), then run the unfinished tasks of ``plan`` (see
     :func:`execute`); the summary gains ``reused``."""
-    from dyngrid.experiments.execute import execute
+    from dyngrid.experiments.execute import RowLog, execute
 
-    write_config(plan, command)
+    # a part with nothing left to do writes no rows: its command line does not enter the record
+    if {t.key for t in plan.tasks} - RowLog(plan.csv).done or not (plan.dir / "config.json").exists():
+        write_config(plan, command)
     reused = reuse_rows(plan, reuse_from) if reuse else 0
     summary = execute(plan.tasks, plan.csv, workers=workers, scheduler=scheduler, client=client,
                       progress=progress, desc=plan.spec.name)
