@@ -694,6 +694,8 @@ def cast_fan_stops(code, dyn, stride, gx, gy, ct, st, cos_a, sin_a, cut_t, max_t
         l1 = l1 and lanes > 1
         l2 = l2 and lanes > 2
         l3 = l3 and lanes > 3
+        # four lanes written out, as in cast_fan_exact (the test as a call, _stop_test, ran 2x slower): each
+        # position goes to the record's next slot, kept when it is a candidate (a stop cell short of max range)
         while l0 or l1 or l2 or l3:
             if l0:
                 v0, t0, i0, bx0, by0, tx0, ty0 = _lane_advance(code, stride, gx, gy, c0, s0, v0, t0, i0, bx0, by0,
@@ -727,17 +729,18 @@ def cast_fan_stops(code, dyn, stride, gx, gy, ct, st, cos_a, sin_a, cut_t, max_t
                 n3 += t3 < max_t and v3 == 0
                 l3 = (t3 < max_t and v3 != 255 and t3 <= m3 and n3 < STOPS_MAX
                       and not (v3 == 0 and dyn[i3] < 0))
+        # a lane ended at max range or the map's edge returns nothing (else: an obstacle, the cut, a full record)
         n_rec[j] = n0
-        no_ret[j] = t0 >= max_t or v0 == 255  # (else: an obstacle, the cut or a full record)
+        no_ret[j] = t0 >= max_t or v0 == 255
         if lanes > 1:
             n_rec[j1] = n1
-            no_ret[j1] = t1 >= max_t or v1 == 255  # (else: an obstacle, the cut or a full record)
+            no_ret[j1] = t1 >= max_t or v1 == 255
         if lanes > 2:
             n_rec[j2] = n2
-            no_ret[j2] = t2 >= max_t or v2 == 255  # (else: an obstacle, the cut or a full record)
+            no_ret[j2] = t2 >= max_t or v2 == 255
         if lanes > 3:
             n_rec[j3] = n3
-            no_ret[j3] = t3 >= max_t or v3 == 255  # (else: an obstacle, the cut or a full record)
+            no_ret[j3] = t3 >= max_t or v3 == 255
         j += lanes
 
 
