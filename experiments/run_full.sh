@@ -12,8 +12,9 @@
 # The objects variant (experiments/results/variants/objects; global at 3 runs per session):
 #   OUT=experiments/results/variants/objects REUSE_FROM=experiments/results GLOBAL_RUNS=3 RBPF="--rbpf-prior \
 #   smoothed --rbpf-dynamic changed --rbpf-weight objects --rbpf-static learned" experiments/run_full.sh
-# The place variant (experiments/results/variants/place; static cells from the empty place's map):
-#   OUT=experiments/results/variants/place REUSE_FROM=experiments/results GLOBAL_RUNS=3 RBPF="--rbpf-prior \
+# The place variant (experiments/results/variants/place; static cells from the empty place's map; global at
+# the default 10 runs per session since the twelfth session, 3 before):
+#   OUT=experiments/results/variants/place REUSE_FROM=experiments/results RBPF="--rbpf-prior \
 #   smoothed --rbpf-dynamic changed --rbpf-weight objects --rbpf-static place" experiments/run_full.sh
 # The skip variant (experiments/results/variants/skip; no-return readings out of every method's weight, so no
 # row is reused; global was run at 1 run per session, GLOBAL_RUNS=1):
