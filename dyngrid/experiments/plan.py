@@ -212,9 +212,9 @@ def reuse_rows(plan: Plan, sources=()) -> int:
 
 def run_experiment(plan: Plan, *, workers=None, scheduler=None, client=None, progress=True, command=None,
                    reuse: bool = True, reuse_from=()) -> dict:
-    """Write the configuration (unless every task is done already), copy rows other experiments already computed (``reuse``; also from the results
-    directories ``reuse_from``, see :func:`reuse_rows`), then run the unfinished tasks of ``plan`` (see
-    :func:`execute`); the summary gains ``reused``."""
+    """Write the configuration (unless every task is done already), copy rows other experiments already
+    computed (``reuse``; also from the results directories ``reuse_from``, see :func:`reuse_rows`), then run
+    the unfinished tasks of ``plan`` (see :func:`execute`); the summary gains ``reused``."""
     from dyngrid.experiments.execute import RowLog, execute
 
     # a part with nothing left to do writes no rows: its command line does not enter the record

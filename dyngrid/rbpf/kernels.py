@@ -554,6 +554,27 @@ def weigh_exact(dyn, prior, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, 
 
 
 # ------------------------------------------------------------------ the marginal (forward-model) likelihood
+@njit(inline="always", **NJIT)
+def _first_return(lik, mass, mass_run, q_run, t_prev, t, q, g, objects):
+    """One dynamic candidate at ray parameter ``t`` [cells] with belief ``q`` and BZ kernel ``g`` in the
+    first-return sum of :func:`_beam_marginal_ll`: with ``objects``, a gap over 1.5 cells since the previous
+    candidate (``t_prev``) starts a new object, and the return comes here with ``mass_run·(q − q_run)⁺``;
+    else the cell is an independent coin.  Returns ``(lik, mass, mass_run, q_run, t_prev)``."""
+    if objects:
+        if t - t_prev > 1.5:  # a gap: a new object
+            mass_run = mass
+            q_run = 0.0
+        t_prev = t
+        if q > q_run:
+            lik += mass_run * (q - q_run) * g
+            q_run = q
+            mass = mass_run * (1.0 - q_run)
+    else:
+        lik += mass * q * g
+        mass *= 1.0 - q
+    return lik, mass, mass_run, q_run, t_prev
+
+
 @njit(**NJIT)
 def _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z, cut_t, keys, pq, tq, touched, i,
                       pi, rate, shared, times, now_t, inv_sigma2, eps, objects):
@@ -598,18 +619,7 @@ def _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z, cut_
                 mass = 0.0
                 break
             q = _belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t)
-            if objects:
-                if t - t_prev > 1.5:  # a gap: a new object
-                    mass_run = mass
-                    q_run = 0.0
-                t_prev = t
-                if q > q_run:
-                    lik += mass_run * (q - q_run) * g
-                    q_run = q
-                    mass = mass_run * (1.0 - q_run)
-            else:
-                lik += mass * q * g
-                mass *= 1.0 - q
+            lik, mass, mass_run, q_run, t_prev = _first_return(lik, mass, mass_run, q_run, t_prev, t, q, g, objects)
             if mass < 1e-12:
                 break
         if t > cut_t:
@@ -784,19 +794,8 @@ def _marginal_from_stops(dyn, rec_t, rec_i, j, n, no_ret, z, res, zmax, belief, 
             lik += mass * g
             mass = 0.0
             return math.log(lik + eps)
-        q = belief[k]
-        if objects:
-            if t - t_prev > 1.5:
-                mass_run = mass
-                q_run = 0.0
-            t_prev = t
-            if q > q_run:
-                lik += mass_run * (q - q_run) * g
-                q_run = q
-                mass = mass_run * (1.0 - q_run)
-        else:
-            lik += mass * q * g
-            mass *= 1.0 - q
+        lik, mass, mass_run, q_run, t_prev = _first_return(lik, mass, mass_run, q_run, t_prev, t, belief[k], g,
+                                                           objects)
         if mass < 1e-12:
             return math.log(lik + eps)
     if no_ret:
