@@ -1,0 +1,121 @@
+"""Probe: the tracking experiment's RBPF-HMM runs of some sessions with :class:`dyngrid.rbpf.filter.RBPFConfig`
+fields the experiment's options do not reach (``prior_clip``, ``max_misses``, ...), to see which runs change.
+
+The runs are the experiment's own (seeds, start scans, 500 particles, 100 updates, the same ``--rbpf-*``
+options as ``dyngrid experiment tracking``); the probe plans in a scratch directory linked to RESULTS/cache,
+patches ``RBPFConfig`` in its worker processes, writes nothing into the results directory and prints one line
+per run (``ROW session run error_m error_rad``), then the failing runs as JSON.  With no ``--cfg`` it gives the
+committed rows of the same options to the last digit.
+
+Usage::
+
+    python experiments/probes/config_override.py --data DAY --results experiments/results --session s01_0700
+        [--runs 50] [--only 17,20] [--cfg '{"prior_clip": 0.25}'] [--workers 2]
+        [--rbpf-prior smoothed --rbpf-dynamic changed --rbpf-weight objects --rbpf-static place]
+
+On the simulated day (seed 0) with the place variant's options (``experiments/README.md``), 50 runs at 7 am,
+whose committed rows fail in runs 17, 20, 26, 32, 43, 44, 48 and 49 (3.6 min each here, two workers):
+
+===================================  ===========================================
+``--cfg``                             failing runs
+===================================  ===========================================
+``{"prior_clip": 0.1}``              0, 17, 20, 32, 43, 44, 48, 49 (8)
+``{"prior_clip": 0.25}``             17, 20, 32, 43, 44, 48, 49 (7)
+``{"prior_clip": 0.4}``              0, 17, 20, 32, 43, 44, 48, 49 (8)
+===================================  ===========================================
+
+``prior_clip`` bounds the start belief of every dynamic cell to ``[c, 1 − c]`` (0.02 by default): however
+unsure the start is made of the cars it holds, the same runs are lost at the first update.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+from multiprocessing import Pool
+from pathlib import Path
+
+_OVERRIDES: dict = {}
+
+
+def _patch(overrides: dict) -> None:
+    """Make every ``RBPFConfig`` built in this process take ``overrides``."""
+    import dataclasses
+
+    import dyngrid.rbpf.filter as F
+
+    if getattr(F.RBPFConfig.__init__, "_probe_overrides", None) is not None:  # a forked worker: done
+        return
+    names = {f.name for f in dataclasses.fields(F.RBPFConfig)}
+    bad = sorted(set(overrides) - names)
+    if bad:
+        raise SystemExit(f"config_override: --cfg: not an RBPFConfig field: {', '.join(bad)}")
+    init = F.RBPFConfig.__init__
+
+    def patched(self, *args, **kw):
+        kw.update(overrides)
+        init(self, *args, **kw)
+
+    patched._probe_overrides = overrides
+    F.RBPFConfig.__init__ = patched
+
+
+def _worker_init(overrides: dict) -> None:
+    _patch(overrides)
+
+
+def _run(task):
+    from dyngrid.experiments.runs import run_one
+
+    r = run_one(task)
+    return task.session, task.run, bool(r["success"]), float(r["error_m"]), float(r["error_rad"])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data", required=True)
+    ap.add_argument("--results", required=True, help="results directory with the prepared cache")
+    ap.add_argument("--session", required=True, help="one session, or several separated by commas")
+    ap.add_argument("--runs", type=int, default=50)
+    ap.add_argument("--only", default=None, help="comma-separated run indices (default: all)")
+    ap.add_argument("--cfg", default="{}", help="RBPFConfig fields as JSON")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--rbpf-prior", default="smoothed")
+    ap.add_argument("--rbpf-dynamic", default="changed")
+    ap.add_argument("--rbpf-weight", default="objects")
+    ap.add_argument("--rbpf-static", default="place")
+    a = ap.parse_args(argv)
+    try:
+        overrides = json.loads(a.cfg)
+    except json.JSONDecodeError as e:
+        raise SystemExit(f"config_override: --cfg: not JSON: {e}")
+    if not isinstance(overrides, dict):
+        raise SystemExit("config_override: --cfg: must be a JSON object")
+    _patch(overrides)  # fails here on an unknown field, before any run
+
+    from dyngrid.experiments.plan import plan_experiment
+
+    ov = dict(runs=a.runs, methods=("rbpf-hmm",), sessions=tuple(a.session.split(",")), rbpf_prior=a.rbpf_prior,
+              rbpf_dynamic_rule=a.rbpf_dynamic, rbpf_weight=a.rbpf_weight, rbpf_static=a.rbpf_static)
+    fails: dict = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / "cache").symlink_to(Path(a.results).resolve() / "cache")
+        plan = plan_experiment("tracking", a.data, tmp, ov, progress=False)
+        tasks = plan.tasks
+        if a.only:
+            keep = {int(x) for x in a.only.split(",")}
+            tasks = [t for t in tasks if t.run in keep]
+        with Pool(a.workers, initializer=_worker_init, initargs=(overrides,)) as pool:
+            for session, run, ok, em, er in pool.imap_unordered(_run, tasks):
+                fails.setdefault(session, [])
+                if not ok:
+                    fails[session].append(run)
+                print("ROW", session, run, repr(em), repr(er), flush=True)
+    print(json.dumps({"cfg": overrides, "fails": {s: sorted(v) for s, v in sorted(fails.items())},
+                      "n_fail": sum(len(v) for v in fails.values()), "n": len(tasks)}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
