@@ -12,6 +12,7 @@ Usage::
     python experiments/probes/config_override.py --data DAY --results experiments/results --session s01_0700
         [--runs 50] [--only 17,20] [--cfg '{"prior_clip": 0.25}'] [--workers 2]
         [--rbpf-prior smoothed --rbpf-dynamic changed --rbpf-weight objects --rbpf-static place]
+        [--max-range compare|skip]
 
 On the simulated day (seed 0) with the place variant's options (``experiments/README.md``), 50 runs at 7 am,
 whose committed rows fail in runs 17, 20, 26, 32, 43, 44, 48 and 49 (3.6 min each here, two workers):
@@ -85,6 +86,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rbpf-dynamic", default="changed")
     ap.add_argument("--rbpf-weight", default="objects")
     ap.add_argument("--rbpf-static", default="place")
+    ap.add_argument("--max-range", default="compare", choices=("compare", "skip"))
     a = ap.parse_args(argv)
     try:
         overrides = json.loads(a.cfg)
@@ -97,7 +99,7 @@ def main(argv=None) -> int:
     from dyngrid.experiments.plan import plan_experiment
 
     ov = dict(runs=a.runs, methods=("rbpf-hmm",), sessions=tuple(a.session.split(",")), rbpf_prior=a.rbpf_prior,
-              rbpf_dynamic_rule=a.rbpf_dynamic, rbpf_weight=a.rbpf_weight, rbpf_static=a.rbpf_static)
+              rbpf_dynamic_rule=a.rbpf_dynamic, rbpf_weight=a.rbpf_weight, rbpf_static=a.rbpf_static, max_range_policy=a.max_range)
     fails: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
         (Path(tmp) / "cache").symlink_to(Path(a.results).resolve() / "cache")
