@@ -7,7 +7,12 @@ the car.  A directional radius keeps, per cell and per sector of ``--sectors`` d
 square-to-square distance to a stop cell that some ray from the cell with a direction in the sector can
 reach (the angular hull of the two squares' Minkowski difference), up to ``--reach`` cells.  A jump of that
 length never enters a stop cell, so the candidates and their entry parameters stay those of the plain
-traversal — the probe checks this beam by beam — and only the moves between them go.
+traversal — the probe checks this beam by beam — and only the moves between them go.  One exception is not
+excluded by construction: the traversal also records the candidate at its first position beyond the cut
+(z + 1.5 d_c) when it steps into it, and whether it does depends on where its last jump landed.  A kernel
+built on this would record only candidates entered at or before the cut (in both the two-pass weight and
+the cell-by-cell trace: they add less than ε^2.25 each), which changes the weights in the last bits, so the
+committed variant rows would have to be run again.
 
 The probe builds the filter as ``benchmarks/bench_rbpf.py`` does (the simulated day, the learned grid of a
 session, the place variant's options by default), runs a few updates, then traces every beam of every
