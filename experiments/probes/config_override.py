@@ -99,7 +99,8 @@ def main(argv=None) -> int:
     from dyngrid.experiments.plan import plan_experiment
 
     ov = dict(runs=a.runs, methods=("rbpf-hmm",), sessions=tuple(a.session.split(",")), rbpf_prior=a.rbpf_prior,
-              rbpf_dynamic_rule=a.rbpf_dynamic, rbpf_weight=a.rbpf_weight, rbpf_static=a.rbpf_static, max_range_policy=a.max_range)
+              rbpf_dynamic_rule=a.rbpf_dynamic, rbpf_weight=a.rbpf_weight, rbpf_static=a.rbpf_static,
+              max_range_policy=a.max_range)
     fails: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
         (Path(tmp) / "cache").symlink_to(Path(a.results).resolve() / "cache")

@@ -16,8 +16,9 @@ committed variant rows would have to be run again.
 
 The probe builds the filter as ``benchmarks/bench_rbpf.py`` does (the simulated day, the learned grid of a
 session, the place variant's options by default), runs a few updates, then traces every beam of every
-particle both ways in one scalar loop and prints the moves per beam.  It measures moves, not time: a kernel
-with the extra sector lookup per move is not written.
+particle both ways in one scalar loop and prints the moves per beam; then it times each way alone (one beam
+at a time, one thread, the field as float32 per framed cell and sector): per-move costs, not the speed of a
+four-lane kernel, which is not written.
 
 Usage::
 
@@ -28,13 +29,13 @@ Usage::
 On the simulated day (seed 0), session s06, 500 particles, 180 beams (thirteenth session; on every beam the
 candidates equal the plain traversal's, cells and entry parameters):
 
-=======================================================  ===============  =================================
-setting                                                  plain traversal  directional, 16 / 32 / 64 sectors
-=======================================================  ===============  =================================
-place options, tracking (start cloud, after 6 updates)   38.9 moves       21.1 / 20.2 / 19.6 moves
-place options, ``--global`` (uniform cloud, 1st update)  30.2 moves       15.8 / 15.2 / – moves
-``--weight marginal --static-source map --global``       12.0 moves       – / 4.9 / – moves
-=======================================================  ===============  =================================
+==================================================  =====  ====================================  ====================
+setting                                             plain  moves per beam, 16 / 32 / 64 sectors  scalar time, 16 / 32
+==================================================  =====  ====================================  ====================
+place options, tracking (after 6 updates)           38.9   21.1 / 20.2 / 19.6                    1.48× / 1.54× faster
+place options, ``--global`` (first update)          30.2   15.8 / 15.2 / –                       1.56× / –
+``--weight marginal --static-source map --global``  12.0   5.0 / 4.9 / –                         1.42× / 1.38×
+==================================================  =====  ====================================  ====================
 
 5.4 (tracking) and 3.2 (global) of the moves are candidates.  The field (uint8 quarter cells) would take
 16 sectors × 470 × 380 bytes = 2.9 MB; the brute-force build here takes about 2.6 s, once per code.
@@ -45,6 +46,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -95,11 +97,12 @@ def directional_field(mask, sectors, reach):
 
 
 @njit(cache=False)
-def trace_both(code, dyn, R, lp, cos_a, sin_a, cut_t, geom, W, H, max_t, out):
-    """Trace every beam the plain way and with directional jumps; ``out`` = [plain moves, directional moves,
-    beams, beams whose candidates (cells and entry parameters) differ, candidates]."""
+def trace_both(code, dyn, R, lp, cos_a, sin_a, cut_t, geom, W, H, max_t, modes, out):
+    """Trace every beam the plain way (mode 0) and with directional jumps (mode 1), the modes in ``modes``;
+    ``R`` (framed cells, sectors) float32.  ``out`` = [plain moves, directional moves, beams, beams whose
+    candidates (cells and entry parameters) differ, candidates]."""
     stride = W + 2
-    sectors = R.shape[2]
+    sectors = R.shape[1]
     w = 2.0 * math.pi / sectors
     inv = 1.0 / geom[2]
     rt = np.empty((2, 64))
@@ -116,7 +119,7 @@ def trace_both(code, dyn, R, lp, cos_a, sin_a, cut_t, geom, W, H, max_t, out):
             c = ct * cos_a[b] - st * sin_a[b]
             s = st * cos_a[b] + ct * sin_a[b]
             sec = int((math.atan2(s, c) % (2.0 * math.pi)) / w) % sectors
-            for mode in range(2):
+            for mode in modes:
                 idx, bx, by, tx, ty, invx, invy, stepx, stepy = _exact_start(stride, gx, gy, c, s)
                 v = code[idx]
                 t = 0.0
@@ -134,9 +137,7 @@ def trace_both(code, dyn, R, lp, cos_a, sin_a, cut_t, geom, W, H, max_t, out):
                         break
                     moves += 1
                     if mode == 1 and v != 0:
-                        iy = int(idx // stride) - 1
-                        ix = int(idx % stride) - 1
-                        dj = R[iy, ix, sec] - 1e-6
+                        dj = R[idx, sec] - 1e-6
                         if dj > 1.0 and dj > (v - 1) * 0.25:  # a longer jump than the isotropic one
                             t2 = t + dj
                             if t2 >= max_t:
@@ -161,9 +162,9 @@ def trace_both(code, dyn, R, lp, cos_a, sin_a, cut_t, geom, W, H, max_t, out):
                 out[mode] += moves
             out[2] += 1
             out[4] += nr[0]
-            same = nr[0] == nr[1]
+            same = len(modes) < 2 or nr[0] == nr[1]
             if same:
-                for m in range(min(nr[0], 64)):
+                for m in range(min(nr[0], 64) if len(modes) == 2 else 0):
                     if rt[0, m] != rt[1, m] or ri[0, m] != ri[1, m]:
                         same = False
             if not same:
@@ -219,13 +220,26 @@ def main(argv=None) -> int:
     geom = rb.geom
     max_t = geom[3] / geom[2]
     cut_t = (r + 1.5 * rbcfg.d_c) / geom[2]
-    R = directional_field(code[1:-1, 1:-1] == 0, a.sectors, a.reach)
+    field = directional_field(code[1:-1, 1:-1] == 0, a.sectors, a.reach)
+    R = np.zeros(((H + 2) * (W + 2), a.sectors), np.float32)  # framed cells (the frame: no jump)
+    R.reshape(H + 2, W + 2, a.sectors)[1:-1, 1:-1] = field
     out = np.zeros(5)
-    trace_both(code.ravel(), shared.dyn, R, lp, cos_a, sin_a, cut_t, geom, W, H, max_t, out)
+    trace_both(code.ravel(), shared.dyn, R, lp, cos_a, sin_a, cut_t, geom, W, H, max_t, (0, 1), out)
     nb = out[2]
     print(f"{int(nb)} beams: plain {out[0] / nb:.1f} moves per beam, directional ({a.sectors} sectors) "
           f"{out[1] / nb:.1f}; {out[4] / nb:.2f} candidates per beam; beams whose candidates differ: "
           f"{int(out[3])}")
+    ms = []
+    for modes in ((0,), (1,)):  # one beam at a time, one thread: per-move costs, not the lanes' speed
+        ts = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            trace_both(code.ravel(), shared.dyn, R, lp, cos_a, sin_a, cut_t, geom, W, H, max_t, modes,
+                       np.zeros(5))
+            ts.append(time.perf_counter() - t0)
+        ms.append(1e3 * float(np.median(ts[1:])))
+    print(f"scalar traversal, median of 4: plain {ms[0]:.1f} ms, directional {ms[1]:.1f} ms "
+          f"({ms[0] / ms[1]:.2f}x)")
     return 0
 
 
