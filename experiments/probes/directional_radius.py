@@ -18,7 +18,9 @@ The probe builds the filter as ``benchmarks/bench_rbpf.py`` does (the simulated 
 session, the place variant's options by default), runs a few updates, then traces every beam of every
 particle both ways in one scalar loop and prints the moves per beam; then it times each way alone (one beam
 at a time, one thread, the field as float32 per framed cell and sector): per-move costs, not the speed of a
-four-lane kernel, which is not written.
+four-lane kernel.  That kernel is on the git branch ``directional`` (16 sectors, uint8): its candidate pass
+was 1.25× (marginal weight) to 1.6× (place options) faster at 10,000 particles, and the whole update's ratio
+to MCL did not change beyond the bench's noise, so it was not merged.
 
 Usage::
 
