@@ -9,8 +9,9 @@
 # protocol's results instead of recomputed:
 #   OUT=experiments/results/variants/smoothed REUSE_FROM=experiments/results \
 #   RBPF="--rbpf-prior smoothed --rbpf-dynamic changed --rbpf-weight marginal" experiments/run_full.sh
-# The objects variant (experiments/results/variants/objects; global at 3 runs per session):
-#   OUT=experiments/results/variants/objects REUSE_FROM=experiments/results GLOBAL_RUNS=3 RBPF="--rbpf-prior \
+# The objects variant (experiments/results/variants/objects; global at 7 runs per session since the thirteenth
+# session, 3 before):
+#   OUT=experiments/results/variants/objects REUSE_FROM=experiments/results GLOBAL_RUNS=7 RBPF="--rbpf-prior \
 #   smoothed --rbpf-dynamic changed --rbpf-weight objects --rbpf-static learned" experiments/run_full.sh
 # The place variant (experiments/results/variants/place; static cells from the empty place's map; global at
 # the default 10 runs per session since the twelfth session, 3 before):
