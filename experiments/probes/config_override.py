@@ -37,9 +37,6 @@ import tempfile
 from multiprocessing import Pool
 from pathlib import Path
 
-_OVERRIDES: dict = {}
-
-
 def _patch(overrides: dict) -> None:
     """Make every ``RBPFConfig`` built in this process take ``overrides``."""
     import dataclasses
@@ -60,10 +57,6 @@ def _patch(overrides: dict) -> None:
 
     patched._probe_overrides = overrides
     F.RBPFConfig.__init__ = patched
-
-
-def _worker_init(overrides: dict) -> None:
-    _patch(overrides)
 
 
 def _run(task):
@@ -109,7 +102,7 @@ def main(argv=None) -> int:
         if a.only:
             keep = {int(x) for x in a.only.split(",")}
             tasks = [t for t in tasks if t.run in keep]
-        with Pool(a.workers, initializer=_worker_init, initargs=(overrides,)) as pool:
+        with Pool(a.workers, initializer=_patch, initargs=(overrides,)) as pool:
             for session, run, ok, em, er in pool.imap_unordered(_run, tasks):
                 fails.setdefault(session, [])
                 if not ok:

@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from dyngrid.grid.raycast import _cell_entry, _exact_advance, _exact_start
+from dyngrid.grid.raycast import _cell_entry, _exact_advance, _exact_start, ray_direction
 
 
 @njit(cache=False)
@@ -118,8 +118,7 @@ def trace_both(code, dyn, R, lp, cos_a, sin_a, cut_t, geom, W, H, max_t, modes, 
         ct = math.cos(lp[p, 2])
         st = math.sin(lp[p, 2])
         for b in range(cos_a.size):
-            c = ct * cos_a[b] - st * sin_a[b]
-            s = st * cos_a[b] + ct * sin_a[b]
+            c, s = ray_direction(ct, st, cos_a[b], sin_a[b])
             sec = int((math.atan2(s, c) % (2.0 * math.pi)) / w) % sectors
             for mode in modes:
                 idx, bx, by, tx, ty, invx, invy, stepx, stepy = _exact_start(stride, gx, gy, c, s)
@@ -225,8 +224,9 @@ def main(argv=None) -> int:
     field = directional_field(code[1:-1, 1:-1] == 0, a.sectors, a.reach)
     R = np.zeros(((H + 2) * (W + 2), a.sectors), np.float32)  # framed cells (the frame: no jump)
     R.reshape(H + 2, W + 2, a.sectors)[1:-1, 1:-1] = field
+    flat = code.ravel()
     out = np.zeros(5)
-    trace_both(code.ravel(), shared.dyn, R, lp, cos_a, sin_a, cut_t, geom, W, H, max_t, (0, 1), out)
+    trace_both(flat, shared.dyn, R, lp, cos_a, sin_a, cut_t, geom, W, H, max_t, (0, 1), out)
     nb = out[2]
     print(f"{int(nb)} beams: plain {out[0] / nb:.1f} moves per beam, directional ({a.sectors} sectors) "
           f"{out[1] / nb:.1f}; {out[4] / nb:.2f} candidates per beam; beams whose candidates differ: "
@@ -236,8 +236,7 @@ def main(argv=None) -> int:
         ts = []
         for _ in range(5):
             t0 = time.perf_counter()
-            trace_both(code.ravel(), shared.dyn, R, lp, cos_a, sin_a, cut_t, geom, W, H, max_t, modes,
-                       np.zeros(5))
+            trace_both(flat, shared.dyn, R, lp, cos_a, sin_a, cut_t, geom, W, H, max_t, modes, np.zeros(5))
             ts.append(time.perf_counter() - t0)
         ms.append(1e3 * float(np.median(ts[1:])))
     print(f"scalar traversal, median of 4: plain {ms[0]:.1f} ms, directional {ms[1]:.1f} ms "
