@@ -22,7 +22,7 @@ NJIT_PARALLEL = dict(cache=True, nogil=True, fastmath=False, parallel=True)
 
 #: RBPF-HMM scan likelihoods (:class:`dyngrid.rbpf.filter.RBPFConfig` ``weight``); here so the CLI and the
 #: experiment protocol name them without importing numba.
-RBPF_WEIGHTS = ("bz", "exact", "marginal", "objects")
+RBPF_WEIGHTS = ("bz", "exact", "marginal", "objects", "joint")
 #: Where RBPF-HMM's static obstacles come from (``RBPFConfig.static_source``).
 RBPF_STATIC_SOURCES = ("map", "learned", "place")
 #: What a beam model does with max-range readings (no return): compare them with the expected range, or skip

@@ -175,7 +175,7 @@ def _scan(true_map, pose, angles, max_range=12.0):
     return rc.cast(np.asarray(pose, float)[None, :], angles)[0]
 
 
-@pytest.mark.parametrize("weight,tol", [("bz", 0.15), ("exact", 0.15)])
+@pytest.mark.parametrize("weight,tol", [("bz", 0.15), ("exact", 0.15), ("joint", 0.15)])
 def test_rbpf_learns_a_planted_car_and_keeps_tracking(weight, tol):
     """A 2 m × 4 m box appears in the dynamic block that the prior map shows empty; RBPF-HMM must keep
     tracking and its current map must show the box's visible side as occupied."""
@@ -251,7 +251,7 @@ def _certain_filter(n, angles, **kw):
     return f, g
 
 
-@pytest.mark.parametrize("weight", ["marginal", "objects"])
+@pytest.mark.parametrize("weight", ["marginal", "objects", "joint"])
 def test_marginal_weight_equals_bz_where_beliefs_are_certain(weight):
     """Beliefs 0 / 1 only: the first return is certain, so the marginal weight (cells independent or runs as
     objects) is the BZ weight."""
@@ -381,6 +381,95 @@ def test_objects_weight_equals_enumeration_over_comonotone_runs():
         fw.particles[0] = pose
         got = fw._weigh(fw.laser_poses(), z, fw.angles, fw.weights)[0]
         assert got == pytest.approx(math.log(expect + eps), abs=1e-9), w
+
+
+def test_joint_weight_equals_enumeration_over_one_shared_u():
+    """A 3 × 5-cell object (one car) that five beams cross: the "joint" weight is
+    log Σ_m w_m Π_b (BZ(z_b − ẑ_b(u_m)) + ε), the object's cells occupied where their belief exceeds u_m, the
+    midpoint of the m-th interval of JOINT_EDGES, ẑ from the exact grid caster on each materialised map (the
+    oracle).  The per-beam object weight counts the object once per beam and differs."""
+    from dyngrid.rbpf.kernels import JOINT_EDGES
+
+    sigma, d_c = 0.2, 1.0
+    g, _, _ = _world()
+    H, W = g.shape
+    iy = int((8.0 - 2.0) / 0.1)
+    cols = range(50, 55)  # x = 4.0 … 4.4 m
+    rows = range(iy - 1, iy + 2)
+    dynamic = np.zeros((H, W), bool)
+    prior = np.array(g.prob, np.float32)
+    prior[iy - 6:iy + 7, 20:150] = 0.0  # nothing else in the beams' way before max range
+    for y in rows:
+        for x in cols:
+            dynamic[y, x] = True
+    qe = np.where(dynamic, 2e-4, 0.0)
+    qx = np.where(dynamic, 3e-4, 0.0)
+    gm = g.with_prob(prior)
+    angles = np.array([-0.02, -0.01, 0.0, 0.01, 0.02])
+    rng = np.random.default_rng(12)
+    out = {}
+    for weight in ("joint", "objects"):
+        cfg = RBPFConfig(prior="map", prior_clip=0.0, weight=weight, sigma=sigma, d_c=d_c)
+        sh = SharedBelief(gm, qe, qx, config=cfg, dynamic=dynamic)
+        f = RBPFHMM(sh, angles, 12.0, config=MCLConfig(particles=1), rbpf=cfg, rng=np.random.default_rng(2))
+        f._set_time(100.0)
+        out[weight] = f
+    assert out["joint"].shared.object_ids(5.0)[1] == 1  # the block is one object
+    q_set = rng.uniform(0.05, 0.95, (len(rows), len(cols)))
+    for f in out.values():
+        for a, y in enumerate(rows):
+            for b, x in enumerate(cols):
+                lm_put(f.maps.keys, f.maps.pq, f.maps.tq, 0, int(np.searchsorted(f.shared.cell_index, y * W + x)),
+                       float(q_set[a, b]), f.step)
+        f._refresh()
+    f = out["joint"]
+    belief = f.particle_belief(0)  # quantised, moved to now
+    cells = [(y, x) for y in rows for x in cols]
+    q = np.array([belief[np.searchsorted(f.shared.cell_index, y * W + x)] for y, x in cells])
+    static = np.array(gm.prob) > 0.5
+    mids = 0.5 * (JOINT_EDGES[:-1] + JOINT_EDGES[1:])
+    wts = np.diff(JOINT_EDGES)
+    eps = math.exp(-(d_c / sigma) ** 2)
+    differs = 0
+    for trial in range(12):
+        pose = np.array([rng.uniform(1.5, 3.0), 8.05 + rng.uniform(-0.03, 0.03), rng.uniform(-0.003, 0.003)])
+        z = np.where(rng.random(angles.size) < 0.5, 12.0, rng.uniform(1.5, 3.0, angles.size))
+        lik = 0.0
+        for u, w in zip(mids, wts):
+            occ = static.copy()
+            for (y, x), qj in zip(cells, q):
+                occ[y, x] = qj > u
+            rc = RayCaster(g.with_prob(occ.astype(np.float32)), threshold=0.5, max_range=12.0, method="exact")
+            zhat = rc.cast(pose[None], angles)[0]
+            lik += w * np.prod(np.exp(-((z - zhat) / sigma) ** 2) + eps)
+        for fw in out.values():
+            fw.particles[0] = pose
+        got = f._weigh(f.laser_poses(), z, f.angles, f.weights)[0]
+        assert got == pytest.approx(math.log(lik), abs=1e-9), (trial, pose, z)
+        per_beam = out["objects"]._weigh(out["objects"].laser_poses(), z, angles, f.weights)[0]
+        differs += abs(per_beam - got) > 0.1
+    assert differs >= 6
+
+
+def test_object_ids_are_connected_patches_cut_into_squares():
+    """object_ids: 8-connected patches of dynamic cells; a patch longer than ``size`` is cut into squares of
+    that side; cells of one square of one patch share an id, different patches never do."""
+    g, _, _ = _world()
+    H, W = g.shape
+    dynamic = np.zeros((H, W), bool)
+    dynamic[20, 10:130] = True  # a 12 m row of cells
+    dynamic[40, 10] = dynamic[41, 11] = True  # diagonal neighbours: one patch
+    dynamic[60, 10] = dynamic[60, 12] = True  # a gap of one cell: two patches
+    sh = SharedBelief(g, np.zeros((H, W)), np.zeros((H, W)), config=RBPFConfig(prior="map"), dynamic=dynamic)
+    ids, n = sh.object_ids(5.0)
+    lab = np.full((H, W), -1)
+    lab.ravel()[sh.cell_index] = ids
+    row = lab[20, 10:130]
+    assert len(set(row.tolist())) == 3  # squares of 50 cells on the grid: x 10–49, 50–99, 100–129
+    assert [len(set(row[a:b].tolist())) for a, b in ((0, 40), (40, 90), (90, 120))] == [1, 1, 1]
+    assert lab[40, 10] == lab[41, 11] and lab[60, 10] != lab[60, 12]
+    assert n == 3 + 1 + 2 and sorted(set(ids.tolist())) == list(range(n))
+    assert sh.object_ids(100.0)[1] == 1 + 1 + 2  # no cut
 
 
 @pytest.mark.parametrize("objects", [True, False])
@@ -751,7 +840,7 @@ def _filter_on(angles, n, **kw):
     return f
 
 
-@pytest.mark.parametrize("weight", ["bz", "exact", "marginal", "objects"])
+@pytest.mark.parametrize("weight", ["bz", "exact", "marginal", "objects", "joint"])
 def test_skip_policy_weighs_only_the_readings_that_returned(weight):
     """``max_range_policy="skip"``: each particle's weight equals the compare-policy weight of the same filter
     built on the beams that returned only (same particles, same local maps); with the no-return readings

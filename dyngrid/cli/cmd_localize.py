@@ -48,8 +48,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--weight", choices=RBPF_WEIGHTS, default="bz",
                    help="rbpf-hmm: Blake-Zisserman on ray-cast ranges (default, the paper's), the exact "
                         "hit/miss marginal likelihood, Blake-Zisserman marginalised over the cells' beliefs "
-                        "(marginal), or that with each run of dynamic cells on a beam one object, there or "
-                        "not (objects)")
+                        "(marginal), that with each run of dynamic cells on a beam one object, there or "
+                        "not (objects), or with each patch of dynamic cells one object for all the beams "
+                        "that meet it (joint)")
     p.add_argument("--prior", choices=("stationary", "map", "learned"), default="stationary",
                    help="rbpf-hmm: initial belief of the dynamic cells: the learned stationary occupancy "
                         "(default), MAP (the paper's m0), or the grid's belief at the end of its data moved "

@@ -134,7 +134,7 @@ class ExperimentSpec:
         ``history="all"``, ``"learned"`` needs ``history="earlier"``).
     rbpf_dynamic_rule : {"flip", "changed"}
         Which cells RBPF-HMM treats as dynamic (:func:`dyngrid.hmm.dynamic_grid.dynamic_cells`).
-    rbpf_weight : {"bz", "exact", "marginal", "objects"}
+    rbpf_weight : {"bz", "exact", "marginal", "objects", "joint"}
         RBPF-HMM's scan likelihood (:class:`dyngrid.rbpf.filter.RBPFConfig`).
     rbpf_static : {"map", "learned", "place"}
         Where RBPF-HMM's static obstacles come from: the MCL-S map (the paper's m0), the leave-one-out grid

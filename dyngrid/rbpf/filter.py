@@ -51,13 +51,19 @@ class RBPFConfig:
         Blake–Zisserman σ [m].
     d_c : float
         Blake–Zisserman crossover [m] (paper: 1 m): ε = exp(−d_c²/σ²).
-    weight : {"bz", "exact", "marginal", "objects"}
+    weight : {"bz", "exact", "marginal", "objects", "joint"}
         Scan likelihood: ray cast in the thresholded predicted map + BZ (the paper); the marginal hit/miss
         likelihood ("exact", algorithms.md §2); or BZ marginalised over the particle's belief of the cells on
         the beam ("marginal": the first return is at each possibly occupied cell with its probability —
         :func:`dyngrid.rbpf.kernels.weigh_marginal`), which equals "bz" on a map of beliefs 0 / 1;
         "objects": the same, with each run of dynamic cells a beam crosses taken as one object that is there
-        or not (a parked car), not as independent cells.
+        or not (a parked car), not as independent cells; "joint": objects across the scan — each connected
+        patch of dynamic cells (:meth:`SharedBelief.object_ids`) is there or not for all the beams that
+        meet it first, so a car that is gone costs one factor, not one per beam
+        (:func:`dyngrid.rbpf.kernels.weigh_joint`).
+    object_size : float
+        [m] ``weight="joint"``: a connected patch of dynamic cells longer or wider than this is cut into
+        squares of this side, each one object (a row of cars parked side by side is several cars).
     h_o, h_f : float
         P(hit | occupied), P(hit | free) of the cell observation model.
     store_eps : float
@@ -162,6 +168,7 @@ class RBPFConfig:
     miss_margin: float = 0.3
     map_update: str = "always"
     map_every: int = 5
+    object_size: float = 5.0
 
     def __post_init__(self):
         if self.weight not in WEIGHTS:
@@ -182,6 +189,8 @@ class RBPFConfig:
             raise OptionError("occ_thresh must lie in (0, 1)")
         if not (0.0 < self.h_f < self.h_o < 1.0):
             raise OptionError("need 0 < h_f < h_o < 1")
+        if not self.object_size > 0:
+            raise OptionError(f"object_size must be > 0 [m], got {self.object_size}")
         if not (self.sigma > 0 and self.d_c > 0 and 0 < self.mix_eps < 1 and self.max_misses >= 0):
             raise OptionError("sigma, d_c must be > 0, mix_eps in (0, 1), max_misses >= 0")
 
@@ -312,6 +321,24 @@ class SharedBelief:
             self.horizon = np.where(self.rate > 0, -math.log(config.mix_eps) / self.rate, 1e12)
         self.geom = np.array([prior_map.origin[0], prior_map.origin[1], prior_map.resolution, 0.0])
         self.t_ref: float | None = None if t_initial is None else float(t_initial)
+        self._objects: dict = {}
+
+    def object_ids(self, size: float) -> tuple[np.ndarray, int]:
+        """Object id (D,) int32 of every dynamic cell and the number of ids, for the ``"joint"`` weight: the
+        8-connected patches of the dynamic mask, each cut into squares of ``size`` [m] on the grid (built once
+        per size)."""
+        got = self._objects.get(size)
+        if got is None:
+            from scipy import ndimage
+
+            lab, _ = ndimage.label(self.dynamic, structure=np.ones((3, 3), bool))
+            side = max(1, int(round(size / self.geom_map.resolution)))
+            iy, ix = np.divmod(self.cell_index, self.shape[1])
+            key = np.stack([lab.ravel()[self.cell_index], iy // side, ix // side])
+            _, ids = np.unique(key, axis=1, return_inverse=True)
+            ids = np.ascontiguousarray(ids.ravel(), dtype=np.int32)
+            got = self._objects[size] = (ids, int(ids.max()) + 1 if ids.size else 0)
+        return got
 
     def shared_at(self, t: float) -> np.ndarray:
         """Shared belief of every dynamic cell at time ``t`` [s]: the prior moved forward (closed form)."""
@@ -472,6 +499,14 @@ class RBPFHMM(MCL):
                              laser_poses, cos_a, sin_a, r, m.keys, m.pq, m.tq, self.touched,
                              self._hmm(), self.times, self.now, 1.0 / sig2, self.rbpf.d_c ** 2 / sig2,
                              self.rbpf.d_c, self.rbpf.weight == "objects", self._n_chunks, out)
+            return out
+        if self.rbpf.weight == "joint":
+            sig2 = self.rbpf.sigma ** 2
+            obj, n_obj = self.shared.object_ids(self.rbpf.object_size)
+            K.weigh_joint(self._code_marginal().ravel(), self.shared.dyn, obj, max(n_obj, 1), self.shared.shape_arr,
+                          self.geom, laser_poses, cos_a, sin_a, r, m.keys, m.pq, m.tq, self.touched, self._hmm(),
+                          self.times, self.now, 1.0 / sig2, self.rbpf.d_c ** 2 / sig2, self.rbpf.d_c,
+                          K.JOINT_EDGES, self._n_chunks, out)
             return out
         log_eps = -(self.rbpf.d_c ** 2) / (self.rbpf.sigma ** 2)
         K.weigh_exact(self.shared.dyn, self.shared.prior_static, self.shared.shape_arr, self.geom, laser_poses,

@@ -775,33 +775,40 @@ def _unscatter_beliefs(keys, i, shared, belief):
 
 
 @njit(**NJIT)
-def _marginal_from_stops(dyn, rec_t, rec_i, j, n, no_ret, z, res, zmax, belief, inv_sigma2, eps, objects):
-    """:func:`_beam_marginal_ll` of beam ``j`` from its recorded candidates (:func:`cast_fan_stops`), with
-    ``belief`` (D,) the particle's predicted beliefs (:func:`_scatter_beliefs`): the same sums in the same
-    order."""
+def _tail_lik(dyn, rec_t, rec_i, j, start, n, no_ret, z, res, zmax, belief, inv_sigma2, objects):
+    """The first-return sum of :func:`_beam_marginal_ll` (before ``+ ε`` and the log) over beam ``j``'s
+    recorded candidates ``start … n − 1`` (:func:`cast_fan_stops`), the beam reaching ``start`` with mass 1;
+    ``belief`` (D,) holds the particle's predicted beliefs (:func:`_scatter_beliefs`)."""
     mass = 1.0
     lik = 0.0
     t_prev = -2.0
     mass_run = 1.0
     q_run = 0.0
-    for m in range(n):
+    for m in range(start, n):
         t = rec_t[j, m]
         k = dyn[rec_i[j, m]]
         d = z - t * res
         x = d * d * inv_sigma2
         g = 0.0 if x > 746.0 else math.exp(-x)  # exp(-x) is 0.0 in float64 there: skipped, bit for bit
         if k < 0:  # static obstacle: the beam ends here
-            lik += mass * g
-            mass = 0.0
-            return math.log(lik + eps)
+            return lik + mass * g
         lik, mass, mass_run, q_run, t_prev = _first_return(lik, mass, mass_run, q_run, t_prev, t, belief[k], g,
                                                            objects)
         if mass < 1e-12:
-            return math.log(lik + eps)
+            return lik
     if no_ret:
         d = z - zmax
         lik += mass * math.exp(-d * d * inv_sigma2)
-    return math.log(lik + eps)
+    return lik
+
+
+@njit(**NJIT)
+def _marginal_from_stops(dyn, rec_t, rec_i, j, n, no_ret, z, res, zmax, belief, inv_sigma2, eps, objects):
+    """:func:`_beam_marginal_ll` of beam ``j`` from its recorded candidates (:func:`cast_fan_stops`), with
+    ``belief`` (D,) the particle's predicted beliefs (:func:`_scatter_beliefs`): the same sums in the same
+    order."""
+    return math.log(_tail_lik(dyn, rec_t, rec_i, j, 0, n, no_ret, z, res, zmax, belief, inv_sigma2, objects)
+                    + eps)
 
 
 @njit(**NJIT_PARALLEL)
@@ -865,6 +872,144 @@ def weigh_marginal(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq
                                                 inv_sigma2, eps, objects)
             _unscatter_beliefs(keys, i, shared, belief)
             out[i] = acc
+
+
+# ------------------------------------------------------------------ objects across the scan
+#: Partition of [0, 1] on which :func:`weigh_joint` integrates an object's shared uniform u (midpoint rule;
+#: exact where no belief lies strictly inside an interval — finer near 0 and 1, where beliefs cluster, and with
+#: the default ``prior_clip`` 0.02 as an edge).
+JOINT_EDGES = np.array([0.0, 0.02, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98, 1.0])
+
+
+@njit(**NJIT)
+def _joint_beam(dyn, obj, rec_t, rec_i, j, n, no_ret, z, res, zmax, belief, inv_sigma2, eps, mids, lbuf):
+    """Beam ``j`` of :func:`weigh_joint` from its recorded candidates.  When its first candidate is a dynamic
+    cell, of object ``o``, the candidates of ``o`` that come first on the beam are its segment: given the
+    object's uniform u the return comes at the segment's first cell whose belief exceeds u, else the beam
+    goes on to the rest (the per-beam object marginal :func:`_tail_lik`, from mass 1).  Writes
+    ``log(l(u_m) + ε)`` for every node ``u_m`` of ``mids`` into ``lbuf`` and returns ``(o, 0)``; a beam whose
+    first candidate is static, or that has none, returns ``(−1, its log-likelihood)``."""
+    if n == 0 or dyn[rec_i[j, 0]] < 0:
+        return -1, math.log(_tail_lik(dyn, rec_t, rec_i, j, 0, n, no_ret, z, res, zmax, belief, inv_sigma2, True)
+                            + eps)
+    o = obj[dyn[rec_i[j, 0]]]
+    s = 1
+    while s < n:
+        k = dyn[rec_i[j, s]]
+        if k < 0 or obj[k] != o:
+            break
+        s += 1
+    rest = _tail_lik(dyn, rec_t, rec_i, j, s, n, no_ret, z, res, zmax, belief, inv_sigma2, True)
+    for m in range(mids.size):
+        u = mids[m]
+        lik = rest
+        for c in range(s):
+            if belief[dyn[rec_i[j, c]]] > u:
+                d = z - rec_t[j, c] * res
+                x = d * d * inv_sigma2
+                lik = 0.0 if x > 746.0 else math.exp(-x)
+                break
+        lbuf[m] = math.log(lik + eps)
+    return o, 0.0
+
+
+@njit(**NJIT_PARALLEL)
+def weigh_joint(code, dyn, obj, n_obj, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, touched, hmm,
+                times, now_t, inv_sigma2, c_bz, d_c, edges, n_chunks, out):
+    """Scan log-likelihood of every particle with each object (``obj`` (D,): object id of each dynamic cell,
+    ``n_obj`` ids) there or not for *all* the beams whose first candidate it is.
+
+    :func:`weigh_marginal` with ``objects`` couples a run of cells along one beam; the 20–40 beams that cross
+    one parked car still count its absence 20–40 times over, as if each saw another car.  Here an object's
+    cells are occupied where their belief exceeds one uniform u_o shared by every beam (comonotone, as along
+    a beam), so the object's factor is ``∫ Π_b (l_b(u) + ε) du`` over the beams b it is first on — one
+    factor (1 − q) for a car that is gone, not one per beam.  The integral is the midpoint rule on ``edges``.
+    Beams meet later objects and static cells as in the per-beam object marginal; a beam with more than
+    ``STOPS_MAX`` candidates is weighed per beam (:func:`_beam_marginal_ll`).  With one beam per object this
+    is :func:`weigh_marginal`'s object weight wherever no belief lies inside an interval of ``edges``."""
+    H, W = shape[0], shape[1]
+    stride = W + 2
+    pi, rate, shared = hmm
+    res = geom[2]
+    inv = 1.0 / res
+    max_t = geom[3] * inv
+    zmax = max_t * res
+    eps = math.exp(-c_bz)
+    B = cos_a.size
+    N = poses.shape[0]
+    M = edges.size - 1
+    mids = np.empty(M)
+    logw = np.empty(M)
+    for m in range(M):
+        mids[m] = 0.5 * (edges[m] + edges[m + 1])
+        logw[m] = math.log(edges[m + 1] - edges[m])
+    cut_t = np.empty(B)
+    for b in range(B):
+        cut_t[b] = (ranges[b] + 1.5 * d_c) * inv
+    for ch in prange(n_chunks):
+        lo = (N * ch) // n_chunks
+        hi = (N * (ch + 1)) // n_chunks
+        rec_t = np.empty((B, STOPS_MAX))
+        rec_i = np.empty((B, STOPS_MAX), np.int64)
+        n_rec = np.empty(B, np.int64)
+        no_ret = np.empty(B, np.bool_)
+        belief = shared.copy()
+        acc = np.zeros((n_obj, M))
+        seen = np.zeros(n_obj, np.bool_)
+        olist = np.empty(B, np.int64)
+        lbuf = np.empty(M)
+        for i in range(lo, hi):
+            ct = math.cos(poses[i, 2])
+            st = math.sin(poses[i, 2])
+            gx = (poses[i, 0] - geom[0]) * inv
+            gy = (poses[i, 1] - geom[1]) * inv
+            tot = 0.0
+            if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
+                for b in range(B):  # outside the map: every beam returns nothing (as _beam_marginal_ll)
+                    d = ranges[b] - zmax
+                    tot += math.log(math.exp(-d * d * inv_sigma2) + eps)
+                out[i] = tot
+                continue
+            cast_fan_stops(code, dyn, stride, gx, gy, ct, st, cos_a, sin_a, cut_t, max_t, rec_t, rec_i, n_rec,
+                           no_ret)
+            _scatter_beliefs(keys, pq, tq, i, pi, rate, times, now_t, belief)
+            n_o = 0
+            for b in range(B):
+                z = ranges[b]
+                if n_rec[b] >= STOPS_MAX:  # more candidates than the record holds: per beam, cell by cell
+                    c = ct * cos_a[b] - st * sin_a[b]
+                    s = st * cos_a[b] + ct * sin_a[b]
+                    tot += _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z, cut_t[b], keys,
+                                             pq, tq, touched, i, pi, rate, shared, times, now_t, inv_sigma2, eps,
+                                             True)
+                    continue
+                o, ll = _joint_beam(dyn, obj, rec_t, rec_i, b, n_rec[b], no_ret[b], z, res, zmax, belief,
+                                    inv_sigma2, eps, mids, lbuf)
+                if o < 0:
+                    tot += ll
+                    continue
+                if not seen[o]:
+                    seen[o] = True
+                    olist[n_o] = o
+                    n_o += 1
+                    for m in range(M):
+                        acc[o, m] = 0.0
+                for m in range(M):
+                    acc[o, m] += lbuf[m]
+            for r in range(n_o):  # each object's factor: log Σ_m w_m Π_b (l_b(u_m) + ε)
+                o = olist[r]
+                seen[o] = False
+                top = -np.inf
+                for m in range(M):
+                    v = logw[m] + acc[o, m]
+                    if v > top:
+                        top = v
+                ssum = 0.0
+                for m in range(M):
+                    ssum += math.exp(logw[m] + acc[o, m] - top)
+                tot += top + math.log(ssum)
+            _unscatter_beliefs(keys, i, shared, belief)
+            out[i] = tot
 
 
 @njit(**NJIT_PARALLEL)
