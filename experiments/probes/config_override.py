@@ -33,9 +33,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import tempfile
 from multiprocessing import Pool
-from pathlib import Path
+
+from _plan import add_rbpf_options, rbpf_overrides, tracking_tasks
 
 def _patch(overrides: dict) -> None:
     """Make every ``RBPFConfig`` built in this process take ``overrides``."""
@@ -75,11 +75,7 @@ def main(argv=None) -> int:
     ap.add_argument("--only", default=None, help="comma-separated run indices (default: all)")
     ap.add_argument("--cfg", default="{}", help="RBPFConfig fields as JSON")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--rbpf-prior", default="smoothed")
-    ap.add_argument("--rbpf-dynamic", default="changed")
-    ap.add_argument("--rbpf-weight", default="objects")
-    ap.add_argument("--rbpf-static", default="place")
-    ap.add_argument("--max-range", default="compare", choices=("compare", "skip"))
+    add_rbpf_options(ap)
     a = ap.parse_args(argv)
     try:
         overrides = json.loads(a.cfg)
@@ -89,16 +85,9 @@ def main(argv=None) -> int:
         raise SystemExit("config_override: --cfg: must be a JSON object")
     _patch(overrides)  # fails here on an unknown field, before any run
 
-    from dyngrid.experiments.plan import plan_experiment
-
-    ov = dict(runs=a.runs, methods=("rbpf-hmm",), sessions=tuple(a.session.split(",")), rbpf_prior=a.rbpf_prior,
-              rbpf_dynamic_rule=a.rbpf_dynamic, rbpf_weight=a.rbpf_weight, rbpf_static=a.rbpf_static,
-              max_range_policy=a.max_range)
+    ov = rbpf_overrides(a, runs=a.runs, methods=("rbpf-hmm",), sessions=tuple(a.session.split(",")))
     fails: dict = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        (Path(tmp) / "cache").symlink_to(Path(a.results).resolve() / "cache")
-        plan = plan_experiment("tracking", a.data, tmp, ov, progress=False)
-        tasks = plan.tasks
+    with tracking_tasks(a.data, a.results, ov) as tasks:
         if a.only:
             keep = {int(x) for x in a.only.split(",")}
             tasks = [t for t in tasks if t.run in keep]

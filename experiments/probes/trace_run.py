@@ -20,10 +20,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-import tempfile
-from pathlib import Path
 
 import numpy as np
+
+from _plan import add_rbpf_options, rbpf_overrides, tracking_tasks
 
 
 def main(argv=None) -> int:
@@ -35,22 +35,15 @@ def main(argv=None) -> int:
     ap.add_argument("--method", default="rbpf-hmm")
     ap.add_argument("--every", type=int, default=5, help="print every this many updates")
     ap.add_argument("--npz", default=None, help="write poses (per update), scan index and truth here")
-    ap.add_argument("--rbpf-prior", default="stationary")
-    ap.add_argument("--rbpf-dynamic", default="flip")
-    ap.add_argument("--rbpf-weight", default="bz")
-    ap.add_argument("--rbpf-static", default="map")
+    add_rbpf_options(ap, prior="stationary", dynamic="flip", weight="bz", static="map")
     a = ap.parse_args(argv)
 
     import dyngrid.pf.runner as runner
     from dyngrid.experiments import runs
-    from dyngrid.experiments.plan import plan_experiment
 
-    ov = dict(runs=a.run + 1, methods=(a.method,), sessions=(a.session,), rbpf_prior=a.rbpf_prior,
-              rbpf_dynamic_rule=a.rbpf_dynamic, rbpf_weight=a.rbpf_weight, rbpf_static=a.rbpf_static)
-    with tempfile.TemporaryDirectory() as tmp:
-        (Path(tmp) / "cache").symlink_to(Path(a.results).resolve() / "cache")
-        plan = plan_experiment("tracking", a.data, tmp, ov, progress=False)
-        task = next(t for t in plan.tasks if t.run == a.run)
+    ov = rbpf_overrides(a, runs=a.run + 1, methods=(a.method,), sessions=(a.session,))
+    with tracking_tasks(a.data, a.results, ov) as tasks:
+        task = next(t for t in tasks if t.run == a.run)
         seen = {}
         run_localizer = runner.run_localizer
 

@@ -1,0 +1,35 @@
+"""What the probes share: the tracking experiment's own runs, planned in a scratch directory linked to the
+results' prepared cache (nothing is written into the results directory), and the RBPF-HMM options."""
+
+from __future__ import annotations
+
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+
+def add_rbpf_options(ap, prior="smoothed", dynamic="changed", weight="objects", static="place") -> None:
+    """``--rbpf-prior/-dynamic/-weight/-static`` and ``--max-range`` as ``dyngrid experiment`` has them; the
+    defaults are the place variant's (``experiments/README.md``) unless given."""
+    ap.add_argument("--rbpf-prior", default=prior)
+    ap.add_argument("--rbpf-dynamic", default=dynamic)
+    ap.add_argument("--rbpf-weight", default=weight)
+    ap.add_argument("--rbpf-static", default=static)
+    ap.add_argument("--max-range", default="compare", choices=("compare", "skip"))
+
+
+def rbpf_overrides(a, **kw) -> dict:
+    """The experiment spec's fields of the parsed RBPF-HMM options, and ``kw``."""
+    return dict(rbpf_prior=a.rbpf_prior, rbpf_dynamic_rule=a.rbpf_dynamic, rbpf_weight=a.rbpf_weight,
+                rbpf_static=a.rbpf_static, max_range_policy=a.max_range, **kw)
+
+
+@contextmanager
+def tracking_tasks(data: str, results: str, overrides: dict):
+    """The tasks of ``dyngrid experiment tracking`` with ``overrides``, planned in a scratch directory whose
+    ``cache`` is RESULTS/cache; valid inside the ``with``."""
+    from dyngrid.experiments.plan import plan_experiment
+
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / "cache").symlink_to(Path(results).resolve() / "cache")
+        yield plan_experiment("tracking", data, tmp, overrides, progress=False).tasks
