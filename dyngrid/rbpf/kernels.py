@@ -811,6 +811,39 @@ def _marginal_from_stops(dyn, rec_t, rec_i, j, n, no_ret, z, res, zmax, belief, 
                     + eps)
 
 
+@njit(**NJIT)
+def _scan_constants(geom, ranges, c_bz, d_c):
+    """What :func:`weigh_marginal` and :func:`weigh_joint` derive from the map geometry and the scan: the
+    resolution, its inverse, max range [cells] and [m], the BZ floor ε = exp(−c_bz) and each beam's cut
+    z + 1.5·d_c [cells]."""
+    res = geom[2]
+    inv = 1.0 / res
+    max_t = geom[3] * inv
+    cut_t = np.empty(ranges.size)
+    for b in range(ranges.size):
+        cut_t[b] = (ranges[b] + 1.5 * d_c) * inv
+    return res, inv, max_t, max_t * res, math.exp(-c_bz), cut_t
+
+
+@njit(**NJIT)
+def _stop_records(B):
+    """Scratch records of :func:`cast_fan_stops` for ``B`` beams: entry parameters, cells, counts, no-return
+    flags."""
+    return (np.empty((B, STOPS_MAX)), np.empty((B, STOPS_MAX), np.int64), np.empty(B, np.int64),
+            np.empty(B, np.bool_))
+
+
+@njit(**NJIT)
+def _off_map_ll(ranges, zmax, inv_sigma2, eps):
+    """Scan log-likelihood of a particle outside the map: every beam returns nothing (as
+    :func:`_beam_marginal_ll`)."""
+    acc = 0.0
+    for b in range(ranges.size):
+        d = ranges[b] - zmax
+        acc += math.log(math.exp(-d * d * inv_sigma2) + eps)
+    return acc
+
+
 @njit(**NJIT_PARALLEL)
 def weigh_marginal(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, touched, hmm, times,
                    now_t, inv_sigma2, c_bz, d_c, objects, n_chunks, out):
@@ -826,47 +859,32 @@ def weigh_marginal(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq
     H, W = shape[0], shape[1]
     stride = W + 2
     pi, rate, shared = hmm
-    res = geom[2]
-    inv = 1.0 / res
-    max_t = geom[3] * inv
-    zmax = max_t * res
-    eps = math.exp(-c_bz)
+    res, inv, max_t, zmax, eps, cut_t = _scan_constants(geom, ranges, c_bz, d_c)
     B = cos_a.size
     N = poses.shape[0]
-    cut_t = np.empty(B)
-    for b in range(B):
-        cut_t[b] = (ranges[b] + 1.5 * d_c) * inv
     for ch in prange(n_chunks):
         lo = (N * ch) // n_chunks
         hi = (N * (ch + 1)) // n_chunks
-        rec_t = np.empty((B, STOPS_MAX))
-        rec_i = np.empty((B, STOPS_MAX), np.int64)
-        n_rec = np.empty(B, np.int64)
-        no_ret = np.empty(B, np.bool_)
+        rec_t, rec_i, n_rec, no_ret = _stop_records(B)
         belief = shared.copy()
         for i in range(lo, hi):
             ct = math.cos(poses[i, 2])
             st = math.sin(poses[i, 2])
             gx = (poses[i, 0] - geom[0]) * inv
             gy = (poses[i, 1] - geom[1]) * inv
-            acc = 0.0
             if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
-                for b in range(B):  # outside the map: every beam returns nothing (as _beam_marginal_ll)
-                    d = ranges[b] - zmax
-                    acc += math.log(math.exp(-d * d * inv_sigma2) + eps)
-                out[i] = acc
+                out[i] = _off_map_ll(ranges, zmax, inv_sigma2, eps)
                 continue
+            acc = 0.0
             cast_fan_stops(code, dyn, stride, gx, gy, ct, st, cos_a, sin_a, cut_t, max_t, rec_t, rec_i, n_rec,
                            no_ret)
             _scatter_beliefs(keys, pq, tq, i, pi, rate, times, now_t, belief)
             for b in range(B):
                 z = ranges[b]
                 if n_rec[b] >= STOPS_MAX:  # more candidates than the record holds: cell by cell
-                    c = ct * cos_a[b] - st * sin_a[b]
-                    s = st * cos_a[b] + ct * sin_a[b]
-                    acc += _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z, cut_t[b], keys,
-                                             pq, tq, touched, i, pi, rate, shared, times, now_t, inv_sigma2, eps,
-                                             objects)
+                    acc += _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, ct * cos_a[b] - st * sin_a[b],
+                                             st * cos_a[b] + ct * sin_a[b], max_t, res, z, cut_t[b], keys, pq, tq,
+                                             touched, i, pi, rate, shared, times, now_t, inv_sigma2, eps, objects)
                 else:
                     acc += _marginal_from_stops(dyn, rec_t, rec_i, b, n_rec[b], no_ret[b], z, res, zmax, belief,
                                                 inv_sigma2, eps, objects)
@@ -930,11 +948,7 @@ def weigh_joint(code, dyn, obj, n_obj, shape, geom, poses, cos_a, sin_a, ranges,
     H, W = shape[0], shape[1]
     stride = W + 2
     pi, rate, shared = hmm
-    res = geom[2]
-    inv = 1.0 / res
-    max_t = geom[3] * inv
-    zmax = max_t * res
-    eps = math.exp(-c_bz)
+    res, inv, max_t, zmax, eps, cut_t = _scan_constants(geom, ranges, c_bz, d_c)
     B = cos_a.size
     N = poses.shape[0]
     M = edges.size - 1
@@ -943,16 +957,10 @@ def weigh_joint(code, dyn, obj, n_obj, shape, geom, poses, cos_a, sin_a, ranges,
     for m in range(M):
         mids[m] = 0.5 * (edges[m] + edges[m + 1])
         logw[m] = math.log(edges[m + 1] - edges[m])
-    cut_t = np.empty(B)
-    for b in range(B):
-        cut_t[b] = (ranges[b] + 1.5 * d_c) * inv
     for ch in prange(n_chunks):
         lo = (N * ch) // n_chunks
         hi = (N * (ch + 1)) // n_chunks
-        rec_t = np.empty((B, STOPS_MAX))
-        rec_i = np.empty((B, STOPS_MAX), np.int64)
-        n_rec = np.empty(B, np.int64)
-        no_ret = np.empty(B, np.bool_)
+        rec_t, rec_i, n_rec, no_ret = _stop_records(B)
         belief = shared.copy()
         acc = np.zeros((n_obj, M))
         seen = np.zeros(n_obj, np.bool_)
@@ -963,13 +971,10 @@ def weigh_joint(code, dyn, obj, n_obj, shape, geom, poses, cos_a, sin_a, ranges,
             st = math.sin(poses[i, 2])
             gx = (poses[i, 0] - geom[0]) * inv
             gy = (poses[i, 1] - geom[1]) * inv
-            tot = 0.0
             if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
-                for b in range(B):  # outside the map: every beam returns nothing (as _beam_marginal_ll)
-                    d = ranges[b] - zmax
-                    tot += math.log(math.exp(-d * d * inv_sigma2) + eps)
-                out[i] = tot
+                out[i] = _off_map_ll(ranges, zmax, inv_sigma2, eps)
                 continue
+            tot = 0.0
             cast_fan_stops(code, dyn, stride, gx, gy, ct, st, cos_a, sin_a, cut_t, max_t, rec_t, rec_i, n_rec,
                            no_ret)
             _scatter_beliefs(keys, pq, tq, i, pi, rate, times, now_t, belief)
@@ -977,11 +982,9 @@ def weigh_joint(code, dyn, obj, n_obj, shape, geom, poses, cos_a, sin_a, ranges,
             for b in range(B):
                 z = ranges[b]
                 if n_rec[b] >= STOPS_MAX:  # more candidates than the record holds: per beam, cell by cell
-                    c = ct * cos_a[b] - st * sin_a[b]
-                    s = st * cos_a[b] + ct * sin_a[b]
-                    tot += _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z, cut_t[b], keys,
-                                             pq, tq, touched, i, pi, rate, shared, times, now_t, inv_sigma2, eps,
-                                             True)
+                    tot += _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, ct * cos_a[b] - st * sin_a[b],
+                                             st * cos_a[b] + ct * sin_a[b], max_t, res, z, cut_t[b], keys, pq, tq,
+                                             touched, i, pi, rate, shared, times, now_t, inv_sigma2, eps, True)
                     continue
                 o, ll = _joint_beam(dyn, obj, rec_t, rec_i, b, n_rec[b], no_ret[b], z, res, zmax, belief,
                                     inv_sigma2, eps, mids, lbuf)
