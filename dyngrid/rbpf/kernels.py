@@ -918,16 +918,23 @@ def _joint_beam(dyn, obj, rec_t, rec_i, j, n, no_ret, z, res, zmax, belief, inv_
             break
         s += 1
     rest = _tail_lik(dyn, rec_t, rec_i, j, s, n, no_ret, z, res, zmax, belief, inv_sigma2, True)
+    # the first cell above u only moves on as u grows (mids ascend), so each value is logged once
+    c = 0
+    c_done = -1
+    ll = 0.0
     for m in range(mids.size):
         u = mids[m]
-        lik = rest
-        for c in range(s):
-            if belief[dyn[rec_i[j, c]]] > u:
+        while c < s and belief[dyn[rec_i[j, c]]] <= u:
+            c += 1
+        if c != c_done:
+            lik = rest
+            if c < s:
                 d = z - rec_t[j, c] * res
                 x = d * d * inv_sigma2
                 lik = 0.0 if x > 746.0 else math.exp(-x)
-                break
-        lbuf[m] = math.log(lik + eps)
+            ll = math.log(lik + eps)
+            c_done = c
+        lbuf[m] = ll
     return o, 0.0
 
 
