@@ -470,6 +470,8 @@ def test_object_ids_are_connected_patches_cut_into_squares():
     assert lab[40, 10] == lab[41, 11] and lab[60, 10] != lab[60, 12]
     assert n == 3 + 1 + 2 and sorted(set(ids.tolist())) == list(range(n))
     assert sh.object_ids(100.0)[1] == 1 + 1 + 2  # no cut
+    with pytest.raises(OptionError, match="object_size"):
+        RBPFConfig(weight="joint", object_size=0.0)
 
 
 @pytest.mark.parametrize("objects", [True, False])
