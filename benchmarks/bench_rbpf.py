@@ -8,7 +8,7 @@ each timed update is the full ``update()`` (motion, weighting, resampling, and f
 
 Writes JSON (``--out``, default ``benchmarks/results/bench_rbpf.json``) and prints medians.
 
-    python benchmarks/bench_rbpf.py [--data DAY_DIR] [--updates 15] [--weight bz|marginal|exact|objects] [--static-source map|learned|place]
+    python benchmarks/bench_rbpf.py [--data DAY_DIR] [--updates 15] [--weight bz|marginal|exact|objects|joint] [--static-source map|learned|place]
                                     [--dynamic-rule flip|changed] [--max-range-policy compare|skip]
 
 ``--weight``/``--dynamic-rule`` time the RBPF-HMM options of the experiments' variants (the smoothed-start
