@@ -8,6 +8,13 @@ from contextlib import contextmanager
 from pathlib import Path
 
 
+def add_day_options(ap, session_help: str | None = None) -> None:
+    """``--data`` (the day directory), ``--results`` (whose ``cache`` the runs use) and ``--session``."""
+    ap.add_argument("--data", required=True)
+    ap.add_argument("--results", required=True, help="results directory with the prepared cache")
+    ap.add_argument("--session", required=True, help=session_help)
+
+
 def add_rbpf_options(ap, prior="smoothed", dynamic="changed", weight="objects", static="place") -> None:
     """``--rbpf-prior/-dynamic/-weight/-static`` and ``--max-range`` as ``dyngrid experiment`` has them; the
     defaults are the place variant's (``experiments/README.md``) unless given."""

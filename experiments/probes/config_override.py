@@ -35,7 +35,7 @@ import argparse
 import json
 from multiprocessing import Pool
 
-from _plan import add_rbpf_options, rbpf_overrides, tracking_tasks
+from _plan import add_day_options, add_rbpf_options, rbpf_overrides, tracking_tasks
 
 def _patch(overrides: dict) -> None:
     """Make every ``RBPFConfig`` built in this process take ``overrides``."""
@@ -68,9 +68,7 @@ def _run(task):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--data", required=True)
-    ap.add_argument("--results", required=True, help="results directory with the prepared cache")
-    ap.add_argument("--session", required=True, help="one session, or several separated by commas")
+    add_day_options(ap, "one session, or several separated by commas")
     ap.add_argument("--runs", type=int, default=50)
     ap.add_argument("--only", default=None, help="comma-separated run indices (default: all)")
     ap.add_argument("--cfg", default="{}", help="RBPFConfig fields as JSON")

@@ -38,7 +38,7 @@ import sys
 
 import numpy as np
 
-from _plan import add_rbpf_options, rbpf_overrides, tracking_tasks
+from _plan import add_day_options, add_rbpf_options, rbpf_overrides, tracking_tasks
 
 
 def _laser_pose(pose, offset) -> np.ndarray:
@@ -66,9 +66,7 @@ def _per_beam(f, poses, ranges) -> np.ndarray:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--data", required=True)
-    ap.add_argument("--results", required=True, help="results directory with the prepared cache")
-    ap.add_argument("--session", required=True)
+    add_day_options(ap)
     ap.add_argument("--run", type=int, required=True)
     ap.add_argument("--weights", default="objects,joint", help="RBPF-HMM weights to score the cloud under")
     ap.add_argument("--sigmas", default="0.2", help="BZ σ values [m] to score the cloud under")

@@ -23,14 +23,12 @@ import sys
 
 import numpy as np
 
-from _plan import add_rbpf_options, rbpf_overrides, tracking_tasks
+from _plan import add_day_options, add_rbpf_options, rbpf_overrides, tracking_tasks
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--data", required=True)
-    ap.add_argument("--results", required=True, help="results directory with the prepared cache")
-    ap.add_argument("--session", required=True)
+    add_day_options(ap)
     ap.add_argument("--run", type=int, required=True)
     ap.add_argument("--method", default="rbpf-hmm")
     ap.add_argument("--every", type=int, default=5, help="print every this many updates")
