@@ -49,22 +49,23 @@ def _run(d, *extra, name="a"):
     return rc, out, stats
 
 
-@pytest.mark.parametrize("weight,prior,static", [("bz", "stationary", "map"), ("exact", "map", "map"),
-                                                 ("marginal", "stationary", "map"), ("bz", "learned", "map"),
-                                                 ("objects", "stationary", "learned"),
-                                                 ("objects", "stationary", "place")])
-def test_rbpf_hmm_tracks_and_writes_its_map(files, weight, prior, static):
+@pytest.mark.parametrize("weight,prior,static,clip", [("bz", "stationary", "map", 0.02), ("exact", "map", "map", 0.02),
+                                                      ("marginal", "stationary", "map", 0.25),
+                                                      ("bz", "learned", "map", 0.02),
+                                                      ("objects", "stationary", "learned", 0.02),
+                                                      ("objects", "stationary", "place", 0.02)])
+def test_rbpf_hmm_tracks_and_writes_its_map(files, weight, prior, static, clip):
     """(The planted block is floor with π = 0.5 and no car: the exact hit/miss weight, which scores every
     crossed cell, needs the map prior there.)"""
     rc, out, stats = _run(files, "--method", "rbpf-hmm", "--dynamic", str(files / "dyn.npz"), "--weight", weight,
-                          "--prior", prior, "--static-cells", static,
+                          "--prior", prior, "--static-cells", static, "--prior-clip", str(clip),
                           *(["--static-map", str(files / "map.yaml")] if static == "place" else []),
                           "--map-out", str(files / f"cur_{weight}.yaml"), name=f"rb_{weight}")
     assert rc == 0
     s = json.loads(stats.read_text())
     assert s["success"] and s["rmse_m"] < 0.3
     assert s["config"]["rbpf"]["prior"] == prior and s["config"]["rbpf"]["weight"] == weight
-    assert s["config"]["rbpf"]["static_source"] == static
+    assert s["config"]["rbpf"]["static_source"] == static and s["config"]["rbpf"]["prior_clip"] == clip
     for key in ("local_map_cells_mean", "local_map_cells_max", "local_map_bytes_max", "peak_rss_mb"):
         assert key in s
     assert s["local_map_bytes_max"] == 150 * s["local_map_capacity"] * 8
@@ -111,6 +112,7 @@ def test_mcl_tm_and_experience(files):
     (["--method", "rbpf-hmm", "--dynamic", "DYN", "--static-map", "MAP"], "go together"),
     (["--method", "rbpf-hmm", "--dynamic", "DYN", "--static-cells", "place", "--static-map", "SMALLMAP"],
      "small_place.yaml: shape: map of the empty place is 97 x 120"),
+    (["--method", "rbpf-hmm", "--dynamic", "DYN", "--prior-clip", "0.5"], "prior_clip must lie in [0, 0.5)"),
 ])
 def test_lifelong_errors_are_one_line(files, capsys, extra, needle):
     names = {"SMALL": "small.npz", "DYN": "dyn.npz", "MAP": "map.yaml", "SMALLMAP": "small_place.yaml"}

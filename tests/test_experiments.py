@@ -733,6 +733,42 @@ def test_smoothed_prior_is_prepared_and_used(tiny_day, tmp_path):
     assert rows3[0]["start_scan"] == rows[0]["start_scan"] and rows3[0]["error_m"] is not None
 
 
+
+def test_rbpf_prior_clip_reaches_the_filter_and_only_its_rows(tiny_day, tmp_path):
+    """``rbpf_prior_clip`` (``--rbpf-prior-clip``) bounds RBPF-HMM's smoothed start to [c, 1 − c]: the run's
+    ``RBPFConfig`` gets it, its row is another computation than the default's, the other methods' rows are
+    the same; a clip outside [0, 0.5) is refused by name."""
+    from dyngrid.experiments import runs as R
+    from dyngrid.experiments.plan import row_settings
+    from dyngrid.rbpf.filter import RBPFConfig, SharedBelief
+
+    for bad in (-0.1, 0.5):
+        with pytest.raises(OptionError, match="rbpf_prior_clip"):
+            default_spec("tracking").with_options(rbpf_prior_clip=bad)
+    ov = dict(SMALL, runs=1, methods=("mcl-s", "rbpf-hmm"), sessions=("s02_0800",), rbpf_prior="smoothed",
+              rbpf_dynamic_rule="changed", rbpf_weight="marginal")
+    base = plan_experiment("tracking", tiny_day, tmp_path / "base", ov)
+    plan = plan_experiment("tracking", tiny_day, tmp_path / "clip", dict(ov, rbpf_prior_clip=0.25))
+    a, b = base.spec.to_dict(), plan.spec.to_dict()
+    assert row_settings(a, "mcl-s") == row_settings(b, "mcl-s")
+    assert row_settings(a, "rbpf-hmm") != row_settings(b, "rbpf-hmm")
+    task = [t for t in plan.tasks if t.method == "rbpf-hmm"][0]
+    fields, initial, t0 = R._rbpf_settings(task)
+    assert fields["prior_clip"] == 0.25 and R._rbpf_settings(
+        [t for t in base.tasks if t.method == "rbpf-hmm"][0])[0]["prior_clip"] == 0.02
+    assert initial.min() < 0.25 or initial.max() > 0.75  # the smoothed belief is sure of some cells
+    from dyngrid.hmm.dynamic_grid import load_dynamic
+    from dyngrid.io.mapserver import load_map
+
+    dg = load_dynamic(plan.day.dynamic_grid("s02_0800"))
+    cfg = RBPFConfig(**fields)
+    sh = SharedBelief(load_map(plan.day.mcl_s_map), dg.entry_rate, dg.exit_rate, dg.stationary, config=cfg,
+                      dynamic=cfg.dynamic_cells(dg), initial=initial, t_initial=t0)
+    start = sh.shared_at(t0)
+    assert start.min() >= 0.25 and start.max() <= 0.75
+    np.testing.assert_allclose(start, np.clip(initial.ravel()[sh.cell_index], 0.25, 0.75), atol=1e-15)
+
+
 def test_history_earlier_uses_only_the_sessions_before(tiny_day, tmp_path):
     """The lifelong setting (``history="earlier"``): the first session is not run; each later one gets the map
     of the sessions before it joined and the dynamic grid learned on them (equal to learning on them

@@ -775,11 +775,13 @@ def test_likelihood_scale_and_recovery_averages_as_in_mcl():
     assert f._lw_slow == pytest.approx(slow, abs=1e-12) and f._lw_fast == pytest.approx(fast, abs=1e-12)
 
 
-def test_shared_belief_from_a_given_initial_belief_at_its_time():
+@pytest.mark.parametrize("clip", [0.02, 0.25])
+def test_shared_belief_from_a_given_initial_belief_at_its_time(clip):
     """``initial`` at ``t_initial`` replaces the prior and moves forward in closed form,
-    π + (b − π)·e^{−(q_e+q_x)(t − t_initial)} (clipped to prior_clip); a wrong shape is refused."""
+    π + (b − π)·e^{−(q_e+q_x)(t − t_initial)} (clipped to prior_clip); a wrong shape is refused, and so is a
+    clip outside [0, 0.5)."""
     g, qe, qx = _world()
-    cfg = RBPFConfig()
+    cfg = RBPFConfig(prior_clip=clip)
     rng = np.random.default_rng(4)
     b = rng.random(g.shape)
     b[35, 50] = 0.0  # clipped to prior_clip
@@ -792,8 +794,12 @@ def test_shared_belief_from_a_given_initial_belief_at_its_time():
         sh.cell_index] * dt)
     np.testing.assert_allclose(sh.shared_at(1000.0 + dt), want, atol=1e-15)
     assert sh.shared_at(1000.0)[np.searchsorted(sh.cell_index, 35 * g.shape[1] + 50)] == pytest.approx(cfg.prior_clip)
+    assert sh.shared_at(1000.0).min() >= clip and sh.shared_at(1000.0).max() <= 1 - clip
     with pytest.raises(InputError, match="initial belief has shape"):
         SharedBelief(g, qe, qx, config=cfg, initial=b[:-1])
+    for bad in (-0.01, 0.5):
+        with pytest.raises(OptionError, match="prior_clip"):
+            RBPFConfig(prior_clip=bad)
 
 
 def test_learned_prior_starts_from_the_grids_end_of_data_belief():

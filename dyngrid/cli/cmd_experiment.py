@@ -69,6 +69,9 @@ def add_parser(subparsers) -> None:
                         "place (the manifest's static_map; every other cell the grid saw occupied is dynamic)")
     p.add_argument("--rbpf-weight", choices=RBPF_WEIGHTS, default=None,
                    help="RBPF-HMM's scan likelihood (default bz, the paper's; see dyngrid localize --help)")
+    p.add_argument("--rbpf-prior-clip", type=float, default=None, metavar="C",
+                   help="bound RBPF-HMM's initial beliefs of the dynamic cells to [C, 1 - C], 0 <= C < 0.5 "
+                        "(default 0.02): how far the start trusts its prior")
     p.add_argument("--likelihood-scale", type=float, default=None, metavar="S",
                    help="temper every method's scan likelihood to p^S, 0 < S <= 1 (default 1: the paper's)")
     p.add_argument("--max-range", choices=MAX_RANGE_POLICIES, default=None, dest="max_range_policy",
@@ -122,7 +125,7 @@ def run(args) -> int:
                  "tracking_steps": args.steps, "global_steps": args.global_steps, "beams": args.beams,
                  "base_seed": args.seed, "learn_method": args.learn, "rbpf_prior": args.rbpf_prior,
                  "rbpf_weight": args.rbpf_weight, "rbpf_dynamic_rule": args.rbpf_dynamic,
-                 "rbpf_static": args.rbpf_static,
+                 "rbpf_static": args.rbpf_static, "rbpf_prior_clip": args.rbpf_prior_clip,
                  "likelihood_scale": args.likelihood_scale, "max_range_policy": args.max_range_policy,
                  "history": args.history}
     # everything is checked (methods available, options valid, config consistent) before any run starts

@@ -55,6 +55,9 @@ def add_parser(subparsers) -> None:
                    help="rbpf-hmm: initial belief of the dynamic cells: the learned stationary occupancy "
                         "(default), MAP (the paper's m0), or the grid's belief at the end of its data moved "
                         "forward to the first scan (learned: for a grid learned on earlier logs of the place)")
+    p.add_argument("--prior-clip", type=float, default=0.02, metavar="C",
+                   help="rbpf-hmm: bound the initial beliefs of the dynamic cells to [C, 1 - C], 0 <= C < 0.5 "
+                        "(default 0.02): how far the start trusts its prior")
     p.add_argument("--dynamic-rule", choices=("flip", "changed"), default="flip",
                    help="rbpf-hmm: dynamic cells are those that flip back and forth (default) or every cell "
                         "that changed in the learning data (also a car that came and stayed)")
@@ -181,7 +184,7 @@ def run(args) -> int:
             raise OptionError("--method rbpf-hmm needs --dynamic DYN.npz (learn one with 'dyngrid learn')")
         options["dynamic"] = args.dynamic
         options["rbpf"] = {"weight": args.weight, "prior": args.prior, "dynamic_rule": args.dynamic_rule,
-                           "static_source": args.static_cells}
+                           "static_source": args.static_cells, "prior_clip": args.prior_clip}
         if (args.static_cells == "place") != (args.static_map is not None):
             raise OptionError("--static-cells place and --static-map PLACE.yaml go together")
         options["static_map"] = args.static_map

@@ -30,6 +30,7 @@ NOT_IN_ROW = ("name", "modes", "methods", "runs", "sessions")
 #: history-using methods draw on): a row of any other method does not depend on them.
 FIELD_METHODS = {"learn_method": ("rbpf-hmm",), "rbpf_prior": ("rbpf-hmm",), "rbpf_weight": ("rbpf-hmm",),
                  "rbpf_dynamic_rule": ("rbpf-hmm",), "rbpf_static": ("rbpf-hmm",),
+                 "rbpf_prior_clip": ("rbpf-hmm",),
                  "history": ("mcl-s", "mcl-tm", "rbpf-hmm", "experience", "experience-gt")}
 
 

@@ -141,6 +141,9 @@ class ExperimentSpec:
         where it has observations, or the map of the empty place (the manifest's ``static_map``, which Static +
         Rejection localizes on), every other cell the grid saw occupied being dynamic
         (``RBPFConfig.static_source``).
+    rbpf_prior_clip : float
+        RBPF-HMM's initial beliefs of the dynamic cells are bounded to ``[c, 1 − c]`` (``RBPFConfig.prior_clip``,
+        default 0.02): how far the start may trust the prior it was given.
     likelihood_scale : float
         Tempering exponent of every method's scan likelihood (:class:`dyngrid.pf.mcl.MCLConfig`; 1 = none).
     max_range_policy : {"compare", "skip"}
@@ -181,6 +184,7 @@ class ExperimentSpec:
     rbpf_weight: str = "bz"
     rbpf_dynamic_rule: str = "flip"
     rbpf_static: str = "map"
+    rbpf_prior_clip: float = 0.02
     likelihood_scale: float = 1.0
     max_range_policy: str = "compare"
     history: str = "all"
@@ -227,6 +231,8 @@ class ExperimentSpec:
                               f"got {self.rbpf_static!r}")
         if self.rbpf_weight not in RBPF_WEIGHTS:
             raise OptionError(f"rbpf_weight must be one of {', '.join(RBPF_WEIGHTS)}, got {self.rbpf_weight!r}")
+        if not (isinstance(self.rbpf_prior_clip, (int, float)) and 0.0 <= self.rbpf_prior_clip < 0.5):
+            raise OptionError(f"rbpf_prior_clip must lie in [0, 0.5), got {self.rbpf_prior_clip!r}")
         if not (isinstance(self.likelihood_scale, (int, float)) and 0.0 < self.likelihood_scale <= 1.0):
             raise OptionError(f"likelihood_scale must lie in (0, 1], got {self.likelihood_scale!r}")
         if self.max_range_policy not in MAX_RANGE_POLICIES:

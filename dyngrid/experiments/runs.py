@@ -256,7 +256,7 @@ def _rbpf_settings(task: Task):
     prior = {"map": "map", "learned": "learned"}.get(spec.rbpf_prior, "stationary")
     fields = {"occ_thresh": spec.occ_thresh, "sigma": spec.sigma, "d_c": spec.d_c, "prior": prior,
               "weight": spec.rbpf_weight, "dynamic_rule": spec.rbpf_dynamic_rule, "static_source": spec.rbpf_static,
-              "max_range_policy": spec.max_range_policy}
+              "max_range_policy": spec.max_range_policy, "prior_clip": spec.rbpf_prior_clip}
     if spec.rbpf_prior == "learned":
         dg = _dynamic(_grid_path(task))
         return fields, dg.occupancy, float(dg.last_time)

@@ -191,6 +191,8 @@ class RBPFConfig:
             raise OptionError("need 0 < h_f < h_o < 1")
         if not self.object_size > 0:
             raise OptionError(f"object_size must be > 0 [m], got {self.object_size}")
+        if not (0.0 <= self.prior_clip < 0.5):
+            raise OptionError(f"prior_clip must lie in [0, 0.5), got {self.prior_clip}")
         if not (self.sigma > 0 and self.d_c > 0 and 0 < self.mix_eps < 1 and self.max_misses >= 0):
             raise OptionError("sigma, d_c must be > 0, mix_eps in (0, 1), max_misses >= 0")
 

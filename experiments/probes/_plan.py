@@ -16,19 +16,20 @@ def add_day_options(ap, session_help: str | None = None) -> None:
 
 
 def add_rbpf_options(ap, prior="smoothed", dynamic="changed", weight="objects", static="place") -> None:
-    """``--rbpf-prior/-dynamic/-weight/-static`` and ``--max-range`` as ``dyngrid experiment`` has them; the
-    defaults are the place variant's (``experiments/README.md``) unless given."""
+    """``--rbpf-prior/-dynamic/-weight/-static/-prior-clip`` and ``--max-range`` as ``dyngrid experiment`` has
+    them; the defaults are the place variant's (``experiments/README.md``) unless given."""
     ap.add_argument("--rbpf-prior", default=prior)
     ap.add_argument("--rbpf-dynamic", default=dynamic)
     ap.add_argument("--rbpf-weight", default=weight)
     ap.add_argument("--rbpf-static", default=static)
+    ap.add_argument("--rbpf-prior-clip", type=float, default=0.02)
     ap.add_argument("--max-range", default="compare", choices=("compare", "skip"))
 
 
 def rbpf_overrides(a, **kw) -> dict:
     """The experiment spec's fields of the parsed RBPF-HMM options, and ``kw``."""
     return dict(rbpf_prior=a.rbpf_prior, rbpf_dynamic_rule=a.rbpf_dynamic, rbpf_weight=a.rbpf_weight,
-                rbpf_static=a.rbpf_static, max_range_policy=a.max_range, **kw)
+                rbpf_static=a.rbpf_static, rbpf_prior_clip=a.rbpf_prior_clip, max_range_policy=a.max_range, **kw)
 
 
 @contextmanager

@@ -1,5 +1,6 @@
 """Probe: the tracking experiment's RBPF-HMM runs of some sessions with :class:`dyngrid.rbpf.filter.RBPFConfig`
-fields the experiment's options do not reach (``prior_clip``, ``max_misses``, ...), to see which runs change.
+fields the experiment's options do not reach (``max_misses``, ``miss_margin``, ...), to see which runs change
+(``prior_clip``, probed here first, is now the experiment's ``--rbpf-prior-clip``).
 
 The runs are the experiment's own (seeds, start scans, 500 particles, 100 updates, the same ``--rbpf-*``
 options as ``dyngrid experiment tracking``); the probe plans in a scratch directory linked to RESULTS/cache,
