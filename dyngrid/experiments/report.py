@@ -9,6 +9,9 @@ Written under ``RESULTS/`` (each as Markdown + CSV, figures as PNG), for whichev
                                        MCL-S, RBPF-HMM per session (Fig. 12)
 ``fig13.md/.csv``, ``fig13.png``       experience maps: failure over N for both threshold pairs, RBPF-HMM's
                                        failure on the same runs beside them (Fig. 13)
+``table1_margins.csv``,                RBPF-HMM's margins over MCL-S and MCL-TM, paired run by run, with
+``table2_margins.csv``                 bootstrap intervals and McNemar's test (:func:`paired_margin`), beside
+                                       the paper's; in table1.md / table2.md too
 ``memory.md/.csv``                     RBPF-HMM local maps against an RBPF with one full grid per particle
 ``slam/slam.md``, ``slam/fig6.png``    SLAM over the whole day and the maps at 9 am / 6 pm (Sec. 6.1; written by
                                        :mod:`dyngrid.experiments.slam`, included when present)
@@ -104,6 +107,70 @@ def experience_curve(rows, thresholds: str = "loose", method: str = "experience"
     ok = np.array([int(r[col]) for r in rs])
     ns = np.arange(1, e + 1)
     return ns, np.array([float(np.mean(ok < n)) for n in ns]), len(rs)
+
+
+
+def _outcomes(rows, method, key):
+    """``{(session, run): 0/1}`` of ``method``'s ``key`` (``"success"`` or ``"failure"``)."""
+    return {(r["session"], int(r["run"])): int(bool(r.get(key))) for r in rows if r["method"] == method}
+
+
+def paired_margin(rows, method: str, baseline: str, mode: str, n_boot: int = 2000, seed: int = 0) -> dict | None:
+    """How far ``method`` is ahead of ``baseline`` on the runs both have, paired run by run (every method of a
+    run has the same seed and start).
+
+    Tracking (``mode="tracking"``): ``points`` = failure(baseline) − failure(method) and ``ratio`` =
+    failure(baseline) / failure(method).  Global localization: success relative to MCL-GT, as Table 1 reports
+    it, ``points`` = rel(method) − rel(baseline) and ``ratio`` = rel(method) / rel(baseline) (runs MCL-GT also
+    has).  Rates are the mean of the per-session rates, as the report's ``Average`` row.  ``ci_points`` and
+    ``ci_ratio``: 95 % percentile bootstrap intervals, resampling the runs within each session with
+    replacement, the same runs for every method (Efron & Tibshirani 1993, ch. 13; ``n_boot`` resamples, seeded
+    so the report is reproducible).  ``wins`` / ``losses``: the runs where only the baseline / only the method
+    failed; ``p_mcnemar``: the exact two-sided McNemar test of those discordant pairs (a binomial test with
+    p = 1/2).  None when no run has both methods; the intervals are ``(None, None)`` when a session has fewer
+    than two such runs."""
+    from scipy.stats import binomtest
+
+    rows = [r for r in rows if r["mode"] == mode]
+    key = "failure" if mode == "tracking" else "success"
+    cols = [method, baseline] + ([] if key == "failure" else ["mcl-gt"])
+    outs = [_outcomes(rows, m, key) for m in cols]
+    runs = sorted(set.intersection(*(set(o) for o in outs)))
+    if not runs:
+        return None
+    x = np.array([[o[k] for o in outs] for k in runs], dtype=float)
+    sess = np.array([k[0] for k in runs])
+    groups = [np.flatnonzero(sess == s) for s in sorted(set(sess))]
+
+    def stats(idx_groups):
+        rate = np.mean([x[i].mean(axis=0) for i in idx_groups], axis=0)  # per-method mean of session rates
+        if key == "failure":
+            hi, lo = rate[1], rate[0]
+        else:
+            if rate[2] == 0:
+                return np.nan, np.nan
+            hi, lo = rate[0] / rate[2], rate[1] / rate[2]
+        return hi - lo, (hi / lo if lo > 0 else np.inf)
+
+    pts, ratio = stats(groups)
+    rng = np.random.default_rng(seed)
+    boot = np.array([stats([i[rng.integers(0, i.size, i.size)] for i in groups]) for _ in range(n_boot)])
+    ok = np.isfinite(boot[:, 0])  # a resample without an MCL-GT success has no relative rate
+
+    def ci(v):  # order statistics, not interpolated: a ratio's upper end may be infinite (no failure left)
+        if not v.size or min(i.size for i in groups) < 2:  # a session of one run would not vary at all
+            return (None, None)
+        return (float(np.percentile(v, 2.5, method="lower")), float(np.percentile(v, 97.5, method="higher")))
+
+    ci_p, ci_r = ci(boot[ok, 0]), ci(boot[ok, 1])
+    bad = x[:, 0] if key == "failure" else 1 - x[:, 0]  # the method's failures
+    bad_b = x[:, 1] if key == "failure" else 1 - x[:, 1]
+    wins = int(np.sum((bad == 0) & (bad_b == 1)))
+    losses = int(np.sum((bad == 1) & (bad_b == 0)))
+    p = binomtest(min(wins, losses), wins + losses, 0.5).pvalue if wins + losses else 1.0
+    return {"method": method, "baseline": baseline, "mode": mode, "runs": len(runs), "points": float(pts),
+            "ci_points": ci_p, "ratio": float(ratio), "ci_ratio": ci_r, "wins": wins, "losses": losses,
+            "p_mcnemar": float(p), "n_boot": n_boot}
 
 
 # ------------------------------------------------------------------------------------------ formatting
@@ -211,12 +278,60 @@ def _table(results, rows, methods, key, title, stem, fig, fig_title, paper_table
             pr.insert(1, ["ours, relative to MCL-GT"]
                       + [_pct(ours.get(("Average", m), {}).get(key, 0.0) / g) for m in present] + [""] * len(present))
         md += "\nAverage, ours beside the paper's:\n\n" + _md_table(ph, pr)
+    if paper_table is not None and "rbpf-hmm" in present:
+        md += _margins(results, rows, stem, mode, [m for m in ("mcl-s", "mcl-tm") if m in present], paper_table)
     runs = sorted({st["runs"] for (s, m), st in summ.items() if s != "Average"})
     md += f"\nRuns per session and method: {', '.join(map(str, runs))}.\n"
     base.with_suffix(".md").write_text(md)
     _bars(results / fig, summ, order, present, key, f"{key} rate [%]", fig_title)
     md += f"\n![{fig_title}]({fig})\n"
     return md
+
+
+def _paper_margin(paper_table, mode, baseline):
+    """The paper's ``(points, ratio)`` of RBPF-HMM over ``baseline`` from its ``Average`` row (Table 1 is
+    relative to MCL-GT already)."""
+    avg = paper_table["Average"]
+    if "rbpf-hmm" not in avg or baseline not in avg:
+        return None, None
+    a, b = avg["rbpf-hmm"][0], avg[baseline][0]
+    hi, lo = (b, a) if mode == "tracking" else (a, b)
+    return hi - lo, (hi / lo if lo > 0 else math.inf)
+
+
+def _margins(results, rows, stem, mode, baselines, paper_table) -> str:
+    """RBPF-HMM's margins over ``baselines`` (:func:`paired_margin`) beside the paper's; writes
+    ``<stem>_margins.csv`` and returns the Markdown."""
+    def x(v):
+        return "∞" if v == math.inf else _num(v, 1)
+
+    what = "failure, points" if mode == "tracking" else "success rel. to MCL-GT, points"
+    header = ["over", "runs", what, "95 % interval", "paper", "×", "95 % interval", "paper",
+              "only it lost / only RBPF-HMM lost", "McNemar p"]
+    md_rows, csv_rows = [], []
+    for b in baselines:
+        m = paired_margin(rows, "rbpf-hmm", b, mode)
+        if m is None:
+            continue
+        pp, pr = _paper_margin(paper_table, mode, b)
+        lo, hi = m["ci_points"]
+        ci_p = "—" if lo is None else f"{_num(100 * lo, 1)} – {_num(100 * hi, 1)}"
+        ci_r = "—" if lo is None else f"{x(m['ci_ratio'][0])} – {x(m['ci_ratio'][1])}"
+        md_rows.append([LABEL[b], m["runs"], _num(100 * m["points"], 1), ci_p,
+                        _num(100 * pp, 0) if pp is not None else "—", x(m["ratio"]), ci_r,
+                        x(pr) if pr is not None else "—",
+                        f"{m['wins']} / {m['losses']}", f"{m['p_mcnemar']:.2g}"])
+        csv_rows.append([b, m["runs"], m["points"], lo, hi, pp, m["ratio"], *m["ci_ratio"], pr, m["wins"],
+                         m["losses"], m["p_mcnemar"], m["n_boot"]])
+    if not md_rows:  # no baseline run beside RBPF-HMM's
+        return ""
+    _write_csv(results / f"{stem}_margins.csv",
+               ["baseline", "runs", "points", "points_lo95", "points_hi95", "paper_points", "ratio", "ratio_lo95",
+                "ratio_hi95", "paper_ratio", "baseline_only_lost", "rbpf_hmm_only_lost", "p_mcnemar", "n_boot"],
+               csv_rows)
+    return ("\nRBPF-HMM's margin, paired run by run (the same seed and start for every method); 95 % bootstrap "
+            "intervals from resampling the runs within each session; McNemar's exact test on the runs only one of "
+            "the two lost:\n\n" + _md_table(header, md_rows))
 
 
 def _fig13(results, rows, tracking_rows):
