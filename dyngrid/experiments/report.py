@@ -109,6 +109,13 @@ def experience_curve(rows, thresholds: str = "loose", method: str = "experience"
     return ns, np.array([float(np.mean(ok < n)) for n in ns]), len(rs)
 
 
+def _margin(rate, base, mode: str) -> tuple[float, float]:
+    """``(points, ratio)`` by which a method with ``rate`` is ahead of a baseline with ``base``: failure rates
+    in tracking (the baseline's minus the method's, and their quotient), success rates otherwise (the method's
+    minus the baseline's, and their quotient)."""
+    hi, lo = (base, rate) if mode == "tracking" else (rate, base)
+    return hi - lo, (hi / lo if lo > 0 else math.inf)
+
 
 def _outcomes(rows, method, key):
     """``{(session, run): 0/1}`` of ``method``'s ``key`` (``"success"`` or ``"failure"``)."""
@@ -145,28 +152,23 @@ def paired_margin(rows, method: str, baseline: str, mode: str, n_boot: int = 200
     def stats(idx_groups):
         rate = np.mean([x[i].mean(axis=0) for i in idx_groups], axis=0)  # per-method mean of session rates
         if key == "failure":
-            hi, lo = rate[1], rate[0]
-        else:
-            if rate[2] == 0:
-                return np.nan, np.nan
-            hi, lo = rate[0] / rate[2], rate[1] / rate[2]
-        return hi - lo, (hi / lo if lo > 0 else np.inf)
+            return _margin(rate[0], rate[1], mode)
+        if rate[2] == 0:  # no MCL-GT success: no relative rate
+            return np.nan, np.nan
+        return _margin(rate[0] / rate[2], rate[1] / rate[2], mode)
 
     pts, ratio = stats(groups)
     rng = np.random.default_rng(seed)
     boot = np.array([stats([i[rng.integers(0, i.size, i.size)] for i in groups]) for _ in range(n_boot)])
-    ok = np.isfinite(boot[:, 0])  # a resample without an MCL-GT success has no relative rate
-
-    def ci(v):  # order statistics, not interpolated: a ratio's upper end may be infinite (no failure left)
-        if not v.size or min(i.size for i in groups) < 2:  # a session of one run would not vary at all
-            return (None, None)
-        return (float(np.percentile(v, 2.5, method="lower")), float(np.percentile(v, 97.5, method="higher")))
-
-    ci_p, ci_r = ci(boot[ok, 0]), ci(boot[ok, 1])
-    bad = x[:, 0] if key == "failure" else 1 - x[:, 0]  # the method's failures
-    bad_b = x[:, 1] if key == "failure" else 1 - x[:, 1]
-    wins = int(np.sum((bad == 0) & (bad_b == 1)))
-    losses = int(np.sum((bad == 1) & (bad_b == 0)))
+    boot = boot[np.isfinite(boot[:, 0])]
+    ci_p = ci_r = (None, None)
+    if boot.size and min(i.size for i in groups) >= 2:  # a session of one run would not vary at all
+        # order statistics, not interpolated: a ratio's upper end may be infinite (no failure left)
+        ci_p, ci_r = ((float(np.percentile(v, 2.5, method="lower")), float(np.percentile(v, 97.5, method="higher")))
+                      for v in boot.T)
+    lost = x[:, :2] if key == "failure" else 1 - x[:, :2]  # the method's and the baseline's lost runs
+    wins = int(np.sum((lost[:, 0] == 0) & (lost[:, 1] == 1)))
+    losses = int(np.sum((lost[:, 0] == 1) & (lost[:, 1] == 0)))
     p = binomtest(min(wins, losses), wins + losses, 0.5).pvalue if wins + losses else 1.0
     return {"method": method, "baseline": baseline, "mode": mode, "runs": len(runs), "points": float(pts),
             "ci_points": ci_p, "ratio": float(ratio), "ci_ratio": ci_r, "wins": wins, "losses": losses,
@@ -294,9 +296,7 @@ def _paper_margin(paper_table, mode, baseline):
     avg = paper_table["Average"]
     if "rbpf-hmm" not in avg or baseline not in avg:
         return None, None
-    a, b = avg["rbpf-hmm"][0], avg[baseline][0]
-    hi, lo = (b, a) if mode == "tracking" else (a, b)
-    return hi - lo, (hi / lo if lo > 0 else math.inf)
+    return _margin(avg["rbpf-hmm"][0], avg[baseline][0], mode)
 
 
 def _margins(results, rows, stem, mode, baselines, paper_table) -> str:
