@@ -32,6 +32,16 @@ def rbpf_overrides(a, **kw) -> dict:
                 rbpf_static=a.rbpf_static, rbpf_prior_clip=a.rbpf_prior_clip, max_range_policy=a.max_range, **kw)
 
 
+def share_cores(workers: int) -> None:
+    """Give this pool worker its share of the cores, ``max(1, cores // workers)`` numba threads, as the pool of
+    ``dyngrid experiment`` does (else every worker's kernels run on every core)."""
+    import os
+
+    from dyngrid.config import set_threads
+
+    set_threads(max(1, (os.cpu_count() or 1) // max(1, workers)))
+
+
 @contextmanager
 def tracking_tasks(data: str, results: str, overrides: dict):
     """The tasks of ``dyngrid experiment tracking`` with ``overrides``, planned in a scratch directory whose

@@ -36,7 +36,7 @@ import argparse
 import json
 from multiprocessing import Pool
 
-from _plan import add_day_options, add_rbpf_options, rbpf_overrides, tracking_tasks
+from _plan import add_day_options, add_rbpf_options, rbpf_overrides, share_cores, tracking_tasks
 
 def _patch(overrides: dict) -> None:
     """Make every ``RBPFConfig`` built in this process take ``overrides``."""
@@ -58,6 +58,12 @@ def _patch(overrides: dict) -> None:
 
     patched._probe_overrides = overrides
     F.RBPFConfig.__init__ = patched
+
+
+def _init(what, workers: int) -> None:
+    """Pool worker start: its share of the cores, then the patch."""
+    share_cores(workers)
+    _patch(what)
 
 
 def _run(task):
@@ -90,7 +96,7 @@ def main(argv=None) -> int:
         if a.only:
             keep = {int(x) for x in a.only.split(",")}
             tasks = [t for t in tasks if t.run in keep]
-        with Pool(a.workers, initializer=_patch, initargs=(overrides,)) as pool:
+        with Pool(a.workers, initializer=_init, initargs=(overrides, a.workers)) as pool:
             for session, run, ok, em, er in pool.imap_unordered(_run, tasks):
                 fails.setdefault(session, [])
                 if not ok:

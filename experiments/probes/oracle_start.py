@@ -23,7 +23,7 @@ import argparse
 import json
 from multiprocessing import Pool
 
-from _plan import add_day_options, add_rbpf_options, rbpf_overrides, tracking_tasks
+from _plan import add_day_options, add_rbpf_options, rbpf_overrides, share_cores, tracking_tasks
 
 
 def _patch(oracle: str) -> None:
@@ -48,6 +48,12 @@ def _patch(oracle: str) -> None:
 
     patched._oracle = True
     R._rbpf_settings = patched
+
+
+def _init(what, workers: int) -> None:
+    """Pool worker start: its share of the cores, then the patch."""
+    share_cores(workers)
+    _patch(what)
 
 
 def _run(task):
@@ -75,7 +81,7 @@ def main(argv=None) -> int:
         if a.only:
             keep = {int(x) for x in a.only.split(",")}
             tasks = [t for t in tasks if t.run in keep]
-        with Pool(a.workers, initializer=_patch, initargs=(a.oracle,)) as pool:
+        with Pool(a.workers, initializer=_init, initargs=(a.oracle, a.workers)) as pool:
             for session, run, ok, em, er in pool.imap_unordered(_run, tasks):
                 fails.setdefault(session, [])
                 if not ok:
