@@ -32,6 +32,13 @@ def rbpf_overrides(a, **kw) -> dict:
                 rbpf_static=a.rbpf_static, rbpf_prior_clip=a.rbpf_prior_clip, max_range_policy=a.max_range, **kw)
 
 
+def add_run_options(ap) -> None:
+    """``--runs`` (per session), ``--only`` (run indices) and ``--workers``."""
+    ap.add_argument("--runs", type=int, default=50)
+    ap.add_argument("--only", default=None, help="comma-separated run indices (default: all)")
+    ap.add_argument("--workers", type=int, default=2)
+
+
 def share_cores(workers: int) -> None:
     """Give this pool worker its share of the cores, ``max(1, cores // workers)`` numba threads, as the pool of
     ``dyngrid experiment`` does (else every worker's kernels run on every core)."""
@@ -51,3 +58,38 @@ def tracking_tasks(data: str, results: str, overrides: dict):
     with tempfile.TemporaryDirectory() as tmp:
         (Path(tmp) / "cache").symlink_to(Path(results).resolve() / "cache")
         yield plan_experiment("tracking", data, tmp, overrides, progress=False).tasks
+
+
+def _worker_start(patch, what, workers: int) -> None:
+    """Pool worker start: its share of the cores, then ``patch(what)``."""
+    share_cores(workers)
+    patch(what)
+
+
+def _run(task):
+    from dyngrid.experiments.runs import run_one
+
+    r = run_one(task)
+    return task.session, task.run, bool(r["success"]), float(r["error_m"]), float(r["error_rad"])
+
+
+def run_patched(a, patch, what, row) -> tuple[dict, int]:
+    """The RBPF-HMM tracking runs of the parsed options ``a`` (:func:`add_day_options`, :func:`add_run_options`,
+    :func:`add_rbpf_options`; ``--session`` may list several), in a pool whose workers take their share of
+    the cores and run ``patch(what)`` first. ``row(session, run, success, error_m, error_rad)`` is called as
+    each run ends. Returns ``({session: sorted failed runs}, number of runs)``."""
+    from multiprocessing import Pool
+
+    ov = rbpf_overrides(a, runs=a.runs, methods=("rbpf-hmm",), sessions=tuple(a.session.split(",")))
+    fails: dict = {}
+    with tracking_tasks(a.data, a.results, ov) as tasks:
+        if a.only:
+            keep = {int(x) for x in a.only.split(",")}
+            tasks = [t for t in tasks if t.run in keep]
+        with Pool(a.workers, initializer=_worker_start, initargs=(patch, what, a.workers)) as pool:
+            for session, run, ok, em, er in pool.imap_unordered(_run, tasks):
+                fails.setdefault(session, [])
+                if not ok:
+                    fails[session].append(run)
+                row(session, run, ok, em, er)
+        return {k: sorted(v) for k, v in sorted(fails.items())}, len(tasks)

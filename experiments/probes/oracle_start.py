@@ -21,9 +21,8 @@ from __future__ import annotations
 
 import argparse
 import json
-from multiprocessing import Pool
 
-from _plan import add_day_options, add_rbpf_options, rbpf_overrides, share_cores, tracking_tasks
+from _plan import add_day_options, add_rbpf_options, add_run_options, run_patched
 
 
 def _patch(oracle: str) -> None:
@@ -50,45 +49,22 @@ def _patch(oracle: str) -> None:
     R._rbpf_settings = patched
 
 
-def _init(what, workers: int) -> None:
-    """Pool worker start: its share of the cores, then the patch."""
-    share_cores(workers)
-    _patch(what)
-
-
-def _run(task):
-    from dyngrid.experiments.runs import run_one
-
-    r = run_one(task)
-    return task.session, task.run, bool(r["success"]), float(r["error_m"]), float(r["error_rad"])
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     add_day_options(ap, "one session, or several separated by commas")
-    ap.add_argument("--runs", type=int, default=50)
-    ap.add_argument("--only", default=None, help="comma-separated run indices (default: all)")
+    add_run_options(ap)
     ap.add_argument("--oracle", choices=("truth", "none"), default="truth",
                     help="start from the session's ground truth (default) or, as a check, from the committed "
                          "start")
-    ap.add_argument("--workers", type=int, default=2)
     add_rbpf_options(ap)
     a = ap.parse_args(argv)
 
-    ov = rbpf_overrides(a, runs=a.runs, methods=("rbpf-hmm",), sessions=tuple(a.session.split(",")))
-    fails: dict = {}
-    with tracking_tasks(a.data, a.results, ov) as tasks:
-        if a.only:
-            keep = {int(x) for x in a.only.split(",")}
-            tasks = [t for t in tasks if t.run in keep]
-        with Pool(a.workers, initializer=_init, initargs=(a.oracle, a.workers)) as pool:
-            for session, run, ok, em, er in pool.imap_unordered(_run, tasks):
-                fails.setdefault(session, [])
-                if not ok:
-                    fails[session].append(run)
-                print("ROW", session, run, int(ok), repr(em), repr(er), flush=True)
-    print(json.dumps({"oracle": a.oracle, "fails": {s: sorted(v) for s, v in sorted(fails.items())},
-                      "n_fail": sum(len(v) for v in fails.values()), "n": len(tasks)}))
+    def row(session, run, ok, em, er):
+        print("ROW", session, run, int(ok), repr(em), repr(er), flush=True)
+
+    fails, n = run_patched(a, _patch, a.oracle, row)
+    print(json.dumps({"oracle": a.oracle, "fails": fails, "n_fail": sum(len(v) for v in fails.values()),
+                      "n": n}))
     return 0
 
 
