@@ -149,6 +149,11 @@ def _watch_parent(parent: int, every: float = 0.5) -> None:
             os._exit(3)
 
 
+def worker_threads(workers: int) -> int:
+    """Numba threads of each of ``workers`` pool workers: their share of the cores, at least one."""
+    return max(1, (os.cpu_count() or 1) // max(1, workers))
+
+
 def _init_worker(threads: int, parent: int | None = None) -> None:
     if parent is not None:
         import threading
@@ -262,7 +267,7 @@ def _run_pool(todo, finished, k: int) -> None:
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    threads = max(1, (os.cpu_count() or 1) // k)
+    threads = worker_threads(k)
     # a killed experiment must not leave its workers running: each watches this process
     ex = ProcessPoolExecutor(max_workers=k, mp_context=mp.get_context("spawn"), initializer=_init_worker,
                              initargs=(threads, os.getpid()))

@@ -40,13 +40,11 @@ def add_run_options(ap) -> None:
 
 
 def share_cores(workers: int) -> None:
-    """Give this pool worker its share of the cores, ``max(1, cores // workers)`` numba threads, as the pool of
-    ``dyngrid experiment`` does (else every worker's kernels run on every core)."""
-    import os
+    """Give this pool worker its share of the cores, as the pool of ``dyngrid experiment`` does (else every
+    worker's kernels run on every core)."""
+    from dyngrid.experiments.execute import _init_worker, worker_threads
 
-    from dyngrid.config import set_threads
-
-    set_threads(max(1, (os.cpu_count() or 1) // max(1, workers)))
+    _init_worker(worker_threads(workers))
 
 
 @contextmanager
