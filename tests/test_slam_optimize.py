@@ -5,7 +5,7 @@ import pytest
 
 from dyngrid.errors import InputError
 from dyngrid.geometry import oplus, ominus
-from dyngrid.slam.optimize import _jacobians, edge_errors, optimize_pose_graph
+from dyngrid.slam.optimize import _jacobians, dcs_scale, edge_errors, optimize_pose_graph
 
 
 def _graph(rng, n=60, loops=25):
@@ -77,3 +77,48 @@ def test_robust_kernel_limits_an_outlier():
 def test_bad_edges():
     with pytest.raises(InputError):
         optimize_pose_graph(np.zeros((3, 3)), [0], [5], np.zeros((1, 3)), np.eye(3)[None])
+
+
+def _dead_reckoned(rng, truth, z_odo, sigma):
+    odo = z_odo + rng.normal(0, sigma, z_odo.shape)
+    x0 = [truth[0]]
+    for d in odo:
+        x0.append(oplus(x0[-1], d))
+    return np.array(x0), odo
+
+
+@pytest.mark.parametrize("seed", [11, 12, 13])
+def test_dcs_switches_off_a_planted_wrong_closure(seed):
+    """Planted truth: noisy odometry (the start is dead reckoning), noisy correct closures and one wrong
+    closure (1.5 m, 0.6 rad off).  The oracle is least squares over the graph without the wrong closure.
+    Least squares with it bends the map; DCS leaves it with almost no weight, keeps every correct closure at
+    full weight and lands on the oracle."""
+    rng = np.random.default_rng(seed)
+    truth, i, j, z = _graph(rng, 80, 30)
+    n = len(truth)
+    sig = np.array([0.02, 0.02, 0.01])
+    x0, odo = _dead_reckoned(rng, truth, z[: n - 1], sig)
+    z = z.copy()
+    z[: n - 1] = odo
+    z[n - 1:] = z[n - 1:] + rng.normal(0, sig, z[n - 1:].shape)
+    wrong = n - 1 + int(np.argmax(j[n - 1:] - i[n - 1:]))  # the longest loop is the wrong one
+    info = np.tile(np.diag(1.0 / sig ** 2), (len(i), 1, 1))
+    keep = np.ones(len(i), bool); keep[wrong] = False
+    oracle = optimize_pose_graph(x0, i[keep], j[keep], z[keep], info[keep], max_iter=50).poses
+    assert np.hypot(*(oracle[:, :2] - truth[:, :2]).T).max() < 0.3  # the oracle itself is near the truth
+    z[wrong] = oplus(z[wrong], [1.5, -1.0, 0.6])
+    loop = np.zeros(len(i), bool); loop[n - 1:] = True
+    plain = optimize_pose_graph(x0, i, j, z, info, max_iter=50)
+    dcs = optimize_pose_graph(x0, i, j, z, info, robust=loop, kernel="dcs", dcs_phi=9.0, max_iter=50)
+    assert np.hypot(*(plain.poses[:, :2] - oracle[:, :2]).T).max() > 0.3
+    assert np.hypot(*(dcs.poses[:, :2] - oracle[:, :2]).T).max() < 0.005
+    assert dcs.scale[wrong] < 0.01
+    assert np.all(dcs.scale[keep & loop] > 0.9)
+    assert np.all(dcs.scale[~loop] == 1.0)
+
+
+def test_dcs_scale_closed_form():
+    # σ = min(1, 2Φ/(Φ+χ²)): 1 up to χ² = Φ, 1/2 at χ² = 3Φ, → 2Φ/χ² for large χ²
+    np.testing.assert_allclose(dcs_scale([0.0, 1.0, 3.0, 1999.0], 1.0), [1.0, 1.0, 0.5, 0.001])
+    with pytest.raises(ValueError):
+        optimize_pose_graph(np.zeros((2, 3)), [0], [1], np.zeros((1, 3)), np.eye(3)[None], kernel="huber")

@@ -4,8 +4,16 @@ Minimises ``F(x) = Σ_e ρ(e_ijᵀ Ω_ij e_ij)`` with the SE(2) edge error of g2
 ``e_ij = t2v(Z_ij⁻¹ · X_i⁻¹ · X_j)``, i.e. ``e_t = R_zᵀ(R_iᵀ(t_j − t_i) − t_z)``, ``e_θ = θ_j − θ_i − θ_z``
 (wrapped).  Each iteration linearises, assembles the sparse normal equations ``(H + λ diag H) Δ = −b``
 (Grisetti et al. 2010, Alg. 1) with one 3×3 block per node pair, and solves them with a sparse LU
-(SuperLU via ``scipy.sparse.linalg.splu``).  Robust edges use iteratively reweighted least squares with the
-Cauchy kernel ``ρ(s) = c² log(1 + s/c²)``.
+(SuperLU via ``scipy.sparse.linalg.splu``).  Robust edges use iteratively reweighted least squares with one
+of two kernels on ``s = e_ijᵀ Ω_ij e_ij``:
+
+* ``cauchy``: ``ρ(s) = c² log(1 + s/c²)``, weight ``1/(1 + s/c²)``;
+* ``dcs`` (dynamic covariance scaling, Agarwal et al. 2013, the closed form of Sünderhauf & Protzel's
+  switchable constraints): the edge's information is scaled by ``w = σ²`` with
+  ``σ = min(1, 2Φ/(Φ + s))``, ``ρ(s) = w·s``.  ``ρ`` redescends: an edge far from the rest of the graph
+  (``s ≫ Φ``) keeps almost no weight, so a wrong loop closure is switched off instead of bending the map.
+  ``σ`` is returned per edge (``OptimizeResult.scale``).  Since ``ρ`` redescends, DCS starts from the Cauchy
+  solution (scale ``√Φ``) of the same graph; ``cost0`` is the DCS cost of that start.
 
 Why our own solver: the graphs here are small (≤ a few thousand nodes) and SE(2) needs only the 3×3 edge
 Jacobians, so 150 lines of numpy + scipy.sparse are faster to keep correct and dependency-free than binding
@@ -16,6 +24,9 @@ References
 ----------
 G. Grisetti, R. Kümmerle, C. Stachniss, W. Burgard, "A tutorial on graph-based SLAM", IEEE ITS Magazine
 2(4), 2010.  R. Kümmerle et al., "g2o: a general framework for graph optimization", ICRA 2011.
+N. Sünderhauf, P. Protzel, "Switchable constraints for robust pose graph SLAM", IROS 2012.
+P. Agarwal, G. D. Tipaldi, L. Spinello, C. Stachniss, W. Burgard, "Robust map optimization using dynamic
+covariance scaling", ICRA 2013.
 """
 
 from __future__ import annotations
@@ -37,6 +48,8 @@ class OptimizeResult:
     cost: float            # final robust cost
     iterations: int
     converged: bool
+    scale: np.ndarray | None = None   # (E,) final weight factor σ of each edge (1 for non-robust edges)
+    chi2: np.ndarray | None = None    # (E,) final e_ijᵀ Ω_ij e_ij of each edge
 
 
 def edge_errors(poses, i, j, z) -> np.ndarray:
@@ -78,24 +91,40 @@ def _jacobians(poses, i, j, z):
     return A, B
 
 
-def _robust_weights(chi2, robust, c2):
+KERNELS = ("cauchy", "dcs")
+
+
+def dcs_scale(chi2, phi: float) -> np.ndarray:
+    """Dynamic covariance scaling factor ``σ = min(1, 2Φ/(Φ + χ²))`` (Agarwal et al. 2013, Eq. 9)."""
+    chi2 = np.asarray(chi2, dtype=np.float64)
+    return np.minimum(1.0, 2.0 * phi / (phi + chi2))
+
+
+def _robust_weights(chi2, robust, c2, kernel="cauchy"):
     w = np.ones_like(chi2)
     if robust is not None and np.any(robust):
-        w[robust] = 1.0 / (1.0 + chi2[robust] / c2)
+        if kernel == "dcs":
+            w[robust] = dcs_scale(chi2[robust], c2) ** 2
+        else:
+            w[robust] = 1.0 / (1.0 + chi2[robust] / c2)
     return w
 
 
-def _cost(poses, i, j, z, info, robust, c2):
+def _cost(poses, i, j, z, info, robust, c2, kernel="cauchy"):
     e = edge_errors(poses, i, j, z)
     chi2 = np.einsum("ea,eab,eb->e", e, info, e)
     rho = chi2.copy()
     if robust is not None and np.any(robust):
-        rho[robust] = c2 * np.log1p(chi2[robust] / c2)
+        if kernel == "dcs":
+            rho[robust] = dcs_scale(chi2[robust], c2) ** 2 * chi2[robust]
+        else:
+            rho[robust] = c2 * np.log1p(chi2[robust] / c2)
     return float(rho.sum()), e, chi2
 
 
 def optimize_pose_graph(poses, i, j, z, info, *, fixed=(0,), robust=None, cauchy_c: float = 3.0,
-                        max_iter: int = 30, tol: float = 1e-6, lam0: float = 1e-4) -> OptimizeResult:
+                        max_iter: int = 30, tol: float = 1e-6, lam0: float = 1e-4, kernel: str = "cauchy",
+                        dcs_phi: float = 1.0) -> OptimizeResult:
     """Levenberg–Marquardt over the pose graph.
 
     Parameters
@@ -104,7 +133,8 @@ def optimize_pose_graph(poses, i, j, z, info, *, fixed=(0,), robust=None, cauchy
     i, j : (E,) node indices of each edge (``z`` is node ``j`` seen from node ``i``).
     z : (E, 3) measurements; info : (E, 3, 3) information matrices (inverse covariances).
     fixed : node indices held constant (gauge); default the first node.
-    robust : (E,) bool, optional — edges with the Cauchy kernel (scale ``cauchy_c`` on sqrt(χ²)).
+    robust : (E,) bool, optional — edges with the robust kernel.
+    kernel : ``"cauchy"`` (scale ``cauchy_c`` on sqrt(χ²)) or ``"dcs"`` (``Φ = dcs_phi`` on χ²).
     tol : stop when the relative cost decrease falls below ``tol``.
     """
     x = np.array(poses, dtype=np.float64).reshape(-1, 3)
@@ -119,10 +149,20 @@ def optimize_pose_graph(poses, i, j, z, info, *, fixed=(0,), robust=None, cauchy
         raise InputError(f"edge node index outside 0..{N - 1}", field="edges")
     if robust is not None:
         robust = np.asarray(robust, dtype=bool)
-    c2 = cauchy_c ** 2
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel must be one of {', '.join(KERNELS)}, got {kernel!r}")
+    if kernel == "dcs" and not dcs_phi > 0:
+        raise ValueError(f"dcs_phi must be positive, got {dcs_phi}")
+    if kernel == "dcs" and robust is not None and np.any(robust):
+        # DCS redescends, so it needs a start inside the right basin: from a drifted start every loop closure
+        # looks wrong.  The Cauchy kernel (same scale) brings the graph there first.
+        warm = optimize_pose_graph(x, i, j, z, info, fixed=fixed, robust=robust, cauchy_c=float(np.sqrt(dcs_phi)),
+                                   max_iter=max_iter, tol=tol, lam0=lam0)
+        x = warm.poses.copy()
+    c2 = dcs_phi if kernel == "dcs" else cauchy_c ** 2
     free = np.ones(N, dtype=bool)
     free[list(fixed)] = False
-    cost, e, chi2 = _cost(x, i, j, z, info, robust, c2)
+    cost, e, chi2 = _cost(x, i, j, z, info, robust, c2, kernel)
     cost0 = cost
     lam = lam0
     converged = False
@@ -131,7 +171,7 @@ def optimize_pose_graph(poses, i, j, z, info, *, fixed=(0,), robust=None, cauchy
     r3 = np.arange(3)
     for it in range(1, max_iter + 1):
         A, B = _jacobians(x, i, j, z)
-        w = _robust_weights(chi2, robust, c2)
+        w = _robust_weights(chi2, robust, c2, kernel)
         W = info * w[:, None, None]
         We = np.einsum("eab,eb->ea", W, e)
         bi = np.einsum("eba,eb->ea", A, We)
@@ -167,7 +207,7 @@ def optimize_pose_graph(poses, i, j, z, info, *, fixed=(0,), robust=None, cauchy
             xn = x.copy()
             xn[free] += delta.reshape(-1, 3)
             xn[:, 2] = wrap_angle(xn[:, 2])
-            nc, ne, nchi2 = _cost(xn, i, j, z, info, robust, c2)
+            nc, ne, nchi2 = _cost(xn, i, j, z, info, robust, c2, kernel)
             if nc <= cost:
                 rel = (cost - nc) / max(cost, 1e-300)
                 x, cost, e, chi2 = xn, nc, ne, nchi2
@@ -178,4 +218,9 @@ def optimize_pose_graph(poses, i, j, z, info, *, fixed=(0,), robust=None, cauchy
         if not accepted or rel < tol:
             converged = True
             break
-    return OptimizeResult(poses=x, cost0=cost0, cost=cost, iterations=it, converged=converged)
+    scale = np.ones(E)
+    if robust is not None and np.any(robust):
+        scale[robust] = (dcs_scale(chi2[robust], c2) if kernel == "dcs"
+                         else 1.0 / np.sqrt(1.0 + chi2[robust] / c2))
+    return OptimizeResult(poses=x, cost0=cost0, cost=cost, iterations=it, converged=converged, scale=scale,
+                          chi2=chi2)
