@@ -113,7 +113,7 @@ def test_same_seed_for_every_method_and_experiment():
 def test_unknown_or_missing_method_is_named():
     with pytest.raises(OptionError, match="unknown method"):
         check_method("nope")
-    from dyngrid.pf import methods
+    from dyngrid import methods
 
     saved = dict(methods._REGISTRY)
     try:

@@ -13,7 +13,8 @@ from dyngrid.geometry import wrap_angle
 from dyngrid.grid.raycast import RayCaster
 from dyngrid.motion.odometry import OdometryMotionConfig
 from dyngrid.pf.mcl import MCL, MCLConfig, select_beams
-from dyngrid.pf.methods import RejectionWeigher, get_method, make_localizer, method_names
+from dyngrid.methods import get_method, make_localizer, method_names
+from dyngrid.pf.methods import RejectionWeigher
 from dyngrid.pf.runner import match_reference, run_localizer
 
 import naive_pf

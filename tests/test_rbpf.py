@@ -807,9 +807,8 @@ def test_learned_prior_starts_from_the_grids_end_of_data_belief():
     cells from the grid's ``occupancy`` at its ``last_time`` and moves it forward in closed form to the scans'
     times; SharedBelief alone refuses the prior without that belief."""
     from dyngrid.hmm.dynamic_grid import DynamicGrid
-    import dyngrid.rbpf.methods  # noqa: F401  (registers rbpf-hmm)
     from dyngrid.io.scanlog import LaserConfig
-    from dyngrid.pf.methods import get_method
+    from dyngrid.methods import get_method
 
     g, qe, qx = _world()
     occ = np.random.default_rng(5).uniform(0.05, 0.95, g.shape)
@@ -894,9 +893,8 @@ def test_factory_takes_the_no_return_policy_of_the_sensor_options(policy):
     """``dyngrid localize --max-range-policy`` reaches RBPF-HMM's weight as it reaches the MCL beam model."""
     from types import SimpleNamespace
 
-    import dyngrid.rbpf.methods  # noqa: F401  (registers rbpf-hmm)
     from dyngrid.hmm.dynamic_grid import DynamicGrid
-    from dyngrid.pf.methods import get_method
+    from dyngrid.methods import get_method
 
     g, qe, qx = _world()
     dg = DynamicGrid(qe, qx, np.where(qe + qx > 0, qe / np.maximum(qe + qx, 1e-300), 0.0), g.resolution,

@@ -132,7 +132,7 @@ def run(args) -> int:
     from dyngrid.io.tum import write_tum
     from dyngrid.motion.odometry import OdometryMotionConfig
     from dyngrid.pf.mcl import MCLConfig, select_beams
-    from dyngrid.pf.methods import get_method
+    from dyngrid.methods import get_method
     from dyngrid.pf.runner import load_reference, run_localizer
 
     factory = get_method(args.method)  # unknown names fail before any file is read

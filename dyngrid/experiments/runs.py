@@ -50,7 +50,7 @@ from dyngrid.errors import InputError, OptionError
 from dyngrid.experiments.protocol import ExperimentSpec, run_seed
 from dyngrid.experiments.prepare import PreparedDay
 
-#: The registry name (dyngrid.pf.methods) each harness method needs.
+#: The registry name (dyngrid.methods) each harness method needs.
 REGISTRY_NAME = {"mcl-gt": "mcl", "mcl-s": "mcl", "mcl-tm": "mcl-tm", "rbpf-hmm": "rbpf-hmm",
                  "static-rejection": "static-rejection", "static-robust": "static-robust", "experience": "mcl",
                  "experience-gt": "mcl"}
@@ -72,7 +72,7 @@ TIMING_COLUMNS = ("update_ms_median", "update_ms_p90", "wall_s", "peak_rss_mb", 
 
 
 class MethodUnavailable(OptionError):
-    """The localizer a method needs is not registered in :mod:`dyngrid.pf.methods`."""
+    """The localizer a method needs is not registered in :mod:`dyngrid.methods`."""
 
 
 @dataclass(frozen=True)
@@ -127,10 +127,10 @@ def _library_fallback(method: str):
 
 
 def available(method: str) -> bool:
-    """Whether ``method`` can run: its localizer is registered (:mod:`dyngrid.pf.methods`), or for
+    """Whether ``method`` can run: its localizer is registered (:mod:`dyngrid.methods`), or for
     ``mcl-tm`` / ``rbpf-hmm`` the library class exists (:mod:`dyngrid.baselines.temporary`,
     :mod:`dyngrid.rbpf.filter`)."""
-    from dyngrid.pf.methods import method_names
+    from dyngrid.methods import method_names
 
     if method not in REGISTRY_NAME:
         return False
@@ -139,13 +139,13 @@ def available(method: str) -> bool:
 
 def check_method(method: str) -> None:
     """Raise :class:`MethodUnavailable` when ``method`` cannot run in this dyngrid."""
-    from dyngrid.pf.methods import method_names
+    from dyngrid.methods import method_names
 
     if method not in REGISTRY_NAME:
         raise OptionError(f"unknown method {method!r}; valid: {', '.join(REGISTRY_NAME)}")
     if not available(method):
         raise MethodUnavailable(f"method {method} is not available in this dyngrid: the localizer registry "
-                                f"(dyngrid.pf.methods) has no {REGISTRY_NAME[method]!r} "
+                                f"(dyngrid.methods) has no {REGISTRY_NAME[method]!r} "
                                 f"(registered: {', '.join(method_names())})")
 
 
@@ -411,7 +411,7 @@ def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion,
     """Build the localizer of ``method`` on the map at ``map_path`` (registry first, then the library class)."""
     import inspect
 
-    from dyngrid.pf.methods import get_method, method_names
+    from dyngrid.methods import get_method, method_names
 
     check_method(method)
     spec = task.spec

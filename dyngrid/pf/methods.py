@@ -1,7 +1,7 @@
-"""Localization methods by name: a registry ``name → factory`` (extended later by RBPF-HMM, MCL-TM, ...).
+"""The MCL methods' factories for the method registry (:mod:`dyngrid.methods`).
 
-Built-in methods (Tipaldi et al. 2013, Sec. 6; ``../shared/design/algorithms.md`` §4), all MCL with the same
-odometry motion model, resampling and Blake–Zisserman beam model:
+Methods of Tipaldi et al. 2013, Sec. 6 (docs/algorithms.md, "Baselines"), all MCL with the same odometry motion
+model, resampling and Blake–Zisserman beam model:
 
 ``mcl``
     MCL with the BZ beam model on the given map.  MCL-S is this on the static map built from all sessions,
@@ -23,34 +23,9 @@ and returns an object with the :class:`~dyngrid.pf.mcl.MCL` interface.
 
 from __future__ import annotations
 
-from typing import Callable
-
 import numpy as np
 
 from dyngrid.errors import OptionError
-
-_REGISTRY: dict[str, Callable] = {}
-
-
-def register_method(name: str, factory: Callable, *, replace: bool = False) -> None:
-    """Add a method; ``replace=True`` to overwrite an existing name."""
-    if name in _REGISTRY and not replace:
-        raise OptionError(f"method {name!r} is already registered")
-    _REGISTRY[name] = factory
-
-
-def method_names() -> list[str]:
-    """Registered method names, sorted."""
-    return sorted(_REGISTRY)
-
-
-def get_method(name: str) -> Callable:
-    """The factory of ``name``; unknown names raise :class:`OptionError` listing the valid ones."""
-    try:
-        return _REGISTRY[name]
-    except KeyError:
-        raise OptionError(f"unknown method {name!r}; valid methods: {', '.join(method_names())}") from None
-
 
 def default_sensor(gridmap, laser, options: dict | None = None):
     """The Blake–Zisserman beam model of :mod:`dyngrid.sensors.beam` on ``gridmap`` for ``laser``.
@@ -119,7 +94,7 @@ class RejectionWeigher:
         return self.sensor.log_likelihood(laser_poses, ranges, angles, beam_mask=mask)
 
 
-def _mcl_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, options=None):
+def mcl_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, options=None):
     from dyngrid.pf.mcl import MCL
 
     options = dict(options or {})
@@ -127,7 +102,7 @@ def _mcl_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, op
     return MCL(gridmap, sensor, angles, laser.offset, motion=motion, config=config, rng=rng)
 
 
-def _rejection_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, options=None):
+def rejection_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, options=None):
     from dyngrid.pf.mcl import MCL
 
     options = dict(options or {})
@@ -140,24 +115,3 @@ def _rejection_factory(gridmap, laser, *, angles, config, motion, rng, sensor=No
     weigher = RejectionWeigher(sensor, caster, delta=options.get("reject_delta"),
                                reject_prob=options.get("reject_prob", 0.5))
     return MCL(gridmap, weigher, angles, laser.offset, motion=motion, config=config, rng=rng)
-
-
-register_method("mcl", _mcl_factory)
-register_method("static-robust", _mcl_factory)
-register_method("static-rejection", _rejection_factory)
-
-
-def _register_lifelong() -> None:
-    """The lifelong localizers (``rbpf-hmm``, ``mcl-tm``, ``experience``) live in their own packages and
-    register themselves here (their modules import no kernels at import time)."""
-    import dyngrid.rbpf.methods  # noqa: F401
-
-
-_register_lifelong()
-
-
-def make_localizer(name: str, gridmap, laser, *, angles, config, motion, rng, sensor=None,
-                   options: dict | None = None):
-    """Build the localizer registered as ``name`` (see the module docstring)."""
-    return get_method(name)(gridmap, laser, angles=angles, config=config, motion=motion, rng=rng,
-                            sensor=sensor, options=options)

@@ -1,6 +1,5 @@
-"""Registry entries for the lifelong localizers: ``rbpf-hmm``, ``mcl-tm`` and ``experience``.
-
-Registered into :mod:`dyngrid.pf.methods` (same factory signature as ``mcl``).  Options (``options`` dict):
+"""The factory of ``rbpf-hmm`` for the method registry (:mod:`dyngrid.methods`; same factory signature as
+``mcl``).  Options (``options`` dict):
 
 ``rbpf-hmm``
     ``dynamic``: a :class:`~dyngrid.hmm.dynamic_grid.DynamicGrid` or the path of its ``.npz`` (required; its
@@ -10,11 +9,6 @@ Registered into :mod:`dyngrid.pf.methods` (same factory signature as ``mcl``).  
     ``initial``, the grid's ``occupancy`` at its ``last_time``), ``static_map``: the map of the empty place
     (GridMap or YAML path; needed by ``rbpf={"static_source": "place"}``, on the map's grid).  The map is the
     prior m0 (the paper: the MCL-S map).
-``mcl-tm``
-    ``tm``: :class:`~dyngrid.baselines.temporary.TemporaryMapConfig` fields, ``sensor`` as for ``mcl``.
-``experience``
-    ``experiences``: a directory of map_server maps (one per earlier session) or a list of map paths; one MCL
-    per experience, each with its own random stream split from the run's generator.
 """
 
 from __future__ import annotations
@@ -22,7 +16,6 @@ from __future__ import annotations
 from pathlib import Path
 
 from dyngrid.errors import InputError, OptionError
-from dyngrid.pf.methods import default_sensor, register_method
 
 
 def _check_grid(dg, gridmap, source, what: str = "dynamic grid") -> None:
@@ -39,7 +32,7 @@ def _check_grid(dg, gridmap, source, what: str = "dynamic grid") -> None:
                          field="origin")
 
 
-def _rbpf_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, options=None):
+def rbpf_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, options=None):
     from dyngrid.rbpf.filter import RBPFConfig, RBPFHMM, SharedBelief
 
     options = dict(options or {})
@@ -75,53 +68,3 @@ def _rbpf_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, o
                           static_prob=cfg.static_prob(dg, place))
     max_range = float(s.get("max_range", laser.max_range))
     return RBPFHMM(shared, angles, max_range, laser.offset, motion=motion, config=config, rbpf=cfg, rng=rng)
-
-
-def _tm_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, options=None):
-    from dyngrid.baselines.temporary import TemporaryMapConfig, TemporaryMapMCL
-
-    options = dict(options or {})
-    sopts = options.get("sensor")
-    static = sensor if sensor is not None else default_sensor(gridmap, laser, sopts)
-
-    def factory(m):
-        return static if m is gridmap else default_sensor(m, laser, sopts)
-
-    max_range = float((sopts or {}).get("max_range", laser.max_range))
-    return TemporaryMapMCL(gridmap, factory, angles, max_range, laser.offset, motion=motion, config=config,
-                           tm=TemporaryMapConfig(**dict(options.get("tm") or {})), rng=rng)
-
-
-def experience_maps(spec) -> list[Path]:
-    """Map YAML paths of an ``experiences`` option (directory or list)."""
-    if isinstance(spec, (str, Path)):
-        d = Path(spec)
-        if not d.is_dir():
-            raise InputError("not a directory of experience maps", d, field="experiences")
-        paths = sorted(d.glob("*.yaml")) + sorted(d.glob("*.yml"))
-        if not paths:
-            raise InputError("no map_server maps (*.yaml) in the experiences directory", d, field="experiences")
-        return paths
-    return [Path(p) for p in spec]
-
-
-def _experience_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, options=None):
-    from dyngrid.baselines.experience import ExperienceLocalizer
-    from dyngrid.io.mapserver import load_map
-    from dyngrid.pf.mcl import MCL
-
-    options = dict(options or {})
-    spec = options.get("experiences")
-    if spec is None:
-        raise OptionError("experience needs --experiences DIR (one map per earlier session)")
-    paths = experience_maps(spec)
-    maps = [load_map(p) for p in paths]
-    rngs = rng.spawn(len(maps))
-    locs = [MCL(m, default_sensor(m, laser, options.get("sensor")), angles, laser.offset, motion=motion,
-                config=config, rng=r) for m, r in zip(maps, rngs)]
-    return ExperienceLocalizer(locs, names=[p.stem for p in paths])
-
-
-register_method("rbpf-hmm", _rbpf_factory)
-register_method("mcl-tm", _tm_factory)
-register_method("experience", _experience_factory)
