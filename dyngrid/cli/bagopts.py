@@ -5,7 +5,7 @@ Imports nothing heavy, so ``--help`` stays instant.
 
 from __future__ import annotations
 
-OPTIONS = ("scan_topic", "odom_topic", "pose_topic", "truth_topic", "base_frame", "laser_offset")
+OPTIONS = ("scan_topic", "odom_topic", "pose_topic", "truth_topic", "base_frame", "odom_frame", "laser_offset")
 
 
 def add_bag_arguments(p) -> None:
@@ -20,7 +20,11 @@ def add_bag_arguments(p) -> None:
                         "SLAM-corrected log holds them (default: the odometry)")
     g.add_argument("--truth-topic", default=None, help="ground-truth poses (as CARMEN TRUEPOS)")
     g.add_argument("--base-frame", default=None,
-                   help="robot frame (default: the odometry's child_frame_id, or base_link)")
+                   help="robot frame (default: the odometry's child_frame_id, else base_link or base_footprint, "
+                        "whichever the odom frame's transforms in /tf reach)")
+    g.add_argument("--odom-frame", default=None,
+                   help="odometry frame whose transforms in /tf give the odometry when there is no Odometry topic "
+                        "(default odom)")
     g.add_argument("--laser-offset", default=None, metavar="X,Y,THETA",
                    help="laser pose in the base frame (default: from /tf_static)")
 
@@ -52,4 +56,5 @@ def bag_topics(args, logs=None):
     if "laser_offset" in given:
         offset = tuple(numbers(given["laser_offset"], "--laser-offset"))
     return BagTopics(scan=given.get("scan_topic"), odom=given.get("odom_topic"), pose=given.get("pose_topic"),
-                     truth=given.get("truth_topic"), base_frame=given.get("base_frame"), laser_offset=offset)
+                     truth=given.get("truth_topic"), base_frame=given.get("base_frame"),
+                     odom_frame=given.get("odom_frame", "odom"), laser_offset=offset)

@@ -128,6 +128,31 @@ class _Tree:
         return ominus(pb, pc)
 
 
+#: Base frame names found without ``--base-frame`` (REP 105's base_link and the footprint frame Nav2 uses).
+USUAL_BASE_FRAMES = ("base_link", "base_footprint")
+
+
+def _find_base(odom_child, odom_t, tf_odom, odom_frame: str, path) -> str:
+    """The robot frame when none is given: the Odometry topic's ``child_frame_id``; else the one of
+    :data:`USUAL_BASE_FRAMES` that the ``odom_frame`` transforms of ``/tf`` reach (said on stderr); else
+    ``base_link``."""
+    if odom_child:
+        return odom_child
+    if odom_t is None:
+        kids = sorted({e[0] for e in tf_odom})
+        usual = [f for f in USUAL_BASE_FRAMES if f in kids]
+        if len(usual) > 1:
+            raise InputError(f"/tf has {odom_frame} → {' and '.join(usual)}; choose the robot frame with --base-frame",
+                             path, field="--base-frame")
+        if usual:
+            import sys
+
+            print(f"dyngrid: info: {path}: base frame {usual[0]} (the {odom_frame} → {usual[0]} transforms of "
+                  "/tf; --base-frame chooses another)", file=sys.stderr)
+            return usual[0]
+    return "base_link"
+
+
 def read_rosbag(path: str | Path, topics: BagTopics | None = None, *, max_range: float | None = None,
                 odom_max_gap: float = 0.5, truth_max_gap: float = 1.0) -> ScanLog:
     """Read one laser's scans of a ROS bag, with odometry, into a :class:`ScanLog` (see the module docstring).
@@ -139,7 +164,8 @@ def read_rosbag(path: str | Path, topics: BagTopics | None = None, *, max_range:
     topics : BagTopics, optional
         Topics and frames. Unset ones are found: the only ``LaserScan`` topic; the only ``Odometry`` topic
         that is not the pose or truth topic, else the ``odom_frame → base_frame`` transforms of ``/tf``;
-        ``base_frame`` from the odometry's ``child_frame_id`` (``base_link`` for ``/tf``); the laser
+        ``base_frame`` from the odometry's ``child_frame_id`` (for ``/tf``: ``base_link`` or ``base_footprint``,
+        whichever the ``odom_frame`` transforms reach, else ``base_link``); the laser
         offset from the static transforms ``base_frame → …→ scan frame_id``.
     max_range : float, optional
         No-return threshold [m]; default the first scan's ``range_max``.
@@ -235,7 +261,7 @@ def _read(reader, path, topics, max_range, odom_max_gap, truth_max_gap) -> ScanL
 
     # ---- odometry
     if base is None:
-        base = odom_child or "base_link"
+        base = _find_base(odom_child, odom_t, tf_odom, topics.odom_frame, path)
     if odom_t is not None:
         t_o = np.asarray(series[odom_t][0], float)
         p_o = np.asarray(series[odom_t][1], float)
