@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from dyngrid.cli.bagopts import add_bag_arguments
+from dyngrid.cli.nav2opts import add_params_argument
 from dyngrid.cli.options import numbers
 from dyngrid.config import MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
 
@@ -115,6 +116,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--plot", default=None, metavar="PNG", help="also draw map, estimate and reference")
     p.add_argument("--progress", action="store_true", help="show a progress bar")
     add_bag_arguments(p)
+    add_params_argument(p)
     p.set_defaults(func=run)
 
 
@@ -136,6 +138,9 @@ def run(args) -> int:
     from dyngrid.pf.runner import load_reference, run_localizer
 
     factory = get_method(args.method)  # unknown names fail before any file is read
+    from dyngrid.cli.nav2opts import resolve
+
+    resolved = resolve(args)  # --params: a Nav2 AMCL file sets the options the command line did not give
     if args.particles < 1:
         raise OptionError(f"--particles must be >= 1, got {args.particles}")
     if args.beams is not None and args.beams < 1:
@@ -152,6 +157,7 @@ def run(args) -> int:
     gridmap = load_map(args.map)
     topics = bag_topics(args)
     log = read_log(args.log, lenient=args.lenient, max_range=args.max_range, topics=topics)
+    log = resolved.adapt_log(log, args)
     if args.reference is not None:
         reference = load_reference(args.reference, log, lenient=args.lenient, topics=topics)
     elif log.true_pose is not None and np.isfinite(log.true_pose).all(axis=1).any():
@@ -178,6 +184,7 @@ def run(args) -> int:
         sensor_opts["sigma_hit"] = args.sigma
     if args.crossover is not None:
         sensor_opts["d_c"] = args.crossover
+    sensor_opts.update(resolved.sensor_options)
     options = {"sensor": sensor_opts, "reject_prob": args.reject_prob, "reject_delta": args.reject_delta}
     if args.method == "rbpf-hmm":
         if args.dynamic is None:
@@ -222,6 +229,7 @@ def run(args) -> int:
         "recovery_alpha_slow": config.recovery_alpha_slow, "recovery_alpha_fast": config.recovery_alpha_fast,
         "sensor": _sensor_description(loc), "max_range": log.laser.max_range,
     }
+    stats["config"].update(resolved.record(args))
     if config.recovery:
         stats["injected_particles"] = int(getattr(loc, "injected", 0))
     if hasattr(loc, "local_map_stats"):
