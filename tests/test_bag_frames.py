@@ -73,6 +73,7 @@ def test_odom_frame_option_names_the_odometry_frame(tmp_path, capsys):
     log = read_rosbag(p, topics)
     assert log.params["rosbag_odometry"] == "/tf odom_combined → base_footprint"
     assert "base frame base_footprint" in capsys.readouterr().err
+    assert bag_topics(parser.parse_args([str(p), "--odom-frame", "/odom_combined"])).odom_frame == "odom_combined"
     assert bag_topics(parser.parse_args([str(p), "--scan-topic", "/scan"])).odom_frame == "odom"
 
 

@@ -57,4 +57,4 @@ def bag_topics(args, logs=None):
         offset = tuple(numbers(given["laser_offset"], "--laser-offset"))
     return BagTopics(scan=given.get("scan_topic"), odom=given.get("odom_topic"), pose=given.get("pose_topic"),
                      truth=given.get("truth_topic"), base_frame=given.get("base_frame"),
-                     odom_frame=given.get("odom_frame", "odom"), laser_offset=offset)
+                     odom_frame=given.get("odom_frame", "odom").lstrip("/"), laser_offset=offset)  # tf2's names
