@@ -1,7 +1,9 @@
-"""Shared fixtures: where the real robot logs live (``../shared/data`` beside the repository)."""
+"""Shared fixtures: where the real robot logs live (``$DYNGRID_DATA``, else ``../shared/data`` beside the
+repository)."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -11,7 +13,8 @@ _CANDIDATES = [REPO.parent / "shared" / "data", Path("/work/shared/data")]
 
 
 def shared_data_dir() -> Path | None:
-    for c in _CANDIDATES:
+    env = os.environ.get("DYNGRID_DATA")
+    for c in ([Path(env)] if env else []) + _CANDIDATES:
         if (c / "intel-lab").is_dir():
             return c
     return None
@@ -19,10 +22,10 @@ def shared_data_dir() -> Path | None:
 
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
-    """``../shared/data``; tests that need it are skipped when it is absent."""
+    """``$DYNGRID_DATA`` or ``../shared/data``; tests that need it are skipped when it is absent."""
     d = shared_data_dir()
     if d is None:
-        pytest.skip("../shared/data not present")
+        pytest.skip("no data directory ($DYNGRID_DATA or ../shared/data with intel-lab/)")
     return d
 
 
