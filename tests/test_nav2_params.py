@@ -87,8 +87,16 @@ RESOLVED = {
     "sensor.robust": "mixture", "sensor.z_hit": 0.6, "sensor.z_short": 0.06, "sensor.z_max": 0.04,
     "sensor.z_rand": 0.3, "sensor.lambda_short": 0.12, "laser_min_range": 0.1,
 }
-NOT_APPLIED = {"alpha5", "laser_likelihood_max_dist", "initial_pose.z", "min_particles", "max_particles", "pf_err",
-               "pf_z"}
+NOT_APPLIED = {"alpha5", "laser_likelihood_max_dist", "initial_pose.z"}
+KLD = {"min_particles": ("--kld-min-particles", 300), "max_particles": ("--kld-max-particles", 900),
+       "pf_err": ("--kld-err", 0.04), "pf_z": ("--kld-z", 0.98)}
+
+
+def _localize_options() -> set:
+    from dyngrid.cli.main import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    return {s for a in sub.choices["localize"]._actions for s in a.option_strings}
 
 
 def _lines(text):
@@ -145,14 +153,18 @@ def test_every_key_round_trips_into_the_resolved_configuration(world, capsys):
 
     values = yaml.safe_load(FULL)["amcl"]["ros__parameters"]
     values.update({f"initial_pose.{k}": v for k, v in values.pop("initial_pose").items()})
+    have = _localize_options()
+    assert {"--particles", "--params", "--alphas"} <= have
+    not_applied = NOT_APPLIED | {k for k, (flag, _) in KLD.items() if flag not in have}  # KLD: when localize has it
     for k, rep in keys.items():
         assert rep["line"] == lines[k], k
         assert rep["value"] == values[k], k
-        want = "ignored" if k in IGNORED else "not applied" if k in NOT_APPLIED else "applied"
+        want = "ignored" if k in IGNORED else "not applied" if k in not_applied else "applied"
         assert rep["status"] == want, (k, rep)
         assert rep["status"] == "applied" or rep["reason"], k
     res = cfg["resolved"]
-    for opt, want in RESOLVED.items():
+    resolved = dict(RESOLVED, **{flag: v for k, (flag, v) in KLD.items() if k not in not_applied})
+    for opt, want in resolved.items():
         assert res[opt]["source"] == "params file", opt
         assert res[opt]["value"] == want, opt
     assert res["--particles"]["source"] == "cli" and res["--truth-topic"]["source"] == "cli"
@@ -171,7 +183,7 @@ def test_every_key_round_trips_into_the_resolved_configuration(world, capsys):
     # stderr: one info line, one line of keys not applied, one of keys ignored, each naming the file
     ours = [ln for ln in err.splitlines() if "full.yaml" in ln]
     assert len(ours) == 3 and ours[0].startswith("dyngrid: info:")
-    assert ours[1].startswith("dyngrid: warning:") and "not applied" in ours[1] and "pf_err" in ours[1]
+    assert ours[1].startswith("dyngrid: warning:") and "not applied" in ours[1] and "alpha5" in ours[1]
     assert ours[2].startswith("dyngrid: warning:") and "ignored" in ours[2]
     assert all(k in ours[2] for k in ("beam_skip_distance", "do_beamskip", "tf_broadcast", "use_sim_time"))
 
