@@ -16,7 +16,7 @@ numba kernel (the factories import their filters when called).
     (:mod:`dyngrid.baselines.methods`).
 
 A factory has the signature ``factory(gridmap, laser, *, angles, config, motion, rng, sensor, options)`` and
-returns an object with the :class:`~dyngrid.pf.mcl.MCL` interface (see docs/algorithms.md, "Baselines").
+returns an object with the :class:`~dyngrid.pf.mcl.MCL` interface (docs/algorithms.md §6).
 """
 
 from __future__ import annotations

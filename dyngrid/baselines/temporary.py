@@ -1,6 +1,6 @@
 """MCL-TM: Monte Carlo localization with temporary maps (Meyer-Delius, Hess, Grisetti & Burgard 2010,
 "Temporary maps for robust localization in semi-static environments", IROS), as described in
-``design/algorithms.md`` §4 and used as a baseline by Tipaldi et al. (2013, Sec. 6.2).
+``docs/algorithms.md`` §6 and used as a baseline by Tipaldi et al. (2013, Sec. 6.2).
 
 MCL on the static map.  When many beams are unexplained by it at the current estimate — much *shorter*
 than expected, ``z < ẑ − δ`` for more than ``start_fraction`` of the beams — a temporary local grid is started,

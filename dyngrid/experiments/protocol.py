@@ -1,6 +1,6 @@
 """The experiment protocol of Tipaldi, Meyer-Delius & Burgard (IJRR 2013), Sec. 6, as frozen data.
 
-From the paper (and ``design/algorithms.md`` §5):
+From the paper (and ``docs/algorithms.md`` §8):
 
 * 12 sessions of one place; 100 runs per session with random initial poses; the *same seed* for every method
   (it draws the initial pose and drives every random choice of the filter);
@@ -23,10 +23,8 @@ Choices the paper leaves open (stated here, written next to every result in ``co
   updates, so that moment alone says little);
 * RBPF-HMM's prior (``rbpf_prior``): the paper starts the particles' maps from the MCL-S map m0 ("for a fair
   comparison"); we start them from the learned stationary occupancy of the leave-one-out dynamic grid
-  (``"stationary"``, algorithms.md §2: "the stationary distribution or the prior moved forward").  The
-  MCL-S map of the simulated day, built by a log-odds integrator from all sessions as one run, shows a car
-  in only 34 of the 72 spots (a log-odds map keeps a car only where its hits outnumber the misses of the
-  whole day), while 66 are taken at noon; ``"map"`` reproduces the paper's choice; ``"smoothed"`` starts
+  (``"stationary"``, docs/algorithms.md §3 and §7: a log-odds map of all sessions as one run keeps a car
+  only where its hits outnumber the misses of the whole day); ``"map"`` reproduces the paper's choice; ``"smoothed"`` starts
   them from the grid's smoothed belief at the session's first scan given the other sessions before and
   after it (the information experience maps hold; prepared as ``cache/dynamic/<session>.smoothed.npz``).  ``rbpf_weight``: the paper's thresholded BZ
   (``"bz"``) or one of the alternatives of :class:`dyngrid.rbpf.filter.RBPFConfig`;

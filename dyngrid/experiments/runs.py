@@ -1,6 +1,6 @@
 """One run of one method: :func:`run_one` turns a :class:`Task` into a flat result row.
 
-Methods (Tipaldi et al. 2013, Sec. 6; ``design/algorithms.md`` §4), all with the same motion model, the same
+Methods (Tipaldi et al. 2013, Sec. 6; ``docs/algorithms.md`` §6), all with the same motion model, the same
 Blake–Zisserman beam model (occupancy threshold 0.6, crossover 1 m), the same particle count and seed:
 
 =====================  ======================================================================================

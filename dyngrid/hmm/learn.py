@@ -33,7 +33,7 @@ References
 ----------
 L. Rabiner, "A tutorial on hidden Markov models and selected applications in speech recognition", 1989.
 A. Hobolth, J. L. Jensen, "Summary statistics for endpoint-conditioned continuous-time Markov chains",
-J. Appl. Probab. 48(4), 2011.  Design notes ``algorithms.md`` section 1.
+J. Appl. Probab. 48(4), 2011.  ``docs/algorithms.md`` §2.
 """
 
 from __future__ import annotations

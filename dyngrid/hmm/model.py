@@ -9,7 +9,7 @@ exact in closed form::
              [(1 − π)(1 − λ), π + (1 − π)λ]]
     p ← π + (p − π)·λ                  (belief p = P(occupied))
 
-so the per-step probabilities of the discrete model of the design notes are ``a = π(1 − λ)`` (entry) and
+so the per-step probabilities of the discrete model (docs/algorithms.md §1) are ``a = π(1 − λ)`` (entry) and
 ``b = (1 − π)(1 − λ)`` (exit), with ``1 − a − b = λ``.  Observations: a *hit* (the cell holds a beam's end
 point) or a *miss* (a beam crossed it), with ``P(hit | occ) = h_o`` and ``P(hit | free) = h_f``; the
 correction is Bayes' rule.  Mixing: ``|p_{t+k} − π| ≤ |p_t − π|·|λ|^k``, so ``k(ε) = ⌈ln ε / ln |λ|⌉`` steps
@@ -20,7 +20,7 @@ fronts that broadcast over cells.
 
 References
 ----------
-Design notes, ``algorithms.md`` section 1; L. Rabiner, "A tutorial on hidden Markov models", Proc. IEEE 1989
+``docs/algorithms.md`` §1; L. Rabiner, "A tutorial on hidden Markov models", Proc. IEEE 1989
 (forward filter); G. D. Tipaldi, D. Meyer-Delius, W. Burgard, "Lifelong localization in changing
 environments", IJRR 2013.
 """
@@ -34,7 +34,7 @@ from numba import njit
 
 from dyngrid.config import NJIT
 
-#: Observation model defaults (design notes, section 1): P(hit | occupied), P(hit | free).
+#: Observation model defaults (docs/algorithms.md §1): P(hit | occupied), P(hit | free).
 H_O = 0.9
 H_F = 0.1
 

@@ -1,6 +1,6 @@
 """The MCL methods' factories for the method registry (:mod:`dyngrid.methods`).
 
-Methods of Tipaldi et al. 2013, Sec. 6 (docs/algorithms.md, "Baselines"), all MCL with the same odometry motion
+Methods of Tipaldi et al. 2013, Sec. 6 (docs/algorithms.md §6), all MCL with the same odometry motion
 model, resampling and Blake–Zisserman beam model:
 
 ``mcl``

@@ -1,7 +1,7 @@
 """RBPF-HMM: Rao-Blackwellized particle filter over the robot pose and a dynamic occupancy grid.
 
 Tipaldi, Meyer-Delius & Burgard, "Lifelong localization in changing environments", IJRR 32(14), 2013
-(and ``design/algorithms.md`` §2).  The posterior factorises as
+(and ``docs/algorithms.md`` §3).  The posterior factorises as
 
     p(x_{1:t}, m | z_{1:t}, u_{1:t}) = p(x_{1:t} | z, u) · Π_c p(m_c | x_{1:t}, z_{1:t}):
 
@@ -53,7 +53,7 @@ class RBPFConfig:
         Blake–Zisserman crossover [m] (paper: 1 m): ε = exp(−d_c²/σ²).
     weight : {"bz", "exact", "marginal", "objects", "joint"}
         Scan likelihood: ray cast in the thresholded predicted map + BZ (the paper); the marginal hit/miss
-        likelihood ("exact", algorithms.md §2); or BZ marginalised over the particle's belief of the cells on
+        likelihood ("exact", docs/algorithms.md §3); or BZ marginalised over the particle's belief of the cells on
         the beam ("marginal": the first return is at each possibly occupied cell with its probability —
         :func:`dyngrid.rbpf.kernels.weigh_marginal`), which equals "bz" on a map of beliefs 0 / 1;
         "objects": the same, with each run of dynamic cells a beam crosses taken as one object that is there
@@ -73,7 +73,7 @@ class RBPFConfig:
     capacity : int or None
         Local-map slots per particle (a power of two; 8 bytes each).  None: the largest power of two that
         keeps all particles' maps within ``memory_budget``, at most 1024 (10,000 particles: 256 slots,
-        20.5 MB; 500 particles: 1024 slots, 4.1 MB — the paper's 24 MB / 5 MB).
+        20.5 MB; 500 particles: 1024 slots, 4.1 MB).
     memory_budget : float
         Bytes for all local maps together when ``capacity`` is None.
     rate_threshold : float
@@ -95,11 +95,9 @@ class RBPFConfig:
         Shared belief of the dynamic cells at the start: the learned stationary occupancy π (default), the
         prior map m0 (the paper: the MCL-S map), or ``"learned"``: the dynamic grid's own belief at the end of
         its data (``occupancy`` at ``last_time``) moved forward in closed form — the lifelong case, a grid learned
-        on the earlier sessions of the place (the registry passes it as ``SharedBelief(initial=, t_initial=)``).  On the simulated day the MCL-S map, a log-odds map of all
-        sessions as one run, shows a car in 34 of the 72 spots (66 are taken at noon), where π shows the
-        spots as usually taken; tracking failures at 10 am and 2 pm: 4 of 15 runs each with m0,
-        1 of 15 with π (experiments/README.md).
-    static_source : {"map", "learned"}
+        on the earlier sessions of the place (the registry passes it as ``SharedBelief(initial=, t_initial=)``).
+        Why π is the default: docs/algorithms.md §7; the tracking runs of each: docs/experiments.md.
+    static_source : {"map", "learned", "place"}
         Where the static obstacles (every non-dynamic cell occupied above ``occ_thresh``) come from: the prior
         map m0 (default; the paper: the MCL-S map, which holds the test session's own scans), or
         ``"learned"``: the dynamic grid's stationary occupancy where the grid has observations, m0 only where
@@ -124,7 +122,7 @@ class RBPFConfig:
         obstacle itself, seen from a slightly wrong pose or with range noise.
     max_range_misses : bool
         A max-range reading (no return) gives misses to the cells the particle believed occupied along its
-        whole length (algorithms.md §1: "a max-range beam gives misses only") — the evidence that clears a
+        whole length (docs/algorithms.md §1) — the evidence that clears a
         parked car that has left when nothing stands behind it.  False: no-return readings update nothing.
     max_range_policy : {"compare", "skip"}
         Max-range readings (no return) in the weight: compared with the expected range like any reading

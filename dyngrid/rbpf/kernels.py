@@ -13,7 +13,7 @@ Grids (one-cell frame as :func:`dyngrid.grid.raycast.ray_code`, flattened row-ma
 
 A stop cell is *occupied for particle i* when it is static (``dyn < 0``) or its predicted belief exceeds
 ``occ_thresh`` (0.6 in the paper): the particle's entry ``(p_s, t_s)`` moved forward to now,
-``π + (p_s − π)·exp(−(q_e + q_x)(t − t_s))`` (algorithms.md §1), else the shared belief.  The traversal is
+``π + (p_s − π)·exp(−(q_e + q_x)(t − t_s))`` (docs/algorithms.md §1), else the shared belief.  The traversal is
 Amanatides–Woo with the jumps of :func:`dyngrid.grid.raycast.cast_cells_exact`; on a materialised
 per-particle map the expected ranges are identical to the grid caster's (tested).
 
@@ -158,7 +158,7 @@ def maybe_occupied(static_occ, cell_index, pi, shared, keys, pq, occ_thresh, tou
 # ------------------------------------------------------------------------------------------ beliefs
 @njit(**NJIT)
 def _predict(p, pi, x):
-    """Belief ``p`` moved forward by ``x = (q_e + q_x)·Δt``: ``π + (p − π)·exp(−x)`` (algorithms.md §1), with
+    """Belief ``p`` moved forward by ``x = (q_e + q_x)·Δt``: ``π + (p − π)·exp(−x)`` (docs/algorithms.md §1), with
     exp(−x) to 2nd order when x is small (rates of 1/hours over a session): error below x³/6 < 2e-10."""
     lam = 1.0 - x + 0.5 * x * x if x < 1e-3 else math.exp(-x)
     return pi + (p - pi) * lam
@@ -304,7 +304,7 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
     ``max_misses`` cells the particle believed occupied on the way, more than ``miss_margin`` [cells] before
     the end point, get a miss and the end cell — the cell half a cell beyond the
     measured end point, which lies on the obstacle's surface — a hit; a max-range reading gives misses only
-    (algorithms.md §1), along its whole length, when ``nohit_misses`` (else it updates nothing);
+    (docs/algorithms.md §1), along its whole length, when ``nohit_misses`` (else it updates nothing);
     each observed cell once per scan, a hit winning; then the HMM correction (:func:`_apply_observations`).
     The weight is computed from the map *before* this scan's update.  ``counts[i]``: live entries after.
     """
@@ -585,7 +585,7 @@ def _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z, cut_
     particle's predicted belief (1 for a static obstacle), the first return is at k with probability
     w_k = q_k·Π_{j<k}(1 − q_j), and the beam returns nothing (expected range = max range) with the rest
     (the forward sensor model of Thrun, "Learning occupancy grid maps with forward sensor models", 2003,
-    with the BZ residual of algorithms.md §3).  Σ w_k = 1, so ε is the same floor as in
+    with the BZ residual of docs/algorithms.md §4).  Σ w_k = 1, so ε is the same floor as in
     :func:`dyngrid.sensors.robust.bz_logp`, and on a map of beliefs 0 / 1 the two are equal.  Candidates
     beyond ``cut_t`` [cells] (z + 1.5·d_c) add less than ε^2.25 each and are not visited.
 
