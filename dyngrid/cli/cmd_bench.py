@@ -48,8 +48,17 @@ def run(args) -> int:
     from dyngrid.errors import OptionError
     from dyngrid.pf import bench
 
-    if args.particles is not None and args.particles < 1:
-        raise OptionError(f"--particles must be >= 1, got {args.particles}")
+    from dyngrid.cli.options import integer, seed
+    from dyngrid.io.outputs import JSON, Output, check_outputs, map_inputs, write_json
+    from dyngrid.limits import MAX_BEAMS, MAX_PARTICLES
+
+    integer(args.particles, "--particles", 1, MAX_PARTICLES, " (dyngrid.limits.MAX_PARTICLES)")
+    integer(args.beams, "--beams", 1, MAX_BEAMS, " (dyngrid.limits.MAX_BEAMS)")
+    integer(args.scans, "--scans", 1)
+    integer(args.repeats, "--repeats", 1)
+    integer(args.threads, "--threads", 1)
+    seed(args.seed)
+    check_outputs([Output("--json", None if args.json == "-" else args.json, JSON)], map_inputs("--map", args.map))
     if args.what == "raycast":
         gm = None
         if args.map:
@@ -95,7 +104,6 @@ def run(args) -> int:
     else:
         print("\n".join(lines))
         if args.json:
-            with open(args.json, "w") as fh:
-                json.dump(res, fh, indent=2, default=float)
+            write_json(args.json, res, indent=2, default=float)
             print(f"wrote {args.json}")
     return 0

@@ -36,9 +36,16 @@ def run(args) -> int:
     from dyngrid.cli.bagopts import bag_topics
     from dyngrid.errors import OptionError
     from dyngrid.io.carmen import flaser_layout, write_scanlog
+    from dyngrid.io.outputs import CARMEN, Output, check_outputs
     from dyngrid.io.rosbag import is_rosbag, read_rosbag
 
-    if not is_rosbag(args.log):
+    to_bag = not is_rosbag(args.log)
+    if to_bag and args.ros2:
+        out = Output("--out", args.out, None, kind="dir")
+    else:
+        out = Output("--out", args.out, None if to_bag else CARMEN)  # _to_bag checks .bag
+    check_outputs([out], [("IN", args.log)])
+    if to_bag:
         return _to_bag(args)
     if args.ros2:
         raise OptionError("--ros2 applies to writing a bag; IN is a bag already")

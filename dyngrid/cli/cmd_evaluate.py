@@ -30,6 +30,9 @@ def run(args) -> int:
     from dyngrid.errors import OptionError
     from dyngrid.io.tum import read_tum
 
+    from dyngrid.cli.options import real
+
+    real(args.tol, "--tol", 0.0)
     if not args.relations and not args.reference:
         raise OptionError("give --relations REL and/or --reference REF")
     t, poses = read_tum(args.traj)

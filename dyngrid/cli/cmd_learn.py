@@ -100,9 +100,17 @@ def run(args) -> int:
     opt = LearnOptions(method=args.method, h_o=args.h_o, h_f=args.h_f, prior_rate=args.prior_rate,
                        prior_time=args.prior_time, unobserved_occupancy=args.unobserved,
                        learn_observation=args.learn_observation)
+    from dyngrid.cli.options import real
+    from dyngrid.io.outputs import NPZ, PNG, Output, check_outputs, map_inputs
+
+    real(args.max_range, "--max-range", 0.0, open_lo=True)
+    real(args.miss_range, "--miss-range", 0.0)
+    paths = _expand_logs(args.logs)
+    check_outputs([Output("--out", args.out, NPZ), Output("--png", args.png, PNG)],
+                  [*map_inputs("--map", args.map), *((f"LOG {p}", p) for p in paths),
+                   *((f"LOG {a}", a) for a in args.logs)])
     static = load_map(args.map)
     geom = GridGeometry.of(static)
-    paths = _expand_logs(args.logs)
     keep, used_excl = [], set()
     for p in paths:
         hit = [e for e in args.exclude

@@ -121,7 +121,6 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
-    import json
     import sys
     from pathlib import Path
 
@@ -137,14 +136,34 @@ def run(args) -> int:
     from dyngrid.methods import get_method
     from dyngrid.pf.runner import load_reference, run_localizer
 
+    from dyngrid.cli.options import integer, real, seed
+    from dyngrid.io.outputs import JSON, PNG, TUM, Output, check_outputs, map_inputs, map_outputs, write_json
+    from dyngrid.limits import MAX_BEAMS, MAX_PARTICLES
+
     factory = get_method(args.method)  # unknown names fail before any file is read
     from dyngrid.cli.nav2opts import resolve
 
     resolved = resolve(args)  # --params: a Nav2 AMCL file sets the options the command line did not give
-    if args.particles < 1:
-        raise OptionError(f"--particles must be >= 1, got {args.particles}")
-    if args.beams is not None and args.beams < 1:
-        raise OptionError(f"--beams must be >= 1, got {args.beams}")
+    integer(args.particles, "--particles", 1, MAX_PARTICLES, " (dyngrid.limits.MAX_PARTICLES)")
+    integer(args.beams, "--beams", 1, MAX_BEAMS, " (dyngrid.limits.MAX_BEAMS)")
+    seed(args.seed)
+    integer(args.min_experiences, "--min-experiences", 0)
+    for name in ("update_min_d", "update_min_a"):
+        real(getattr(args, name), "--" + name.replace("_", "-"), 0.0)
+    real(args.resample_ratio, "--resample-ratio", 0.0, 1.0)
+    for name in ("sigma", "crossover", "max_range"):
+        real(getattr(args, name), "--" + name.replace("_", "-"), 0.0, open_lo=True)
+    real(args.likelihood_scale, "--likelihood-scale", 0.0, 1.0, open_lo=True)
+    real(args.prior_clip, "--prior-clip", 0.0)
+    real(args.reject_prob, "--reject-prob", 0.0, 1.0)
+    real(args.reject_delta, "--reject-delta", 0.0)
+    outputs = [Output("--out", args.out, TUM), Output("--stats", args.stats, JSON),
+               *map_outputs("--map-out", args.map_out), Output("--plot", args.plot, PNG)]
+    if args.map_out is not None:
+        outputs.append(Output("--map-out (its picture)", Path(args.map_out).with_suffix(".png"), PNG))
+    check_outputs(outputs, [("LOG", args.log), *map_inputs("--map", args.map), ("--dynamic", args.dynamic),
+                            *map_inputs("--static-map", args.static_map), ("--reference", args.reference),
+                            ("--experiences", args.experiences)])
     init = numbers(args.init, "--init") if args.init is not None else None
     init_cov = numbers(args.init_cov, "--init-cov")
     alphas = numbers(args.alphas, "--alphas", 4)
@@ -178,6 +197,8 @@ def run(args) -> int:
         start = int(have[0])
         init = reference[start].tolist()
 
+    if args.beams is not None and args.beams > log.num_beams:
+        raise OptionError(f"--beams {args.beams} is more than the {log.num_beams} beams of each scan of {args.log}")
     idx = select_beams(log.num_beams, args.beams)
     sensor_opts = {"max_range_policy": args.max_range_policy, "max_range": log.laser.max_range}
     if args.sigma is not None:
@@ -256,8 +277,7 @@ def run(args) -> int:
     stats["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     if hasattr(getattr(loc, "weigher", None), "rejected_fraction") and loc.weigher.rejected_fraction:
         stats["rejected_beam_fraction_mean"] = float(np.mean(loc.weigher.rejected_fraction))
-    with open(args.stats, "w") as fh:
-        json.dump(stats, fh, indent=2)
+    write_json(args.stats, stats, indent=2)
     if args.plot:
         from dyngrid.pf.plot import plot_trajectory
 
@@ -290,7 +310,9 @@ def _map_png(current, prior, path, poses) -> None:
     ax.imshow(change_overlay(current, prior), origin="lower", extent=current.extent, interpolation="nearest")
     ax.plot(poses[:, 0], poses[:, 1], "k-", lw=0.8)
     ax.set_title("RBPF-HMM up-to-date map (red: new, blue: gone)")
-    fig.savefig(path, dpi=110)
+    from dyngrid.io.outputs import save_figure
+
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 

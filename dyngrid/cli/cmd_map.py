@@ -38,8 +38,15 @@ def run(args) -> int:
     from dyngrid.cli.bagopts import bag_topics
     from dyngrid.io.logs import read_log
     from dyngrid.io.mapserver import save_map
+    from dyngrid.cli.options import real
+    from dyngrid.io.outputs import PNG, Output, check_outputs, map_outputs
     from dyngrid.mapping.occupancy import MappingOptions, build_occupancy_map
 
+    real(args.resolution, "--resolution", 0.0, open_lo=True)
+    real(args.max_range, "--max-range", 0.0, open_lo=True)
+    real(args.miss_range, "--miss-range", 0.0)
+    real(args.margin, "--margin", 0.0)
+    check_outputs([*map_outputs("--out", args.out), Output("--png", args.png, PNG)], [("LOG", args.log)])
     t0 = time.perf_counter()
     log = read_log(args.log, lenient=args.lenient, topics=bag_topics(args))
     t1 = time.perf_counter()
@@ -74,5 +81,7 @@ def save_map_png(gm, path, title=None):
     if title:
         ax.set_title(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
+    from dyngrid.io.outputs import save_figure
+
+    save_figure(fig, path)
     plt.close(fig)

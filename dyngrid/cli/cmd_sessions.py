@@ -42,6 +42,10 @@ def run(args) -> int:
                 raise InputError(f"not a dyngrid simulator manifest ({err})", man) from None
         else:
             logs.append(p)
+    from dyngrid.io.outputs import CARMEN, Output, check_outputs
+
+    check_outputs([Output("--out", args.out, CARMEN)], [*(("LOG", a) for a in args.logs),
+                                                        *((f"LOG {p}", p) for p in logs)])
     info = concat_logs(logs, args.out, align=args.align)
     print(f"{len(logs)} logs joined into {info['out']}")
     return 0

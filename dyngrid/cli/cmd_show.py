@@ -19,8 +19,21 @@ def add_parser(subparsers):
 
 
 def run(args) -> int:
-    from dyngrid.errors import OptionError
+    from pathlib import Path
 
+    from dyngrid.errors import OptionError
+    from dyngrid.io.outputs import PNG, Output, check_outputs, map_inputs
+
+    ins = []
+    for a in args.inputs:
+        if a.endswith((".yaml", ".yml")):
+            ins += map_inputs("INPUT", a)
+        else:
+            ins.append(("INPUT", a))
+            d = Path(a).parent if Path(a).name == "manifest.json" else Path(a)
+            if d.is_dir():  # a simulator directory: its session maps and their images
+                ins += [("INPUT", q) for q in sorted(d.glob("*.pgm")) + sorted(d.glob("*.yaml"))]
+    check_outputs([Output("--out", args.out, PNG)], ins)
     npz = [a for a in args.inputs if a.endswith(".npz")]
     if npz:
         if len(args.inputs) != 1:

@@ -42,8 +42,14 @@ def add_parser(subparsers):
 def run(args) -> int:
     import time
 
+    from dyngrid.cli.options import seed
     from dyngrid.errors import OptionError
+    from dyngrid.io.outputs import WORLD_YAML, Output, check_outputs
 
+    seed(args.seed)
+    check_outputs([Output("--out", args.out, kind="dir"),
+                   Output("--write-world", getattr(args, "write_world", None), WORLD_YAML)],
+                  [("WORLD", getattr(args, "world", None))])
     if args.what == "parking-lot":
         if args.reduced:
             args.sessions, args.start_hour, args.every, args.duration = 3, 8.0, 5.0, 60.0
@@ -63,7 +69,9 @@ def run(args) -> int:
         if args.write_world:
             import yaml
 
-            with open(args.write_world, "w") as fh:
+            from dyngrid.io.outputs import atomic_open
+
+            with atomic_open(args.write_world, "w") as fh:
                 fh.write("# The built-in parking lot of 'dyngrid simulate parking-lot' as a world file.\n")
                 yaml.safe_dump(doc, fh, sort_keys=False, default_flow_style=None, width=110)
         world = world_from_dict(doc, None)

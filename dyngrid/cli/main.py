@@ -15,7 +15,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
+
+_NEGATIVE = re.compile(r"^-(?:\d|\.\d)")
 
 #: Subcommand modules, in the order ``--help`` lists them.  Add one line per new command.
 COMMANDS = [
@@ -52,11 +55,23 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _join_negative_values(argv: list[str]) -> list[str]:
+    """``--alphas -1,0.2,0.2,0.2`` as ``--alphas=-1,0.2,0.2,0.2``: argparse takes a value that starts with ``-``
+    and is not a plain negative number for an option, and refuses it; no dyngrid option starts with a digit."""
+    out = []
+    for tok in argv:
+        if (out and out[-1].startswith("--") and "=" not in out[-1] and _NEGATIVE.match(tok)):
+            out[-1] = f"{out[-1]}={tok}"
+        else:
+            out.append(tok)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     from dyngrid.errors import DyngridError
 
     parser = build_parser()
-    argv = list(sys.argv[1:] if argv is None else argv)
+    argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
     args = parser.parse_args(argv)
     args.argv = argv  # the command line as given (experiments record it with their results)
     if not getattr(args, "func", None):

@@ -229,7 +229,9 @@ class DynamicGrid:
         extra = {}
         if self.hit_occupied is not None and self.hit_free is not None:
             extra = dict(hit_occupied=self.hit_occupied, hit_free=self.hit_free)
-        with open(path, "wb") as f:
+        from dyngrid.io.outputs import atomic_open
+
+        with atomic_open(path, "wb") as f:
             np.savez_compressed(
                 f, format=np.int64(FORMAT_VERSION), entry_rate=self.entry_rate, exit_rate=self.exit_rate,
                 occupancy=self.occupancy, stationary=self.stationary, observations=self.observations,
@@ -244,7 +246,23 @@ class DynamicGrid:
 
 def load_dynamic(path: str | Path) -> DynamicGrid:
     """Read and validate a dynamic grid ``.npz``; any defect raises :class:`InputError` naming file and key."""
+    from dyngrid.io.npz import check_member, npz_headers
+    from dyngrid.limits import MAX_GRID_CELLS
+
     path = str(path)
+    # every member's shape and dtype from its header, before any array is inflated
+    members = npz_headers(path)
+    missing = [k for k in REQUIRED_KEYS if k not in members]
+    if missing:
+        raise InputError(f"missing key(s) {', '.join(missing)} (not a dyngrid dynamic grid?)", path,
+                         field=missing[0])
+    check_member(members, "format", path, shape=(), kinds="iu")
+    for key in ("resolution", "last_time", "h_o", "h_f"):
+        check_member(members, key, path, shape=(), kinds="fiu")
+    check_member(members, "origin", path, shape=(3,), kinds="fiu")
+    check_member(members, "shape", path, shape=(2,), kinds="iu")
+    if "method" in members:
+        check_member(members, "method", path, shape=(), kinds="U")
     try:
         npz = np.load(path, allow_pickle=False)
     except FileNotFoundError:
@@ -272,8 +290,13 @@ def load_dynamic(path: str | Path) -> DynamicGrid:
         if shape.shape != (2,) or np.any(shape < 1):
             raise InputError(f"shape must be two positive integers, got {shape.tolist()}", path, field="shape")
         shape = (int(shape[0]), int(shape[1]))
+        if shape[0] * shape[1] > MAX_GRID_CELLS:
+            raise InputError(f"a grid of {shape[0]} x {shape[1]} cells is more than dyngrid reads "
+                             f"({MAX_GRID_CELLS:,} cells, dyngrid.limits.MAX_GRID_CELLS)", path, field="shape")
+        optional = tuple(k for k in ("observations", "hit_occupied", "hit_free") if k in members)
+        for key in GRID_KEYS + optional:
+            check_member(members, key, path, shape=shape, kinds="fiu" if key == "observations" else "f")
         arrays = {}
-        optional = tuple(k for k in ("observations", "hit_occupied", "hit_free") if k in npz.files)
         for key in GRID_KEYS + optional:
             a = get(key)
             if a.shape != shape:
@@ -293,12 +316,15 @@ def load_dynamic(path: str | Path) -> DynamicGrid:
         origin = get("origin")
         if origin.shape != (3,) or not np.all(np.isfinite(origin)):
             raise InputError("origin must be 3 finite numbers", path, field="origin")
+        last_time = float(get("last_time"))
+        if not np.isfinite(last_time):
+            raise InputError(f"must be a finite time [s], got {last_time}", path, field="last_time")
         h_o, h_f = float(get("h_o")), float(get("h_f"))
         if not (0 < h_f < h_o < 1):
             raise InputError(f"need 0 < h_f < h_o < 1, got {h_o}, {h_f}", path, field="h_o")
         method = str(get("method")) if "method" in npz.files else "em"
         return DynamicGrid(arrays["entry_rate"], arrays["exit_rate"], arrays["occupancy"], res, tuple(origin),
-                           float(get("last_time")), h_o, h_f, arrays.get("observations"), method, source=path,
+                           last_time, h_o, h_f, arrays.get("observations"), method, source=path,
                            hit_occupied=arrays.get("hit_occupied"), hit_free=arrays.get("hit_free"))
 
 

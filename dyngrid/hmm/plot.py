@@ -58,6 +58,8 @@ def show_dynamic(npz_path, out_png, title: str | None = None, dynamic_threshold:
     fig.suptitle(title or f"{Path(npz_path).name} ({dg.method}, {dg.resolution:g} m)", fontsize=10)
     fig.tight_layout()
     out = Path(out_png)
-    fig.savefig(out)
+    from dyngrid.io.outputs import save_figure
+
+    save_figure(fig, out)
     plt.close(fig)
     return out

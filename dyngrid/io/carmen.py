@@ -37,7 +37,9 @@ import numpy as np
 
 from dyngrid.errors import InputError
 from dyngrid.geometry import ominus, oplus, wrap_angle
+from dyngrid.io.numbers import NUMBER as _NUMBER
 from dyngrid.io.scanlog import LaserConfig, ScanLog
+from dyngrid.limits import MAX_BEAMS
 
 LASER_TYPES = ("FLASER", "RLASER", "ROBOTLASER1")
 KNOWN_TYPES = LASER_TYPES + ("ODOM", "TRUEPOS", "PARAM", "SYNC", "NEFF")
@@ -149,6 +151,8 @@ class _Line:
     def num(self, i, name):
         try:
             v = float(self.tok[i])
+            if not _NUMBER.match(self.tok[i]) and math.isfinite(v):  # 1_0: float() takes it, CARMEN does not
+                raise ValueError(self.tok[i])
         except (IndexError, ValueError):
             got = self.tok[i] if i < len(self.tok) else "nothing"
             raise InputError(f"expected a number, got {got!r}", self.path, self.lineno,
@@ -158,11 +162,15 @@ class _Line:
                              f"{self.kind} {name}")
         return v
 
-    def int_(self, i, name):
+    def int_(self, i, name, lo=0, hi=None):
         v = self.num(i, name)
-        if v != int(v) or v < 0:
-            raise InputError(f"expected a non-negative integer, got {self.tok[i]!r}", self.path,
+        if v != int(v) or v < lo:
+            want = "a non-negative integer" if lo == 0 else f"an integer >= {lo}"
+            raise InputError(f"expected {want}, got {self.tok[i]!r}", self.path,
                              self.lineno, f"{self.kind} {name}")
+        if hi is not None and v > hi:
+            raise InputError(f"{int(v)} is more than dyngrid reads ({hi}, dyngrid.limits.MAX_BEAMS)",
+                             self.path, self.lineno, f"{self.kind} {name}")
         return int(v)
 
     def pose(self, i, name):
@@ -176,6 +184,8 @@ class _Line:
     def ranges(self, start, n):
         self.need(start + n, f"{n} range readings")
         try:
+            if "_" in "".join(self.tok[start:start + n]):  # float() takes 1_0; CARMEN numbers have no "_"
+                raise ValueError
             r = np.array(self.tok[start:start + n], dtype=np.float64)
         except ValueError:
             for j in range(n):
@@ -201,7 +211,7 @@ def _parse(line: _Line):
                     t, s, lt, line.lineno)
     if k in ("FLASER", "RLASER"):
         line.need(2, "num_readings")
-        n = line.int_(1, "num_readings")
+        n = line.int_(1, "num_readings", lo=1, hi=MAX_BEAMS)
         line.need(2 + n + 9, f"{n} ranges, x y theta odom_x odom_y odom_theta and 3 stamp fields")
         r = line.ranges(2, n)
         i = 2 + n
@@ -217,7 +227,13 @@ def _parse(line: _Line):
         fov = line.num(3, "field_of_view")
         res = line.num(4, "angular_resolution")
         maxr = line.num(5, "maximum_range")
-        n = line.int_(8, "num_readings")
+        n = line.int_(8, "num_readings", lo=1, hi=MAX_BEAMS)
+        if n > 1 and not res > 0:
+            raise InputError(f"must be positive for {n} beams, got {line.tok[4]!r}", line.path, line.lineno,
+                             "ROBOTLASER1 angular_resolution")
+        if not maxr > 0:
+            raise InputError(f"must be positive, got {line.tok[5]!r}", line.path, line.lineno,
+                             "ROBOTLASER1 maximum_range")
         r = line.ranges(9, n)
         i = 9 + n
         line.need(i + 1, "num_remissions")
@@ -276,9 +292,17 @@ def iter_records(path: str | Path, *, lenient: bool = False, stats: dict | None 
             if s.startswith("#"):
                 yield Comment(s[1:].strip(), lineno)
                 continue
-            if not raw.endswith("\n") and s.split()[0] in LASER_TYPES:
-                pass  # last line without newline is fine; a cut record is caught by field counts
             tok = s.split()
+            if not raw.endswith("\n") and tok[0] in KNOWN_TYPES:
+                # the logger ends every record with a newline: a last line without one is a file cut in the
+                # middle of a record (possibly inside its last number, which would still parse)
+                err = InputError("the last line has no end of line: the file is cut inside this record "
+                                 "(--lenient skips it)", path, lineno, tok[0])
+                if not lenient:
+                    raise err
+                stats["skipped"] += 1
+                stats.setdefault("first_error", str(err))
+                return
             try:
                 rec = _parse(_Line(tok, path, lineno))
             except InputError as err:
@@ -369,6 +393,8 @@ def read_scanlog(path: str | Path, *, laser: str | None = None, lenient: bool = 
         pname = "robot_rearlaser_offset" if kind == "RLASER" else "robot_frontlaser_offset"
         try:
             offset = (float(params.get(pname, 0.0)), 0.0, math.pi if kind == "RLASER" else 0.0)
+            if not math.isfinite(offset[0]):
+                raise ValueError
         except ValueError:
             raise InputError(f"PARAM {pname} is not a number: {params[pname]!r}", path, field=pname) from None
         if kind == "RLASER":
@@ -389,15 +415,15 @@ def read_scanlog(path: str | Path, *, laser: str | None = None, lenient: bool = 
         if msg_max is not None:
             max_range = msg_max
         elif "robot_front_laser_max" in params and kind != "RLASER":
-            try:
-                max_range = float(params["robot_front_laser_max"])
-            except ValueError:
-                raise InputError("PARAM robot_front_laser_max is not a number", path,
-                                 field="robot_front_laser_max") from None
+            text = params["robot_front_laser_max"]
+            if not _NUMBER.match(text) or not math.isfinite(float(text)):
+                raise InputError(f"PARAM robot_front_laser_max must be a finite number of metres, got {text!r} "
+                                 "(give --max-range to override it)", path, field="robot_front_laser_max")
+            max_range = float(text)
         else:
             max_range = float(ranges.max())
-    if not (max_range > 0):
-        raise InputError(f"max range must be positive, got {max_range}", path, field="max_range")
+    if not (max_range > 0) or not math.isfinite(max_range):
+        raise InputError(f"max range must be a positive finite number, got {max_range}", path, field="max_range")
 
     t = np.array(ts, dtype=np.float64)
     true_pose = None
@@ -460,18 +486,31 @@ class CarmenWriter:
         self.hostname = hostname
         self.t0 = t0
         self.range_digits = range_digits
-        self._fh = open_text(self.path, "wt")
+        from dyngrid.io.outputs import atomic_path
+
+        # written to a temporary file beside ``path``, renamed over it on close: an interrupted run leaves the
+        # old file or none (a ``with`` block that raises discards the temporary file)
+        self._atomic = atomic_path(self.path)
+        self._fh = open_text(self._atomic.__enter__(), "wt")
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
-        self.close()
+        self.close(exc if exc and exc[0] is not None else None)
 
-    def close(self):
+    def close(self, exc=None):
+        """Finish the file (``exc``: the exception that ends a ``with`` block; the file is then discarded)."""
         if self._fh is not None:
             self._fh.close()
             self._fh = None
+            if exc is None:
+                self._atomic.__exit__(None, None, None)
+            else:
+                try:
+                    self._atomic.__exit__(*exc)
+                except BaseException:
+                    pass
 
     def _stamp(self, t: float) -> str:
         if self.t0 is None:

@@ -21,12 +21,14 @@ so rows are flipped against ``GridMap.prob`` (row 0 = bottom).
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
 from dyngrid.errors import InputError
 from dyngrid.grid.gridmap import GridMap
+from dyngrid.limits import MAX_COORDINATE_M, MAX_IMAGE_PIXELS
 
 MODES = ("trinary", "scale", "raw")
 _KEYS = {"image", "resolution", "origin", "occupied_thresh", "free_thresh", "negate", "mode"}
@@ -40,7 +42,10 @@ def _num(meta, key, path, default=None):
     v = meta[key]
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise InputError(f"expected a number, got {v!r}", path, field=key)
-    v = float(v)
+    try:
+        v = float(v)
+    except OverflowError:
+        raise InputError(f"expected a finite number, got {v!r}", path, field=key) from None
     if not np.isfinite(v):
         raise InputError(f"expected a finite number, got {v!r}", path, field=key)
     return v
@@ -50,13 +55,17 @@ def read_map_yaml(yaml_path: str | Path) -> dict:
     """Parse and validate a map YAML file; returns the normalised metadata (``image`` resolved to a Path)."""
     import yaml
 
+    from dyngrid.io.yaml12 import safe_load
+
     yaml_path = Path(yaml_path)
+    if yaml_path.is_file() and yaml_path.stat().st_size > 1_000_000:
+        raise InputError(f"{yaml_path.stat().st_size:,} bytes is not a map_server YAML (a few lines)", yaml_path)
     try:
         text = yaml_path.read_text()
     except UnicodeDecodeError:
         raise InputError("not a text (YAML) file", yaml_path) from None
     try:
-        meta = yaml.safe_load(text)
+        meta = safe_load(text)
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         line = mark.line + 1 if mark is not None else None
@@ -76,6 +85,13 @@ def read_map_yaml(yaml_path: str | Path) -> dict:
     if (not isinstance(origin, (list, tuple)) or len(origin) != 3
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in origin)):
         raise InputError(f"expected [x, y, yaw], got {origin!r}", yaml_path, field="origin")
+    try:
+        fin = all(math.isfinite(float(v)) for v in origin)
+    except OverflowError:  # an integer beyond any float
+        fin = False
+    if not fin or max(abs(float(v)) for v in origin[:2]) > MAX_COORDINATE_M:
+        raise InputError(f"x and y must be finite and within ±{MAX_COORDINATE_M:g} m "
+                         f"(dyngrid.limits.MAX_COORDINATE_M), got {origin!r}", yaml_path, field="origin")
     occ = _num(meta, "occupied_thresh", yaml_path, 0.65)
     free = _num(meta, "free_thresh", yaml_path, 0.196)
     if not (0.0 <= free <= occ <= 1.0):
@@ -104,7 +120,17 @@ def load_map(yaml_path: str | Path) -> GridMap:
     if not img_path.exists():
         raise InputError(f"image file {str(img_path)!r} not found", yaml_path, field="image")
     try:
-        with Image.open(img_path) as im:
+        Image.MAX_IMAGE_PIXELS = None  # the size check below names dyngrid's limit; PIL's would be a warning
+        try:
+            im = Image.open(img_path)  # reads the header only: the size is known before decoding
+        finally:
+            Image.MAX_IMAGE_PIXELS = MAX_IMAGE_PIXELS  # PIL's own guard while decoding
+        with im:
+            w, h = im.size
+            if w * h > MAX_IMAGE_PIXELS:
+                raise InputError(f"image {str(img_path)!r} has {w} x {h} pixels, more than dyngrid reads "
+                                 f"({MAX_IMAGE_PIXELS:,}, dyngrid.limits.MAX_IMAGE_PIXELS)", yaml_path,
+                                 field="image")
             im.load()
             bands = im.getbands()
             has_alpha = "A" in bands
@@ -116,7 +142,9 @@ def load_map(yaml_path: str | Path) -> GridMap:
                 rgba = np.asarray(im.convert("RGBA") if has_alpha else im.convert("RGB"), dtype=np.float64)
                 arr = rgba[..., :3].mean(axis=-1)
                 alpha = rgba[..., 3] if has_alpha else None
-    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as err:
+    except InputError:
+        raise
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError, Image.DecompressionBombError) as err:
         raise InputError(f"cannot read image {str(img_path)!r} ({err})", yaml_path, field="image") from None
     if arr.ndim != 2 or arr.size == 0:
         raise InputError(f"image {str(img_path)!r} is empty", yaml_path, field="image")
@@ -164,7 +192,9 @@ def write_pgm(path: str | Path, pixels: np.ndarray):
     """Write an 8-bit binary PGM (P5); byte-identical for identical pixels."""
     pixels = np.ascontiguousarray(pixels, dtype=np.uint8)
     h, w = pixels.shape
-    with open(path, "wb") as fh:
+    from dyngrid.io.outputs import atomic_open
+
+    with atomic_open(path, "wb") as fh:
         fh.write(f"P5\n# CREATOR: dyngrid\n{w} {h}\n255\n".encode("ascii"))
         fh.write(pixels.tobytes())
 
@@ -184,5 +214,7 @@ def save_map(gridmap: GridMap, yaml_path: str | Path, mode: str = "trinary", ima
             f"negate: 0\n"
             f"occupied_thresh: {gridmap.occupied_thresh!r}\n"
             f"free_thresh: {gridmap.free_thresh!r}\n")
-    yaml_path.write_text(text)
+    from dyngrid.io.outputs import write_text
+
+    write_text(yaml_path, text)
     return yaml_path

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from dyngrid.errors import InputError
+from dyngrid.io.numbers import NUMBER as _NUMBER
 
 _FIELDS = ("t1", "t2", "x", "y", "z", "roll", "pitch", "yaw")
 
@@ -92,6 +93,8 @@ def read_relations(path) -> Relations:
             for name, tok in zip(_FIELDS, parts):
                 try:
                     v = float(tok)
+                    if not _NUMBER.match(tok) and np.isfinite(v):
+                        raise ValueError(tok)
                 except ValueError:
                     raise InputError(f"not a number: {tok!r}", path, lineno, name) from None
                 if not np.isfinite(v):
@@ -113,8 +116,10 @@ def read_relations(path) -> Relations:
 
 def write_relations(path, t1, t2, delta) -> None:
     """Write relations; ``t1``/``t2`` are strings (written verbatim) or floats (written with 6 decimals)."""
+    from dyngrid.io.outputs import atomic_open
+
     delta = np.asarray(delta, dtype=np.float64).reshape(-1, 3)
-    with open(path, "w", encoding="utf-8") as fh:
+    with atomic_open(path, "w", encoding="utf-8") as fh:
         for a, b, d in zip(t1, t2, delta):
             sa = a if isinstance(a, str) else f"{a:.6f}"
             sb = b if isinstance(b, str) else f"{b:.6f}"

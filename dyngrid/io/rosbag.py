@@ -188,7 +188,8 @@ def read_rosbag(path: str | Path, topics: BagTopics | None = None, *, max_range:
         reader = AnyReader([src], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
         reader.open()
     except Exception as err:  # rosbags raises its own reader errors for every kind of broken bag
-        raise InputError(f"not a readable ROS bag: {err}", path) from None
+        text = " ".join(str(err).split())  # rosbags' messages span lines (a YAML parser's context)
+        raise InputError(f"not a readable ROS bag: {text[:300]}", path) from None
     try:
         return _read(reader, path, topics, max_range, odom_max_gap, truth_max_gap)
     finally:
@@ -398,52 +399,55 @@ def write_rosbag(path: str | Path, log: ScanLog, *, version: int = 1, scan_topic
     las = log.laser
     n = log.num_beams
     zero6 = np.zeros(36, dtype=np.float64)
-    if ros1:
-        from rosbags.rosbag1 import Writer
+    from dyngrid.io.outputs import atomic_slot
 
-        writer = Writer(Path(path))
-    else:
-        from rosbags.rosbag2 import Writer
+    with atomic_slot(path) as tmp:
+        if ros1:
+            from rosbags.rosbag1 import Writer
 
-        writer = Writer(Path(path), version=9)
-    with writer as w:
-        def conn(topic, msgtype, **kw):
-            if ros1 and "latching" in kw:
-                return w.add_connection(topic, msgtype, typestore=ts, latching=kw["latching"])
-            return w.add_connection(topic, msgtype, typestore=ts)
+            writer = Writer(tmp)
+        else:
+            from rosbags.rosbag2 import Writer
 
-        c_scan = conn(scan_topic, SCAN_TYPE)
-        c_odom = conn("/tf" if tf else odom_topic, "tf2_msgs/msg/TFMessage" if tf else ODOM_TYPE)
-        c_static = conn("/tf_static", "tf2_msgs/msg/TFMessage", latching=1)
-        c_truth = conn(truth_topic, "geometry_msgs/msg/PoseStamped") if log.true_pose is not None else None
-        corrected = not np.array_equal(log.pose, log.odom)
-        c_pose = conn(pose_topic, "geometry_msgs/msg/PoseStamped") if corrected else None
-        t0 = float(log.timestamps[0])
-        w.write(c_static, int(round(t0 * 1e9)), ser(T["tf2_msgs/msg/TFMessage"](
-            transforms=[transform(t0, base_frame, laser_frame, las.offset)])))
-        for i in range(len(log)):
-            t = float(log.timestamps[i])
-            ns = int(round(t * 1e9))
-            if tf:
-                w.write(c_odom, ns, ser(T["tf2_msgs/msg/TFMessage"](
-                    transforms=[transform(t, odom_frame, base_frame, log.odom[i])])))
-            else:
-                w.write(c_odom, ns, ser(T[ODOM_TYPE](
-                    header=header(t, odom_frame), child_frame_id=base_frame,
-                    pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose(log.odom[i]), covariance=zero6),
-                    twist=T["geometry_msgs/msg/TwistWithCovariance"](
-                        twist=T["geometry_msgs/msg/Twist"](linear=vec(0, 0), angular=vec(0, 0)),
-                        covariance=zero6))))
-            r = np.asarray(log.ranges[i], dtype=np.float32)
-            r = np.where(r >= las.max_range, np.float32(np.inf), r).astype(np.float32)
-            w.write(c_scan, ns, ser(T[SCAN_TYPE](
-                header=header(t, laser_frame), angle_min=float(las.angle_min),
-                angle_max=float(las.angle_min + las.angle_increment * (n - 1)),
-                angle_increment=float(las.angle_increment), time_increment=0.0, scan_time=0.0, range_min=0.0,
-                range_max=float(las.max_range), ranges=r, intensities=np.zeros(0, dtype=np.float32))))
-            if c_pose is not None:
-                w.write(c_pose, ns, ser(T["geometry_msgs/msg/PoseStamped"](header=header(t, "map"),
-                                                                           pose=pose(log.pose[i]))))
-            if c_truth is not None and np.all(np.isfinite(log.true_pose[i])):
-                w.write(c_truth, ns, ser(T["geometry_msgs/msg/PoseStamped"](
-                    header=header(t, "map"), pose=pose(log.true_pose[i]))))
+            writer = Writer(tmp, version=9)
+        with writer as w:
+            def conn(topic, msgtype, **kw):
+                if ros1 and "latching" in kw:
+                    return w.add_connection(topic, msgtype, typestore=ts, latching=kw["latching"])
+                return w.add_connection(topic, msgtype, typestore=ts)
+
+            c_scan = conn(scan_topic, SCAN_TYPE)
+            c_odom = conn("/tf" if tf else odom_topic, "tf2_msgs/msg/TFMessage" if tf else ODOM_TYPE)
+            c_static = conn("/tf_static", "tf2_msgs/msg/TFMessage", latching=1)
+            c_truth = conn(truth_topic, "geometry_msgs/msg/PoseStamped") if log.true_pose is not None else None
+            corrected = not np.array_equal(log.pose, log.odom)
+            c_pose = conn(pose_topic, "geometry_msgs/msg/PoseStamped") if corrected else None
+            t0 = float(log.timestamps[0])
+            w.write(c_static, int(round(t0 * 1e9)), ser(T["tf2_msgs/msg/TFMessage"](
+                transforms=[transform(t0, base_frame, laser_frame, las.offset)])))
+            for i in range(len(log)):
+                t = float(log.timestamps[i])
+                ns = int(round(t * 1e9))
+                if tf:
+                    w.write(c_odom, ns, ser(T["tf2_msgs/msg/TFMessage"](
+                        transforms=[transform(t, odom_frame, base_frame, log.odom[i])])))
+                else:
+                    w.write(c_odom, ns, ser(T[ODOM_TYPE](
+                        header=header(t, odom_frame), child_frame_id=base_frame,
+                        pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose(log.odom[i]), covariance=zero6),
+                        twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                            twist=T["geometry_msgs/msg/Twist"](linear=vec(0, 0), angular=vec(0, 0)),
+                            covariance=zero6))))
+                r = np.asarray(log.ranges[i], dtype=np.float32)
+                r = np.where(r >= las.max_range, np.float32(np.inf), r).astype(np.float32)
+                w.write(c_scan, ns, ser(T[SCAN_TYPE](
+                    header=header(t, laser_frame), angle_min=float(las.angle_min),
+                    angle_max=float(las.angle_min + las.angle_increment * (n - 1)),
+                    angle_increment=float(las.angle_increment), time_increment=0.0, scan_time=0.0, range_min=0.0,
+                    range_max=float(las.max_range), ranges=r, intensities=np.zeros(0, dtype=np.float32))))
+                if c_pose is not None:
+                    w.write(c_pose, ns, ser(T["geometry_msgs/msg/PoseStamped"](header=header(t, "map"),
+                                                                               pose=pose(log.pose[i]))))
+                if c_truth is not None and np.all(np.isfinite(log.true_pose[i])):
+                    w.write(c_truth, ns, ser(T["geometry_msgs/msg/PoseStamped"](
+                        header=header(t, "map"), pose=pose(log.true_pose[i]))))

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from dyngrid.errors import InputError
+from dyngrid.io.numbers import NUMBER as _NUMBER
 from dyngrid.geometry import quat_from_yaw, yaw_from_quat
 
 
@@ -21,7 +22,9 @@ def write_tum(path: str | Path, timestamps, poses, header: str | None = None):
     if t.size != p.shape[0]:
         raise ValueError(f"{t.size} timestamps but {p.shape[0]} poses")
     q = quat_from_yaw(p[:, 2])
-    with open(path, "w") as fh:
+    from dyngrid.io.outputs import atomic_open
+
+    with atomic_open(path, "w") as fh:
         if header:
             for ln in header.splitlines():
                 fh.write(f"# {ln}\n")
@@ -44,6 +47,8 @@ def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
                                  lineno)
             try:
                 vals = [float(v) for v in tok]
+                if not all(_NUMBER.match(v) or not np.isfinite(float(v)) for v in tok):
+                    raise ValueError  # 9_7_6: float() takes it; no TUM writer does
             except ValueError:
                 bad = next(v for v in tok if not _isfloat(v))
                 names = "timestamp x y z qx qy qz qw".split()
@@ -65,7 +70,6 @@ def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
 def _isfloat(v: str) -> bool:
     try:
-        float(v)
-        return True
+        return bool(_NUMBER.match(v)) or not np.isfinite(float(v))
     except ValueError:
         return False

@@ -33,5 +33,7 @@ def plot_trajectory(gridmap, estimate, reference, path, title: str | None = None
     ax.legend(loc="best", fontsize=8)
     ax.set_aspect("equal")
     fig.tight_layout()
-    fig.savefig(path)
+    from dyngrid.io.outputs import save_figure
+
+    save_figure(fig, path)
     plt.close(fig)

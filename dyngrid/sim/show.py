@@ -85,6 +85,8 @@ def show_maps(paths, out, titles=None, columns: int | None = None, dpi: int = 11
         ax.set_title(title, fontsize=9)
     fig.tight_layout(pad=0.3)
     out = Path(out)
-    fig.savefig(out, dpi=dpi)
+    from dyngrid.io.outputs import save_figure
+
+    save_figure(fig, out, dpi=dpi)
     plt.close(fig)
     return out

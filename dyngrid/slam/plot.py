@@ -31,5 +31,7 @@ def plot_slam(path, gridmap, poses, odom=None, title: str = "", loops=None, node
     if title:
         ax.set_title(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
+    from dyngrid.io.outputs import save_figure
+
+    save_figure(fig, path)
     plt.close(fig)
