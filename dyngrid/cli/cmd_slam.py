@@ -31,7 +31,6 @@ def add_parser(subparsers):
 
 
 def run(args) -> int:
-    import json
     import sys
     import time
     from dataclasses import replace
@@ -44,12 +43,18 @@ def run(args) -> int:
     from dyngrid.io.logs import read_log
     from dyngrid.io.tum import write_tum
 
+    from dyngrid.cli.options import integer, real, seed
+    from dyngrid.io.outputs import CARMEN, JSON, PNG, TUM, Output, check_outputs, map_outputs, write_json
+    from dyngrid.limits import MAX_PARTICLES
+
     if args.max_scans is not None and args.max_scans < 2:
         raise OptionError("--max-scans must be at least 2")
-    if args.particles < 1:
-        raise OptionError("--particles must be at least 1")
-    if args.map_out and not args.map_out.endswith((".yaml", ".yml")):
-        raise OptionError(f"--map-out must name a .yaml file, got {args.map_out}")
+    integer(args.particles, "--particles", 1, MAX_PARTICLES, " (dyngrid.limits.MAX_PARTICLES)")
+    seed(args.seed)
+    real(args.map_resolution, "--map-resolution", 0.0, open_lo=True)
+    check_outputs([Output("--out", args.out, TUM), Output("--corrected-log", args.corrected_log, CARMEN),
+                   *map_outputs("--map-out", args.map_out), Output("--png", args.png, PNG),
+                   Output("--stats", args.stats, JSON)], [("LOG", args.log)])
     t0 = time.perf_counter()
     log = read_log(args.log, lenient=args.lenient, topics=bag_topics(args))
     if args.max_scans is not None:
@@ -89,8 +94,7 @@ def run(args) -> int:
         plot_slam(args.png, gm, poses, log.odom, title=f"{args.method} SLAM: {args.log}")
     stats = dict(stats, t_wall=time.perf_counter() - t0)
     if args.stats:
-        with open(args.stats, "w") as fh:
-            json.dump({"method": args.method, "log": args.log, "scans": len(log), "stats": stats,
-                       "options": options}, fh, indent=2, default=float)
+        write_json(args.stats, {"method": args.method, "log": args.log, "scans": len(log), "stats": stats,
+                                "options": options}, indent=2, default=float)
     print(f"dyngrid slam: {stats_line}; {stats['t_wall']:.1f} s; wrote {args.out}", file=sys.stderr)
     return 0
