@@ -8,7 +8,8 @@ import yaml
 
 from dyngrid.errors import InputError
 from dyngrid.sim.parking import parking_lot_dict
-from dyngrid.sim.world import load_world, parse_time, strip_lines, world_from_dict, _Ctx
+from dyngrid.sim.schema import Context, parse_time, strip_lines
+from dyngrid.sim.world import load_world, world_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -77,7 +78,7 @@ def test_yaml_syntax_error_has_line(tmp_path):
 
 
 def test_parse_time_forms():
-    ctx = _Ctx(None)
+    ctx = Context(None)
     assert parse_time("07:30", ctx, {}, "t") == 27000.0
     assert parse_time("07:30:15.5", ctx, {}, "t") == 27015.5
     assert parse_time(12, ctx, {}, "t") == 12.0

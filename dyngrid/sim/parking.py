@@ -30,6 +30,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from dyngrid.sim import schema
+
 
 LOT_VERSION = 1
 
@@ -147,25 +149,23 @@ def parking_lot_dict(sessions: int = 12, start_hour: float = 7.0, duration: floa
 # --------------------------------------------------------------------------------------------- validation
 def validate_parking(d, ctx) -> dict:
     """Check the ``parking`` section of a world file; return it with arrays and a :class:`ParkingProcess`."""
-    from dyngrid.sim.world import _check_keys, _number, _points
-
     where = "parking"
-    _check_keys(d, {"rows", "entrance", "connector", "lanes", "places", "doors", "session_duration",
-                    "speed_range", "pedestrians", "driving_car_probability", "process"}, ctx, where,
-                required=("rows", "entrance", "connector", "lanes", "places"))
+    schema.check_keys(d, {"rows", "entrance", "connector", "lanes", "places", "doors", "session_duration",
+                          "speed_range", "pedestrians", "driving_car_probability", "process"}, ctx, where,
+                      required=("rows", "entrance", "connector", "lanes", "places"))
     spots, names = [], []
     if not isinstance(d["rows"], list) or not d["rows"]:
         raise ctx.err("rows must be a non-empty list", d, "parking.rows")
     for i, r in enumerate(d["rows"]):
         w = f"parking.rows[{i}]"
-        _check_keys(r, {"name", "origin", "count", "pitch", "depth"}, ctx, w,
-                    required=("name", "origin", "count"))
-        o = _points([r["origin"]], ctx, r, w + ".origin", 1)[0]
+        schema.check_keys(r, {"name", "origin", "count", "pitch", "depth"}, ctx, w,
+                          required=("name", "origin", "count"))
+        o = schema.points([r["origin"]], ctx, r, w + ".origin", 1)[0]
         cnt = r["count"]
         if isinstance(cnt, bool) or not isinstance(cnt, int) or cnt < 1:
             raise ctx.err(f"count must be a positive integer, got {cnt!r}", r, w + ".count")
-        pitch = _number(r.get("pitch", 2.5), ctx, r, w + ".pitch", positive=True)
-        depth = _number(r.get("depth", 5.0), ctx, r, w + ".depth", positive=True)
+        pitch = schema.number(r.get("pitch", 2.5), ctx, r, w + ".pitch", positive=True)
+        depth = schema.number(r.get("depth", 5.0), ctx, r, w + ".depth", positive=True)
         for k in range(cnt):
             x0 = o[0] + k * pitch
             spots.append([x0, o[1], x0 + pitch, o[1] + depth])
@@ -174,39 +174,39 @@ def validate_parking(d, ctx) -> dict:
     if not isinstance(d["lanes"], list) or not d["lanes"]:
         raise ctx.err("lanes must be a non-empty list of [[x, y], [x, y]] centrelines", d, "parking.lanes")
     for i, ln in enumerate(d["lanes"]):
-        pts = _points(ln, ctx, d, f"parking.lanes[{i}]", 2)
+        pts = schema.points(ln, ctx, d, f"parking.lanes[{i}]", 2)
         if len(pts) != 2 or abs(pts[0, 1] - pts[1, 1]) > 1e-9:
             raise ctx.err("a lane is a straight east-west centreline [[x0, y], [x1, y]]", d,
                           f"parking.lanes[{i}]")
         lanes.append(pts)
-    conn = _points(d["connector"], ctx, d, "parking.connector", 2)
+    conn = schema.points(d["connector"], ctx, d, "parking.connector", 2)
     if len(conn) != 2 or abs(conn[0, 0] - conn[1, 0]) > 1e-9:
         raise ctx.err("the connector is a straight north-south centreline [[x, y0], [x, y1]]", d,
                       "parking.connector")
     pd = d.get("process") or {}
-    _check_keys(pd, {f.name for f in fields(ParkingProcess)}, ctx, "parking.process")
+    schema.check_keys(pd, {f.name for f in fields(ParkingProcess)}, ctx, "parking.process")
     kw = {}
     for k, v in pd.items():
         if k == "__line__":
             continue
         f = f"parking.process.{k}"
         if k == "arrival_rates":
-            pts = _points(v, ctx, pd, f, 1)
+            pts = schema.points(v, ctx, pd, f, 1)
             if np.any(np.diff(pts[:, 0]) <= 0) or np.any(pts[:, 1] < 0):
                 raise ctx.err("arrival_rates are [hour, cars/h] steps with increasing hours and rates >= 0",
                               pd, f)
             kw[k] = tuple(map(tuple, pts.tolist()))
         elif k in ("width", "length"):
-            pts = _points([v], ctx, pd, f, 1)[0]
+            pts = schema.points([v], ctx, pd, f, 1)[0]
             if not 0 < pts[0] <= pts[1]:
                 raise ctx.err(f"{k} is [min, max] with 0 < min <= max", pd, f)
             kw[k] = (float(pts[0]), float(pts[1]))
         else:
-            kw[k] = _number(v, ctx, pd, f, nonneg=True)
+            kw[k] = schema.number(v, ctx, pd, f, nonneg=True)
     proc = ParkingProcess(**kw)
     for k in ("night_fraction", "commuter_before_10", "commuter_after_10"):
-        _number(getattr(proc, k), ctx, pd, f"parking.process.{k}", lo=0.0, hi=1.0)
-    sr = _points([d.get("speed_range", [0.6, 0.9])], ctx, d, "parking.speed_range", 1)[0]
+        schema.number(getattr(proc, k), ctx, pd, f"parking.process.{k}", lo=0.0, hi=1.0)
+    sr = schema.points([d.get("speed_range", [0.6, 0.9])], ctx, d, "parking.speed_range", 1)[0]
     if not 0 < sr[0] <= sr[1]:
         raise ctx.err("speed_range is [min, max] [m/s] with 0 < min <= max", d, "parking.speed_range")
     pr = d.get("pedestrians", [2, 4])
@@ -216,17 +216,17 @@ def validate_parking(d, ctx) -> dict:
     return {
         "spots": np.array(spots, dtype=np.float64),  # (S, 4) xmin ymin xmax ymax
         "spot_names": names,
-        "entrance": _points([d["entrance"]], ctx, d, "parking.entrance", 1)[0],
+        "entrance": schema.points([d["entrance"]], ctx, d, "parking.entrance", 1)[0],
         "connector": conn,
         "lanes": lanes,
-        "places": _points(d["places"], ctx, d, "parking.places", 1),
-        "doors": _points(d.get("doors", [d["entrance"]]), ctx, d, "parking.doors", 1),
-        "session_duration": _number(d.get("session_duration", 180.0), ctx, d, "parking.session_duration",
-                                    positive=True),
+        "places": schema.points(d["places"], ctx, d, "parking.places", 1),
+        "doors": schema.points(d.get("doors", [d["entrance"]]), ctx, d, "parking.doors", 1),
+        "session_duration": schema.number(d.get("session_duration", 180.0), ctx, d,
+                                          "parking.session_duration", positive=True),
         "speed_range": (float(sr[0]), float(sr[1])),
         "pedestrians": (int(pr[0]), int(pr[1])),
-        "driving_car_probability": _number(d.get("driving_car_probability", 0.5), ctx, d,
-                                           "parking.driving_car_probability", lo=0.0, hi=1.0),
+        "driving_car_probability": schema.number(d.get("driving_car_probability", 0.5), ctx, d,
+                                                 "parking.driving_car_probability", lo=0.0, hi=1.0),
         "process": proc,
     }
 

@@ -74,6 +74,14 @@ def follow_route(route, speed: float, turn_rate: float, rate_hz: float, heading0
     prims.append((t, 0.0, x, y, th, 0.0, 0.0))
     P = np.array(prims)
     n = int(math.floor(t * rate_hz + 1e-9)) + 1
+    from dyngrid.limits import MAX_SCANS_PER_SESSION
+
+    if n > MAX_SCANS_PER_SESSION:
+        from dyngrid.errors import InputError
+
+        raise InputError(f"the route takes {t:,.0f} s: {n:,} scans at {rate_hz:g} Hz, more than "
+                         f"{MAX_SCANS_PER_SESSION:,} per session (dyngrid.limits.MAX_SCANS_PER_SESSION)",
+                         field="laser.rate_hz")
     ts = np.arange(n, dtype=np.float64) / rate_hz
     idx = np.clip(np.searchsorted(P[:, 0], ts, side="right") - 1, 0, len(P) - 1)
     dt = np.minimum(ts - P[idx, 0], P[idx, 1])

@@ -51,8 +51,9 @@ from pathlib import Path
 import numpy as np
 
 from dyngrid.errors import InputError
-
-LINE_KEY = "__line__"
+from dyngrid.limits import (MAX_BEAMS, MAX_COORDINATE_M, MAX_GRID_CELLS, MAX_READINGS_PER_SESSION,
+                            MAX_SCANS_PER_SESSION)
+from dyngrid.sim import schema
 
 STATIC, SEMI_STATIC, DYNAMIC = 0, 1, 2
 CATEGORY_NAMES = ("static", "semi_static", "dynamic")
@@ -303,99 +304,6 @@ class World:
 
 
 # --------------------------------------------------------------------------------------------- YAML
-def _line_loader():
-    import yaml
-
-    class LineLoader(yaml.SafeLoader):
-        pass
-
-    def construct_mapping(loader, node, deep=False):
-        mapping = yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
-        mapping[LINE_KEY] = node.start_mark.line + 1
-        return mapping
-
-    LineLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, construct_mapping)
-    return LineLoader
-
-
-class _Ctx:
-    """Where we are in the file, for error messages."""
-
-    def __init__(self, path):
-        self.path = None if path is None else str(path)
-
-    def err(self, msg, node=None, field=None, line=None):
-        if line is None and isinstance(node, dict):
-            line = node.get(LINE_KEY)
-        return InputError(msg, self.path, line, field)
-
-
-_TIME_RE = re.compile(r"^\s*(\d{1,2}):(\d{2})(?::(\d{2}(?:\.\d*)?))?\s*$")
-
-
-def parse_time(v, ctx: _Ctx, node, field: str) -> float:
-    """Seconds since midnight from a number or an ``"HH:MM[:SS]"`` string."""
-    if isinstance(v, bool):
-        raise ctx.err(f"expected a time (seconds or 'HH:MM[:SS]'), got {v!r}", node, field)
-    if isinstance(v, (int, float)):
-        if not math.isfinite(v):
-            raise ctx.err(f"time must be finite, got {v!r}", node, field)
-        return float(v)
-    if isinstance(v, str):
-        m = _TIME_RE.match(v)
-        if m:
-            h, mi, s = int(m.group(1)), int(m.group(2)), float(m.group(3) or 0.0)
-            if mi < 60 and s < 60:
-                return 3600.0 * h + 60.0 * mi + s
-    raise ctx.err(f"expected a time (seconds or 'HH:MM[:SS]'), got {v!r}", node, field)
-
-
-def _check_keys(d, allowed, ctx: _Ctx, where: str, required=()):
-    if not isinstance(d, dict):
-        raise ctx.err(f"expected a mapping, got {type(d).__name__}", field=where)
-    for k in d:
-        if k == LINE_KEY:
-            continue
-        if k not in allowed:
-            raise ctx.err(f"unknown key {k!r} (allowed: {', '.join(sorted(allowed))})", d,
-                          f"{where}.{k}" if where else str(k))
-    for k in required:
-        if k not in d:
-            raise ctx.err(f"missing key {k!r}", d, f"{where}.{k}" if where else str(k))
-
-
-def _number(v, ctx, node, field, *, positive=False, nonneg=False, lo=None, hi=None) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ctx.err(f"expected a finite number, got {v!r}", node, field)
-    v = float(v)
-    if positive and not v > 0:
-        raise ctx.err(f"must be > 0, got {v}", node, field)
-    if nonneg and v < 0:
-        raise ctx.err(f"must be >= 0, got {v}", node, field)
-    if lo is not None and v < lo or hi is not None and v > hi:
-        raise ctx.err(f"must lie in [{lo}, {hi}], got {v}", node, field)
-    return v
-
-
-def _points(v, ctx, node, field, min_n) -> np.ndarray:
-    if not isinstance(v, (list, tuple)):
-        raise ctx.err(f"expected a list of [x, y] points, got {v!r}", node, field)
-    pts = []
-    for i, p in enumerate(v):
-        if (not isinstance(p, (list, tuple)) or len(p) != 2
-                or any(isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c)
-                       for c in p)):
-            raise ctx.err(f"point {i} must be [x, y] with finite numbers, got {p!r}", node, field)
-        pts.append([float(p[0]), float(p[1])])
-    if len(pts) < min_n:
-        raise ctx.err(f"needs at least {min_n} points, got {len(pts)}", node, field)
-    return np.array(pts, dtype=np.float64)
-
-
-def _xy(v, ctx, node, field) -> np.ndarray:
-    return _points([v], ctx, node, field, 1)[0]
-
-
 def _shape(d, ctx, where, *, placed=True) -> tuple[str, Shape | dict]:
     """Parse the one shape key of an object.  ``placed=False`` (dynamic): no centre, return the parameters."""
     keys = [k for k in SHAPE_KEYS if k in d]
@@ -407,43 +315,43 @@ def _shape(d, ctx, where, *, placed=True) -> tuple[str, Shape | dict]:
     f = f"{where}.{kind}"
     if not placed:
         if kind == "circle":
-            _check_keys(v, {"radius"}, ctx, f, required=("radius",))
-            return kind, {"radius": _number(v["radius"], ctx, v, f + ".radius", positive=True)}
+            schema.check_keys(v, {"radius"}, ctx, f, required=("radius",))
+            return kind, {"radius": schema.number(v["radius"], ctx, v, f + ".radius", positive=True)}
         if kind == "rectangle":
-            _check_keys(v, {"size"}, ctx, f, required=("size",))
-            size = _xy(v["size"], ctx, v, f + ".size")
+            schema.check_keys(v, {"size"}, ctx, f, required=("size",))
+            size = schema.xy(v["size"], ctx, v, f + ".size")
             if np.any(size <= 0):
                 raise ctx.err(f"size must be positive, got {size.tolist()}", v, f + ".size")
             return kind, {"size": (float(size[0]), float(size[1]))}
         raise ctx.err(f"a dynamic object must be a circle or a rectangle, got {kind!r}", d, f)
     if kind == "polygon":
-        pts = _points(v, ctx, d, f, 3)
+        pts = schema.points(v, ctx, d, f, 3)
         area = 0.5 * abs(np.sum(pts[:, 0] * np.roll(pts[:, 1], -1) - np.roll(pts[:, 0], -1) * pts[:, 1]))
         if area <= 1e-12:
             raise ctx.err("polygon has zero area", d, f)
         return kind, Shape(polygons=(pts,))
     if kind == "rectangle":
-        _check_keys(v, {"center", "size", "yaw"}, ctx, f, required=("center", "size"))
-        c = _xy(v["center"], ctx, v, f + ".center")
-        size = _xy(v["size"], ctx, v, f + ".size")
+        schema.check_keys(v, {"center", "size", "yaw"}, ctx, f, required=("center", "size"))
+        c = schema.xy(v["center"], ctx, v, f + ".center")
+        size = schema.xy(v["size"], ctx, v, f + ".size")
         if np.any(size <= 0):
             raise ctx.err(f"size must be positive, got {size.tolist()}", v, f + ".size")
-        yaw = _number(v.get("yaw", 0.0), ctx, v, f + ".yaw")
+        yaw = schema.number(v.get("yaw", 0.0), ctx, v, f + ".yaw")
         return kind, Shape(polygons=(rectangle_polygon(c, size, yaw),))
     if kind == "circle":
-        _check_keys(v, {"center", "radius"}, ctx, f, required=("center", "radius"))
-        c = _xy(v["center"], ctx, v, f + ".center")
-        r = _number(v["radius"], ctx, v, f + ".radius", positive=True)
+        schema.check_keys(v, {"center", "radius"}, ctx, f, required=("center", "radius"))
+        c = schema.xy(v["center"], ctx, v, f + ".center")
+        r = schema.number(v["radius"], ctx, v, f + ".radius", positive=True)
         return kind, Shape(circles=np.array([[c[0], c[1], r]]))
     if kind == "polyline":
-        _check_keys(v, {"points"}, ctx, f, required=("points",))
-        pts = _points(v["points"], ctx, v, f + ".points", 2)
+        schema.check_keys(v, {"points"}, ctx, f, required=("points",))
+        pts = schema.points(v["points"], ctx, v, f + ".points", 2)
         return kind, Shape(segments=np.hstack([pts[:-1], pts[1:]]))
     # posts
-    _check_keys(v, {"points", "spacing", "radius"}, ctx, f, required=("points", "spacing", "radius"))
-    pts = _points(v["points"], ctx, v, f + ".points", 2)
-    sp = _number(v["spacing"], ctx, v, f + ".spacing", positive=True)
-    r = _number(v["radius"], ctx, v, f + ".radius", positive=True)
+    schema.check_keys(v, {"points", "spacing", "radius"}, ctx, f, required=("points", "spacing", "radius"))
+    pts = schema.points(v["points"], ctx, v, f + ".points", 2)
+    sp = schema.number(v["spacing"], ctx, v, f + ".spacing", positive=True)
+    r = schema.number(v["radius"], ctx, v, f + ".radius", positive=True)
     if 2 * r >= sp:
         raise ctx.err(f"posts of radius {r} overlap at spacing {sp}", v, f)
     return kind, Shape(circles=posts_along(pts, sp, r))
@@ -459,46 +367,62 @@ def _name(d, ctx, where, seen):
     return n
 
 
-def _dataclass_from(d, cls, ctx, where, ints=()):
-    import dataclasses
-
-    names = {f.name for f in dataclasses.fields(cls)}
-    _check_keys(d, names, ctx, where)
-    kw = {}
-    for k, v in d.items():
-        if k == LINE_KEY:
-            continue
-        if k in ints:
-            if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
-                raise ctx.err(f"must be a positive integer, got {v!r}", d, f"{where}.{k}")
-            kw[k] = v
+def _check_session_scans(sessions, route, robot, laser, doc, ctx) -> None:
+    """Refuse sessions with more than MAX_SCANS_PER_SESSION scans, or MAX_READINGS_PER_SESSION readings, before
+    anything is simulated.  The count is a lower bound (the route's length at the session's speed, turns not
+    counted, times ``laser.rate_hz``), so no valid world is refused; the simulator checks the exact count."""
+    parking = doc.get("parking") if isinstance(doc.get("parking"), dict) else None
+    for k, s in enumerate(sessions):
+        r = s.route if s.route is not None else route
+        speed = s.speed or robot.speed
+        if r is not None:
+            seconds = float(np.sum(np.hypot(*np.diff(r, axis=0).T))) / speed
+        elif parking is not None and isinstance(parking.get("session_duration", 180.0), (int, float)):
+            seconds = 0.85 * float(parking.get("session_duration", 180.0))  # the tour's length at its speed
         else:
-            kw[k] = _number(v, ctx, d, f"{where}.{k}")
-    return cls(**kw)
+            continue
+        scans = seconds * laser.rate_hz
+        where = "laser.rate_hz" if scans > MAX_SCANS_PER_SESSION else None
+        if where is None and scans * laser.beams > MAX_READINGS_PER_SESSION:
+            where = "laser.beams"
+        if where is not None:
+            raise ctx.err(f"session {s.name} would have at least {scans:,.0f} scans of {laser.beams} beams "
+                          f"({seconds:,.0f} s at {laser.rate_hz:g} Hz); dyngrid simulates at most "
+                          f"{MAX_SCANS_PER_SESSION:,} scans and {MAX_READINGS_PER_SESSION:,} readings per session "
+                          "(dyngrid.limits)", doc.get("laser") if isinstance(doc.get("laser"), dict) else doc,
+                          where)
 
 
 def world_from_dict(doc: dict, path: str | Path | None = None) -> World:
     """Build and validate a :class:`World` from a parsed YAML document (see the module docstring)."""
-    ctx = _Ctx(path)
+    ctx = schema.Context(path)
     top = {"name", "bounds", "resolution", "static", "semi_static", "dynamic", "robot", "laser", "odometry",
            "sessions", "parking"}
-    _check_keys(doc, top, ctx, "", required=("bounds", "sessions"))
+    schema.check_keys(doc, top, ctx, "", required=("bounds", "sessions"))
     name = doc.get("name", "world")
     if not isinstance(name, str):
         raise ctx.err("name must be a string", doc, "name")
     b = doc["bounds"]
     if not isinstance(b, (list, tuple)) or len(b) != 4:
         raise ctx.err(f"bounds must be [xmin, ymin, xmax, ymax], got {b!r}", doc, "bounds")
-    bounds = tuple(_number(v, ctx, doc, "bounds") for v in b)
+    bounds = tuple(schema.number(v, ctx, doc, "bounds") for v in b)
     if not (bounds[2] > bounds[0] and bounds[3] > bounds[1]):
         raise ctx.err(f"bounds need xmax > xmin and ymax > ymin, got {list(bounds)}", doc, "bounds")
-    res = _number(doc.get("resolution", 0.1), ctx, doc, "resolution", positive=True)
+    res = schema.number(doc.get("resolution", 0.1), ctx, doc, "resolution", positive=True)
+    if max(abs(v) for v in bounds) > MAX_COORDINATE_M:
+        raise ctx.err(f"bounds must lie within ±{MAX_COORDINATE_M:g} m (dyngrid.limits.MAX_COORDINATE_M), "
+                      f"got {list(bounds)}", doc, "bounds")
+    cells = math.ceil((bounds[2] - bounds[0]) / res) * math.ceil((bounds[3] - bounds[1]) / res)
+    if cells > MAX_GRID_CELLS:
+        raise ctx.err(f"bounds and resolution make {cells:,} map cells, more than {MAX_GRID_CELLS:,} "
+                      "(dyngrid.limits.MAX_GRID_CELLS); use a coarser resolution or smaller bounds", doc,
+                      "resolution")
     seen: set = set()
 
     static = []
     for i, d in enumerate(doc.get("static") or []):
         w = f"static[{i}]"
-        _check_keys(d, {"name"} | set(SHAPE_KEYS), ctx, w)
+        schema.check_keys(d, {"name"} | set(SHAPE_KEYS), ctx, w)
         n = _name(d, ctx, w, seen)
         kind, shp = _shape(d, ctx, f"{w} ({n})")
         static.append(StaticObject(n, shp, kind))
@@ -506,7 +430,7 @@ def world_from_dict(doc: dict, path: str | Path | None = None) -> World:
     semi = []
     for i, d in enumerate(doc.get("semi_static") or []):
         w = f"semi_static[{i}]"
-        _check_keys(d, {"name", "present"} | set(SHAPE_KEYS), ctx, w, required=("present",))
+        schema.check_keys(d, {"name", "present"} | set(SHAPE_KEYS), ctx, w, required=("present",))
         n = _name(d, ctx, w, seen)
         w = f"{w} ({n})"
         kind, shp = _shape(d, ctx, w)
@@ -518,7 +442,7 @@ def world_from_dict(doc: dict, path: str | Path | None = None) -> World:
             fj = f"{w}.present[{j}]"
             if not isinstance(p, (list, tuple)) or len(p) != 2:
                 raise ctx.err(f"an interval is [t0, t1], got {p!r}", d, fj)
-            t0, t1 = parse_time(p[0], ctx, d, fj), parse_time(p[1], ctx, d, fj)
+            t0, t1 = schema.parse_time(p[0], ctx, d, fj), schema.parse_time(p[1], ctx, d, fj)
             if not t1 > t0:
                 raise ctx.err(f"schedule ends before it starts ({p[0]!r} to {p[1]!r})", d, fj)
             iv.append((t0, t1))
@@ -527,7 +451,7 @@ def world_from_dict(doc: dict, path: str | Path | None = None) -> World:
     dyn = []
     for i, d in enumerate(doc.get("dynamic") or []):
         w = f"dynamic[{i}]"
-        _check_keys(d, {"name", "path", "circle", "rectangle"}, ctx, w, required=("path",))
+        schema.check_keys(d, {"name", "path", "circle", "rectangle"}, ctx, w, required=("path",))
         n = _name(d, ctx, w, seen)
         w = f"{w} ({n})"
         kind, par = _shape(d, ctx, w, placed=False)
@@ -539,7 +463,8 @@ def world_from_dict(doc: dict, path: str | Path | None = None) -> World:
             fj = f"{w}.path[{j}]"
             if not isinstance(p, (list, tuple)) or len(p) != 3:
                 raise ctx.err(f"a path point is [t, x, y], got {p!r}", d, fj)
-            rows.append((parse_time(p[0], ctx, d, fj), _number(p[1], ctx, d, fj), _number(p[2], ctx, d, fj)))
+            rows.append((schema.parse_time(p[0], ctx, d, fj), schema.number(p[1], ctx, d, fj),
+                         schema.number(p[2], ctx, d, fj)))
         arr = np.array(rows, dtype=np.float64)
         bad = np.nonzero(np.diff(arr[:, 0]) <= 0)[0]
         if bad.size:
@@ -548,22 +473,24 @@ def world_from_dict(doc: dict, path: str | Path | None = None) -> World:
         dyn.append(DynamicObject(n, kind, par.get("radius", 0.0), par.get("size", (0.0, 0.0)), arr))
 
     rd = doc.get("robot") or {}
-    _check_keys(rd, {"route", "speed", "turn_rate"}, ctx, "robot")
-    route = _points(rd["route"], ctx, rd, "robot.route", 2) if "route" in rd else None
+    schema.check_keys(rd, {"route", "speed", "turn_rate"}, ctx, "robot")
+    route = schema.points(rd["route"], ctx, rd, "robot.route", 2) if "route" in rd else None
     robot = RobotSpec(route=route,
-                      speed=_number(rd.get("speed", 0.8), ctx, rd, "robot.speed", positive=True),
-                      turn_rate=_number(rd.get("turn_rate", 0.8), ctx, rd, "robot.turn_rate", positive=True))
-    laser = _dataclass_from(doc.get("laser") or {}, LaserSpec, ctx, "laser", ints=("beams",))
+                      speed=schema.number(rd.get("speed", 0.8), ctx, rd, "robot.speed", positive=True),
+                      turn_rate=schema.number(rd.get("turn_rate", 0.8), ctx, rd, "robot.turn_rate",
+                                              positive=True))
+    laser = schema.dataclass_from(doc.get("laser") or {}, LaserSpec, ctx, "laser", ints=("beams",))
     ld = doc.get("laser") or {}
     for k, lo, hi in (("p_dropout", 0, 1), ("p_spurious", 0, 1), ("fov_deg", 1e-6, 360.0)):
-        _number(getattr(laser, k), ctx, ld, f"laser.{k}", lo=lo, hi=hi)
+        schema.number(getattr(laser, k), ctx, ld, f"laser.{k}", lo=lo, hi=hi)
     for k in ("max_range", "rate_hz", "min_range"):
-        _number(getattr(laser, k), ctx, ld, f"laser.{k}", positive=True)
-    _number(laser.sigma, ctx, ld, "laser.sigma", nonneg=True)
-    odo = _dataclass_from(doc.get("odometry") or {}, OdometrySpec, ctx, "odometry")
+        schema.number(getattr(laser, k), ctx, ld, f"laser.{k}", positive=True)
+    schema.number(laser.sigma, ctx, ld, "laser.sigma", nonneg=True)
+    schema.integer(laser.beams, ctx, ld, "laser.beams", hi=MAX_BEAMS, limit="dyngrid.limits.MAX_BEAMS")
+    odo = schema.dataclass_from(doc.get("odometry") or {}, OdometrySpec, ctx, "odometry")
     od = doc.get("odometry") or {}
     for k in ("alpha1", "alpha2", "alpha3", "alpha4"):
-        _number(getattr(odo, k), ctx, od, f"odometry.{k}", nonneg=True)
+        schema.number(getattr(odo, k), ctx, od, f"odometry.{k}", nonneg=True)
 
     ss = doc["sessions"]
     if not isinstance(ss, (list, tuple)) or not ss:
@@ -572,17 +499,18 @@ def world_from_dict(doc: dict, path: str | Path | None = None) -> World:
     snames = set()
     for i, d in enumerate(ss):
         w = f"sessions[{i}]"
-        _check_keys(d, {"name", "start", "route", "speed"}, ctx, w, required=("start",))
+        schema.check_keys(d, {"name", "start", "route", "speed"}, ctx, w, required=("start",))
         sname = d.get("name", f"s{i + 1:02d}")
         if not isinstance(sname, str) or not re.match(r"^[A-Za-z0-9_.-]+$", sname) or sname in snames:
             raise ctx.err(f"session name must be a unique word of letters, digits, _ . -, got {sname!r}", d,
                           w + ".name")
         snames.add(sname)
-        sroute = _points(d["route"], ctx, d, w + ".route", 2) if "route" in d else None
+        sroute = schema.points(d["route"], ctx, d, w + ".route", 2) if "route" in d else None
         if sroute is None and route is None and doc.get("parking") is None:
             raise ctx.err("no route: give robot.route or a route for this session", d, w + ".route")
-        spd = _number(d["speed"], ctx, d, w + ".speed", positive=True) if "speed" in d else None
-        sessions.append(SessionSpec(sname, parse_time(d["start"], ctx, d, w + ".start"), sroute, spd))
+        spd = schema.number(d["speed"], ctx, d, w + ".speed", positive=True) if "speed" in d else None
+        sessions.append(SessionSpec(sname, schema.parse_time(d["start"], ctx, d, w + ".start"), sroute, spd))
+    _check_session_scans(sessions, route, robot, laser, doc, ctx)
     starts = [s.start for s in sessions]
     if any(b <= a for a, b in zip(starts[:-1], starts[1:])):
         raise ctx.err("session start times must increase", doc, "sessions")
@@ -607,7 +535,7 @@ def load_world(path: str | Path) -> World:
     except UnicodeDecodeError as err:
         raise InputError(f"not a UTF-8 text file ({err})", path) from None
     try:
-        doc = yaml.load(text, Loader=_line_loader())
+        doc = yaml.load(text, Loader=schema.line_loader())
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         line = mark.line + 1 if mark is not None else None
@@ -615,12 +543,3 @@ def load_world(path: str | Path) -> World:
     if not isinstance(doc, dict):
         raise InputError("a world file must be a YAML mapping", path)
     return world_from_dict(doc, path)
-
-
-def strip_lines(obj):
-    """A copy of a parsed document without the line-number keys (for dumping)."""
-    if isinstance(obj, dict):
-        return {k: strip_lines(v) for k, v in obj.items() if k != LINE_KEY}
-    if isinstance(obj, list):
-        return [strip_lines(v) for v in obj]
-    return obj
