@@ -1,5 +1,5 @@
 #!/bin/sh
-# The committed full report (issue 6): the simulated 12-session day, then every experiment at the counts
+# The committed full report: the simulated 12-session day, then every experiment at the counts
 # the committed results use (10 global runs per session, 50 tracking and rejection runs, 15 experience runs,
 # the memory table from those rows), then the report.
 # Resumable: run it again after an interruption and it continues where it stopped.
@@ -9,16 +9,14 @@
 # protocol's results instead of recomputed:
 #   OUT=experiments/results/variants/smoothed REUSE_FROM=experiments/results \
 #   RBPF="--rbpf-prior smoothed --rbpf-dynamic changed --rbpf-weight marginal" experiments/run_full.sh
-# The objects variant (experiments/results/variants/objects; global at 7 runs per session since the thirteenth
-# session, 3 before):
+# The objects variant (experiments/results/variants/objects; global at 7 runs per session):
 #   OUT=experiments/results/variants/objects REUSE_FROM=experiments/results GLOBAL_RUNS=7 RBPF="--rbpf-prior \
 #   smoothed --rbpf-dynamic changed --rbpf-weight objects --rbpf-static learned" experiments/run_full.sh
-# The place variant (experiments/results/variants/place; static cells from the empty place's map; global at
-# the default 10 runs per session since the twelfth session, 3 before):
+# The place variant (experiments/results/variants/place; static cells from the empty place's map):
 #   OUT=experiments/results/variants/place REUSE_FROM=experiments/results RBPF="--rbpf-prior \
 #   smoothed --rbpf-dynamic changed --rbpf-weight objects --rbpf-static place" experiments/run_full.sh
 # The skip variant (experiments/results/variants/skip; no-return readings out of every method's weight, so no
-# row is reused; global was run at 1 run per session, GLOBAL_RUNS=1):
+# row is reused; global at 1 run per session, GLOBAL_RUNS=1):
 #   OUT=experiments/results/variants/skip GLOBAL_RUNS=1 RBPF="--rbpf-prior smoothed --rbpf-dynamic changed \
 #   --rbpf-weight objects --rbpf-static place --max-range skip" experiments/run_full.sh
 # (OUT/cache must then be a symbolic link to experiments/results/cache.)
