@@ -26,13 +26,28 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
-    import time
     from pathlib import Path
 
+    from dyngrid.cli.options import integer, seed
     from dyngrid.errors import OptionError
+    from dyngrid.experiments.lock import results_lock
+    from dyngrid.io.outputs import Output, check_outputs
+    from dyngrid.limits import MAX_PARTICLES
 
     if args.runs < 1 or args.particles < 10:
         raise OptionError("--runs must be >= 1 and --particles >= 10")
+    integer(args.particles, "--particles", 10, MAX_PARTICLES, " (dyngrid.limits.MAX_PARTICLES)")
+    integer(args.workers, "--workers", 1)
+    seed(args.seed)
+    check_outputs([Output("--out", args.out, kind="dir")])
+    with results_lock(Path(args.out) / "results"):  # one writer per results directory
+        return _run(args)
+
+
+def _run(args) -> int:
+    import time
+    from pathlib import Path
+
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
@@ -145,7 +160,9 @@ def _map_pictures(day, test: str, out, args) -> list:
     axes[2].plot([], [], "s", color=GONE_COLOUR, label="in the prior, free now")
     axes[2].legend(loc="lower right", fontsize=7)
     png = out / "rbpf_current_map.png"
-    fig.savefig(png, dpi=110)
+    from dyngrid.io.outputs import save_figure
+
+    save_figure(fig, png, dpi=110)
     plt.close(fig)
     st = res.stats
     print(f"   RBPF-HMM: RMSE {st.get('rmse_m', float('nan')):.3f} m, {rb.local_map_stats()['local_map_cells_mean']:.0f}"

@@ -99,12 +99,38 @@ def add_parser(subparsers) -> None:
 def run(args) -> int:
     from pathlib import Path
 
+    from dyngrid.io.outputs import Output, check_outputs
+
+    check_outputs([Output("--out", args.out, kind="dir")], [("--data", args.data)])
+    if args.which == "report" and not Path(args.out).is_dir():
+        return _run(args)  # the error names the missing directory; nothing to lock
+    from dyngrid.experiments.lock import results_lock
+
+    with results_lock(args.out):  # one writer per results directory
+        return _run(args)
+
+
+def _run(args) -> int:
+    from pathlib import Path
+
     from dyngrid.errors import OptionError
     from dyngrid.experiments.plan import check_sources, plan_experiment, run_experiment
     from dyngrid.experiments.protocol import EXPERIMENTS
     from dyngrid.experiments.report import write_report
 
+    from dyngrid.cli.options import integer, real, seed
+    from dyngrid.limits import MAX_BEAMS, MAX_PARTICLES
+
     out = Path(args.out)
+    seed(args.seed)
+    integer(args.particles, "--particles", 1, MAX_PARTICLES, " (dyngrid.limits.MAX_PARTICLES)")
+    integer(args.beams, "--beams", 1, MAX_BEAMS, " (dyngrid.limits.MAX_BEAMS)")
+    integer(args.steps, "--steps", 1)
+    integer(args.global_steps, "--global-steps", 1)
+    real(args.likelihood_scale, "--likelihood-scale", 0.0, 1.0, open_lo=True)
+    real(args.rbpf_prior_clip, "--rbpf-prior-clip", 0.0)
+    if args.rbpf_prior_clip is not None and not args.rbpf_prior_clip < 0.5:
+        raise OptionError(f"--rbpf-prior-clip must be < 0.5, got {args.rbpf_prior_clip:g}")
     if args.which == "report":
         if not out.is_dir():
             raise OptionError(f"{out}: no such results directory")

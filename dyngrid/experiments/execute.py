@@ -47,6 +47,8 @@ def _parse(col: str, text: str):
         return None
     t = COLUMNS[col]
     if t is bool:
+        if text not in ("0", "1"):
+            raise ValueError(text)
         return text == "1"
     if t is int:
         return int(text)
@@ -62,25 +64,63 @@ def format_row(row: dict) -> str:
     return buf.getvalue()
 
 
-def read_rows(path) -> list[dict]:
-    """Rows of a ``runs.csv`` (typed as :data:`COLUMNS`); a header other than :data:`COLUMNS` is an error."""
+def _header_difference(header: list) -> str:
+    """What differs between a runs.csv header and :data:`COLUMNS`, in words."""
+    want = list(COLUMNS)
+    for i, (a, b) in enumerate(zip(header, want)):
+        if a != b:
+            return f"column {i + 1} is {a!r}, this dyngrid's is {b!r}"
+    if len(header) < len(want):
+        return f"it has {len(header)} columns, this dyngrid's {len(want)} (missing {want[len(header)]!r} ...)"
+    return f"it has {len(header)} columns, this dyngrid's {len(want)} (extra {header[len(want)]!r} ...)"
+
+
+def read_rows(path, *, warn=None) -> list[dict]:
+    """Rows of a ``runs.csv`` (typed as :data:`COLUMNS`).
+
+    A header other than :data:`COLUMNS`, or a row whose field does not parse (``run=x``), is an
+    :class:`InputError` naming the line and the column.  A row whose ``(session, method, mode, run)`` an
+    earlier line already has (two processes that wrote to one results directory) is left out, so no run counts
+    twice; ``warn`` (default: a line on standard error) is told its line and the line it repeats.
+    """
     path = Path(path)
     if not path.exists():
         return []
-    text = path.read_text()
+    text = path.read_text(encoding="utf-8", errors="replace")
     cut = text.rfind("\n") + 1  # what follows the last newline is an unfinished line
     if cut == 0:
         return []
     rd = csv.reader(io.StringIO(text[:cut]))
     header = next(rd)
     if header != list(COLUMNS):
-        raise InputError(f"the columns of this runs.csv differ from this dyngrid's ({len(header)} vs "
-                         f"{len(COLUMNS)}); move it away or use another --out", path, line=1)
-    rows = []
+        raise InputError(f"the columns of this runs.csv differ from this dyngrid's: {_header_difference(header)}; "
+                         "move it away or use another --out", path, line=1)
+    rows, first = [], {}
     for i, rec in enumerate(rd, start=2):
         if len(rec) != len(COLUMNS):
             raise InputError(f"row has {len(rec)} fields, expected {len(COLUMNS)}", path, line=i)
-        rows.append({c: _parse(c, v) for c, v in zip(COLUMNS, rec)})
+        row = {}
+        for c, v in zip(COLUMNS, rec):
+            try:
+                row[c] = _parse(c, v)
+            except ValueError:
+                raise InputError(f"expected {COLUMNS[c].__name__}, got {v!r}", path, line=i, field=c) from None
+        try:
+            k = row_key(row)
+        except (TypeError, ValueError):
+            raise InputError("a row needs session, method, mode and run", path, line=i, field="run") from None
+        if k in first:
+            msg = (f"{path}:{i}: run {k} repeats line {first[k]} (two writers?); line {first[k]} is kept, "
+                   "this one left out")
+            if warn is None:
+                import sys
+
+                print(f"dyngrid: warning: {msg}", file=sys.stderr)
+            else:
+                warn(msg)
+            continue
+        first[k] = i
+        rows.append(row)
     return rows
 
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -151,6 +152,8 @@ def read_day(data_dir) -> tuple[dict, tuple, str]:
             raise InputError(f"session name {name!r} is empty, repeated or contains '/'", man,
                              field=f"sessions[{i}].name")
         seen.add(name)
+        if not isinstance(s["log"], str) or not isinstance(s.get("map", ""), (str, type(None))):
+            raise InputError("log and map are file names", man, field=f"sessions[{i}]")
         log = d / s["log"]
         if not log.exists():
             raise InputError(f"the log {log} of session {name} does not exist", man, field=f"sessions[{i}].log")
@@ -161,7 +164,11 @@ def read_day(data_dir) -> tuple[dict, tuple, str]:
                 raise InputError(f"the map {gt} of session {name} does not exist", man,
                                  field=f"sessions[{i}].map")
             gt = str(gt)
-        sessions.append(DaySession(name, str(log), gt, float(s.get("start_s", 0.0))))
+        start_s = s.get("start_s", 0.0)
+        if isinstance(start_s, bool) or not isinstance(start_s, (int, float)) or not math.isfinite(start_s):
+            raise InputError(f"expected a finite number of seconds, got {start_s!r}", man,
+                             field=f"sessions[{i}].start_s")
+        sessions.append(DaySession(name, str(log), gt, float(start_s)))
     if "static_map" in doc and doc["static_map"] is not None and not (d / doc["static_map"]).exists():
         raise InputError(f"the static map {d / doc['static_map']} does not exist", man, field="static_map")
     return doc, tuple(sessions), hashlib.sha256(raw).hexdigest()
