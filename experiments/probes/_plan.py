@@ -17,7 +17,7 @@ def add_day_options(ap, session_help: str | None = None) -> None:
 
 def add_rbpf_options(ap, prior="smoothed", dynamic="changed", weight="objects", static="place") -> None:
     """``--rbpf-prior/-dynamic/-weight/-static/-prior-clip`` and ``--max-range`` as ``dyngrid experiment`` has
-    them; the defaults are the place variant's (``experiments/README.md``) unless given."""
+    them; the defaults are the place variant's (docs/experiments.md) unless given."""
     ap.add_argument("--rbpf-prior", default=prior)
     ap.add_argument("--rbpf-dynamic", default=dynamic)
     ap.add_argument("--rbpf-weight", default=weight)
