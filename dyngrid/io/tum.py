@@ -12,6 +12,10 @@ import numpy as np
 
 from dyngrid.errors import InputError
 from dyngrid.io.numbers import NUMBER as _NUMBER
+from dyngrid.limits import MAX_COORDINATE_M
+
+#: Largest timestamp [s] (the year 5138): a larger one is nanoseconds or garbage, not seconds.
+MAX_TIMESTAMP_S = 1e11
 from dyngrid.geometry import quat_from_yaw, yaw_from_quat
 
 
@@ -55,6 +59,12 @@ def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
                 raise InputError(f"not a number: {bad!r}", path, lineno, names[tok.index(bad)]) from None
             if not np.all(np.isfinite(vals)):
                 raise InputError("non-finite value", path, lineno)
+            if not abs(vals[0]) <= MAX_TIMESTAMP_S:
+                raise InputError(f"{tok[0]} is not a time in seconds (|t| <= {MAX_TIMESTAMP_S:g})", path, lineno,
+                                 "timestamp")
+            if max(abs(vals[1]), abs(vals[2]), abs(vals[3])) > MAX_COORDINATE_M:
+                raise InputError(f"a coordinate is beyond ±{MAX_COORDINATE_M:g} m (dyngrid.limits.MAX_COORDINATE_M)",
+                                 path, lineno, "x y z")
             qn = np.linalg.norm(vals[4:8])
             if not (0.9 < qn < 1.1):
                 raise InputError(f"quaternion norm {qn:.3f} is not 1", path, lineno, "qx qy qz qw")

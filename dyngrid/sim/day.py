@@ -258,6 +258,7 @@ def simulate_day(world, out_dir, seed: int = 0, progress=None) -> dict:
         Called with one line of text per finished session.
     """
     from dyngrid.io.mapserver import save_map
+    from dyngrid.io.outputs import atomic_open, write_text
     from dyngrid.sim.raster import world_map
     from dyngrid.sim.robot import HIT_SEMI_STATIC, HIT_STATIC
 
@@ -279,7 +280,8 @@ def simulate_day(world, out_dir, seed: int = 0, progress=None) -> dict:
         write_session_log(out / f"{base}.log", res, laser,
                           comment=f"dyngrid simulator {SIM_VERSION}: world {world.name}, session {base} "
                                   f"at {hhmm(s.start)}, seed {seed}")
-        np.save(out / f"{base}.labels.npy", res.labels)
+        with atomic_open(out / f"{base}.labels.npy", "wb") as fh:
+            np.save(fh, res.labels)
         lposes = oplus(res.true_pose, np.array([laser.offset, 0.0, 0.0])[None, :])
         structural = (res.labels == HIT_STATIC) | (res.labels == HIT_SEMI_STATIC)
         frac = endpoint_fraction(res.ranges, lposes, laser.angles, gmap, structural)
@@ -364,7 +366,7 @@ def simulate_day(world, out_dir, seed: int = 0, progress=None) -> dict:
         manifest["cars"] = [{"name": c["name"], "spot": c["spot"], "spot_name": park["spot_names"][c["spot"]],
                              "t0": round(c["t0"], 3), "t1": round(c["t1"], 3), "center": _r(c["center"]),
                              "yaw": round(c["yaw"], 6), "size": _r(c["size"])} for c in cars]
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
+    write_text(out / "manifest.json", json.dumps(manifest, indent=1) + "\n")  # last: a day with a manifest is whole
     return manifest
 
 
