@@ -143,10 +143,11 @@ def find_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return sorted(cycles)
 
 
-#: Circles known and open.  sim/parking.py takes world.py's private YAML checks while world.py builds the
-#: parking lots: open until both use one public schema module (issue 29).  Delete the entry when it closes;
-#: the test then fails if the circle is still (or again) there.
-KNOWN_OPEN = [["dyngrid.sim.parking", "dyngrid.sim.world", "dyngrid.sim.parking"]]
+#: Circles known and open, each to be closed by moving one import the other way; delete an entry when it
+#: closes (the test then fails if the circle is still, or again, there).  io/mapserver.py writes through
+#: io/outputs.py (atomic writes) while io/outputs.py's ``map_inputs`` reads a map's YAML with
+#: ``mapserver.read_map_yaml``: open (issue 29).
+KNOWN_OPEN = [["dyngrid.io.mapserver", "dyngrid.io.outputs", "dyngrid.io.mapserver"]]
 
 
 def test_dyngrid_has_no_import_circle():
