@@ -130,6 +130,7 @@ class _Tree:
 
 #: Base frame names found without ``--base-frame`` (REP 105's base_link and the footprint frame Nav2 uses).
 USUAL_BASE_FRAMES = ("base_link", "base_footprint")
+_SAID: set = set()  # (bag, frame) already announced: a bag read again (as its own --reference) says it once
 
 
 def _find_base(odom_child, odom_t, tf_odom, odom_frame: str, path) -> str:
@@ -145,10 +146,12 @@ def _find_base(odom_child, odom_t, tf_odom, odom_frame: str, path) -> str:
             raise InputError(f"/tf has {odom_frame} → {' and '.join(usual)}; choose the robot frame with --base-frame",
                              path, field="--base-frame")
         if usual:
-            import sys
+            if (str(path), usual[0]) not in _SAID:
+                import sys
 
-            print(f"dyngrid: info: {path}: base frame {usual[0]} (the {odom_frame} → {usual[0]} transforms of "
-                  "/tf; --base-frame chooses another)", file=sys.stderr)
+                _SAID.add((str(path), usual[0]))
+                print(f"dyngrid: info: {path}: base frame {usual[0]} (the {odom_frame} → {usual[0]} transforms of "
+                      "/tf; --base-frame chooses another)", file=sys.stderr)
             return usual[0]
     return "base_link"
 
