@@ -320,3 +320,22 @@ def test_laser_limits_as_nav2_applies_them(tmp_path):
         assert out.laser.max_range == want_max
         np.testing.assert_array_equal(out.ranges[0], want)
         assert args.beams is None and "all are used" in r.keys["max_beams"]["reason"]  # 60 > the log's 7 beams
+
+
+def test_a_file_runs_as_the_options_it_stands_for(world):
+    """The file's run and the run with the equivalent options written out are the same run (same seed: the
+    same trajectory, byte for byte)."""
+    d, _, _ = world
+    (d / "some.yaml").write_text("amcl:\n  ros__parameters:\n    alpha1: 0.05\n    alpha2: 0.02\n    alpha3: 0.1\n"
+                                 "    alpha4: 0.03\n    max_beams: 30\n    sigma_hit: 0.15\n    update_min_d: 0.05\n"
+                                 "    update_min_a: 0.05\n    resample_interval: 1\n    set_initial_pose: true\n"
+                                 "    initial_pose: {x: 2.0, y: 2.0, yaw: 0.06}\n")
+    base = ["localize", str(d / "run.log"), "--map", str(d / "map.yaml"), "--particles", "100", "--seed", "4"]
+    assert main([*base, "--params", str(d / "some.yaml"), "--out", str(d / "f.tum"), "--stats",
+                 str(d / "f.json")]) == 0
+    assert main([*base, "--alphas", "0.05,0.02,0.1,0.03", "--beams", "30", "--sigma", "0.15", "--update-min-d",
+                 "0.05", "--update-min-a", "0.05", "--resample-ratio", "1", "--init", "2,2,0.06", "--out",
+                 str(d / "o.tum"), "--stats", str(d / "o.json")]) == 0
+    assert (d / "f.tum").read_text().splitlines()[1:] == (d / "o.tum").read_text().splitlines()[1:]
+    f, o = json.loads((d / "f.json").read_text()), json.loads((d / "o.json").read_text())
+    assert f["rmse_m"] == o["rmse_m"] and f["updates"] == o["updates"]
