@@ -339,3 +339,19 @@ def test_a_file_runs_as_the_options_it_stands_for(world):
     assert (d / "f.tum").read_text().splitlines()[1:] == (d / "o.tum").read_text().splitlines()[1:]
     f, o = json.loads((d / "f.json").read_text()), json.loads((d / "o.json").read_text())
     assert f["rmse_m"] == o["rmse_m"] and f["updates"] == o["updates"]
+
+
+def test_alphas_the_file_leaves_out_keep_their_default(world):
+    d, _, _ = world
+    (d / "two.yaml").write_text("amcl:\n  ros__parameters:\n    alpha2: 0.01\n    alpha4: 0.03\n")
+    st = _localize(d, "run.log", "--init", "2,2,0.06", params="two.yaml")
+    from dyngrid.cli.main import build_parser
+    from dyngrid.cli.options import numbers
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    default = numbers(next(a for a in sub.choices["localize"]._actions if a.dest == "alphas").default, "-", 4)
+    r = st["config"]["resolved"]["--alphas"]
+    assert r["source"] == "params file" and r["from"] == ["alpha2", "alpha4"]
+    assert numbers(r["value"], "-", 4) == [default[0], 0.01, default[2], 0.03]
+    m = st["config"]["motion"]
+    assert (m["alpha1"], m["alpha2"], m["alpha3"], m["alpha4"]) == (default[0], 0.01, default[2], 0.03)

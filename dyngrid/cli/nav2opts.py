@@ -116,7 +116,13 @@ class Resolution:
         # motion model
         alphas = [k for k in ("alpha1", "alpha2", "alpha3", "alpha4") if k in p.values]
         if alphas:
-            base = numbers(self.actions["alphas"].default, "--alphas", 4) if "alphas" in self.actions else [0.2] * 4
+            default = getattr(self.actions.get("alphas"), "default", None)
+            if isinstance(default, str):
+                base = numbers(default, "--alphas", 4)
+            else:  # keys the file leaves out: the motion model's own defaults
+                from dyngrid.motion.odometry import OdometryMotionConfig
+
+                base = [float(a) for a in OdometryMotionConfig().alphas]
             vals = [v(f"alpha{i + 1}", base[i]) for i in range(4)]
             self._set(args, "alphas", ",".join(repr(float(a)) for a in vals), alphas)
         self._not_applied(["alpha5"], "the strafe noise of Nav2's OmniMotionModel; dyngrid's odometry model is "
