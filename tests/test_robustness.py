@@ -331,7 +331,9 @@ for argv in json.loads(sys.argv[1]):
         except BaseException as e:  # a MemoryError here is the failure this test is for
             rc = repr(e)
     out.append([rc, err.getvalue()])
-print(json.dumps({"results": out, "maxrss_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}))
+# VmHWM: this process image's peak RSS (getrusage's ru_maxrss keeps the forking pytest's peak across exec)
+hwm = next(int(ln.split()[1]) for ln in open("/proc/self/status") if ln.startswith("VmHWM:"))
+print(json.dumps({"results": out, "maxrss_kb": hwm}))
 """
 
 

@@ -49,7 +49,8 @@ def run(args) -> int:
     from dyngrid.pf import bench
 
     from dyngrid.cli.options import integer, seed
-    from dyngrid.io.outputs import JSON, Output, check_outputs, map_inputs, write_json
+    from dyngrid.io.mapserver import map_inputs
+    from dyngrid.io.outputs import JSON, Output, check_outputs, write_json
     from dyngrid.limits import MAX_BEAMS, MAX_PARTICLES
 
     integer(args.particles, "--particles", 1, MAX_PARTICLES, " (dyngrid.limits.MAX_PARTICLES)")

@@ -101,7 +101,8 @@ def run(args) -> int:
                        prior_time=args.prior_time, unobserved_occupancy=args.unobserved,
                        learn_observation=args.learn_observation)
     from dyngrid.cli.options import real
-    from dyngrid.io.outputs import NPZ, PNG, Output, check_outputs, map_inputs
+    from dyngrid.io.mapserver import map_inputs
+    from dyngrid.io.outputs import NPZ, PNG, Output, check_outputs
 
     real(args.max_range, "--max-range", 0.0, open_lo=True)
     real(args.miss_range, "--miss-range", 0.0)

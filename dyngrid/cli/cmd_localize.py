@@ -137,7 +137,8 @@ def run(args) -> int:
     from dyngrid.pf.runner import load_reference, run_localizer
 
     from dyngrid.cli.options import integer, real, seed
-    from dyngrid.io.outputs import JSON, PNG, TUM, Output, check_outputs, map_inputs, map_outputs, write_json
+    from dyngrid.io.mapserver import map_inputs
+    from dyngrid.io.outputs import JSON, PNG, TUM, Output, check_outputs, map_outputs, write_json
     from dyngrid.limits import MAX_BEAMS, MAX_PARTICLES
 
     factory = get_method(args.method)  # unknown names fail before any file is read

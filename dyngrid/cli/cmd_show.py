@@ -22,7 +22,8 @@ def run(args) -> int:
     from pathlib import Path
 
     from dyngrid.errors import OptionError
-    from dyngrid.io.outputs import PNG, Output, check_outputs, map_inputs
+    from dyngrid.io.mapserver import map_inputs
+    from dyngrid.io.outputs import PNG, Output, check_outputs
 
     ins = []
     for a in args.inputs:

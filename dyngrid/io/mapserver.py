@@ -110,6 +110,20 @@ def read_map_yaml(yaml_path: str | Path) -> dict:
                 free_thresh=free, negate=bool(negate), mode=mode)
 
 
+def map_inputs(option: str, yaml_path) -> list:
+    """``(name, path)`` of a map's YAML and, when the YAML names one, its image: the files a command reads for
+    ``option`` (for :func:`dyngrid.io.outputs.check_outputs`); an unreadable YAML adds only itself (the reader
+    reports it, with its line)."""
+    if yaml_path is None:
+        return []
+    out = [(option, yaml_path)]
+    try:
+        out.append((f"{option} (its image)", read_map_yaml(yaml_path)["image"]))
+    except (InputError, OSError):
+        pass
+    return out
+
+
 def load_map(yaml_path: str | Path) -> GridMap:
     """Load a ROS map_server map (YAML + PGM/PNG) as a :class:`GridMap` (see module docstring)."""
     from PIL import Image, UnidentifiedImageError

@@ -264,17 +264,3 @@ def map_outputs(option: str, yaml_path) -> list:
         return []
     p = Path(yaml_path)
     return [Output(option, p, MAP_YAML), Output(f"{option} (its image)", p.with_name(p.stem + ".pgm"))]
-
-
-def map_inputs(option: str, yaml_path) -> list:
-    """``(name, path)`` of a map_server map's YAML and, when the YAML names one, its image."""
-    if yaml_path is None:
-        return []
-    out = [(option, yaml_path)]
-    try:
-        from dyngrid.io.mapserver import read_map_yaml
-
-        out.append((f"{option} (its image)", read_map_yaml(yaml_path)["image"]))
-    except Exception:  # noqa: BLE001 - a broken YAML is reported by the reader, with its line
-        pass
-    return out
