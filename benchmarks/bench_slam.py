@@ -28,7 +28,7 @@ REFERENCE = {("graph", "intel"): 0.031, ("rbpf", "intel"): 0.070,
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", default=None, help="shared data directory (default /work/shared/data)")
+    ap.add_argument("--data", default=None, help="data directory (default $DYNGRID_DATA or ../shared/data)")
     ap.add_argument("--methods", default="graph,rbpf")
     ap.add_argument("--datasets", default="intel,fr079")
     ap.add_argument("--particles", type=int, default=30)
@@ -42,14 +42,11 @@ def main(argv=None) -> int:
     from dyngrid.io.tum import write_tum
     from dyngrid.metrics.relations import relation_error
 
-    data = Path(args.data) if args.data else None
-    if data is None:
-        for d in (Path("/work/shared/data"), Path(__file__).resolve().parents[2] / "shared" / "data"):
-            if d.is_dir():
-                data = d
-                break
+    from dyngrid.pf.bench import find_data_dir
+
+    data = Path(args.data) if args.data else find_data_dir()
     if data is None or not data.is_dir():
-        raise SystemExit("shared data directory not found (--data DIR)")
+        raise SystemExit("data directory not found (--data DIR or $DYNGRID_DATA)")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     records = json.loads(out.read_text()) if out.exists() else []

@@ -8,7 +8,7 @@ there is not repeated (the table can be built in several parts).
 
 Usage::
 
-    python benchmarks/intel_global.py [--data ../shared/data/intel-lab] [--seeds 1-10]
+    python benchmarks/intel_global.py [--data DIR/intel-lab] [--seeds 1-10]
                                       [--variants plain,recovery] [--work /tmp/dyngrid-intel-global]
                                       [--json benchmarks/results/intel_global.json]
 """
@@ -37,7 +37,8 @@ def seeds_of(text: str) -> list[int]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--data", default=str(HERE.parent.parent / "shared" / "data" / "intel-lab"))
+    ap.add_argument("--data", default=None, help="the intel-lab directory (default: $DYNGRID_DATA/intel-lab or "
+                                               "../shared/data/intel-lab)")
     ap.add_argument("--seeds", default="1-10")
     ap.add_argument("--variants", default="plain,recovery")
     ap.add_argument("--work", default="/tmp/dyngrid-intel-global")
@@ -46,6 +47,13 @@ def main(argv=None) -> int:
 
     from dyngrid.cli.main import main as cli
 
+    if args.data is None:
+        from dyngrid.pf.bench import find_data_dir
+
+        root = find_data_dir()
+        if root is None:
+            raise SystemExit("intel-lab data not found (--data DIR or $DYNGRID_DATA)")
+        args.data = str(root / "intel-lab")
     data, work = Path(args.data), Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
     m = work / "intel.yaml"
