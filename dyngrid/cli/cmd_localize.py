@@ -139,7 +139,7 @@ def run(args) -> int:
     from dyngrid.cli.options import integer, real, seed
     from dyngrid.io.mapserver import map_inputs
     from dyngrid.io.outputs import JSON, PNG, TUM, Output, check_outputs, map_outputs, write_json
-    from dyngrid.limits import MAX_BEAMS, MAX_PARTICLES
+    from dyngrid.limits import MAX_BEAMS, MAX_COORDINATE_M, MAX_PARTICLES
 
     factory = get_method(args.method)  # unknown names fail before any file is read
     from dyngrid.cli.nav2opts import resolve
@@ -152,8 +152,8 @@ def run(args) -> int:
     for name in ("update_min_d", "update_min_a"):
         real(getattr(args, name), "--" + name.replace("_", "-"), 0.0)
     real(args.resample_ratio, "--resample-ratio", 0.0, 1.0)
-    for name in ("sigma", "crossover", "max_range"):
-        real(getattr(args, name), "--" + name.replace("_", "-"), 0.0, open_lo=True)
+    for name in ("sigma", "crossover", "max_range"):  # lengths [m]: positive, at most MAX_COORDINATE_M
+        real(getattr(args, name), "--" + name.replace("_", "-"), 0.0, MAX_COORDINATE_M, open_lo=True)
     real(args.likelihood_scale, "--likelihood-scale", 0.0, 1.0, open_lo=True)
     real(args.prior_clip, "--prior-clip", 0.0)
     real(args.reject_prob, "--reject-prob", 0.0, 1.0)

@@ -42,10 +42,12 @@ def run(args) -> int:
     from dyngrid.io.outputs import PNG, Output, check_outputs, map_outputs
     from dyngrid.mapping.occupancy import MappingOptions, build_occupancy_map
 
-    real(args.resolution, "--resolution", 0.0, open_lo=True)
-    real(args.max_range, "--max-range", 0.0, open_lo=True)
-    real(args.miss_range, "--miss-range", 0.0)
-    real(args.margin, "--margin", 0.0)
+    from dyngrid.limits import MAX_COORDINATE_M
+
+    real(args.resolution, "--resolution", 0.0, MAX_COORDINATE_M, open_lo=True)  # lengths [m]
+    real(args.max_range, "--max-range", 0.0, MAX_COORDINATE_M, open_lo=True)
+    real(args.miss_range, "--miss-range", 0.0, MAX_COORDINATE_M)
+    real(args.margin, "--margin", 0.0, MAX_COORDINATE_M)
     check_outputs([*map_outputs("--out", args.out), Output("--png", args.png, PNG)], [("LOG", args.log)])
     t0 = time.perf_counter()
     log = read_log(args.log, lenient=args.lenient, topics=bag_topics(args))

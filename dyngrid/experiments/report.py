@@ -34,6 +34,7 @@ import numpy as np
 
 from dyngrid.experiments import paper
 from dyngrid.experiments.execute import read_rows
+from dyngrid.io.outputs import atomic_open, save_figure, write_text
 
 LABEL = {"mcl-gt": "MCL-GT", "mcl-s": "MCL-S", "mcl-tm": "MCL-TM", "rbpf-hmm": "RBPF-HMM",
          "static-rejection": "Static + Rejection", "static-robust": "Static + Robust", "experience": "Experience",
@@ -191,7 +192,7 @@ def _md_table(header, rows) -> str:
 
 
 def _write_csv(path, header, rows) -> None:
-    with open(path, "w", newline="") as fh:
+    with atomic_open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(header)
         for r in rows:
@@ -219,7 +220,7 @@ def _bars(path, summary, sessions, methods, key, ylabel, title) -> None:
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=8, ncol=min(len(methods), 4))
     fig.tight_layout()
-    fig.savefig(path)
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -284,7 +285,7 @@ def _table(results, rows, methods, key, title, stem, fig, fig_title, paper_table
         md += _margins(results, rows, stem, mode, [m for m in ("mcl-s", "mcl-tm") if m in present], paper_table)
     runs = sorted({st["runs"] for (s, m), st in summ.items() if s != "Average"})
     md += f"\nRuns per session and method: {', '.join(map(str, runs))}.\n"
-    base.with_suffix(".md").write_text(md)
+    write_text(base.with_suffix(".md"), md)
     _bars(results / fig, summ, order, present, key, f"{key} rate [%]", fig_title)
     md += f"\n![{fig_title}]({fig})\n"
     return md
@@ -374,10 +375,10 @@ def _fig13(results, rows, tracking_rows):
                 csv_rows.append([thr, m, int(k), float(v), n, rb_fail])
     axes[-1].set_xlabel("N (localizers that must succeed)")
     fig.tight_layout()
-    fig.savefig(results / "fig13.png")
+    save_figure(fig, results / "fig13.png")
     plt.close(fig)
     _write_csv(results / "fig13.csv", ["thresholds", "method", "N", "failure", "runs", "rbpf_hmm_failure"], csv_rows)
-    (results / "fig13.md").write_text(md)
+    write_text(results / "fig13.md", md)
     return md + "\n![Fig. 13](fig13.png)\n"
 
 
@@ -404,7 +405,7 @@ def _memory(results, rows, shape):
           + f"\nFull-grid RBPF: particles × {shape[0] if shape else '?'} × {shape[1] if shape else '?'} cells × "
             "8 bytes (one float64 belief per cell and particle; the paper's map is 369 × 456 cells). "
             "Paper: about 250 cells per local map, mixing time k = 10.\n")
-    (results / "memory.md").write_text(md)
+    write_text(results / "memory.md", md)
     return md
 
 
@@ -438,7 +439,7 @@ def write_report(results) -> Path:
         text = slam_md.read_text().replace("# SLAM over the whole day", "## SLAM over the whole day", 1)
         parts.append(text + "\n![Fig. 6](slam/fig6.png)\n")
     out = results / "report.md"
-    out.write_text("\n".join(parts))
+    write_text(out, "\n".join(parts))
     return out
 
 

@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from dyngrid.errors import InputError, OptionError
+from dyngrid.io.outputs import save_figure, write_text
 
 METHODS = ("graph", "rbpf")
 
@@ -214,7 +215,7 @@ def run_slam_comparison(data_dir, out, *, methods=METHODS, particles: int = 30, 
                 (res_dir / f"{m}{ext}").unlink(missing_ok=True)
     if not (same_day and joined.exists()):  # the joined log is rebuilt identically when only it is missing
         concat_logs([s.log for s in day], joined, align="truepos")
-        stamp.write_text(json.dumps({"manifest_sha256": sha, "data": str(data.resolve())}) + "\n")
+        write_text(stamp, json.dumps({"manifest_sha256": sha, "data": str(data.resolve())}) + "\n")
     log = read_scanlog(joined)
     if log.true_pose is None:
         raise InputError("the sessions have no TRUEPOS lines: the comparison needs the ground truth", joined)
@@ -240,7 +241,7 @@ def run_slam_comparison(data_dir, out, *, methods=METHODS, particles: int = 30, 
                     "stats": {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in stats.items()},
                     "particles": particles if m == "rbpf" else None, "seed": seed if m == "rbpf" else None}
             write_tum(tum, log.timestamps, poses, header=f"dyngrid slam --method {m} (Sec. 6.1 comparison)")
-            meta.write_text(json.dumps(info, indent=1) + "\n")
+            write_text(meta, json.dumps(info, indent=1) + "\n")
             say(f"{m}: {wall:.0f} s; ATE rmse {a.rmse:.3f} m; relations {rel.trans_mean:.3f} ± {rel.trans_std:.3f} m")
         traj[m] = np.asarray(poses, dtype=float)
         summary["methods"][m] = info
@@ -271,7 +272,7 @@ def run_slam_comparison(data_dir, out, *, methods=METHODS, particles: int = 30, 
         summary["maps"].append(maps)
         if figure is None:
             figure = (panels, gm_day, alignment)
-    (res_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    write_text(res_dir / "summary.json", json.dumps(summary, indent=1) + "\n")
     _figure(res_dir / "fig6.png", log, traj, figure[1], figure[0], figure[2])
     _markdown(res_dir / "slam.md", summary)
     say(f"-> {res_dir / 'slam.md'}, {res_dir / 'fig6.png'}")
@@ -404,7 +405,7 @@ def _figure(path, log, traj, gm_day, panels, alignment) -> None:
             a.set_xlim(box[0], box[1])
             a.set_ylim(box[2], box[3])
     fig.tight_layout()
-    fig.savefig(path)
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -441,4 +442,4 @@ def _markdown(path, summary) -> None:
         for r in mp["rows"]:
             lines.append(f"| {mp['from']} | {r['session']} | {r.get('spots_observed', 0)} ({r.get('spots_occupied', 0)}) | "
                          f"{trio(r, 'correct')} | {trio(r, 'missed_cars')} | {trio(r, 'ghost_cars')} |")
-    Path(path).write_text("\n".join(lines) + "\n")
+    write_text(Path(path), "\n".join(lines) + "\n")

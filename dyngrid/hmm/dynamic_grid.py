@@ -27,6 +27,7 @@ Row 0 is the bottom row (smallest y), as :class:`~dyngrid.grid.GridMap`.
 from __future__ import annotations
 
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -278,7 +279,7 @@ def load_dynamic(path: str | Path) -> DynamicGrid:
         def get(key):
             try:
                 return npz[key]
-            except (zipfile.BadZipFile, EOFError, ValueError, OSError, KeyError) as err:
+            except (zipfile.BadZipFile, EOFError, ValueError, OSError, KeyError, zlib.error) as err:
                 raise InputError(f"cannot read this array (truncated or corrupt file?): {err}", path,
                                  field=key) from None
 

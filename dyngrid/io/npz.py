@@ -70,8 +70,9 @@ def npz_headers(path, max_bytes: int = MAX_ARRAY_BYTES) -> dict:
                         shape, fortran, dtype = npf.read_array_header_2_0(fh)
                     else:
                         raise ValueError(f".npy format version {version} is not supported")
-            except (zipfile.BadZipFile, OSError, EOFError, ValueError, SyntaxError, NotImplementedError,
-                    RuntimeError) as err:
+            except MemoryError:
+                raise
+            except Exception as err:  # noqa: BLE001 - numpy's header parser raises SyntaxError, TokenError, ...
                 raise InputError(f"not a readable .npy array (truncated or corrupt?): {err}", path,
                                  field=name) from None
             if dtype.hasobject:

@@ -78,6 +78,8 @@ class MappingOptions:
             raise OptionError(f"max_range must be positive, got {self.max_range!r}")
         if not self.miss_range >= 0:
             raise OptionError(f"miss_range must be >= 0, got {self.miss_range!r}")
+        if not (self.margin >= 0 and np.isfinite(self.margin)):
+            raise OptionError(f"margin must be a finite number >= 0 [m], got {self.margin!r}")
         if self.batch < 1:
             raise OptionError("batch must be >= 1")
 
@@ -127,13 +129,18 @@ def auto_geometry(laser_poses, angles, ranges, resolution, max_range, miss_range
     xmax = max(ex.max(), p[:, 0].max()) + margin
     ymin = min(ey.min(), p[:, 1].min()) - margin
     ymax = max(ey.max(), p[:, 1].max()) + margin
-    ox = np.floor(xmin / resolution) * resolution
-    oy = np.floor(ymin / resolution) * resolution
-    w = int(np.ceil((xmax - ox) / resolution))
-    h = int(np.ceil((ymax - oy) / resolution))
-    if w * h > 200_000_000:
-        raise OptionError(f"the map would have {w} × {h} cells; use a coarser resolution or a smaller "
-                          "max/miss range")
+    from dyngrid.limits import MAX_GRID_CELLS
+
+    with np.errstate(over="ignore", invalid="ignore"):
+        ox = np.floor(xmin / resolution) * resolution
+        oy = np.floor(ymin / resolution) * resolution
+        wf = np.ceil((xmax - ox) / resolution)
+        hf = np.ceil((ymax - oy) / resolution)
+    if not (np.isfinite(wf) and np.isfinite(hf) and wf * hf <= MAX_GRID_CELLS):
+        raise OptionError(f"the map would have {wf:g} × {hf:g} cells, more than {MAX_GRID_CELLS:,} "
+                          "(dyngrid.limits.MAX_GRID_CELLS); use a coarser resolution, a smaller margin or a "
+                          "smaller max/miss range")
+    w, h = int(wf), int(hf)
     return GridGeometry(w, h, float(resolution), float(ox), float(oy))
 
 
