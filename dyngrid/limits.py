@@ -24,5 +24,7 @@ MAX_READINGS_PER_SESSION = 20_000_000
 MAX_PARTICLES = 1_000_000
 #: Bytes one array of a ``.npz`` file may inflate to.
 MAX_ARRAY_BYTES = 8 * MAX_GRID_CELLS
-#: Largest coordinate [m] of a map origin or a world point: |x|, |y| <= this.
+#: Largest coordinate [m] of a map origin, a world point or a trajectory pose: |x|, |y| <= this.
 MAX_COORDINATE_M = 1.0e6
+#: Largest timestamp [s] of a trajectory or relation (the year 5138): a larger one is nanoseconds or garbage.
+MAX_TIMESTAMP_S = 1.0e11

@@ -14,6 +14,7 @@ import numpy as np
 
 from dyngrid.errors import InputError
 from dyngrid.io.numbers import NUMBER as _NUMBER
+from dyngrid.limits import MAX_COORDINATE_M, MAX_TIMESTAMP_S
 
 _FIELDS = ("t1", "t2", "x", "y", "z", "roll", "pitch", "yaw")
 
@@ -100,11 +101,18 @@ def read_relations(path) -> Relations:
                 if not np.isfinite(v):
                     raise InputError(f"not a finite number: {tok!r}", path, lineno, name)
                 vals.append(v)
-            for name, tok in (("t1", parts[0]), ("t2", parts[1])):
+            for name, tok, v in (("t1", parts[0], vals[0]), ("t2", parts[1], vals[1])):
                 try:
                     stamp_to_us(tok)
                 except ValueError:
                     raise InputError(f"not a decimal timestamp: {tok!r}", path, lineno, name) from None
+                if not abs(v) <= MAX_TIMESTAMP_S:
+                    raise InputError(f"{tok} is not a time in seconds (|t| <= {MAX_TIMESTAMP_S:g})", path, lineno,
+                                     name)
+            for name, v in (("x", vals[2]), ("y", vals[3]), ("z", vals[4])):
+                if abs(v) > MAX_COORDINATE_M:
+                    raise InputError(f"beyond ±{MAX_COORDINATE_M:g} m (dyngrid.limits.MAX_COORDINATE_M)", path,
+                                     lineno, name)
             t1.append(parts[0])
             t2.append(parts[1])
             rows.append((vals[2], vals[3], vals[7]))

@@ -12,10 +12,7 @@ import numpy as np
 
 from dyngrid.errors import InputError
 from dyngrid.io.numbers import NUMBER as _NUMBER
-from dyngrid.limits import MAX_COORDINATE_M
-
-#: Largest timestamp [s] (the year 5138): a larger one is nanoseconds or garbage, not seconds.
-MAX_TIMESTAMP_S = 1e11
+from dyngrid.limits import MAX_COORDINATE_M, MAX_TIMESTAMP_S
 from dyngrid.geometry import quat_from_yaw, yaw_from_quat
 
 
