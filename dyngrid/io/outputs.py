@@ -96,7 +96,7 @@ def check_outputs(outputs, inputs=()) -> None:
         ``None`` paths are ignored (an option not given).
     inputs : iterable of (str, path)
         ``(option or argument name, path)`` of every file or directory the command reads; ``None`` paths are
-        ignored.  A directory input (a ROS 2 bag, a day directory) also protects the files inside it.
+        ignored.  A ROS 2 bag directory among them also protects the files inside it.
 
     Raises
     ------
