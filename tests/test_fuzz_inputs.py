@@ -162,6 +162,8 @@ def _carmen(text):
                 assert np.isfinite(log.ranges).all() and log.laser.max_range > 0
                 assert np.isfinite(log.laser.max_range) and log.num_beams >= 1
         _cli(["map", d / "f.log", "--out", d / "m.yaml", "--resolution", "0.1"], [d / "f.log"])
+        _cli(["learn", d / "f.log", "--map", d / "room.yaml", "--out", d / "g.npz"],
+             [d / "f.log", d / "room.yaml", d / "room.pgm"])
 
 
 def _map_yaml(text):
