@@ -377,3 +377,75 @@ def test_npz_header_checked_before_inflating(tmp_path):
     assert p.stat().st_size < MAX_ARRAY_BYTES // 100  # small on disk
     with pytest.raises(InputError, match="entry_rate: (member inflates|array of shape)"):
         load_dynamic(p)
+
+
+def _per_pixel(img_path, meta):
+    """map_server's rule pixel by pixel in float64 (the oracle of the lookup-table reader)."""
+    from PIL import Image
+
+    with Image.open(img_path) as im:
+        has_alpha = "A" in im.getbands()
+        rgba = np.asarray(im.convert("RGBA") if has_alpha else im.convert("RGB"), dtype=np.float64)
+    arr = rgba[..., :3].mean(axis=-1)
+    alpha = rgba[..., 3] if has_alpha else None
+    if meta["mode"] == "raw":
+        prob = np.where(arr <= 100, arr / 100.0, np.nan)
+    else:
+        occ = arr / 255.0 if meta["negate"] else (255.0 - arr) / 255.0
+        ot, ft = meta["occupied_thresh"], meta["free_thresh"]
+        prob = np.full(arr.shape, np.nan)
+        mid = (occ >= ft) & (occ <= ot)
+        if meta["mode"] == "scale":
+            prob[mid] = np.floor(99.0 * (occ[mid] - ft) / (ot - ft)) / 100.0
+        prob[occ > ot] = 1.0
+        prob[occ < ft] = 0.0
+        if meta["mode"] == "scale" and alpha is not None:
+            prob[alpha == 0] = np.nan
+    return np.flipud(prob).astype(np.float32)
+
+
+@pytest.mark.parametrize("pil_mode", ["L", "LA", "RGB", "RGBA", "P"])
+@pytest.mark.parametrize("map_mode, negate", [("trinary", 0), ("trinary", 1), ("scale", 0), ("raw", 0)])
+def test_map_pixels_lookup_matches_per_pixel_rule(tmp_path, pil_mode, map_mode, negate):
+    """load_map looks each pixel value up in a table (a few bytes per pixel); it must give exactly what the
+    rule gives pixel by pixel, for every value and alpha, in every image mode."""
+    from PIL import Image
+
+    from dyngrid.io.mapserver import load_map, read_map_yaml
+
+    rng = np.random.default_rng(7)
+    data = rng.integers(0, 256, size=(37, 23, 4), dtype=np.uint8)
+    data[0, :16, :3] = np.arange(0, 256, 17, dtype=np.uint8)[:16, None]  # thresholds' neighbourhoods
+    data[..., 3] = np.where(rng.random((37, 23)) < 0.3, 0, data[..., 3])
+    base = Image.fromarray(data, "RGBA")
+    im = base.convert(pil_mode) if pil_mode != "P" else base.convert("RGB").quantize(64)
+    im.save(tmp_path / "m.png")
+    (tmp_path / "m.yaml").write_text(f"image: m.png\nresolution: 0.1\norigin: [0, 0, 0]\nmode: {map_mode}\n"
+                                     f"negate: {negate}\noccupied_thresh: 0.65\nfree_thresh: 0.2\n")
+    got = load_map(tmp_path / "m.yaml").prob
+    want = _per_pixel(tmp_path / "m.png", read_map_yaml(tmp_path / "m.yaml"))
+    np.testing.assert_array_equal(got, want)
+
+
+def test_largest_map_image_loads_in_bounded_memory(tmp_path):
+    """A map image of MAX_IMAGE_PIXELS (35 KB as a PNG) loads in a process with a peak RSS under 1 GB (it took
+    1.4 GB when every pixel went through float64 RGB arrays)."""
+    from PIL import Image
+
+    from dyngrid.limits import MAX_IMAGE_PIXELS
+
+    n = int(MAX_IMAGE_PIXELS ** 0.5)
+    a = np.full((n, n), 254, np.uint8)
+    a[0, :] = a[-1, :] = a[:, 0] = a[:, -1] = 0
+    Image.fromarray(a).save(tmp_path / "big.png")
+    (tmp_path / "big.yaml").write_text("image: big.png\nresolution: 0.05\norigin: [0, 0, 0]\n")
+    code = textwrap.dedent(f"""
+        from dyngrid.io.mapserver import load_map
+        g = load_map({str(tmp_path / 'big.yaml')!r})
+        hwm = next(int(ln.split()[1]) for ln in open("/proc/self/status") if ln.startswith("VmHWM:"))
+        print(g.prob.shape[0], g.prob.shape[1], int((g.prob == 1).sum()), hwm)
+        """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
+    h, w, occupied, hwm_kb = map(int, out.stdout.split())
+    assert (h, w) == (n, n) and occupied == 4 * n - 4
+    assert hwm_kb < 1024 * 1024, hwm_kb

@@ -146,44 +146,56 @@ def load_map(yaml_path: str | Path) -> GridMap:
                                  f"({MAX_IMAGE_PIXELS:,}, dyngrid.limits.MAX_IMAGE_PIXELS)", yaml_path,
                                  field="image")
             im.load()
-            bands = im.getbands()
-            has_alpha = "A" in bands
+            has_alpha = "A" in im.getbands()
+            alpha = None
             if im.mode in ("I;16", "I;16B", "I;16L", "I"):
                 arr = np.asarray(im, dtype=np.float64)
                 arr = np.round(arr * 255.0 / max(float(arr.max()), 1.0))  # map_server reads 8-bit depth
-                alpha = None
+                prob = _probabilities(arr, meta) if arr.size else arr
             else:
-                rgba = np.asarray(im.convert("RGBA") if has_alpha else im.convert("RGB"), dtype=np.float64)
-                arr = rgba[..., :3].mean(axis=-1)
-                alpha = rgba[..., 3] if has_alpha else None
+                # 8-bit: the per-pixel rule applied once per possible value (the mean of the colour channels,
+                # as map_server) and looked up, so memory stays a few bytes per pixel
+                if im.mode in ("L", "LA"):
+                    band = np.asarray(im)
+                    idx, vals = (band, np.arange(256.0)) if im.mode == "L" else (band[..., 0], np.arange(256.0))
+                    alpha = band[..., 1] if im.mode == "LA" else None
+                else:
+                    rgb = np.asarray(im.convert("RGBA") if has_alpha else im.convert("RGB"))
+                    idx = rgb[..., 0].astype(np.uint16) + rgb[..., 1] + rgb[..., 2]
+                    vals = np.arange(766.0) / 3.0
+                    alpha = rgb[..., 3] if has_alpha else None
+                prob = _probabilities(vals, meta).astype(np.float32)[idx]
     except InputError:
         raise
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError, Image.DecompressionBombError) as err:
         raise InputError(f"cannot read image {str(img_path)!r} ({err})", yaml_path, field="image") from None
-    if arr.ndim != 2 or arr.size == 0:
+    if prob.ndim != 2 or prob.size == 0:
         raise InputError(f"image {str(img_path)!r} is empty", yaml_path, field="image")
-
-    mode = meta["mode"]
-    if mode == "raw":
-        prob = np.where(arr <= 100, arr / 100.0, np.nan)
-    else:
-        occ = arr / 255.0 if meta["negate"] else (255.0 - arr) / 255.0
-        ot, ft = meta["occupied_thresh"], meta["free_thresh"]
-        prob = np.full(arr.shape, np.nan)
-        if mode == "trinary":
-            prob[occ > ot] = 1.0
-            prob[occ < ft] = 0.0
-        else:  # scale
-            mid = (occ >= ft) & (occ <= ot)
-            prob[mid] = np.floor(99.0 * (occ[mid] - ft) / max(ot - ft, 1e-12)) / 100.0  # integer percent
-            prob[occ > ot] = 1.0
-            prob[occ < ft] = 0.0
-            if alpha is not None:
-                prob[alpha == 0] = np.nan
-    prob = np.flipud(prob)  # image row 0 is the top of the map
-    return GridMap(prob.astype(np.float32), meta["resolution"], meta["origin"],
+    if meta["mode"] == "scale" and alpha is not None:
+        prob[alpha == 0] = np.nan  # a fully transparent pixel is unknown
+    prob = np.ascontiguousarray(np.flipud(prob), dtype=np.float32)  # image row 0 is the top of the map
+    return GridMap(prob, meta["resolution"], meta["origin"],
                    occupied_thresh=meta["occupied_thresh"], free_thresh=meta["free_thresh"],
                    source=str(yaml_path))
+
+
+def _probabilities(arr: np.ndarray, meta: dict) -> np.ndarray:
+    """map_server's occupancy (module docstring) of the pixel values ``arr`` (float64, 0-255), NaN unknown."""
+    mode = meta["mode"]
+    if mode == "raw":
+        return np.where(arr <= 100, arr / 100.0, np.nan)
+    occ = arr / 255.0 if meta["negate"] else (255.0 - arr) / 255.0
+    ot, ft = meta["occupied_thresh"], meta["free_thresh"]
+    prob = np.full(arr.shape, np.nan)
+    if mode == "trinary":
+        prob[occ > ot] = 1.0
+        prob[occ < ft] = 0.0
+    else:  # scale
+        mid = (occ >= ft) & (occ <= ot)
+        prob[mid] = np.floor(99.0 * (occ[mid] - ft) / max(ot - ft, 1e-12)) / 100.0  # integer percent
+        prob[occ > ot] = 1.0
+        prob[occ < ft] = 0.0
+    return prob
 
 
 def map_to_pixels(gridmap: GridMap, mode: str = "trinary") -> np.ndarray:
