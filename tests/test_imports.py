@@ -143,17 +143,10 @@ def find_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return sorted(cycles)
 
 
-#: Circles known and open, each to be closed by moving one import the other way; delete an entry when it
-#: closes (the test then fails if the circle is still, or again, there).  io/mapserver.py writes through
-#: io/outputs.py (atomic writes) while io/outputs.py's ``map_inputs`` reads a map's YAML with
-#: ``mapserver.read_map_yaml``: open (issue 29).
-KNOWN_OPEN = [["dyngrid.io.mapserver", "dyngrid.io.outputs", "dyngrid.io.mapserver"]]
-
-
 def test_dyngrid_has_no_import_circle():
     cycles = find_cycles(import_graph(PACKAGE))
     text = "\n".join(" -> ".join(c) for c in cycles)
-    assert [c for c in cycles if c not in KNOWN_OPEN] == [], f"import circles in dyngrid/:\n{text}"
+    assert not cycles, f"import circles in dyngrid/:\n{text}"
 
 
 # --- the checker itself, on planted packages --------------------------------------------------------------
