@@ -10,8 +10,9 @@ at a few centimetres: the Intel lab at 0.05 m is 0.4 million cells) and keep any
 
 from __future__ import annotations
 
-#: Cells of any grid (maps read or built, dynamic grids, simulated worlds): 5000 x 5000.
-MAX_GRID_CELLS = 25_000_000
+#: Cells of any grid (maps read or built, dynamic grids, simulated worlds): 2500 x 2500, a 125 m square at
+#: 0.05 m.  On a map this size ``learn`` peaks near 0.9 GB, ``localize --method rbpf-hmm`` near 0.8 GB.
+MAX_GRID_CELLS = 6_250_000
 #: Pixels of a map image, checked from its header before it is decoded.
 MAX_IMAGE_PIXELS = MAX_GRID_CELLS
 #: Beams of one laser scan (CARMEN records, ROS LaserScan messages, simulated lasers).

@@ -28,6 +28,7 @@ from hypothesis import strategies as st
 
 from dyngrid.cli.main import main
 from dyngrid.errors import DyngridError
+from dyngrid.limits import MAX_IMAGE_PIXELS
 
 DATA = Path(__file__).parent / "data" / "robustness"
 FAST, LONG = 12, 300
@@ -184,7 +185,7 @@ def _pgm(data):
         (d / "room.pgm").write_bytes(data)
         gm = _allowed(load_map, d / "room.yaml")
         if gm is not None:
-            assert gm.prob.size <= 25_000_000
+            assert gm.prob.size <= MAX_IMAGE_PIXELS
 
 
 def _tum(text):

@@ -428,8 +428,7 @@ def test_map_pixels_lookup_matches_per_pixel_rule(tmp_path, pil_mode, map_mode, 
 
 
 def test_largest_map_image_loads_in_bounded_memory(tmp_path):
-    """A map image of MAX_IMAGE_PIXELS (35 KB as a PNG) loads in a process with a peak RSS under 1 GB (it took
-    1.4 GB when every pixel went through float64 RGB arrays)."""
+    """A map image of MAX_IMAGE_PIXELS (a few KB as a PNG) loads in a process with a peak RSS under 1 GB."""
     from PIL import Image
 
     from dyngrid.limits import MAX_IMAGE_PIXELS
