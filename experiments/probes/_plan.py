@@ -42,9 +42,14 @@ def add_run_options(ap) -> None:
 def share_cores(workers: int) -> None:
     """Give this pool worker its share of the cores, as the pool of ``dyngrid experiment`` does (else every
     worker's kernels run on every core)."""
-    from dyngrid.experiments.execute import _init_worker, worker_threads
+    import os
 
-    _init_worker(worker_threads(workers))
+    from dyngrid.config import set_threads
+    from dyngrid.experiments.execute import worker_threads
+
+    threads = worker_threads(workers)
+    os.environ["DYNGRID_THREADS"] = str(threads)
+    set_threads(threads)
 
 
 @contextmanager
