@@ -52,8 +52,17 @@ class OdometryMotionConfig:
         Translation noise from rotation [m²/rad²].
     min_trans : float
         Translations below this [m] count as pure rotation (δrot1 = 0), as in AMCL (0.01 m).
+    outlier_fraction : float
+        ε of the contaminated-Gaussian motion noise (Tukey's contaminated normal): each particle's step is
+        drawn, with probability ε, with every standard deviation multiplied by ``outlier_scale``.  Real
+        odometry fails in ways the Gaussian does not cover — wheels slip, a bump turns the robot, a driver
+        reports |v| so that reversing reads as driving forward — and a filter whose Gaussian never proposes
+        such a step cannot follow the robot through one: the scan likelihood can only choose among the poses
+        the motion model proposes.  0 gives Table 5.6 unchanged.
+    outlier_scale : float
+        Standard-deviation multiplier of the outlier component (≥ 1).
 
-    Defaults are Nav2 AMCL's ``alpha1..alpha4 = 0.2``.
+    Defaults are Nav2 AMCL's ``alpha1..alpha4 = 0.2``; the contamination is off (``outlier_fraction = 0``).
     """
 
     alpha1: float = 0.2
@@ -61,12 +70,18 @@ class OdometryMotionConfig:
     alpha3: float = 0.2
     alpha4: float = 0.2
     min_trans: float = 0.01
+    outlier_fraction: float = 0.0
+    outlier_scale: float = 5.0
 
     def __post_init__(self):
         for name in ("alpha1", "alpha2", "alpha3", "alpha4", "min_trans"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
                 raise OptionError(f"motion model {name} must be a finite number >= 0, got {v!r}")
+        if not (0.0 <= self.outlier_fraction <= 1.0):
+            raise OptionError(f"motion outlier_fraction must lie in [0, 1], got {self.outlier_fraction!r}")
+        if not (math.isfinite(self.outlier_scale) and self.outlier_scale >= 1.0):
+            raise OptionError(f"motion outlier_scale must be >= 1, got {self.outlier_scale!r}")
 
     @property
     def alphas(self) -> np.ndarray:
@@ -116,11 +131,12 @@ def _variances(rot1: float, trans: float, rot2: float, alphas: np.ndarray) -> tu
 @njit(**NJIT)
 def _sample_odometry_kernel(poses: np.ndarray, odom0: np.ndarray, odom1: np.ndarray,
                             alphas: np.ndarray, min_trans: float, normals: np.ndarray,
-                            out: np.ndarray) -> None:
+                            scales: np.ndarray, out: np.ndarray) -> None:
     """Table 5.6 for every particle: ``out[i] = sample(x_t | u_t, poses[i])``.
 
-    ``normals`` (N, 3) are standard-normal draws; the perturbation of component k is
-    ``sqrt(var_k)·normals[i, k]`` subtracted from the odometry's δ (as the book and AMCL do).
+    ``normals`` (N, 3) are standard-normal draws and ``scales`` (N,) the particles' standard-deviation
+    multipliers (1, or ``outlier_scale`` for the contaminated component); the perturbation of component k
+    is ``scales[i]·sqrt(var_k)·normals[i, k]`` subtracted from the odometry's δ (as the book and AMCL do).
     ``out`` may be ``poses`` (in-place update).
     """
     rot1, trans, rot2 = _decompose(odom0[0], odom0[1], odom0[2], odom1[0], odom1[1], odom1[2], min_trans)
@@ -129,9 +145,10 @@ def _sample_odometry_kernel(poses: np.ndarray, odom0: np.ndarray, odom1: np.ndar
     st = math.sqrt(vt)
     s2 = math.sqrt(v2)
     for i in range(poses.shape[0]):
-        r1 = rot1 - s1 * normals[i, 0]
-        tr = trans - st * normals[i, 1]
-        r2 = rot2 - s2 * normals[i, 2]
+        k = scales[i]
+        r1 = rot1 - k * s1 * normals[i, 0]
+        tr = trans - k * st * normals[i, 1]
+        r2 = rot2 - k * s2 * normals[i, 2]
         th = poses[i, 2]
         out[i, 0] = poses[i, 0] + tr * math.cos(th + r1)
         out[i, 1] = poses[i, 1] + tr * math.sin(th + r1)
@@ -211,7 +228,8 @@ def sample_motion_model_odometry(poses, odom_prev, odom_curr,
     rng : numpy.random.Generator
         Source of the ``(N, 3)`` standard-normal draws (ignored when ``normals`` is given).
     normals : (N, 3) array, optional
-        Standard-normal draws to use instead of ``rng`` (makes the kernel testable draw by draw).
+        Standard-normal draws to use instead of ``rng`` (makes the kernel testable draw by draw); the
+        outlier draws of ``config.outlier_fraction`` > 0 still come from ``rng``.
     out : (N, 3) float64 array, optional
         Where to write (may be ``poses`` itself for an in-place update).
 
@@ -230,9 +248,14 @@ def sample_motion_model_odometry(poses, odom_prev, odom_curr,
         normals = np.ascontiguousarray(normals, dtype=np.float64)
         if normals.shape != p.shape:
             raise InputError(f"normals must have shape {p.shape}, got {normals.shape}", field="normals")
+    scales = np.ones(p.shape[0])
+    if config.outlier_fraction > 0.0:
+        if rng is None:
+            raise OptionError("outlier_fraction > 0 needs a numpy.random.Generator (rng=...)")
+        scales[rng.random(p.shape[0]) < config.outlier_fraction] = config.outlier_scale
     if out is None:
         out = np.empty_like(p)
-    _sample_odometry_kernel(p, o0, o1, config.alphas, float(config.min_trans), normals, out)
+    _sample_odometry_kernel(p, o0, o1, config.alphas, float(config.min_trans), normals, scales, out)
     return out
 
 

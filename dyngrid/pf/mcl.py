@@ -30,6 +30,7 @@ from numba import njit
 from dyngrid.config import NJIT
 from dyngrid.errors import InputError, OptionError
 from dyngrid.motion.odometry import OdometryMotionConfig, sample_motion_model_odometry
+from dyngrid.pf.kld import KLDConfig, kld_resample_indexes
 from dyngrid.pf.resample import RESAMPLERS, neff, resample_indexes
 from dyngrid.pf.stats import weighted_mean_and_covariance
 
@@ -68,6 +69,24 @@ class MCLConfig:
         ``max(0, 1 − w_fast / w_slow)``, so a filter that converged on a look-alike place recovers when the
         scans stop fitting.  As in AMCL both averages restart after an injection.  0, 0 (default): off.
         When on, ``0 < slow < fast <= 1`` (AMCL suggests 0.001 and 0.1).
+    ess_target : float
+        Adaptive tempering (:func:`adaptive_tempering_exponent`): each scan's likelihood enters as
+        ``p(z | x)^β`` with the largest β ≤ 1 that keeps the conditional effective sample size at least
+        ``ess_target · N``.  The beams of a scan are far from independent and the map is never exact, so the
+        product over 180 beams can differ by hundreds of nats between particles a few centimetres apart; one
+        such scan reduces the particle set to a single pose, and a few bad scans (people, glass, a scan out of
+        step with its odometry) then leave the filter on a pose it cannot leave.  With tempering one scan
+        removes at most that share of the set, and consistent scans still concentrate it update by update.
+        0: off (β = 1 always, Table 8.2).  Applied after ``likelihood_scale``.
+    estimate : {"mean", "cluster"}
+        The reported pose: the weighted mean of all particles, or the weighted mean of the heaviest cluster
+        of the particle histogram (as Nav2 AMCL reports it; :func:`dyngrid.pf.kld.particle_clusters`),
+        which stays on the strongest mode of a multimodal set instead of a point between modes.
+    kld : KLDConfig or None
+        KLD-sampling (Fox 2003; :mod:`dyngrid.pf.kld`): the filter starts with ``kld.n_max`` particles and each
+        resampling draws as many as the bound needs, between ``kld.n_min`` and ``kld.n_max`` (AMCL's
+        ``min_particles``, ``max_particles``, ``pf_err``, ``pf_z``); ``particles`` is then ignored.  None: a
+        fixed count.
     """
 
     particles: int = 500
@@ -80,6 +99,9 @@ class MCLConfig:
     inside_map: bool = True
     recovery_alpha_slow: float = 0.0
     recovery_alpha_fast: float = 0.0
+    ess_target: float = 0.0
+    estimate: str = "mean"
+    kld: "KLDConfig | None" = None
 
     @property
     def recovery(self) -> bool:
@@ -87,6 +109,12 @@ class MCLConfig:
         return self.recovery_alpha_slow > 0.0 or self.recovery_alpha_fast > 0.0
 
     def __post_init__(self):
+        if self.kld is not None and not isinstance(self.kld, KLDConfig):
+            raise OptionError(f"kld must be a KLDConfig or None, got {type(self.kld).__name__}")
+        if self.estimate not in ("mean", "cluster"):
+            raise OptionError(f"estimate must be 'mean' or 'cluster', got {self.estimate!r}")
+        if not (0.0 <= self.ess_target < 1.0):
+            raise OptionError(f"ess_target must lie in [0, 1), got {self.ess_target!r}")
         if not (0.0 < self.likelihood_scale <= 1.0):
             raise OptionError(f"likelihood_scale must lie in (0, 1], got {self.likelihood_scale!r}")
         if not (isinstance(self.particles, (int, np.integer)) and self.particles >= 1):
@@ -154,6 +182,51 @@ def _normalise_log_kernel(log_w_prev: np.ndarray, loglik: np.ndarray, w_out: np.
     return m + math.log(s)
 
 
+@njit(**NJIT)
+def _cess_kernel(w_prev: np.ndarray, loglik: np.ndarray, beta: float, lmax: float) -> float:
+    """Conditional ESS fraction ``(Σ w v)² / Σ w v²`` of the incremental weights ``v = exp(β (ℓ − ℓmax))``
+    under the normalised previous weights ``w`` (Zhou, Johansen & Aston 2016, eq. 3.16, divided by N);
+    entries with ℓ = −∞ or NaN get v = 0."""
+    s1 = 0.0
+    s2 = 0.0
+    for i in range(loglik.shape[0]):
+        v = loglik[i]
+        if v == v and v > -math.inf:
+            e = math.exp(beta * (v - lmax))
+            s1 += w_prev[i] * e
+            s2 += w_prev[i] * e * e
+    if s2 <= 0.0:
+        return 0.0
+    return s1 * s1 / s2
+
+
+@njit(**NJIT)
+def adaptive_tempering_exponent(w_prev: np.ndarray, loglik: np.ndarray, target: float) -> float:
+    """The largest β ∈ (0, 1] whose conditional ESS fraction is at least ``target`` (bisection, 40 steps).
+
+    Adaptive tempering of sequential Monte Carlo (Jasra, Stephens, Doucet & Tsagaris 2011; Zhou, Johansen &
+    Aston 2016): the scan likelihood enters as ``p(z | x)^β`` with β chosen so that one scan can reduce the
+    effective sample size by at most the factor ``target``.  β = 1 whenever the scan allows it.
+    """
+    lmax = -math.inf
+    for i in range(loglik.shape[0]):
+        if loglik[i] > lmax:
+            lmax = loglik[i]
+    if lmax == -math.inf:
+        return 1.0
+    if _cess_kernel(w_prev, loglik, 1.0, lmax) >= target:
+        return 1.0
+    lo = 0.0
+    hi = 1.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if _cess_kernel(w_prev, loglik, mid, lmax) >= target:
+            lo = mid
+        else:
+            hi = mid
+    return max(lo, 1e-12)
+
+
 def select_beams(num_beams: int, beams: int | None) -> np.ndarray:
     """Indexes of ``beams`` evenly spread beams out of ``num_beams`` (all when ``None`` or larger)."""
     if beams is None or beams >= num_beams:
@@ -205,7 +278,7 @@ class MCL:
         self.motion = motion
         self.config = config
         self.rng = rng
-        n = config.particles
+        n = config.particles if config.kld is None else config.kld.n_max
         self.particles = np.zeros((n, 3))
         self.weights = np.full(n, 1.0 / n)
         self._laser = np.empty((n, 3))
@@ -219,6 +292,8 @@ class MCL:
         self._lw_fast: float | None = None
         #: particles replaced by uniform draws so far (augmented MCL)
         self.injected = 0
+        #: exponent of the last scan likelihood (adaptive tempering; 1 when off)
+        self.beta = 1.0
 
     # ------------------------------------------------------------------ initialisation
     def _uniform_poses(self, n: int, free=None) -> np.ndarray:
@@ -238,9 +313,22 @@ class MCL:
         out[:, 2] = math.pi - 2.0 * math.pi * u[:, 2]
         return out
 
+    def _resize(self, n: int) -> None:
+        """Make room for ``n`` particles (KLD-sampling changes the count)."""
+        if self.particles.shape[0] != n:
+            self.particles = np.zeros((n, 3))
+            self.weights = np.full(n, 1.0 / n)
+            self._laser = np.empty((n, 3))
+
+    @property
+    def initial_particles(self) -> int:
+        """Particles of a fresh start: ``particles``, or ``kld.n_max`` with KLD-sampling (as AMCL)."""
+        return self.config.particles if self.config.kld is None else self.config.kld.n_max
+
     def init_uniform(self, free=None) -> None:
         """Global localization: particles uniform over the free cells, heading uniform in (−π, π]."""
-        n = self.config.particles
+        n = self.initial_particles
+        self._resize(n)
         self.particles[:] = self._uniform_poses(n, free)
         self.weights[:] = 1.0 / n
         self._lw_slow = self._lw_fast = None
@@ -252,7 +340,8 @@ class MCL:
         if not np.all(np.isfinite(mean)):
             raise InputError(f"initial pose must be finite, got {mean.tolist()}", field="init")
         cov = np.diag(self.config.init_cov) if cov is None else np.asarray(cov, dtype=np.float64)
-        n = self.config.particles
+        n = self.initial_particles
+        self._resize(n)
         z = self.rng.standard_normal((n, 3))
         L = np.linalg.cholesky(cov + 1e-15 * np.eye(3))
         self.particles[:] = mean + z @ L.T
@@ -287,6 +376,11 @@ class MCL:
         if self.config.likelihood_scale != 1.0:
             loglik = loglik * self.config.likelihood_scale
         loglik = self._map_prior(loglik)
+        if self.config.ess_target > 0.0:
+            self.beta = adaptive_tempering_exponent(self.weights, np.ascontiguousarray(loglik, dtype=np.float64),
+                                                    self.config.ess_target)
+            if self.beta != 1.0:
+                loglik = loglik * self.beta
         with np.errstate(divide="ignore"):
             lw = np.log(self.weights)
         lm = _normalise_log_kernel(lw, loglik, self.weights)
@@ -327,8 +421,14 @@ class MCL:
         """Low-variance resampling when ``N_eff < ratio·N``; returns (resampled, N_eff before)."""
         ne = neff(self.weights)
         if self.config.resample_ratio >= 1.0 or ne < self.config.resample_ratio * self.weights.size:
-            idx = resample_indexes(self.weights, self.rng, self.config.resampler)
-            self.particles[:] = self.particles[idx]
+            if self.config.kld is not None:
+                idx = kld_resample_indexes(self.weights, self.particles, self.rng, self.config.kld)
+                new = self.particles[idx]
+                self._resize(idx.size)
+                self.particles[:] = new
+            else:
+                idx = resample_indexes(self.weights, self.rng, self.config.resampler)
+                self.particles[:] = self.particles[idx]
             self.weights[:] = 1.0 / self.weights.size
             self.resamples += 1
             self._inject()
@@ -350,7 +450,13 @@ class MCL:
         return hit
 
     def _estimate(self) -> None:
-        self.mean, self.cov = weighted_mean_and_covariance(self.particles, self.weights)
+        if self.config.estimate == "cluster":
+            from dyngrid.pf.kld import particle_clusters
+
+            best = particle_clusters(self.particles, self.weights)[0]
+            self.mean, self.cov = best.mean, best.cov
+        else:
+            self.mean, self.cov = weighted_mean_and_covariance(self.particles, self.weights)
 
     # -------------------------------------------------------------------------- update
     def moved_enough(self, odom) -> bool:

@@ -9,6 +9,10 @@ Statistics (``RunResult.stats``)
 ``updates``, ``particles``, ``beams``, ``scans``
 ``update_ms_median``, ``update_ms_p90``, ``update_ms_mean``
     Wall-clock time of one filter update (predict + weight + resample + estimate) [ms].
+``update_cpu_ms_median``
+    CPU time of the process during one update [ms] (all threads).
+``particles_mean``
+    Mean particle count over the updates (varies with KLD-sampling).
 ``converged``, ``convergence_time``, ``convergence_confirmed_time``
     The paper's convergence test (:class:`~dyngrid.pf.stats.ConvergenceMonitor`, travel measured on the
     odometry); times in seconds since the first scan of the run.  In tracking mode the test is reported too.
@@ -153,7 +157,7 @@ def run_localizer(localizer, log, *, mode: str = "tracking", init_pose=None, ini
     # localizers whose model runs in continuous time (RBPF-HMM's HMM prediction) get the scan time
     needs_time = bool(getattr(localizer, "needs_time", False))
     poses = np.empty((stop - start, 3))
-    times_ms = []
+    times_ms, cpu_ms, counts = [], [], []
     it = range(start, stop)
     if progress:
         from tqdm import tqdm
@@ -161,12 +165,15 @@ def run_localizer(localizer, log, *, mode: str = "tracking", init_pose=None, ini
         it = tqdm(it, desc="localize", unit="scan", leave=False)
     for k, i in enumerate(it):
         tic = time.perf_counter()
+        cpu0 = time.process_time()
         if needs_time:
             info = localizer.update(odom[i], ranges_all[i], t=float(log.timestamps[i]))
         else:
             info = localizer.update(odom[i], ranges_all[i])
         if info.updated:
             times_ms.append((time.perf_counter() - tic) * 1e3)
+            cpu_ms.append((time.process_time() - cpu0) * 1e3)
+            counts.append(localizer.particles.shape[0])
             monitor.update(float(log.timestamps[i]) - t0, localizer.cov, odom[i])
         # estimate at this scan: the last filter estimate moved by the odometry since then
         last = localizer.odom_last
@@ -183,6 +190,8 @@ def run_localizer(localizer, log, *, mode: str = "tracking", init_pose=None, ini
         "update_ms_median": float(np.median(ms)),
         "update_ms_p90": float(np.percentile(ms, 90)),
         "update_ms_mean": float(np.mean(ms)),
+        "update_cpu_ms_median": float(np.median(cpu_ms)) if cpu_ms else float("nan"),
+        "particles_mean": float(np.mean(counts)) if counts else float(localizer.particles.shape[0]),
         "converged": bool(monitor.converged),
         "convergence_time": monitor.converged_at,
         "convergence_confirmed_time": monitor.confirmed_at,

@@ -1,0 +1,75 @@
+"""The defaults of ``dyngrid localize`` for real robots' logs, in one place (the CLI and benchmarks read them).
+
+The library's config classes keep the textbook and the paper's values (Table 8.2 MCL, the paper's initial
+covariance), which the paper's experiments use.  A robot's own log needs more than the textbook:
+
+``beams = 60``
+    Evenly spread beams per scan (Nav2's ``max_beams``): a 1440-beam scanner costs as much as a 180-beam one.
+``ess_target = 0.9``
+    Adaptive tempering of the scan likelihood (:class:`~dyngrid.pf.mcl.MCLConfig`): one scan removes at most a
+    tenth of the effective particle set, so a few scans that fit a wrong place best (a person beside the
+    robot in a doorway, a door that moved) cannot take the set off the robot.
+``outlier_fraction = 0.1``, ``outlier_scale = 5``
+    Contaminated-Gaussian odometry noise (:class:`~dyngrid.motion.odometry.OdometryMotionConfig`): a tenth
+    of the particles try a step with five times the noise each update, so a wheel slip is among the proposals.
+``estimate = "cluster"``
+    The pose of the heaviest particle cluster, as AMCL reports it.
+``init_cov = (0.25, 0.25, (π/12)²)``
+    Nav2's initial covariance [m², m², rad²].
+``alphas = (0.2, 0.2, 0.2, 0.2)``, ``update_min_d = update_min_a = 0.1``, 500 particles (10,000 for global
+localization), the Blake–Zisserman beam model with σ = 0.2 m, d_c = 1 m, max-range readings skipped.
+
+``docs/real-logs.md`` gives the measured effect of each choice and the benchmark command.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+PARTICLES = 500
+PARTICLES_GLOBAL = 10000
+BEAMS = 60
+ALPHAS = (0.2, 0.2, 0.2, 0.2)
+OUTLIER_FRACTION = 0.1
+OUTLIER_SCALE = 5.0
+ESS_TARGET = 0.9
+ESTIMATE = "cluster"
+INIT_COV = (0.25, 0.25, (math.pi / 12.0) ** 2)
+UPDATE_MIN_D = 0.1
+UPDATE_MIN_A = 0.1
+RESAMPLE_RATIO = 0.5
+MAX_RANGE_POLICY = "skip"
+
+
+def default_motion():
+    """:class:`~dyngrid.motion.odometry.OdometryMotionConfig` with the defaults above."""
+    from dyngrid.motion.odometry import OdometryMotionConfig
+
+    return OdometryMotionConfig(*ALPHAS, outlier_fraction=OUTLIER_FRACTION, outlier_scale=OUTLIER_SCALE)
+
+
+def default_config(particles: int | None = None, mode: str = "tracking", kld=None):
+    """:class:`~dyngrid.pf.mcl.MCLConfig` with the defaults above (``particles`` None: by ``mode``)."""
+    from dyngrid.pf.mcl import MCLConfig
+
+    if particles is None:
+        particles = PARTICLES_GLOBAL if mode == "global" else PARTICLES
+    return MCLConfig(particles=int(particles), resample_ratio=RESAMPLE_RATIO, update_min_d=UPDATE_MIN_D,
+                     update_min_a=UPDATE_MIN_A, init_cov=INIT_COV, ess_target=ESS_TARGET, estimate=ESTIMATE,
+                     kld=kld)
+
+
+def default_mcl(gridmap, laser, rng: np.random.Generator, *, particles: int | None = None,
+                mode: str = "tracking", beams: int | None = BEAMS):
+    """``(MCL, beam_index)``: the filter ``dyngrid localize`` builds with no option but ``--map``."""
+    from dyngrid.methods import make_localizer
+    from dyngrid.pf.mcl import select_beams
+
+    idx = select_beams(laser.num_beams, beams)
+    sensor = {"max_range_policy": MAX_RANGE_POLICY, "max_range": laser.max_range}
+    loc = make_localizer("mcl", gridmap, laser, angles=laser.angles[idx],
+                         config=default_config(particles, mode), motion=default_motion(), rng=rng,
+                         options={"sensor": sensor})
+    return loc, idx
