@@ -23,8 +23,11 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 VARIANTS = {"plain": [], "recovery": ["--recovery", "0.001,0.1"]}
+#: Plain MCL (Probabilistic Robotics Table 8.2): no adaptive tempering, no contaminated odometry noise, the
+#: weighted mean as the estimate (the localize defaults for robots' logs switch these on, dyngrid.pf.defaults).
 COMMON = ["--method", "mcl", "--mode", "global", "--particles", "10000", "--beams", "30", "--start", "300",
-          "--stop", "900", "--likelihood-scale", "0.02", "--alphas", "0.2,0.05,0.02,0.05"]
+          "--stop", "900", "--likelihood-scale", "0.02", "--alphas", "0.2,0.05,0.02,0.05",
+          "--ess-target", "0", "--motion-outliers", "0,1", "--estimate", "mean"]
 
 
 def seeds_of(text: str) -> list[int]:
