@@ -75,13 +75,16 @@ def test_same_seed_same_output(files):
 
 def test_global_mode_reports_convergence(files):
     d, _, _ = files
-    rc, out, stats = _run(d, "--mode", "global", "--particles", "3000", "--beams", "30", "--alphas",
+    # plain MCL (--ess-target 0): 80 updates are too few for tempering at 0.9, which keeps 90 % of the
+    # effective particle set per scan; the default's global runs on real logs are in benchmarks/real_logs.py
+    plain = ("--ess-target", "0")
+    rc, out, stats = _run(d, "--mode", "global", "--particles", "3000", "--beams", "30", *plain, "--alphas",
                           "0.1,0.1,0.1,0.05", "--update-min-d", "0", "--update-min-a", "0", name="g")
     assert rc == 0
     st = json.loads(stats.read_text())
     assert st["converged"] and st["convergence_time"] is not None and st["success"]
     assert "injected_particles" not in st and st["config"]["recovery_alpha_fast"] == 0.0
-    rc, _, stats = _run(d, "--mode", "global", "--particles", "3000", "--beams", "30", "--alphas",
+    rc, _, stats = _run(d, "--mode", "global", "--particles", "3000", "--beams", "30", *plain, "--alphas",
                         "0.1,0.1,0.1,0.05", "--update-min-d", "0", "--update-min-a", "0", "--recovery",
                         "0.001,0.1", name="gr")
     st = json.loads(stats.read_text())

@@ -171,7 +171,8 @@ def test_every_key_round_trips_into_the_resolved_configuration(world, capsys):
     assert res["--likelihood-scale"] == {"value": 1.0, "source": "default"}
     assert res["--alphas"]["from"] == ["alpha1", "alpha2", "alpha3", "alpha4"]
     # ... and in effect: the motion model, the filter, the sensor, the bag's frames, the start
-    assert cfg["motion"] == {"alpha1": 0.11, "alpha2": 0.12, "alpha3": 0.13, "alpha4": 0.14, "min_trans": 0.01}
+    assert cfg["motion"] == {"alpha1": 0.11, "alpha2": 0.12, "alpha3": 0.13, "alpha4": 0.14, "min_trans": 0.01,
+                            "outlier_fraction": 0.2, "outlier_scale": 10.0}  # dyngrid's default: Nav2 has none
     assert cfg["beams"] == 45 and cfg["resample_ratio"] == 1.0 and cfg["update_min_d"] == 0.0
     assert (cfg["recovery_alpha_slow"], cfg["recovery_alpha_fast"]) == (0.001, 0.1)
     assert cfg["init"] == [2.0, 2.0, 0.06] and cfg["max_range"] == 9.0
@@ -319,7 +320,7 @@ def test_laser_limits_as_nav2_applies_them(tmp_path):
         out = r.adapt_log(log, args)
         assert out.laser.max_range == want_max
         np.testing.assert_array_equal(out.ranges[0], want)
-        assert args.beams is None and "all are used" in r.keys["max_beams"]["reason"]  # 60 > the log's 7 beams
+        assert args.beams == 0 and "all are used" in r.keys["max_beams"]["reason"]  # 60 > 7 beams: 0 = all
 
 
 def test_a_file_runs_as_the_options_it_stands_for(world):

@@ -36,6 +36,52 @@ def _recovery(text):
     return {"recovery_alpha_slow": slow, "recovery_alpha_fast": fast}
 
 
+KLD_METHODS = ("mcl", "static-robust", "static-rejection")
+#: methods that take the real-log defaults of dyngrid.pf.defaults; the others keep Table 8.2 and the paper's
+REAL_LOG_METHODS = KLD_METHODS
+
+
+def _method_defaults(args, d) -> None:
+    """Fill the options left at None: :mod:`dyngrid.pf.defaults` for the MCL methods, the textbook and the
+    paper's values (no tempering, Gaussian odometry noise, the mean, all beams, covariance 1, 1, 0.5) for the
+    lifelong methods, whose options were measured with those."""
+    real = args.method in REAL_LOG_METHODS
+    if args.particles is None:
+        args.particles = d.PARTICLES_GLOBAL if args.mode == "global" else d.PARTICLES
+    if args.init_cov is None:
+        args.init_cov = ",".join(repr(v) for v in (d.INIT_COV if real else (1.0, 1.0, 0.5)))
+    if args.ess_target is None:
+        args.ess_target = d.ESS_TARGET if real else 0.0
+    if args.motion_outliers is None:
+        args.motion_outliers = f"{d.OUTLIER_FRACTION},{d.OUTLIER_SCALE}" if real else "0,1"
+    if args.estimate is None:
+        args.estimate = d.ESTIMATE if real else "mean"
+    args.beams_defaulted = args.beams is None and real
+    if args.beams_defaulted:
+        args.beams = d.BEAMS
+
+
+
+
+def _kld(args):
+    """The KLD-sampling options as a :class:`~dyngrid.pf.kld.KLDConfig` (None when off)."""
+    from dyngrid.errors import OptionError
+
+    lo, hi = args.kld_min_particles, args.kld_max_particles
+    if (lo is not None or hi is not None) and args.method not in KLD_METHODS:
+        raise OptionError(f"KLD-sampling (--kld-*, or min/max_particles of --params) works with the methods "
+                          f"{', '.join(KLD_METHODS)}, not {args.method} (its particles carry their own maps)")
+    lo, hi = args.kld_min_particles, args.kld_max_particles
+    if lo is None and hi is None:
+        return None
+    from dyngrid.pf.kld import KLDConfig
+
+    lo = KLDConfig.n_min if lo is None else lo  # the other bound: AMCL's default
+    hi = max(KLDConfig.n_max, lo) if hi is None else hi
+
+    return KLDConfig(n_min=lo, n_max=hi, epsilon=args.kld_err, z=args.kld_z)
+
+
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("localize", help=HELP, description=DESCRIPTION,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -76,12 +122,16 @@ def add_parser(subparsers) -> None:
     p.add_argument("--min-experiences", type=int, default=1, metavar="N",
                    help="experience: lost when fewer than N localizers succeed (default 1)")
     p.add_argument("--mode", choices=("tracking", "global"), default="tracking")
-    p.add_argument("--particles", type=int, default=500)
-    p.add_argument("--beams", type=int, default=None, help="beams per scan, evenly spread (default all)")
+    p.add_argument("--particles", type=int, default=None,
+                   help="particles (default 500 for tracking, 10000 for global localization)")
+    p.add_argument("--beams", type=int, default=None,
+                   help="beams per scan, evenly spread (default for mcl and static-*: 60, as Nav2's max_beams, "
+                        "or all of a scan with fewer; for the others all; 0 = all)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--init", default=None, metavar="X,Y,THETA", help="initial pose for tracking [m, m, rad]")
-    p.add_argument("--init-cov", default="1,1,0.5", metavar="VX,VY,VTH",
-                   help="diagonal of the initial covariance for tracking (default 1,1,0.5, the paper's)")
+    p.add_argument("--init-cov", default=None, metavar="VX,VY,VTH",
+                   help="diagonal of the initial covariance for tracking [m2, m2, rad2] (default Nav2's "
+                        "0.25,0.25,(pi/12)^2 for mcl and static-*, the paper's 1,1,0.5 for the others)")
     p.add_argument("--reference", default=None, metavar="REF")
     p.add_argument("--out", required=True, metavar="TRAJ.tum")
     p.add_argument("--stats", required=True, metavar="STATS.json")
@@ -91,6 +141,24 @@ def add_parser(subparsers) -> None:
     p.add_argument("--update-min-a", type=float, default=0.1, help="... or this rotation [rad] (0.1); "
                    "both 0 = every scan")
     p.add_argument("--resample-ratio", type=float, default=0.5, help="resample when N_eff < ratio*N (0.5)")
+    p.add_argument("--ess-target", type=float, default=None,
+                   help="adaptive tempering: each scan's likelihood enters as p(z|x)^beta, the largest beta <= 1 "
+                        "that keeps the conditional ESS >= this share of the particles (default 0.9 for mcl and "
+                        "static-*; 0 = off, plain MCL, the default of the others)")
+    p.add_argument("--motion-outliers", default=None, metavar="FRACTION,SCALE",
+                   help="contaminated odometry noise: this fraction of the particles draw each step with SCALE "
+                        "times the noise (default 0.2,10 for mcl and static-*; 0,1 = off, PR Table 5.6, the "
+                        "default of the others)")
+    p.add_argument("--estimate", choices=("cluster", "mean"), default=None,
+                   help="reported pose: mean of the heaviest particle cluster (as AMCL; default for mcl and "
+                        "static-*) or the weighted mean of all particles (default of the others)")
+    p.add_argument("--kld-min-particles", type=int, default=None, metavar="N",
+                   help="KLD-sampling (Fox 2003, AMCL's min_particles): adapt the particle count between this and "
+                        "--kld-max-particles (default off: a fixed --particles)")
+    p.add_argument("--kld-max-particles", type=int, default=None, metavar="N",
+                   help="KLD-sampling: at most this many particles (AMCL's max_particles)")
+    p.add_argument("--kld-err", type=float, default=0.05, help="KLD-sampling bound epsilon (AMCL's pf_err, 0.05)")
+    p.add_argument("--kld-z", type=float, default=0.99, help="KLD-sampling quantile z (AMCL's pf_z, 0.99)")
     p.add_argument("--recovery", default=None, metavar="SLOW,FAST",
                    help="augmented MCL (PR Table 8.3, AMCL's recovery_alpha_slow/fast): inject uniform particles "
                         "when the short-term scan likelihood drops below the long-term one, e.g. 0.001,0.1 "
@@ -145,8 +213,15 @@ def run(args) -> int:
     from dyngrid.cli.nav2opts import resolve
 
     resolved = resolve(args)  # --params: a Nav2 AMCL file sets the options the command line did not give
+    from dyngrid.pf import defaults as real_defaults
+
+    _method_defaults(args, real_defaults)
     integer(args.particles, "--particles", 1, MAX_PARTICLES, " (dyngrid.limits.MAX_PARTICLES)")
-    integer(args.beams, "--beams", 1, MAX_BEAMS, " (dyngrid.limits.MAX_BEAMS)")
+    integer(args.beams, "--beams", 0, MAX_BEAMS, " (dyngrid.limits.MAX_BEAMS)")
+    real(args.ess_target, "--ess-target", 0.0, 1.0)
+    if args.ess_target >= 1.0:
+        raise OptionError(f"--ess-target must be < 1, got {args.ess_target}")
+    kld = _kld(args)
     seed(args.seed)
     integer(args.min_experiences, "--min-experiences", 0)
     for name in ("update_min_d", "update_min_a"):
@@ -168,10 +243,12 @@ def run(args) -> int:
     init = numbers(args.init, "--init") if args.init is not None else None
     init_cov = numbers(args.init_cov, "--init-cov")
     alphas = numbers(args.alphas, "--alphas", 4)
-    motion = OdometryMotionConfig(*alphas)
+    outlier_fraction, outlier_scale = numbers(args.motion_outliers, "--motion-outliers", 2)
+    motion = OdometryMotionConfig(*alphas, outlier_fraction=outlier_fraction, outlier_scale=outlier_scale)
     config = MCLConfig(particles=args.particles, resample_ratio=args.resample_ratio,
                        update_min_d=args.update_min_d, update_min_a=args.update_min_a,
                        init_cov=tuple(init_cov), likelihood_scale=args.likelihood_scale,
+                       ess_target=args.ess_target, estimate=args.estimate, kld=kld,
                        **_recovery(args.recovery))
 
     gridmap = load_map(args.map)
@@ -198,9 +275,12 @@ def run(args) -> int:
         start = int(have[0])
         init = reference[start].tolist()
 
+    if args.beams is not None and args.beams > log.num_beams and getattr(args, "beams_defaulted", False):
+        args.beams = 0  # the default on a scan with fewer beams: all of them
     if args.beams is not None and args.beams > log.num_beams:
         raise OptionError(f"--beams {args.beams} is more than the {log.num_beams} beams of each scan of {args.log}")
-    idx = select_beams(log.num_beams, args.beams)
+    beams = None if args.beams == 0 else args.beams
+    idx = select_beams(log.num_beams, beams)
     sensor_opts = {"max_range_policy": args.max_range_policy, "max_range": log.laser.max_range}
     if args.sigma is not None:
         sensor_opts["sigma_hit"] = args.sigma
@@ -244,10 +324,14 @@ def run(args) -> int:
         "particles": args.particles, "beams": int(idx.size), "seed": args.seed, "init": init,
         "init_cov": init_cov, "start_scan": start, "reference": args.reference,
         "motion": {"alpha1": motion.alpha1, "alpha2": motion.alpha2, "alpha3": motion.alpha3,
-                   "alpha4": motion.alpha4, "min_trans": motion.min_trans},
+                   "alpha4": motion.alpha4, "min_trans": motion.min_trans,
+                   "outlier_fraction": motion.outlier_fraction, "outlier_scale": motion.outlier_scale},
         "update_min_d": config.update_min_d, "update_min_a": config.update_min_a,
         "resample_ratio": config.resample_ratio, "resampler": config.resampler,
-        "likelihood_scale": config.likelihood_scale,
+        "likelihood_scale": config.likelihood_scale, "ess_target": config.ess_target,
+        "estimate": config.estimate,
+        "kld": None if kld is None else {"min_particles": kld.n_min, "max_particles": kld.n_max,
+                                         "pf_err": kld.epsilon, "pf_z": kld.z},
         "recovery_alpha_slow": config.recovery_alpha_slow, "recovery_alpha_fast": config.recovery_alpha_fast,
         "sensor": _sensor_description(loc), "max_range": log.laser.max_range,
     }

@@ -268,7 +268,7 @@ class Resolution:
 
         if "beams" in self.from_file and args.beams is not None and args.beams > log.num_beams:
             self.keys["max_beams"]["reason"] = f"more than the log's {log.num_beams} beams: all are used, as in Nav2"
-            args.beams = None
+            args.beams = 0  # all beams
         if self.params is None or (self.max_range is None and self.min_range is None):
             return log
         m = float(log.laser.max_range)

@@ -9,9 +9,10 @@ covariance), which the paper's experiments use.  A robot's own log needs more th
     Adaptive tempering of the scan likelihood (:class:`~dyngrid.pf.mcl.MCLConfig`): one scan removes at most a
     tenth of the effective particle set, so a few scans that fit a wrong place best (a person beside the
     robot in a doorway, a door that moved) cannot take the set off the robot.
-``outlier_fraction = 0.1``, ``outlier_scale = 5``
-    Contaminated-Gaussian odometry noise (:class:`~dyngrid.motion.odometry.OdometryMotionConfig`): a tenth
-    of the particles try a step with five times the noise each update, so a wheel slip is among the proposals.
+``outlier_fraction = 0.2``, ``outlier_scale = 10``
+    Contaminated-Gaussian odometry noise (:class:`~dyngrid.motion.odometry.OdometryMotionConfig`): a fifth
+    of the particles try a step with ten times the noise each update, so a wheel slip, or odometry that reads
+    reversing as driving forward, is among the proposals.
 ``estimate = "cluster"``
     The pose of the heaviest particle cluster, as AMCL reports it.
 ``init_cov = (0.25, 0.25, (π/12)²)``
@@ -32,8 +33,8 @@ PARTICLES = 500
 PARTICLES_GLOBAL = 10000
 BEAMS = 60
 ALPHAS = (0.2, 0.2, 0.2, 0.2)
-OUTLIER_FRACTION = 0.1
-OUTLIER_SCALE = 5.0
+OUTLIER_FRACTION = 0.2
+OUTLIER_SCALE = 10.0
 ESS_TARGET = 0.9
 ESTIMATE = "cluster"
 INIT_COV = (0.25, 0.25, (math.pi / 12.0) ** 2)
