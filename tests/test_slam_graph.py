@@ -63,8 +63,11 @@ def test_cli_slam_and_evaluate(tmp_path, sim):
     out = tmp_path / "t.tum"
     rc = main(["slam", str(logp), "--out", str(out), "--map-out", str(tmp_path / "m.yaml"),
                "--png", str(tmp_path / "m.png"), "--stats", str(tmp_path / "s.json"),
-               "--corrected-log", str(tmp_path / "c.log")])
+               "--corrected-log", str(tmp_path / "c.log"), "--report", str(tmp_path / "r.json")])
     assert rc == 0
+    rep = json.loads((tmp_path / "r.json").read_text())
+    assert rep["closures_accepted"] == json.loads((tmp_path / "s.json").read_text())["stats"]["accepted"]
+    assert rep["laser"]["beams"] == 180 and len(rep["edges"]) > 10
     t, p = read_tum(out)
     assert len(t) == len(log)
     assert (tmp_path / "m.pgm").exists() and (tmp_path / "m.png").stat().st_size > 1000
@@ -97,3 +100,50 @@ def test_real_data_relation_error(name, limit, shared_data):
     assert err.n_matched == err.n_relations
     assert err.trans_mean <= limit
     assert res.stats["t_total"] > 0
+
+
+def test_graph_slam_holds_on_reversed_and_jumping_odometry(sim):
+    """Planted truth: the simulated loop with its odometry reversed in stretches, heading noise and 0.4 m jumps.
+    Scan matching with the constant-velocity fallback follows the truth; the odometry check counts the
+    reversals and warns."""
+    from dyngrid.slam.graph import odometry_warning
+    from dyngrid.slam.variants import corrupt_odometry
+
+    log, truth = sim
+    bad = corrupt_odometry(log, seed=1, stretches=6, stretch_s=1.0, heading_sigma=0.03, jumps=4, jump=0.4)
+    res = graph_slam(bad)
+    a = ate(bad.timestamps, res.poses, bad.timestamps, truth)
+    assert a.rmse < 0.05, a.rmse
+    assert np.mean(_rel_err(res.poses, truth)) < 0.02
+    o = res.odometry
+    assert o["reversals"] >= 6 * 5 and o["unreliable"]
+    assert "odometry looks unreliable" in odometry_warning(res)
+    # the clean log does not warn
+    assert odometry_warning(graph_slam(log, GraphSlamOptions(loop_closing=False, final_refine=False))) is None
+
+
+def test_consistency_report_matches_the_graph(sim):
+    from dyngrid.slam.graph import consistency_report
+
+    log, truth = sim
+    opt = GraphSlamOptions()
+    res = graph_slam(log, opt)
+    rep = consistency_report(res, log, opt)
+    assert rep["closures_accepted"] == res.stats["accepted"] == sum(c["scgp_accepted"] for c in rep["closures"])
+    assert rep["hypotheses"] == len(rep["closures"]) == res.stats["hypotheses"]
+    assert rep["scgp_rejected"] == sum(not c["scgp_accepted"] for c in rep["closures"])
+    assert len(rep["edges"]) == len(res.edges)
+    acc = [c for c in rep["closures"] if c["scgp_accepted"]]
+    # every closure here is true: none switched off, each residual within a few sigma
+    assert rep["closures_switched_off"] == 0 and not any(c["switched_off"] for c in acc)
+    assert max(c["chi2"] for c in acc) < opt.dcs_phi
+    # each accepted closure's stored residual is its edge's final error
+    c = acc[0]
+    m = [k for k in range(len(res.edges)) if res.loop[k] and tuple(res.edges[k]) == (c["node_a"], c["node_b"])][0]
+    np.testing.assert_allclose(c["error"], res.edge_error[m])
+    assert rep["laser"]["beams"] == 180 and abs(rep["laser"]["fov_deg"] - 179.0) < 1e-9
+    assert abs(rep["laser"]["scan_rate_hz"] - 10.0) < 1e-6 and rep["laser"]["max_range"] == 30.0
+    # the truth agrees: the accepted closures' measurements are within 10 cm of the true relative poses
+    for c in acc:
+        zt = ominus(truth[c["scan_a"]], truth[c["scan_b"]])
+        assert np.hypot(*(zt[:2] - ominus(res.node_poses[c["node_a"]], res.node_poses[c["node_b"]])[:2])) < 0.1

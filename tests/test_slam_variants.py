@@ -113,3 +113,41 @@ def test_write_variant_reads_back(tmp_path):
     assert kinds <= {"PARAM", "ROBOTLASER1"} and "ROBOTLASER1" in kinds
     with pytest.raises(ValueError):
         make_variant("nope", log, rel)
+
+
+# ------------------------------------------------------------------------------------- real logs (slow)
+LOGS = {"intel": "intel-lab/intel", "fr079": "fr079/fr079"}
+
+
+def _real_variant(shared_data, stem, name, tmp_path):
+    from dyngrid.io.carmen import read_scanlog
+    from dyngrid.io.relations import read_relations
+
+    base = shared_data / LOGS[stem]
+    log = read_scanlog(f"{base}.clf.bz2")
+    rel = read_relations(f"{base}.relations")
+    if name == "original":
+        return log, rel
+    # through the file, as dyngrid slam reads it (ROBOTLASER1 without ODOM records for laserodom)
+    lp, rp = write_variant(name, log, rel, tmp_path, stem)
+    return read_scanlog(lp), read_relations(rp)
+
+
+@pytest.mark.slow
+@pytest.mark.data
+@pytest.mark.parametrize("name", ("original",) + VARIANTS)
+@pytest.mark.parametrize("stem", sorted(LOGS))
+def test_graph_slam_holds_on_the_variant(stem, name, shared_data, tmp_path):
+    """Relations error ≤ 0.05 m and no relation more than 0.5 m off, on each variant of Intel and fr079;
+    on the originals the mean within 0.5 mm of the measured 0.0227 m (Intel) and 0.0313 m (fr079)."""
+    from dyngrid.metrics.relations import relation_errors
+    from dyngrid.slam.graph import graph_slam
+
+    log, rel = _real_variant(shared_data, stem, name, tmp_path)
+    res = graph_slam(log)
+    err, ok = relation_errors(log.timestamps, res.poses, rel)
+    assert ok.all()
+    tr = np.hypot(err[:, 0], err[:, 1])
+    limit = {"intel": 0.0232, "fr079": 0.0318}[stem] if name == "original" else 0.05
+    assert tr.mean() <= limit, (tr.mean(), limit)
+    assert tr.max() <= 0.5, (tr.max(), int((tr > 0.5).sum()))

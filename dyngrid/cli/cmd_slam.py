@@ -20,6 +20,9 @@ def add_parser(subparsers):
     p.add_argument("--map-resolution", type=float, default=0.05, help="cell size of --map-out [m]")
     p.add_argument("--png", default=None, help="picture of the map and trajectory (PNG)")
     p.add_argument("--stats", default=None, help="write counts, timings and options as JSON")
+    p.add_argument("--report", default=None,
+                   help="graph: write the consistency report as JSON (loop closures accepted by SCGP and "
+                        "switched off by the robust back end, residual per edge, odometry check, laser geometry)")
     p.add_argument("--max-scans", type=int, default=None, help="use only the first N scans")
     p.add_argument("--particles", type=int, default=30, help="rbpf: number of particles (default 30)")
     p.add_argument("--seed", type=int, default=0, help="rbpf: random seed (default 0)")
@@ -54,20 +57,28 @@ def run(args) -> int:
     real(args.map_resolution, "--map-resolution", 0.0, open_lo=True)
     check_outputs([Output("--out", args.out, TUM), Output("--corrected-log", args.corrected_log, CARMEN),
                    *map_outputs("--map-out", args.map_out), Output("--png", args.png, PNG),
-                   Output("--stats", args.stats, JSON)], [("LOG", args.log)])
+                   Output("--stats", args.stats, JSON), Output("--report", args.report, JSON)],
+                  [("LOG", args.log)])
+    if args.report and args.method != "graph":
+        raise OptionError("--report is for --method graph")
     t0 = time.perf_counter()
     log = read_log(args.log, lenient=args.lenient, topics=bag_topics(args))
     if args.max_scans is not None:
         log = log.subset(slice(0, args.max_scans))
     print(f"dyngrid slam: {len(log)} scans, method {args.method}", file=sys.stderr)
     if args.method == "graph":
-        from dyngrid.slam.graph import GraphSlamOptions, graph_slam
+        from dyngrid.slam.graph import GraphSlamOptions, consistency_report, graph_slam, odometry_warning
 
         opt = GraphSlamOptions(final_refine=not args.no_refine)
         res = graph_slam(log, opt)
         poses, stats, options = res.poses, res.stats, opt.as_dict()
         stats_line = (f"nodes {stats['nodes']}, hypotheses {stats['hypotheses']}, accepted {stats['accepted']}, "
-                      f"rejected {stats['rejected']}")
+                      f"rejected {stats['rejected']}, switched off after optimisation {stats['switched_off']}")
+        warn = odometry_warning(res)
+        if warn:
+            print(f"dyngrid slam: {warn}", file=sys.stderr)
+        if args.report:
+            write_json(args.report, dict(consistency_report(res, log, opt), log=args.log), indent=1)
     else:
         from dyngrid.slam.rbpf import RBPFOptions, rbpf_slam
 

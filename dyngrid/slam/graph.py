@@ -1,22 +1,33 @@
-"""Graph SLAM for 2-D laser logs: scan-matching front end, SCGP-verified loop closures, LM back end.
+"""Graph SLAM for 2-D laser logs: scan-matching front end, SCGP-verified loop closures, robust LM back end.
 
 Pipeline (Olson 2009 for the front end and the loop-closure verification, Grisetti et al. 2010 for the
-graph):
+graph, Agarwal et al. 2013 for the robust kernel):
 
 1. **Incremental matching.** Every scan is matched (correlative search + refinement,
    :mod:`dyngrid.slam.scanmatch`) against a local map built from the last ``local_keyframes`` keyframes,
-   starting from the previous pose compounded with the odometry increment.
+   starting from the previous pose compounded with the odometry increment.  When a second prediction (the
+   last matched translation scaled to this scan's time step, with the odometry's turn) lies more than half
+   the window away from that guess, it is searched too and its match kept when it scores ``fallback_margin``
+   higher (``motion_fallback``): odometry that runs backwards or jumps does not pull the scan off the map.  Each matched step is compared with the odometry's
+   (reversals, jumps; :func:`odometry_warning`).
 2. **Keyframes.** A scan becomes a node when the laser has moved ``keyframe_dist`` [m] or turned
-   ``keyframe_angle`` [rad] since the last node; consecutive nodes are joined by their matched relative pose.
+   ``keyframe_angle`` [rad] since the last node; consecutive nodes are joined by their matched relative pose,
+   with covariance ``seq_sigma²`` plus the match response's spread beyond the grid floor
+   (``seq_match_cov``): large along a featureless hall, so loop closures can correct a slide there.
 3. **Loop-closure hypotheses.** For each new node, older nodes that may be within sensor range given the
    dead-reckoning uncertainty (distance below ``loop_radius`` + growth with the path travelled between them)
-   are matched against the current local map with a window that grows with that path length; matches
+   are matched against the current local map with a window that grows with that path length; a best match
+   on the window's edge is searched again ``loop_widen`` times wider (up to ``loop_window_max``); matches
    scoring at least ``loop_min_score`` become hypotheses.
 4. **SCGP.** Hypotheses are pooled; when the pool is large enough (or no new hypothesis arrived for a while)
    the pool is verified by single-cluster spectral partitioning (:mod:`dyngrid.slam.scgp`); accepted ones
-   become robust (Cauchy) edges and the whole graph is optimised (:mod:`dyngrid.slam.optimize`).
+   become robust edges (``kernel``: dynamic covariance scaling, or Cauchy) and the whole graph is optimised
+   (:mod:`dyngrid.slam.optimize`).  A closure whose final DCS scale is below ``switch_off_scale`` is counted
+   as switched off: it disagrees with the rest of the graph and has almost no weight.
 5. **Output.** Every scan's pose is its node's optimised pose compounded with the scan's matched offset from
    that node; optionally each scan is re-matched against the final map (``final_refine``).
+   :func:`consistency_report` lists every hypothesis, SCGP's decision, the final residual and scale of every
+   edge, the odometry check and the laser geometry read from the log.
 
 All poses inside are *laser* poses; :func:`graph_slam` returns robot poses (laser offset removed).
 """
@@ -29,8 +40,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from dyngrid.errors import InputError
-from dyngrid.geometry import inverse, oplus, ominus, transform_points
-from dyngrid.slam.optimize import optimize_pose_graph
+from dyngrid.geometry import inverse, oplus, ominus, transform_points, wrap_angle
+from dyngrid.slam.optimize import edge_errors, optimize_pose_graph
 from dyngrid.slam.scanmatch import LookupTable, local_map_table, match, scan_points
 from dyngrid.slam.scgp import TrajectoryNoise, consistency_matrix, scgp
 
@@ -49,12 +60,14 @@ class GraphSlamOptions:
     local_keyframes: int = 10
     inc_window: tuple = (0.25, 0.25, 0.2)
     inc_min_score: float = 0.25       # below: keep the odometry guess
+    inc_widen: float = 1.0            # > 1: best match on the window's edge: search again this much wider
     loop_radius: float = 3.0
     loop_radius_growth: float = 0.02  # extra radius per metre travelled between the two nodes
     loop_min_travel: float = 8.0      # only nodes at least this far back along the path
     loop_window: tuple = (0.6, 0.6, 0.25)
     loop_window_growth: tuple = (0.01, 0.01, 0.002)  # per metre travelled, capped by loop_window_max
     loop_window_max: tuple = (2.0, 2.0, 0.6)
+    loop_widen: float = 2.0           # best match on the window's edge: search again this much wider (≤ max)
     loop_min_score: float = 0.55
     loop_per_node: int = 4            # hypotheses attempted per new node (nearest visits first)
     loop_neighbors: int = 2           # query = the old node's scan and ±this many neighbour scans
@@ -64,8 +77,18 @@ class GraphSlamOptions:
     scgp_ratio: float = 2.0
     scgp_min_size: int = 2
     noise: TrajectoryNoise = field(default_factory=lambda: TrajectoryNoise(0.01, 0.001, 0.01, 0.002))
-    seq_sigma: tuple = (0.02, 0.02, 0.01)  # σ of consecutive-node edges
+    seq_sigma: tuple = (0.02, 0.02, 0.01)  # σ of consecutive-node edges (plus the match's covariance)
+    seq_match_cov: bool = True        # add the scan match's covariance (large along a featureless hall)
     loop_sigma_floor: tuple = (0.05, 0.05, 0.02)
+    kernel: str = "dcs"               # robust kernel of the loop-closure edges: "dcs" or "cauchy"
+    dcs_phi: float = 9.0              # DCS Φ [χ²]; the Cauchy kernel's c is √Φ
+    switch_off_scale: float = 0.1     # a closure whose final DCS scale falls below this is switched off
+    motion_fallback: bool = True      # also try the constant-velocity guess when it disagrees with odometry
+    fallback_margin: float = 0.05     # ... and keep its match when it scores more than this higher
+    seq_phi: float = 0.0              # > 0: the sequential edges are robust too (DCS with this Φ)
+    odo_jump: float = 0.2             # [m] odometry step this far from the matched step: a jump
+    odo_turn_jump: float = 0.2        # [rad] the same for the heading
+    odo_warn_fraction: float = 0.005  # warn when reversals + jumps exceed this fraction of the matched scans
     final_refine: bool = True
     final_window: tuple = (0.1, 0.1, 0.05)
 
@@ -79,7 +102,7 @@ class GraphSlamOptions:
 class GraphSlamResult:
     """poses : (N, 3) robot poses of every scan; node_scan : (K,) scan index of each node;
     node_poses : (K, 3) laser poses of the nodes; edges : (E, 2) node pairs; loop : (E,) bool;
-    stats : counts (hypotheses, accepted, rejected, SCGP runs) and timings [s]."""
+    stats : counts (hypotheses, accepted, rejected, SCGP runs, closures switched off) and timings [s]."""
 
     poses: np.ndarray
     node_scan: np.ndarray
@@ -87,6 +110,11 @@ class GraphSlamResult:
     edges: np.ndarray
     loop: np.ndarray
     stats: dict
+    edge_chi2: np.ndarray | None = None    # (E,) final e_ijᵀ Ω_ij e_ij
+    edge_scale: np.ndarray | None = None   # (E,) final robust weight factor (1 for sequential edges)
+    edge_error: np.ndarray | None = None   # (E, 3) final edge errors (x [m], y [m], θ [rad])
+    hypotheses: list = field(default_factory=list)  # (a, b, score, accepted by SCGP) of every hypothesis
+    odometry: dict = field(default_factory=dict)    # odometry check (see :func:`graph_slam`)
 
 
 class _Graph:
@@ -148,10 +176,16 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
     table = _local_table(nodes, node_pts, 0, opt)
     P = odo[0].copy()
     pool = []  # (a, b, z, cov)
+    score_pool = []  # match score of each pooled hypothesis
+    hyps = []  # (a, b, score, accepted by SCGP)
+    dt = np.diff(log.timestamps)
+    # odometry check: matched laser step against the odometry step
+    odo_check = dict(matched=0, reversals=0, jumps=0, fallback=0, worst_jump=0.0)
+    vel = None  # last matched laser step (scan k-1 in the frame of k-2) and its time step
     anchor_len = 0.0  # path length at the newest node of an accepted loop closure
     idle = 0
     st = dict(hypotheses=0, attempted=0, accepted=0, rejected=0, ambiguous_sets=0, scgp_runs=0,
-              inc_failures=0, optimizations=0)
+              inc_failures=0, optimizations=0, widened=0, inc_widened=0)
     t_match = t_loop = t_opt = 0.0
     seq_cov = np.diag(np.square(opt.seq_sigma))
     floor_cov = np.diag(np.square(opt.loop_sigma_floor))
@@ -161,11 +195,17 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
         t0 = time.perf_counter()
         i, j, z, info, loop = graph.arrays()
         if len(i) == 0:
-            return
-        res = optimize_pose_graph(np.array(nodes), i, j, z, info, robust=loop, max_iter=50 if final else 20)
+            return None
+        robust, phi = loop, opt.dcs_phi
+        if opt.seq_phi > 0:
+            robust = np.ones(len(loop), dtype=bool)
+            phi = np.where(loop, opt.dcs_phi, opt.seq_phi)
+        res = optimize_pose_graph(np.array(nodes), i, j, z, info, robust=robust, max_iter=50 if final else 20,
+                                  kernel=opt.kernel, dcs_phi=phi, cauchy_c=np.sqrt(phi))
         nodes = [p for p in res.poses]
         st["optimizations"] += 1
         t_opt += time.perf_counter() - t0
+        return res
 
     def run_scgp():
         nonlocal pool, anchor_len
@@ -175,6 +215,8 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
         cov = np.array([h[3] for h in pool])
         A = consistency_matrix(a, b, z, cov, np.array(nodes), np.array(length), np.array(turn), opt.noise)
         res = scgp(A, ratio=opt.scgp_ratio, min_size=opt.scgp_min_size)
+        hyps.extend((int(a[k]), int(b[k]), float(score_pool[k]), bool(res.accepted[k])) for k in range(len(pool)))
+        score_pool.clear()
         st["scgp_runs"] += 1
         st["ambiguous_sets"] += int(res.ambiguous)
         acc = int(res.accepted.sum())
@@ -189,20 +231,62 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
 
     for k in range(1, n):
         t0 = time.perf_counter()
-        guess = oplus(P, ominus(odo[k - 1], odo[k]))
+        u_odo = ominus(odo[k - 1], odo[k])
+        guess = oplus(P, u_odo)
         pts = pts_scan[k]
+        P_prev = P
+        matched = False
         if not opt.incremental:
             P = guess
         elif len(pts) >= 10:
             m = match(table, pts, guess, window=opt.inc_window)
+            m2 = m2_guess = None
+            if opt.motion_fallback and vel is not None:
+                # constant velocity: the last matched translation scaled to this time step, with the
+                # odometry's turn (wheel odometry that counts reversing as forward still turns right)
+                f = float(np.clip(dt[k - 1] / max(vel[1], 1e-6), 0.0, 3.0))
+                cv = oplus(P, np.array([vel[0][0] * f, vel[0][1] * f, u_odo[2]]))
+                d = ominus(guess, cv)
+                if (abs(d[0]) > 0.5 * opt.inc_window[0] or abs(d[1]) > 0.5 * opt.inc_window[1]
+                        or abs(d[2]) > 0.5 * opt.inc_window[2]):
+                    m2, m2_guess = match(table, pts, cv, window=opt.inc_window), cv
+                    if m2.score > m.score + opt.fallback_margin:
+                        m = m2
+                        odo_check["fallback"] += 1
+            if opt.inc_widen > 1.0:
+                # the best pose on the window's edge: the step is off by more than the window allowed (an
+                # odometry jump); search again wider around the better guess
+                base = guess if m2 is None or m is not m2 else m2_guess
+                sh = np.abs(np.array([m.pose[0] - base[0], m.pose[1] - base[1], wrap_angle(m.pose[2] - base[2])]))
+                w = np.array(opt.inc_window)
+                if np.any(sh >= w - np.array([2 * opt.resolution, 2 * opt.resolution, 0.02])):
+                    m4 = match(table, pts, base, window=tuple(w * opt.inc_widen))
+                    st["inc_widened"] += 1
+                    if m4.score > m.score:
+                        m = m4
             if m.score >= opt.inc_min_score:
                 P = m.pose
+                matched = True
+                match_cov = m.covariance
             else:
                 P = guess
                 st["inc_failures"] += 1
         else:
             P = guess
             st["inc_failures"] += 1
+        if matched:
+            u_m = ominus(P_prev, P)
+            vel = (u_m, float(dt[k - 1]))
+            odo_check["matched"] += 1
+            dm, do = np.hypot(u_m[0], u_m[1]), np.hypot(u_odo[0], u_odo[1])
+            if dm > 0.03 and do > 0.03 and u_m[0] * u_odo[0] + u_m[1] * u_odo[1] < 0:
+                odo_check["reversals"] += 1
+            gap = float(np.hypot(u_m[0] - u_odo[0], u_m[1] - u_odo[1]))
+            if gap > opt.odo_jump or abs(wrap_angle(u_m[2] - u_odo[2])) > opt.odo_turn_jump:
+                odo_check["jumps"] += 1
+                odo_check["worst_jump"] = max(odo_check["worst_jump"], gap)
+        else:
+            vel = None
         t_match += time.perf_counter() - t0
         last = len(nodes) - 1
         d = ominus(nodes[last], P)
@@ -217,7 +301,14 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
         length.append(length[-1] + float(np.hypot(d[0], d[1])))
         turn.append(turn[-1] + abs(float(d[2])))
         cur = len(nodes) - 1
-        graph.add(cur - 1, cur, d, seq_cov, loop=False)
+        cov_e = seq_cov
+        if opt.seq_match_cov and matched:
+            # the response's spread beyond the grid's discretisation floor (res²/12 per axis)
+            extra = match_cov - np.diag([opt.resolution ** 2 / 12.0, opt.resolution ** 2 / 12.0, 0.0])
+            w, V = np.linalg.eigh(0.5 * (extra + extra.T))
+            extra = (V * np.maximum(w, 0.0)) @ V.T
+            cov_e = seq_cov + _rotate_cov(extra, -nodes[last][2])
+        graph.add(cur - 1, cur, d, cov_e, loop=False)
         scan_node[k] = cur
         scan_rel[k] = 0.0
         table = _local_table(nodes, node_pts, cur, opt)
@@ -250,11 +341,24 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
                 st["attempted"] += 1
                 qpts = qpts[:: max(1, len(qpts) // opt.loop_max_points)]
                 mm = match(table, qpts, X[q], window=tuple(g))
+                if opt.loop_widen > 1.0:
+                    # the best pose on the window's edge: the drift is larger than the error model allowed;
+                    # search again with a wider window (the SCGP test still has to pass)
+                    sh = np.abs(np.array([mm.pose[0] - X[q][0], mm.pose[1] - X[q][1],
+                                          wrap_angle(mm.pose[2] - X[q][2])]))
+                    edge = sh >= g - np.array([2 * opt.resolution, 2 * opt.resolution, 0.02])
+                    wide = np.minimum(g * opt.loop_widen, opt.loop_window_max)
+                    if np.any(edge & (wide > g)):
+                        st["widened"] += 1
+                        m2 = match(table, qpts, X[q], window=tuple(wide))
+                        if m2.score > mm.score:
+                            mm = m2
                 if mm.score < opt.loop_min_score:
                     continue
                 zq = ominus(mm.pose, P)  # node cur seen from node q
                 cov = _rotate_cov(mm.covariance, -mm.pose[2]) + floor_cov
                 pool.append((q, cur, zq, cov))
+                score_pool.append(mm.score)
                 st["hypotheses"] += 1
                 new_h += 1
         idle = 0 if new_h else idle + 1
@@ -270,7 +374,7 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
             progress(k, n)
     if pool:
         run_scgp()
-    optimise(final=True)
+    fin = optimise(final=True)
     X = np.array(nodes)
     laser = oplus(X[scan_node], scan_rel)
     t_refine = 0.0
@@ -285,10 +389,79 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
                     laser[k] = m.pose
         t_refine = time.perf_counter() - t0
     robot = oplus(laser, inverse(offset)[None, :])
-    i, j, _, _, loop = graph.arrays()
+    i, j, z, _, loop = graph.arrays()
+    if fin is not None:
+        chi2, scale = fin.chi2, fin.scale
+        err = edge_errors(X, i, j, z)
+    else:
+        chi2, scale, err = np.zeros(0), np.zeros(0), np.zeros((0, 3))
+    bad = odo_check["reversals"] + odo_check["jumps"]
+    odo_check["unreliable"] = bool(odo_check["matched"] and bad > opt.odo_warn_fraction * odo_check["matched"])
+    st.update(switched_off=int(np.sum(loop & (scale < opt.switch_off_scale))) if len(loop) else 0,
+              odom_reversals=odo_check["reversals"], odom_jumps=odo_check["jumps"],
+              motion_fallbacks=odo_check["fallback"])
     st.update(nodes=len(nodes), edges=int(len(i)), loop_edges=int(loop.sum()),
               t_match=t_match, t_loop=t_loop, t_optimize=t_opt, t_refine=t_refine,
               t_total=time.perf_counter() - t_start)
     return GraphSlamResult(poses=robot, node_scan=np.array(node_scan), node_poses=X,
                            edges=np.column_stack([i, j]) if len(i) else np.zeros((0, 2), int),
-                           loop=loop, stats=st)
+                           loop=loop, stats=st, edge_chi2=chi2, edge_scale=scale, edge_error=err,
+                           hypotheses=hyps, odometry=odo_check)
+
+
+def laser_summary(log) -> dict:
+    """Beam count, field of view [deg], maximum range [m] and scan rate [Hz] of a log, from its data."""
+    las = log.laser
+    dt = np.diff(np.asarray(log.timestamps, dtype=float))
+    dt = dt[dt > 0]
+    return dict(beams=int(las.num_beams), fov_deg=float(np.degrees(las.angle_increment * (las.num_beams - 1))),
+                angle_increment_deg=float(np.degrees(las.angle_increment)), max_range=float(las.max_range),
+                scan_rate_hz=float(1.0 / np.median(dt)) if dt.size else None,
+                offset=[float(v) for v in las.offset])
+
+
+def odometry_warning(res: GraphSlamResult) -> str | None:
+    """One line when the odometry disagreed with scan matching on many scans, else None."""
+    o = res.odometry
+    if not o.get("unreliable"):
+        return None
+    return (f"warning: the odometry looks unreliable: {o['reversals']} reversals and {o['jumps']} jumps against "
+            f"scan matching in {o['matched']} matched scans (worst step {o['worst_jump']:.2f} m off); "
+            f"the trajectory follows scan matching there")
+
+
+def consistency_report(res: GraphSlamResult, log, opt: GraphSlamOptions) -> dict:
+    """What the back end kept: every loop-closure hypothesis (SCGP's decision, the final DCS scale and
+    residual of the accepted ones), the residuals of the sequential edges, the odometry check and the
+    laser geometry read from the log.  Node ``k`` is scan ``node_scan[k]``; times are the scans' stamps."""
+    ts = np.asarray(log.timestamps, dtype=float)
+    ns = res.node_scan
+    loop = res.loop
+    e = res.edges
+    key = {}
+    for m in np.nonzero(loop)[0]:
+        key[(int(e[m, 0]), int(e[m, 1]))] = m
+    closures = []
+    for a, b, score, acc in res.hypotheses:
+        row = dict(node_a=a, node_b=b, scan_a=int(ns[a]), scan_b=int(ns[b]), t_a=float(ts[ns[a]]),
+                   t_b=float(ts[ns[b]]), score=score, scgp_accepted=acc)
+        m = key.get((a, b)) if acc else None
+        if m is not None and len(res.edge_chi2):
+            row.update(chi2=float(res.edge_chi2[m]), scale=float(res.edge_scale[m]),
+                       error=[float(v) for v in res.edge_error[m]],
+                       switched_off=bool(res.edge_scale[m] < opt.switch_off_scale))
+        closures.append(row)
+    seq = ~loop
+    edges = [[int(e[m, 0]), int(e[m, 1]), bool(loop[m]), float(res.edge_chi2[m]), float(res.edge_scale[m])]
+             for m in range(len(loop))] if len(res.edge_chi2) else []
+    chi_seq = res.edge_chi2[seq] if len(res.edge_chi2) else np.zeros(0)
+    st = res.stats
+    return dict(
+        scans=int(len(ts)), nodes=int(st["nodes"]), laser=laser_summary(log),
+        hypotheses=int(st["hypotheses"]), scgp_rejected=int(st["rejected"]),
+        closures_accepted=int(st["accepted"]), closures_switched_off=int(st["switched_off"]),
+        kernel=opt.kernel, dcs_phi=opt.dcs_phi, switch_off_scale=opt.switch_off_scale,
+        sequential_chi2=dict(median=float(np.median(chi_seq)) if chi_seq.size else None,
+                             max=float(chi_seq.max()) if chi_seq.size else None),
+        odometry=dict(res.odometry, warning=odometry_warning(res)),
+        closures=closures, edges_columns=["node_i", "node_j", "loop", "chi2", "scale"], edges=edges)

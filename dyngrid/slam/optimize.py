@@ -103,10 +103,11 @@ def dcs_scale(chi2, phi: float) -> np.ndarray:
 def _robust_weights(chi2, robust, c2, kernel="cauchy"):
     w = np.ones_like(chi2)
     if robust is not None and np.any(robust):
+        c = c2[robust]
         if kernel == "dcs":
-            w[robust] = dcs_scale(chi2[robust], c2) ** 2
+            w[robust] = dcs_scale(chi2[robust], c) ** 2
         else:
-            w[robust] = 1.0 / (1.0 + chi2[robust] / c2)
+            w[robust] = 1.0 / (1.0 + chi2[robust] / c)
     return w
 
 
@@ -115,10 +116,11 @@ def _cost(poses, i, j, z, info, robust, c2, kernel="cauchy"):
     chi2 = np.einsum("ea,eab,eb->e", e, info, e)
     rho = chi2.copy()
     if robust is not None and np.any(robust):
+        c = c2[robust]
         if kernel == "dcs":
-            rho[robust] = dcs_scale(chi2[robust], c2) ** 2 * chi2[robust]
+            rho[robust] = dcs_scale(chi2[robust], c) ** 2 * chi2[robust]
         else:
-            rho[robust] = c2 * np.log1p(chi2[robust] / c2)
+            rho[robust] = c * np.log1p(chi2[robust] / c)
     return float(rho.sum()), e, chi2
 
 
@@ -134,7 +136,8 @@ def optimize_pose_graph(poses, i, j, z, info, *, fixed=(0,), robust=None, cauchy
     z : (E, 3) measurements; info : (E, 3, 3) information matrices (inverse covariances).
     fixed : node indices held constant (gauge); default the first node.
     robust : (E,) bool, optional — edges with the robust kernel.
-    kernel : ``"cauchy"`` (scale ``cauchy_c`` on sqrt(χ²)) or ``"dcs"`` (``Φ = dcs_phi`` on χ²).
+    kernel : ``"cauchy"`` (scale ``cauchy_c`` on sqrt(χ²)) or ``"dcs"`` (``Φ = dcs_phi`` on χ²); ``cauchy_c``
+        and ``dcs_phi`` are one number or one per edge.
     tol : stop when the relative cost decrease falls below ``tol``.
     """
     x = np.array(poses, dtype=np.float64).reshape(-1, 3)
@@ -151,12 +154,14 @@ def optimize_pose_graph(poses, i, j, z, info, *, fixed=(0,), robust=None, cauchy
         robust = np.asarray(robust, dtype=bool)
     if kernel not in KERNELS:
         raise ValueError(f"kernel must be one of {', '.join(KERNELS)}, got {kernel!r}")
-    if kernel == "dcs" and not dcs_phi > 0:
-        raise ValueError(f"dcs_phi must be positive, got {dcs_phi}")
+    dcs_phi = np.broadcast_to(np.asarray(dcs_phi, dtype=np.float64), (E,))
+    cauchy_c = np.broadcast_to(np.asarray(cauchy_c, dtype=np.float64), (E,))
+    if kernel == "dcs" and not np.all(dcs_phi > 0):
+        raise ValueError("dcs_phi must be positive")
     if kernel == "dcs" and robust is not None and np.any(robust):
         # DCS redescends, so it needs a start inside the right basin: from a drifted start every loop closure
         # looks wrong.  The Cauchy kernel (same scale) brings the graph there first.
-        warm = optimize_pose_graph(x, i, j, z, info, fixed=fixed, robust=robust, cauchy_c=float(np.sqrt(dcs_phi)),
+        warm = optimize_pose_graph(x, i, j, z, info, fixed=fixed, robust=robust, cauchy_c=np.sqrt(dcs_phi),
                                    max_iter=max_iter, tol=tol, lam0=lam0)
         x = warm.poses.copy()
     c2 = dcs_phi if kernel == "dcs" else cauchy_c ** 2
@@ -220,7 +225,7 @@ def optimize_pose_graph(poses, i, j, z, info, *, fixed=(0,), robust=None, cauchy
             break
     scale = np.ones(E)
     if robust is not None and np.any(robust):
-        scale[robust] = (dcs_scale(chi2[robust], c2) if kernel == "dcs"
-                         else 1.0 / np.sqrt(1.0 + chi2[robust] / c2))
+        scale[robust] = (dcs_scale(chi2[robust], c2[robust]) if kernel == "dcs"
+                         else 1.0 / np.sqrt(1.0 + chi2[robust] / c2[robust]))
     return OptimizeResult(poses=x, cost0=cost0, cost=cost, iterations=it, converged=converged, scale=scale,
                           chi2=chi2)
