@@ -81,6 +81,30 @@ def run_one(log: Path, rel: Path, work: Path, tag: str, extra: list, env: dict, 
     return rec
 
 
+def table(records, labels) -> str:
+    """Markdown table: one row per (log, variant), the relations error of each label side by side."""
+    rows = {}
+    for r in records:
+        rows.setdefault((r["log"], r["variant"]), {})[r["label"]] = r
+    head = "| log | variant | " + " | ".join(
+        f"{lab}: trans. mean ± std [m] | median | > {FAR} m | wall [s]" for lab in labels) + " |"
+    sep = "|---|---|" + "---|---|---|---|" * len(labels)
+    out = [head, sep]
+    order = {"original": 0}
+    for (log, var) in sorted(rows, key=lambda k: (k[0], order.get(k[1], 1), k[1])):
+        cells = []
+        for lab in labels:
+            r = rows[(log, var)].get(lab)
+            if r is None or "relations" not in r:
+                cells += ["—"] * 4
+                continue
+            x = r["relations"]
+            cells += [f"{x['trans_mean']:.4f} ± {x['trans_std']:.4f}", f"{x['trans_median']:.4f}",
+                      f"{x['far']} of {x['n_matched']}", f"{r['wall_s']:.0f}"]
+        out.append(f"| {log} | {var} | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default="/work/shared/data", help="data directory (searched recursively)")
@@ -93,8 +117,13 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "slam_logs.json"))
     ap.add_argument("--code", default=None, help="run dyngrid from this source tree (PYTHONPATH of the runs), "
                                                  "e.g. an exported older commit")
+    ap.add_argument("--table", default=None, metavar="LABELS",
+                    help="print the markdown table of these comma-separated labels from --out and exit")
     ap.add_argument("--slam-args", default="", help="extra arguments for dyngrid slam (one string)")
     args = ap.parse_args(argv)
+    if args.table:
+        print(table(json.loads(Path(args.out).read_text()), args.table.split(",")))
+        return 0
 
     from dyngrid.io.carmen import read_scanlog
     from dyngrid.io.relations import read_relations
