@@ -106,6 +106,46 @@ def byte_mutation(draw, data: bytes):
     return bytes(b)
 
 
+YAML_VALUES = st.one_of(
+    st.sampled_from(["", "x", "08:00", "25:99", "5e-2", None, True, [], {}, [1, 2], [[0, 0]], 1e308, -1, 0,
+                     0.0, 10 ** 8, 10 ** 400, float("nan"), float("inf"), [1e6, -1e6, 1e6, 1e6]]),
+    st.integers(-10 ** 9, 10 ** 9), st.floats(allow_nan=True, allow_infinity=True))
+
+
+def _leaves(node, path=()):
+    """Paths of every value in a parsed YAML document."""
+    out = [path] if path else []
+    if isinstance(node, dict):
+        for k, v in node.items():
+            out += _leaves(v, path + (k,))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            out += _leaves(v, path + (i,))
+    return out
+
+
+@st.composite
+def yaml_mutation(draw, text: str):
+    """The YAML document ``text`` with a few values replaced by odd ones or keys removed, dumped again: gets
+    past the YAML parser to the checks of every key."""
+    import copy
+
+    import yaml
+
+    doc = copy.deepcopy(yaml.safe_load(text))
+    for _ in range(draw(st.integers(1, 3))):
+        paths = _leaves(doc)
+        path = draw(st.sampled_from(paths))
+        parent = doc
+        for k in path[:-1]:
+            parent = parent[k]
+        if draw(st.booleans()) and isinstance(parent, dict):
+            del parent[path[-1]]
+        else:
+            parent[path[-1]] = draw(YAML_VALUES)
+    return yaml.safe_dump(doc, sort_keys=False)
+
+
 def _allowed(fn, *args, **kwargs):
     """Call ``fn``: a result or a DyngridError is fine; any other exception propagates (and fails)."""
     try:
@@ -165,6 +205,7 @@ def _carmen(text):
         _cli(["map", d / "f.log", "--out", d / "m.yaml", "--resolution", "0.1"], [d / "f.log"])
         _cli(["learn", d / "f.log", "--map", d / "room.yaml", "--out", d / "g.npz"],
              [d / "f.log", d / "room.yaml", d / "room.pgm"])
+        _cli(["slam", d / "f.log", "--out", d / "s.tum", "--method", "rbpf", "--particles", "3"], [d / "f.log"])
 
 
 def _map_yaml(text):
@@ -219,6 +260,7 @@ def _world(text):
         w = _allowed(load_world, d / "w.yaml")
         if w is not None:
             assert w.resolution > 0 and w.laser.beams >= 1
+            # (simulating the accepted worlds is left out: a valid world can take minutes to simulate)
 
 
 # ------------------------------------------------------------------------------------------- .npz
@@ -304,6 +346,7 @@ def _bag(data):
         log = _allowed(read_rosbag, d / "r.bag")
         if log is not None:
             assert log.num_beams >= 1
+        _cli(["convert", d / "r.bag", "--out", d / "r.log"], [d / "r.bag"])
 
 
 # ------------------------------------------------------------------------------------------- options
@@ -347,11 +390,11 @@ def _map_cli(opts):
 # ------------------------------------------------------------------------------------------- the tests
 TARGETS = {
     "carmen": (text_mutation(ROOM_LOG), _carmen),
-    "map_yaml": (text_mutation(ROOM_YAML), _map_yaml),
+    "map_yaml": (st.one_of(text_mutation(ROOM_YAML), yaml_mutation(ROOM_YAML)), _map_yaml),
     "pgm": (byte_mutation(ROOM_PGM), _pgm),
     "tum": (text_mutation(ROOM_TUM), _tum),
     "relations": (text_mutation(ROOM_REL), _relations),
-    "world": (text_mutation(WORLD), _world),
+    "world": (st.one_of(text_mutation(WORLD), yaml_mutation(WORLD)), _world),
     "npz": (npz_mutation(), _npz),
     "npz_bytes": (byte_mutation((DATA / "room_dynamic.npz").read_bytes()), _npz_bytes),
     "localize_options": (localize_options(), _localize),

@@ -79,8 +79,8 @@ def read_map_yaml(yaml_path: str | Path) -> dict:
     if "image" not in meta or not isinstance(meta["image"], str) or not meta["image"]:
         raise InputError("missing or empty image file name", yaml_path, field="image")
     res = _num(meta, "resolution", yaml_path)
-    if res <= 0:
-        raise InputError(f"must be positive, got {res}", yaml_path, field="resolution")
+    if not 1e-6 <= res <= 1e3:
+        raise InputError(f"must be a cell size in [1e-06, 1000] m, got {res:g}", yaml_path, field="resolution")
     origin = meta.get("origin")
     if (not isinstance(origin, (list, tuple)) or len(origin) != 3
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in origin)):

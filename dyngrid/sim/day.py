@@ -135,7 +135,10 @@ def simulate_session(world, k: int, seed: int) -> SessionResult:
     scene = session_scene(world, s.start, t_day)
     exact, ids = render(lposes, laser.angles, scene, laser.max_range)
     cat = world.category_of_ids()
-    hit_cat = np.where(ids >= 0, cat[np.maximum(ids, 0)], -1).astype(np.int8)
+    if cat.size == 0:  # a world without objects: every beam is a no-return
+        hit_cat = np.full(ids.shape, -1, dtype=np.int8)
+    else:
+        hit_cat = np.where(ids >= 0, cat[np.maximum(ids, 0)], -1).astype(np.int8)
     ranges, labels = corrupt_ranges(exact, hit_cat, laser, _rng(seed, STREAM_LASER, k))
     odom = simulate_odometry(poses, world.odometry, _rng(seed, STREAM_ODOM, k))
     return SessionResult(s.name, s.start, EPOCH + t_day, poses, odom, tv, rv, ranges, exact, labels, ids,

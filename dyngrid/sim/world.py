@@ -367,6 +367,16 @@ def _name(d, ctx, where, seen):
     return n
 
 
+def _section(doc, key, ctx) -> list:
+    """The list under ``key`` (empty when absent); anything but a list is an error naming the key."""
+    v = doc.get(key)
+    if v is None:
+        return []
+    if not isinstance(v, list):
+        raise ctx.err(f"expected a list of objects, got {type(v).__name__}", doc, key)
+    return v
+
+
 def _check_session_scans(sessions, route, robot, laser, doc, ctx) -> None:
     """Refuse sessions with more than MAX_SCANS_PER_SESSION scans, or MAX_READINGS_PER_SESSION readings, before
     anything is simulated.  The count is a lower bound (the route's length at the session's speed, turns not
@@ -412,6 +422,8 @@ def world_from_dict(doc: dict, path: str | Path | None = None) -> World:
     if max(abs(v) for v in bounds) > MAX_COORDINATE_M:
         raise ctx.err(f"bounds must lie within ±{MAX_COORDINATE_M:g} m (dyngrid.limits.MAX_COORDINATE_M), "
                       f"got {list(bounds)}", doc, "bounds")
+    if res > min(bounds[2] - bounds[0], bounds[3] - bounds[1]):
+        raise ctx.err(f"a cell of {res:g} m is larger than the bounds {list(bounds)}", doc, "resolution")
     cells = math.ceil((bounds[2] - bounds[0]) / res) * math.ceil((bounds[3] - bounds[1]) / res)
     if cells > MAX_GRID_CELLS:
         raise ctx.err(f"bounds and resolution make {cells:,} map cells, more than {MAX_GRID_CELLS:,} "
@@ -420,7 +432,7 @@ def world_from_dict(doc: dict, path: str | Path | None = None) -> World:
     seen: set = set()
 
     static = []
-    for i, d in enumerate(doc.get("static") or []):
+    for i, d in enumerate(_section(doc, "static", ctx)):
         w = f"static[{i}]"
         schema.check_keys(d, {"name"} | set(SHAPE_KEYS), ctx, w)
         n = _name(d, ctx, w, seen)
@@ -428,7 +440,7 @@ def world_from_dict(doc: dict, path: str | Path | None = None) -> World:
         static.append(StaticObject(n, shp, kind))
 
     semi = []
-    for i, d in enumerate(doc.get("semi_static") or []):
+    for i, d in enumerate(_section(doc, "semi_static", ctx)):
         w = f"semi_static[{i}]"
         schema.check_keys(d, {"name", "present"} | set(SHAPE_KEYS), ctx, w, required=("present",))
         n = _name(d, ctx, w, seen)
@@ -449,7 +461,7 @@ def world_from_dict(doc: dict, path: str | Path | None = None) -> World:
         semi.append(SemiStaticObject(n, shp, kind, np.array(iv, dtype=np.float64)))
 
     dyn = []
-    for i, d in enumerate(doc.get("dynamic") or []):
+    for i, d in enumerate(_section(doc, "dynamic", ctx)):
         w = f"dynamic[{i}]"
         schema.check_keys(d, {"name", "path", "circle", "rectangle"}, ctx, w, required=("path",))
         n = _name(d, ctx, w, seen)
