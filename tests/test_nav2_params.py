@@ -356,3 +356,28 @@ def test_alphas_the_file_leaves_out_keep_their_default(world):
     assert numbers(r["value"], "-", 4) == [default[0], 0.01, default[2], 0.03]
     m = st["config"]["motion"]
     assert (m["alpha1"], m["alpha2"], m["alpha3"], m["alpha4"]) == (default[0], 0.01, default[2], 0.03)
+
+
+def test_likelihood_field_file_runs_the_likelihood_field(world):
+    """``laser_model_type: likelihood_field`` with its weights and distance cap gives the run of
+    ``--sensor likelihood-field`` with those values (same seed: the same trajectory), and STATS.json says so."""
+    d, _, _ = world
+    (d / "lf.yaml").write_text("amcl:\n  ros__parameters:\n    laser_model_type: likelihood_field\n"
+                               "    laser_likelihood_max_dist: 1.5\n    z_hit: 0.7\n    z_rand: 0.3\n"
+                               "    sigma_hit: 0.15\n    max_beams: 30\n")
+    base = ["localize", str(d / "run.log"), "--map", str(d / "map.yaml"), "--particles", "100", "--seed", "4"]
+    assert main([*base, "--params", str(d / "lf.yaml"), "--out", str(d / "lf.tum"), "--stats",
+                 str(d / "lf.json")]) == 0
+    s = json.loads((d / "lf.json").read_text())
+    sensor = s["config"]["sensor"]
+    assert sensor["type"] == "LikelihoodFieldModel"
+    assert (sensor["max_dist"], sensor["z_hit"], sensor["z_rand"], sensor["sigma_hit"]) == (1.5, 0.7, 0.3, 0.15)
+    keys = s["config"]["nav2_params"]["keys"]
+    assert keys["laser_model_type"]["status"] == "applied" and keys["laser_likelihood_max_dist"]["status"] == "applied"
+    # the same model from the command line: the same run
+    from dyngrid.sensors.likelihood_field import LikelihoodFieldConfig
+
+    assert LikelihoodFieldConfig().z_hit == 0.5  # the file's 0.7 is not the default: the options below must set it
+    assert main([*base, "--params", str(d / "lf.yaml"), "--sensor", "likelihood-field", "--lf-max-dist", "1.5",
+                 "--out", str(d / "lf2.tum"), "--stats", str(d / "lf2.json")]) == 0
+    assert (d / "lf.tum").read_text().splitlines()[1:] == (d / "lf2.tum").read_text().splitlines()[1:]

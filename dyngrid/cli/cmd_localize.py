@@ -37,6 +37,42 @@ def _recovery(text):
 
 
 KLD_METHODS = ("mcl", "static-robust", "static-rejection")
+#: median odometry step between scans [m] above which the default turns tempering off (docs/real-logs.md)
+SPARSE_STEP_M = 0.3
+
+
+def _auto_ess(args, log, config, ess_default: float):
+    """The default --ess-target from the log: ``ess_default`` when the robot moves at most SPARSE_STEP_M between
+    scans (the median), else 0.  Dense scans of one place repeat much of the same evidence, and tempering keeps
+    a few wrong-fitting ones from taking the set away; on a sparse log each update adds more motion noise than
+    a tempered scan can take out, and every scan's full weight is needed.  Returns (config, note)."""
+    import dataclasses
+
+    import numpy as np
+
+    if not getattr(args, "ess_auto", False):
+        return config, None
+    step = float(np.median(np.hypot(*np.diff(np.asarray(log.odom)[:, :2], axis=0).T))) if len(log) > 2 else 0.0
+    ess = ess_default if step <= SPARSE_STEP_M else 0.0
+    args.ess_target = ess
+    return (dataclasses.replace(config, ess_target=ess),
+            f"auto: median odometry step {step:.3f} m between scans {'<=' if ess else '>'} {SPARSE_STEP_M} m")
+
+
+def _field_sensor(args, gridmap, log, resolved):
+    """The likelihood field model for ``--sensor likelihood-field`` (None: the method's own model)."""
+    if args.sensor != "likelihood-field":
+        return None
+    from dyngrid.errors import OptionError
+
+    if args.method not in ("mcl", "static-robust"):
+        raise OptionError(f"--sensor likelihood-field works with mcl and static-robust, not {args.method}")
+    from dyngrid.grid.raycast import RayCaster
+    from dyngrid.sensors.likelihood_field import LikelihoodFieldConfig, LikelihoodFieldModel
+
+    cfg = LikelihoodFieldConfig(**resolved.lf_options, sigma_hit=0.2 if args.sigma is None else args.sigma,
+                                max_dist=args.lf_max_dist, max_range_policy=args.max_range_policy)
+    return LikelihoodFieldModel(cfg, RayCaster(gridmap, threshold=0.6, max_range=log.laser.max_range))
 #: methods that take the real-log defaults of dyngrid.pf.defaults; the others keep Table 8.2 and the paper's
 REAL_LOG_METHODS = KLD_METHODS
 
@@ -50,6 +86,7 @@ def _method_defaults(args, d) -> None:
         args.particles = d.PARTICLES_GLOBAL if args.mode == "global" else d.PARTICLES
     if args.init_cov is None:
         args.init_cov = ",".join(repr(v) for v in (d.INIT_COV if real else (1.0, 1.0, 0.5)))
+    args.ess_auto = args.ess_target is None and real  # set from the log once it is read (_auto_ess)
     if args.ess_target is None:
         args.ess_target = d.ESS_TARGET if real else 0.0
     if args.motion_outliers is None:
@@ -143,8 +180,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--resample-ratio", type=float, default=0.5, help="resample when N_eff < ratio*N (0.5)")
     p.add_argument("--ess-target", type=float, default=None,
                    help="adaptive tempering: each scan's likelihood enters as p(z|x)^beta, the largest beta <= 1 "
-                        "that keeps the conditional ESS >= this share of the particles (default 0.9 for mcl and "
-                        "static-*; 0 = off, plain MCL, the default of the others)")
+                        "that keeps the conditional ESS >= this share of the particles (default for mcl and "
+                        "static-*: 0.9 when the log moves at most 0.3 m between scans, else 0; 0 = off, plain MCL, "
+                        "the default of the others)")
     p.add_argument("--motion-outliers", default=None, metavar="FRACTION,SCALE",
                    help="contaminated odometry noise: this fraction of the particles draw each step with SCALE "
                         "times the noise (default 0.2,10 for mcl and static-*; 0,1 = off, PR Table 5.6, the "
@@ -165,6 +203,12 @@ def add_parser(subparsers) -> None:
                         "(default off)")
     p.add_argument("--likelihood-scale", type=float, default=1.0,
                    help="temper the scan likelihood: p(z|x)^s, 0 < s <= 1 (default 1 = plain MCL)")
+    p.add_argument("--sensor", choices=("bz", "likelihood-field"), default="bz",
+                   help="scan model of mcl and static-robust: the Blake-Zisserman beam model on ray-cast ranges "
+                        "(default, the paper's) or the likelihood field of PR Table 6.3 (Nav2's default model)")
+    p.add_argument("--lf-max-dist", type=float, default=2.0, metavar="M",
+                   help="likelihood field: distances to the nearest obstacle are capped here [m] (Nav2's "
+                        "laser_likelihood_max_dist, 2.0)")
     p.add_argument("--sigma", type=float, default=None, help="beam model sigma_hit [m] (default 0.2)")
     p.add_argument("--crossover", type=float, default=None,
                    help="Blake-Zisserman crossover d_c [m] (the paper's 1 m)")
@@ -219,6 +263,7 @@ def run(args) -> int:
     integer(args.particles, "--particles", 1, MAX_PARTICLES, " (dyngrid.limits.MAX_PARTICLES)")
     integer(args.beams, "--beams", 0, MAX_BEAMS, " (dyngrid.limits.MAX_BEAMS)")
     real(args.ess_target, "--ess-target", 0.0, 1.0)
+    real(args.lf_max_dist, "--lf-max-dist", 0.0, MAX_COORDINATE_M, open_lo=True)
     if args.ess_target >= 1.0:
         raise OptionError(f"--ess-target must be < 1, got {args.ess_target}")
     kld = _kld(args)
@@ -305,7 +350,7 @@ def run(args) -> int:
         options["experiences"] = args.experiences
     rng = np.random.default_rng(args.seed)
     loc = factory(gridmap, log.laser, angles=log.laser.angles[idx], config=config, motion=motion, rng=rng,
-                  options=options)
+                  sensor=_field_sensor(args, gridmap, log, resolved), options=options)
     gap = None  # --prior learned: how long after the grid's learning data the log starts [s]
     if args.method == "rbpf-hmm" and args.prior == "learned":
         gap = float(log.timestamps[start]) - float(loc.shared.t_ref)
@@ -313,6 +358,9 @@ def run(args) -> int:
             print(f"dyngrid: note: the log starts {-gap:.0f} s before the end of the grid's learning data; "
                   "--prior learned starts from that end-of-data belief as it is (learn the grid on earlier logs "
                   "only)", file=sys.stderr)
+    config, ess_note = _auto_ess(args, log, config, real_defaults.ESS_TARGET)
+    if ess_note is not None:
+        loc.config = config
     res = run_localizer(loc, log, mode=args.mode, init_pose=init, reference=reference, start=start,
                         stop=args.stop, beam_index=idx, progress=args.progress)
 
@@ -329,6 +377,7 @@ def run(args) -> int:
         "update_min_d": config.update_min_d, "update_min_a": config.update_min_a,
         "resample_ratio": config.resample_ratio, "resampler": config.resampler,
         "likelihood_scale": config.likelihood_scale, "ess_target": config.ess_target,
+        "ess_target_from": ess_note or ("default" if getattr(args, "ess_auto", False) else "given"),
         "estimate": config.estimate,
         "kld": None if kld is None else {"min_particles": kld.n_min, "max_particles": kld.n_max,
                                          "pf_err": kld.epsilon, "pf_z": kld.z},

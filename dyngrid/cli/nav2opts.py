@@ -20,6 +20,7 @@ CLI, FILE, DEFAULT = "cli", "params file", "default"
 #: Methods whose scan likelihood is :func:`dyngrid.pf.methods.default_sensor`'s beam model (rbpf-hmm has its own).
 _BEAM_MODEL_METHODS = ("mcl", "static-robust", "static-rejection", "mcl-tm", "experience")
 _MIXTURE = ("z_hit", "z_short", "z_max", "z_rand", "lambda_short")
+_FIELD = ("z_hit", "z_max", "z_rand")  # the likelihood field's weights
 _KLD = {"min_particles": "kld_min_particles", "max_particles": "kld_max_particles", "pf_err": "kld_err",
         "pf_z": "kld_z"}
 
@@ -73,6 +74,7 @@ class Resolution:
         self.from_file: dict[str, list] = {}     # dest → the Nav2 keys that set it
         self.keys: dict[str, dict] = {}          # Nav2 key → what became of it
         self.sensor_options: dict = {}           # BeamModelConfig fields that have no option
+        self.lf_options: dict = {}               # LikelihoodFieldConfig weights from the file
         self.extra: dict[str, dict] = {}         # resolved values that are no option (laser limits, sensor fields)
         self.min_range = None
         self.max_range = None
@@ -139,20 +141,28 @@ class Resolution:
         # sensor model
         laser = v("laser_model_type")
         mixture = laser == "beam" and args.method in _BEAM_MODEL_METHODS
+        field = False
         if laser == "beam" and not mixture:
             self._report("laser_model_type", "not applied", reason=f"{args.method} weighs scans with its own model")
         elif laser == "beam":
             self.sensor_options["robust"] = "mixture"
             self._report("laser_model_type", "applied", option="sensor robust=mixture",
                          reason="the beam mixture of PR Table 6.1 (Nav2's beam model), its log summed over beams")
+        elif laser is not None and args.method not in _BEAM_MODEL_METHODS:
+            self._report("laser_model_type", "not applied", reason=f"{args.method} weighs scans with its own model")
         elif laser is not None:
-            self._report("laser_model_type", "not applied",
-                         reason="dyngrid localize has no likelihood-field option yet; its Blake-Zisserman beam "
-                                "model is used")
+            field = True
+            self._set(args, "sensor", "likelihood-field", ["laser_model_type"])
+            if laser == "likelihood_field_prob":
+                self.keys["laser_model_type"]["reason"] = ("the likelihood field (PR Table 6.3); the _prob "
+                                                           "variant's beam skipping is not applied")
         for k in _MIXTURE:
             if k not in p.values:
                 continue
-            if mixture:
+            if field and k in _FIELD:
+                self.lf_options[k] = v(k)
+                self._report(k, "applied", option=f"likelihood field {k}")
+            elif mixture:
                 self.sensor_options[k] = v(k)
                 self._report(k, "applied", option=f"sensor {k}")
             else:
@@ -163,8 +173,11 @@ class Resolution:
             self.extra[f"sensor.{k}"] = {"value": val, "source": FILE,
                                         "from": ["laser_model_type" if k == "robust" else k]}
         self._set(args, "sigma", v("sigma_hit"), ["sigma_hit"])
-        self._not_applied(["laser_likelihood_max_dist"], "the likelihood field's distance cap; dyngrid localize has "
-                                                         "no likelihood-field option yet")
+        if field:
+            self._set(args, "lf_max_dist", v("laser_likelihood_max_dist"), ["laser_likelihood_max_dist"])
+        else:
+            self._not_applied(["laser_likelihood_max_dist"], "the likelihood field's distance cap; applied with "
+                                                             "laser_model_type: likelihood_field only")
         self._set(args, "beams", v("max_beams"), ["max_beams"])
         # laser limits (Nav2: <= 0 means the laser's own)
         mx = v("laser_max_range")

@@ -62,15 +62,32 @@ def default_config(particles: int | None = None, mode: str = "tracking", kld=Non
                      kld=kld)
 
 
+SENSORS = ("bz", "likelihood-field")
+
+
 def default_mcl(gridmap, laser, rng: np.random.Generator, *, particles: int | None = None,
-                mode: str = "tracking", beams: int | None = BEAMS):
-    """``(MCL, beam_index)``: the filter ``dyngrid localize`` builds with no option but ``--map``."""
+                mode: str = "tracking", beams: int | None = BEAMS, sensor: str = "bz"):
+    """``(MCL, beam_index)``: the filter ``dyngrid localize`` builds with no option but ``--map``.
+
+    ``sensor``: the Blake–Zisserman beam model (``"bz"``, the default) or the likelihood field of
+    *Probabilistic Robotics* Table 6.3 with Nav2's defaults (``"likelihood-field"``, Nav2's default model).
+    """
+    from dyngrid.errors import OptionError
     from dyngrid.methods import make_localizer
     from dyngrid.pf.mcl import select_beams
 
+    if sensor not in SENSORS:
+        raise OptionError(f"unknown sensor {sensor!r}; valid: {', '.join(SENSORS)}")
     idx = select_beams(laser.num_beams, beams)
-    sensor = {"max_range_policy": MAX_RANGE_POLICY, "max_range": laser.max_range}
+    model = None
+    if sensor == "likelihood-field":
+        from dyngrid.grid.raycast import RayCaster
+        from dyngrid.sensors.likelihood_field import LikelihoodFieldConfig, LikelihoodFieldModel
+
+        model = LikelihoodFieldModel(LikelihoodFieldConfig(max_range_policy=MAX_RANGE_POLICY),
+                                     RayCaster(gridmap, threshold=0.6, max_range=laser.max_range))
+    opts = {"max_range_policy": MAX_RANGE_POLICY, "max_range": laser.max_range}
     loc = make_localizer("mcl", gridmap, laser, angles=laser.angles[idx],
                          config=default_config(particles, mode), motion=default_motion(), rng=rng,
-                         options={"sensor": sensor})
+                         sensor=model, options={"sensor": opts})
     return loc, idx
