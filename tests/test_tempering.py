@@ -120,3 +120,16 @@ def test_new_mcl_options_are_checked():
         MCLConfig(ess_target=1.0)
     with pytest.raises(OptionError, match="estimate"):
         MCLConfig(estimate="median")
+
+
+def test_default_tempering_follows_the_logs_step():
+    from dyngrid.pf import defaults
+
+    t = np.arange(200)
+    dense = np.column_stack([0.05 * t, np.zeros(200), np.zeros(200)])   # 5 cm between scans
+    sparse = np.column_stack([0.8 * t, np.zeros(200), np.zeros(200)])   # 80 cm between scans
+    assert abs(defaults.median_step(dense) - 0.05) < 1e-12
+    assert defaults.ess_target_for(dense) == defaults.ESS_TARGET
+    assert defaults.ess_target_for(sparse) == 0.0
+    assert defaults.default_config(odom=sparse).ess_target == 0.0
+    assert defaults.default_config(mode="global").particles == defaults.PARTICLES_GLOBAL

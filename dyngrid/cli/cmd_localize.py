@@ -37,23 +37,17 @@ def _recovery(text):
 
 
 KLD_METHODS = ("mcl", "static-robust", "static-rejection")
-#: median odometry step between scans [m] above which the default turns tempering off (docs/real-logs.md)
-SPARSE_STEP_M = 0.3
-
-
-def _auto_ess(args, log, config, ess_default: float):
-    """The default --ess-target from the log: ``ess_default`` when the robot moves at most SPARSE_STEP_M between
-    scans (the median), else 0.  Dense scans of one place repeat much of the same evidence, and tempering keeps
-    a few wrong-fitting ones from taking the set away; on a sparse log each update adds more motion noise than
-    a tempered scan can take out, and every scan's full weight is needed.  Returns (config, note)."""
+def _auto_ess(args, log, config):
+    """The default --ess-target from the log (:func:`dyngrid.pf.defaults.ess_target_for`); returns
+    (config, note), the note None when --ess-target was given."""
     import dataclasses
 
-    import numpy as np
+    from dyngrid.pf.defaults import SPARSE_STEP_M, ess_target_for, median_step
 
     if not getattr(args, "ess_auto", False):
         return config, None
-    step = float(np.median(np.hypot(*np.diff(np.asarray(log.odom)[:, :2], axis=0).T))) if len(log) > 2 else 0.0
-    ess = ess_default if step <= SPARSE_STEP_M else 0.0
+    step = median_step(log.odom)
+    ess = ess_target_for(log.odom)
     args.ess_target = ess
     return (dataclasses.replace(config, ess_target=ess),
             f"auto: median odometry step {step:.3f} m between scans {'<=' if ess else '>'} {SPARSE_STEP_M} m")
@@ -358,7 +352,7 @@ def run(args) -> int:
             print(f"dyngrid: note: the log starts {-gap:.0f} s before the end of the grid's learning data; "
                   "--prior learned starts from that end-of-data belief as it is (learn the grid on earlier logs "
                   "only)", file=sys.stderr)
-    config, ess_note = _auto_ess(args, log, config, real_defaults.ESS_TARGET)
+    config, ess_note = _auto_ess(args, log, config)
     if ess_note is not None:
         loc.config = config
     res = run_localizer(loc, log, mode=args.mode, init_pose=init, reference=reference, start=start,

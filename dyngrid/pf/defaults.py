@@ -5,7 +5,7 @@ covariance), which the paper's experiments use.  A robot's own log needs more th
 
 ``beams = 60``
     Evenly spread beams per scan (Nav2's ``max_beams``): a 1440-beam scanner costs as much as a 180-beam one.
-``ess_target = 0.9``
+``ess_target = 0.9`` (0 on a log that moves more than 0.3 m between scans: :func:`ess_target_for`)
     Adaptive tempering of the scan likelihood (:class:`~dyngrid.pf.mcl.MCLConfig`): one scan removes at most a
     tenth of the effective particle set, so a few scans that fit a wrong place best (a person beside the
     robot in a doorway, a door that moved) cannot take the set off the robot.
@@ -41,7 +41,25 @@ INIT_COV = (0.25, 0.25, (math.pi / 12.0) ** 2)
 UPDATE_MIN_D = 0.1
 UPDATE_MIN_A = 0.1
 RESAMPLE_RATIO = 0.5
+#: median odometry step between scans [m] above which the default turns tempering off
+SPARSE_STEP_M = 0.3
 MAX_RANGE_POLICY = "skip"
+
+
+def median_step(odom) -> float:
+    """Median odometry translation between consecutive scans [m] (0 for fewer than 3 scans)."""
+    odom = np.asarray(odom, dtype=np.float64)
+    if odom.shape[0] < 3:
+        return 0.0
+    return float(np.median(np.hypot(*np.diff(odom[:, :2], axis=0).T)))
+
+
+def ess_target_for(odom) -> float:
+    """The default tempering target for a log: ``ESS_TARGET`` when the robot moves at most ``SPARSE_STEP_M``
+    between scans (the median), else 0.  Dense scans of one place repeat much of the same evidence, and
+    tempering keeps a few wrong-fitting ones from taking the particle set away; on a sparse log each update adds
+    more motion noise than a tempered scan can take out, and every scan's full weight is needed."""
+    return ESS_TARGET if median_step(odom) <= SPARSE_STEP_M else 0.0
 
 
 def default_motion():
@@ -51,14 +69,16 @@ def default_motion():
     return OdometryMotionConfig(*ALPHAS, outlier_fraction=OUTLIER_FRACTION, outlier_scale=OUTLIER_SCALE)
 
 
-def default_config(particles: int | None = None, mode: str = "tracking", kld=None):
-    """:class:`~dyngrid.pf.mcl.MCLConfig` with the defaults above (``particles`` None: by ``mode``)."""
+def default_config(particles: int | None = None, mode: str = "tracking", kld=None, odom=None):
+    """:class:`~dyngrid.pf.mcl.MCLConfig` with the defaults above (``particles`` None: by ``mode``; ``odom``, the
+    log's odometry, sets the tempering target by :func:`ess_target_for`, else ``ESS_TARGET``)."""
     from dyngrid.pf.mcl import MCLConfig
 
     if particles is None:
         particles = PARTICLES_GLOBAL if mode == "global" else PARTICLES
     return MCLConfig(particles=int(particles), resample_ratio=RESAMPLE_RATIO, update_min_d=UPDATE_MIN_D,
-                     update_min_a=UPDATE_MIN_A, init_cov=INIT_COV, ess_target=ESS_TARGET, estimate=ESTIMATE,
+                     update_min_a=UPDATE_MIN_A, init_cov=INIT_COV,
+                     ess_target=ESS_TARGET if odom is None else ess_target_for(odom), estimate=ESTIMATE,
                      kld=kld)
 
 
@@ -66,11 +86,12 @@ SENSORS = ("bz", "likelihood-field")
 
 
 def default_mcl(gridmap, laser, rng: np.random.Generator, *, particles: int | None = None,
-                mode: str = "tracking", beams: int | None = BEAMS, sensor: str = "bz"):
+                mode: str = "tracking", beams: int | None = BEAMS, sensor: str = "bz", odom=None):
     """``(MCL, beam_index)``: the filter ``dyngrid localize`` builds with no option but ``--map``.
 
     ``sensor``: the Blake–Zisserman beam model (``"bz"``, the default) or the likelihood field of
     *Probabilistic Robotics* Table 6.3 with Nav2's defaults (``"likelihood-field"``, Nav2's default model).
+    ``odom``: the log's odometry, for the tempering target (:func:`ess_target_for`), as ``dyngrid localize``.
     """
     from dyngrid.errors import OptionError
     from dyngrid.methods import make_localizer
@@ -88,6 +109,6 @@ def default_mcl(gridmap, laser, rng: np.random.Generator, *, particles: int | No
                                      RayCaster(gridmap, threshold=0.6, max_range=laser.max_range))
     opts = {"max_range_policy": MAX_RANGE_POLICY, "max_range": laser.max_range}
     loc = make_localizer("mcl", gridmap, laser, angles=laser.angles[idx],
-                         config=default_config(particles, mode), motion=default_motion(), rng=rng,
+                         config=default_config(particles, mode, odom=odom), motion=default_motion(), rng=rng,
                          sensor=model, options={"sensor": opts})
     return loc, idx
