@@ -283,10 +283,10 @@ def main(argv=None) -> int:
     ap.add_argument("--logs", default=",".join(LOGS))
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--global-seeds", type=int, default=10)
-    ap.add_argument("--lf-seeds", type=int, default=10, help="tracking runs of dyngrid with the likelihood field")
-    ap.add_argument("--global-scans", type=int, default=3000, help="scans of each global run (from the start)")
+    ap.add_argument("--lf-seeds", type=int, default=3, help="tracking runs of dyngrid with the likelihood field")
+    ap.add_argument("--global-scans", type=int, default=2000, help="scans of each global run (from the start)")
     ap.add_argument("--global-particles", type=int, default=None, help="default: dyngrid's global default")
-    ap.add_argument("--speed-scans", type=int, default=600, help="scans of each speed run (from the start)")
+    ap.add_argument("--speed-scans", type=int, default=300, help="scans of each speed run (from the start)")
     ap.add_argument("--speed-particles", default="500,10000", help="fixed particle counts of the speed runs")
     ap.add_argument("--speed-seeds", type=int, default=3)
     ap.add_argument("--only", default=None, help="comma list: run only these kinds (tracking, speed, global)")
@@ -324,7 +324,9 @@ def main(argv=None) -> int:
     except Exception:
         amcl_version = None
         skip.add("amcl")
-    res.update({"benchmark": "real_logs", "data_dir": str(data), "nav2_defaults": NAV2, "amcl": amcl_version,
+    res.update({"benchmark": "real_logs", "data_dir": str(data),
+                "settings": {k: getattr(a, k) for k in ("seeds", "global_seeds", "global_scans", "global_particles",
+                                                      "speed_scans", "speed_particles", "speed_seeds", "lf_seeds")}, "nav2_defaults": NAV2, "amcl": amcl_version,
                 "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                             "python": platform.python_version()}})
     for name in a.logs.split(","):
