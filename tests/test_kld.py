@@ -103,3 +103,23 @@ def test_kld_config_is_checked():
         KLDConfig(n_min=10, n_max=5)
     with pytest.raises(OptionError, match="pf_err"):
         KLDConfig(epsilon=0.0)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_heaviest_cluster_kernel_matches_the_cluster_list(seed):
+    from dyngrid.pf.kld import heaviest_cluster
+
+    rng = np.random.default_rng(seed)
+    k = int(rng.integers(1, 6))
+    parts = [_blob(rng, int(rng.integers(20, 300)), (rng.uniform(-20, 20), rng.uniform(-20, 20),
+                                                     rng.uniform(-3.2, 3.2)), sxy=rng.uniform(0.05, 0.8),
+                   sth=rng.uniform(0.01, 0.5)) for _ in range(k)]
+    poses = np.vstack(parts)
+    poses[:, 2] = np.pi - np.mod(np.pi - poses[:, 2], 2 * np.pi)
+    w = rng.random(poses.shape[0]) ** 3
+    w /= w.sum()
+    ref = particle_clusters(poses, w)[0]
+    got = heaviest_cluster(poses, w)
+    assert got.count == ref.count and abs(got.weight - ref.weight) < 1e-12
+    np.testing.assert_allclose(got.mean, ref.mean, atol=1e-9)
+    np.testing.assert_allclose(got.cov, ref.cov, atol=1e-9)

@@ -24,7 +24,7 @@ def test_tempering_exponent_meets_the_conditional_ess_target(target):
     ll = -rng.gamma(2.0, 200.0, 2000)  # hundreds of nats apart, as 180 beams give
     beta = adaptive_tempering_exponent(w, ll, target)
     assert 0.0 < beta < 1.0
-    assert abs(_cess(w, ll, beta) - target) < 1e-6       # on the boundary (bisection to 2^-40)
+    assert abs(_cess(w, ll, beta) - target) < 1e-5       # on the boundary (bisection to 2^-26)
     assert _cess(w, ll, beta * 1.01) < target            # and the largest such beta
 
 

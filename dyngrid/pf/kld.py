@@ -31,7 +31,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
+from dyngrid.config import NJIT
 from dyngrid.errors import OptionError
 
 
@@ -195,3 +197,141 @@ def particle_clusters(poses: np.ndarray, weights: np.ndarray, bin_xy: float = 0.
         out.append(Cluster(ws, mean, cov, int(sel.sum())))
     out.sort(key=lambda cl: -cl.weight)
     return out
+
+
+@njit(**NJIT)
+def _find(parent: np.ndarray, i: int) -> int:
+    """Union-find root of ``i`` with path halving."""
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@njit(**NJIT)
+def _heaviest_cluster_kernel(poses: np.ndarray, w: np.ndarray, bin_xy: float, nth: int,
+                             mean: np.ndarray, cov: np.ndarray) -> tuple:
+    """The heaviest cluster of adjacent occupied bins (26-neighbourhood, heading bins wrapping): writes its
+    weighted mean (circular heading) and covariance; returns (its weight, its particle count)."""
+    n = poses.shape[0]
+    ix = np.empty(n, np.int64)
+    iy = np.empty(n, np.int64)
+    it = np.empty(n, np.int64)
+    two_pi = 2.0 * math.pi
+    for i in range(n):
+        ix[i] = int(math.floor(poses[i, 0] / bin_xy))
+        iy[i] = int(math.floor(poses[i, 1] / bin_xy))
+        th = (poses[i, 2] + math.pi) % two_pi
+        k = int(th / two_pi * nth)
+        it[i] = k if k < nth else nth - 1
+    x0 = ix.min()
+    y0 = iy.min()
+    sy = iy.max() - y0 + 1
+    sx = ix.max() - x0 + 1
+    key = np.empty(n, np.int64)
+    for i in range(n):
+        key[i] = ((ix[i] - x0) * sy + (iy[i] - y0)) * nth + it[i]
+    order = np.argsort(key)
+    # distinct keys and each particle's bin
+    ukeys = np.empty(n, np.int64)
+    binof = np.empty(n, np.int64)
+    m = 0
+    for r in range(n):
+        i = order[r]
+        if m == 0 or key[i] != ukeys[m - 1]:
+            ukeys[m] = key[i]
+            m += 1
+        binof[i] = m - 1
+    ukeys = ukeys[:m]
+    parent = np.arange(m)
+    for b in range(m):
+        kb = ukeys[b]
+        bt = kb % nth
+        rest = kb // nth
+        by = rest % sy
+        bx = rest // sy
+        for dx in range(-1, 2):
+            nx = bx + dx
+            if nx < 0 or nx >= sx:
+                continue
+            for dy in range(-1, 2):
+                ny = by + dy
+                if ny < 0 or ny >= sy:
+                    continue
+                for dt in range(-1, 2):
+                    if dx == 0 and dy == 0 and dt == 0:
+                        continue
+                    nt = (bt + dt) % nth
+                    kk = (nx * sy + ny) * nth + nt
+                    j = np.searchsorted(ukeys, kk)
+                    if j < m and ukeys[j] == kk:
+                        ra = _find(parent, b)
+                        rb = _find(parent, j)
+                        if ra != rb:
+                            parent[ra] = rb
+    wsum = np.zeros(m)
+    for i in range(n):
+        wsum[_find(parent, binof[i])] += w[i]
+    best = 0
+    for b in range(m):
+        if wsum[b] > wsum[best]:
+            best = b
+    root = best
+    tw = wsum[root]
+    sx_ = 0.0
+    sy_ = 0.0
+    ss = 0.0
+    sc = 0.0
+    cnt = 0
+    member = np.zeros(n, np.bool_)
+    for i in range(n):
+        if _find(parent, binof[i]) == root:
+            member[i] = True
+            cnt += 1
+    uniform = tw <= 0.0
+    norm = 1.0 / cnt if uniform else 1.0 / tw
+    for i in range(n):
+        if member[i]:
+            wi = (1.0 if uniform else w[i]) * norm
+            sx_ += wi * poses[i, 0]
+            sy_ += wi * poses[i, 1]
+            ss += wi * math.sin(poses[i, 2])
+            sc += wi * math.cos(poses[i, 2])
+    th0 = math.atan2(ss, sc)
+    mean[0] = sx_
+    mean[1] = sy_
+    mean[2] = th0
+    for a in range(3):
+        for b in range(3):
+            cov[a, b] = 0.0
+    for i in range(n):
+        if member[i]:
+            wi = (1.0 if uniform else w[i]) * norm
+            r0 = poses[i, 0] - sx_
+            r1 = poses[i, 1] - sy_
+            d = poses[i, 2] - th0
+            r2 = math.pi - ((math.pi - d) % two_pi)
+            cov[0, 0] += wi * r0 * r0
+            cov[0, 1] += wi * r0 * r1
+            cov[0, 2] += wi * r0 * r2
+            cov[1, 1] += wi * r1 * r1
+            cov[1, 2] += wi * r1 * r2
+            cov[2, 2] += wi * r2 * r2
+    cov[1, 0] = cov[0, 1]
+    cov[2, 0] = cov[0, 2]
+    cov[2, 1] = cov[1, 2]
+    return tw, cnt
+
+
+def heaviest_cluster(poses: np.ndarray, weights: np.ndarray, bin_xy: float = 0.5,
+                     bin_theta: float = math.radians(10.0)) -> Cluster:
+    """The first of :func:`particle_clusters` in one numba pass (what MCL reports each update)."""
+    p = np.ascontiguousarray(poses, dtype=np.float64)
+    w = np.ascontiguousarray(weights, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3 or w.shape != (p.shape[0],) or p.shape[0] == 0:
+        raise OptionError(f"heaviest_cluster needs poses (N, 3) and weights (N,), got {p.shape}, {w.shape}")
+    nth = max(1, int(math.ceil(2.0 * math.pi / bin_theta)))
+    mean = np.empty(3)
+    cov = np.empty((3, 3))
+    tw, cnt = _heaviest_cluster_kernel(p, w, float(bin_xy), nth, mean, cov)
+    return Cluster(float(tw), mean, cov, int(cnt))

@@ -80,7 +80,7 @@ class MCLConfig:
         0: off (β = 1 always, Table 8.2).  Applied after ``likelihood_scale``.
     estimate : {"mean", "cluster"}
         The reported pose: the weighted mean of all particles, or the weighted mean of the heaviest cluster
-        of the particle histogram (as Nav2 AMCL reports it; :func:`dyngrid.pf.kld.particle_clusters`),
+        of the particle histogram (as Nav2 AMCL reports it; :func:`dyngrid.pf.kld.heaviest_cluster`),
         which stays on the strongest mode of a multimodal set instead of a point between modes.
     kld : KLDConfig or None
         KLD-sampling (Fox 2003; :mod:`dyngrid.pf.kld`): the filter starts with ``kld.n_max`` particles and each
@@ -202,7 +202,7 @@ def _cess_kernel(w_prev: np.ndarray, loglik: np.ndarray, beta: float, lmax: floa
 
 @njit(**NJIT)
 def adaptive_tempering_exponent(w_prev: np.ndarray, loglik: np.ndarray, target: float) -> float:
-    """The largest β ∈ (0, 1] whose conditional ESS fraction is at least ``target`` (bisection, 40 steps).
+    """The largest β ∈ (0, 1] whose conditional ESS fraction is at least ``target`` (bisection, 26 steps).
 
     Adaptive tempering of sequential Monte Carlo (Jasra, Stephens, Doucet & Tsagaris 2011; Zhou, Johansen &
     Aston 2016): the scan likelihood enters as ``p(z | x)^β`` with β chosen so that one scan can reduce the
@@ -218,7 +218,7 @@ def adaptive_tempering_exponent(w_prev: np.ndarray, loglik: np.ndarray, target: 
         return 1.0
     lo = 0.0
     hi = 1.0
-    for _ in range(40):
+    for _ in range(26):
         mid = 0.5 * (lo + hi)
         if _cess_kernel(w_prev, loglik, mid, lmax) >= target:
             lo = mid
@@ -451,9 +451,9 @@ class MCL:
 
     def _estimate(self) -> None:
         if self.config.estimate == "cluster":
-            from dyngrid.pf.kld import particle_clusters
+            from dyngrid.pf.kld import heaviest_cluster
 
-            best = particle_clusters(self.particles, self.weights)[0]
+            best = heaviest_cluster(self.particles, self.weights)
             self.mean, self.cov = best.mean, best.cov
         else:
             self.mean, self.cov = weighted_mean_and_covariance(self.particles, self.weights)
