@@ -11,6 +11,11 @@ memory-bound anyway.
 
 Environment:
     DYNGRID_THREADS   number of numba threads for the parallel kernels (default: all cores).
+
+Small calls run on one thread (:func:`threads_for`): waking a second thread costs more than a few tens of
+thousands of rays, and on a busy machine (a robot's computer runs more than the localizer) a parallel region
+waits for a thread the scheduler has not run yet — 500 particles × 60 beams took 16 ms per update on two
+threads and 1.6 ms on one on this project's loaded 2-core machine.
 """
 
 from __future__ import annotations
@@ -31,6 +36,37 @@ MAX_RANGE_POLICIES = ("compare", "skip")
 
 #: Absolute tolerance used by tests comparing float64 kernels with their oracles.
 TEST_ATOL = 1e-9
+
+
+#: work items (e.g. particles × beams) below which a parallel kernel runs on one thread
+PARALLEL_MIN_WORK = 200_000
+
+
+class threads_for:
+    """Context manager: the numba thread count for a call of ``work`` items (1 below
+    :data:`PARALLEL_MIN_WORK`, else unchanged), restored on exit."""
+
+    def __init__(self, work: int):
+        self.work = int(work)
+        self.prev = None
+
+    def __enter__(self):
+        if self.work < PARALLEL_MIN_WORK:
+            import numba
+
+            self.prev = numba.get_num_threads()
+            if self.prev != 1:
+                numba.set_num_threads(1)
+            else:
+                self.prev = None
+        return self
+
+    def __exit__(self, *exc):
+        if self.prev is not None:
+            import numba
+
+            numba.set_num_threads(self.prev)
+        return False
 
 
 def set_threads(n: int | None = None) -> int:

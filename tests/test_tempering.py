@@ -133,3 +133,16 @@ def test_default_tempering_follows_the_logs_step():
     assert defaults.ess_target_for(sparse) == 0.0
     assert defaults.default_config(odom=sparse).ess_target == 0.0
     assert defaults.default_config(mode="global").particles == defaults.PARTICLES_GLOBAL
+
+
+def test_small_calls_run_on_one_thread_and_restore_the_count():
+    import numba
+
+    from dyngrid.config import PARALLEL_MIN_WORK, threads_for
+
+    before = numba.get_num_threads()
+    with threads_for(PARALLEL_MIN_WORK - 1):
+        assert numba.get_num_threads() == 1
+    assert numba.get_num_threads() == before
+    with threads_for(PARALLEL_MIN_WORK):
+        assert numba.get_num_threads() == before

@@ -43,7 +43,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numba import njit, prange
 
-from dyngrid.config import MAX_RANGE_POLICIES, NJIT, NJIT_PARALLEL
+from dyngrid.config import MAX_RANGE_POLICIES, NJIT, NJIT_PARALLEL, threads_for
 from dyngrid.errors import InputError, OptionError
 from dyngrid.grid.raycast import _to_metres, cast_fan_exact, check_angles, check_poses
 from dyngrid.sensors.robust import bz_floor_distance, bz_logp, check_bz
@@ -317,8 +317,9 @@ class BeamModel:
         z, a, sel = self._prepare(ranges, angles, beam_mask)
         out = np.empty(p.shape[0], dtype=np.float64)
         rc = self.raycaster
-        beam_loglik_fused(rc.code, rc.geom, self.params, p, np.ascontiguousarray(z[sel]),
-                          np.cos(a[sel]), np.sin(a[sel]), out)
+        with threads_for(p.shape[0] * int(sel.size)):
+            beam_loglik_fused(rc.code, rc.geom, self.params, p, np.ascontiguousarray(z[sel]),
+                              np.cos(a[sel]), np.sin(a[sel]), out)
         return out
 
     def expected_ranges(self, laser_poses, angles) -> np.ndarray:

@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numba import njit, prange
 
-from dyngrid.config import NJIT_PARALLEL
+from dyngrid.config import NJIT_PARALLEL, threads_for
 from dyngrid.errors import OptionError
 from dyngrid.grid.raycast import check_angles, check_poses, ray_direction
 from dyngrid.sensors.beam import MAX_RANGE_POLICIES, check_mask, check_ranges, subsample_beams
@@ -161,7 +161,8 @@ class LikelihoodFieldModel:
         z = check_ranges(ranges, a.shape[0])
         sel = self.select_beams(z, beam_mask)
         out = np.empty(p.shape[0], dtype=np.float64)
-        likelihood_field_loglik(self.field, self.raycaster.geom, self.params, p,
-                                np.ascontiguousarray(np.minimum(z[sel], self.max_range)),
-                                np.cos(a[sel]), np.sin(a[sel]), out)
+        with threads_for(p.shape[0] * int(sel.size)):
+            likelihood_field_loglik(self.field, self.raycaster.geom, self.params, p,
+                                    np.ascontiguousarray(np.minimum(z[sel], self.max_range)),
+                                    np.cos(a[sel]), np.sin(a[sel]), out)
         return out
