@@ -211,18 +211,17 @@ def _cell(row, kind, key, fmt="{:.3f}"):
 
 def table(res: dict) -> str:
     """The summary as markdown: medians (ranges) over the runs."""
-    out = ["| log | filter | runs | lost | RMSE [m] | max error [m] | relations [m] | ms / update (wall) |",
-           "|---|---|---|---|---|---|---|---|"]
+    out = ["| log | filter | runs | lost | RMSE [m] | max error [m] | relations [m] |",
+           "|---|---|---|---|---|---|---|"]
     for name, row in res["summary"].items():
         for kind, label in (("dyngrid_tracking", "dyngrid defaults"), ("dyngrid_lf_tracking", "dyngrid, likelihood field"),
                             ("amcl_tracking", "Nav2 AMCL defaults")):
             if kind in row:
                 r = row[kind]
                 out.append(f"| {name} | {label} | {r['n']} | {r.get('lost', '—')} | {_cell(row, kind, 'rmse_m')} | "
-                           f"{_cell(row, kind, 'max_error_m', '{:.2f}')} | {_cell(row, kind, 'relations_trans_m')} | "
-                           f"{_cell(row, kind, 'update_ms_median', '{:.1f}')} |")
+                           f"{_cell(row, kind, 'max_error_m', '{:.2f}')} | {_cell(row, kind, 'relations_trans_m')} |")
     out += ["", "| log | particles | dyngrid ms / update | AMCL ms / update | speed-up wall | speed-up CPU |",
-            "|---|---|---|---|---|---|"]
+            "|---|---|---|---|---|---|"]  # the speed runs (the tracking runs ran side by side, several at once)
     for name, row in res["summary"].items():
         for kind in sorted((k for k in row if k.startswith("dyngrid_speed") and k[13:].isdigit()),
                            key=lambda k: int(k[13:])):
@@ -254,9 +253,16 @@ def plot(res: dict, path: Path) -> None:
                 continue
             axes[0].scatter(np.full(len(rs), j + off), [r["rmse_m"] for r in rs], s=14, color=colour,
                             label=kind.split("_")[0] if j == 0 else None)
-            axes[1].scatter(np.full(len(rs), j + off), [r["update_ms_median"] for r in rs], s=14, color=colour)
+        for k, n in enumerate(("500", "10000")):
+            for off, tool, colour in ((-0.15, "dyngrid", "tab:blue"), (0.15, "amcl", "tab:orange")):
+                rs = [v for key, v in runs.items() if key.startswith(f"{tool}_speed{n}/")]
+                axes[1].scatter(np.full(len(rs), 2 * j + k + off), [r["update_ms_median"] for r in rs], s=14,
+                                color=colour)
+    names = list(res["runs"])
+    axes[1].set_xticks(range(2 * len(names)), [f"{nm}\n{n} p." for nm in names for n in ("500", "10,000")])
     for ax, title in zip(axes, ("tracking RMSE [m] (log scale)", "median wall time per update [ms]")):
-        ax.set_xticks(range(len(res["runs"])), list(res["runs"]))
+        if ax is axes[0]:
+            ax.set_xticks(range(len(names)), names)
         ax.set_yscale("log")
         ax.set_title(title)
         ax.grid(alpha=0.3)
