@@ -3,7 +3,8 @@
 For every real log of the data directory (Intel lab, Freiburg 079: raw odometry in ``*.clf.bz2``, the
 corrected poses in ``*-corrected.log.gz``, the relations in ``*.relations``):
 
-* the map: ``dyngrid map`` of the corrected log (0.05 m), the same map for both filters;
+* the map: ``dyngrid map`` of the corrected log (0.05 m), written as YAML + PGM and read back as
+  ``localize --map`` reads it, the same map for both filters;
 * **tracking** from the corrected pose of the first corrected scan, one run per seed and filter:
 
   - dyngrid: :func:`dyngrid.pf.defaults.default_mcl` — the defaults of ``dyngrid localize``;
@@ -61,6 +62,14 @@ def scenario(data_dir: Path, name: str) -> dict:
     d = data_dir / sub
     cor = read_scanlog(d / corrected)
     gm = build_occupancy_map(cor, "pose", MappingOptions(resolution=0.05))
+    # the map as `dyngrid map` writes it (YAML + PGM) and `localize --map` reads it back
+    import tempfile
+
+    from dyngrid.io.mapserver import load_map, save_map
+
+    with tempfile.TemporaryDirectory() as tmp:
+        save_map(gm, Path(tmp) / f"{name}.yaml")
+        gm = load_map(Path(tmp) / f"{name}.yaml")
     log = read_scanlog(d / raw)
     ref = load_reference(d / corrected, log)
     start = int(np.flatnonzero(np.isfinite(ref).all(axis=1))[0])
