@@ -146,3 +146,27 @@ def test_small_calls_run_on_one_thread_and_restore_the_count():
     assert numba.get_num_threads() == before
     with threads_for(PARALLEL_MIN_WORK):
         assert numba.get_num_threads() == before
+
+
+def test_localize_records_its_ray_casting_of_unknown_cells(tmp_path):
+    """mcl's default casts rays to the first unknown cell (as AMCL); rbpf-hmm keeps the paper's free passage."""
+    import dataclasses
+    import json
+    import sys
+
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+    import naive_pf
+
+    from dyngrid.cli.main import main
+    from dyngrid.io.carmen import write_scanlog
+    from dyngrid.io.mapserver import save_map
+
+    gm = naive_pf.world_map()
+    save_map(gm, tmp_path / "m.yaml")
+    log, truth = naive_pf.simulate(gm, n_steps=40, seed=2)
+    write_scanlog(tmp_path / "r.log", dataclasses.replace(log, true_pose=truth))
+    assert main(["localize", str(tmp_path / "r.log"), "--map", str(tmp_path / "m.yaml"), "--particles", "200",
+                 "--out", str(tmp_path / "t.tum"), "--stats", str(tmp_path / "s.json")]) == 0
+    cfg = json.loads((tmp_path / "s.json").read_text())["config"]
+    assert cfg["sensor"]["raycast_unknown_occupied"] is True and cfg["beams"] <= 60
+    assert cfg["ess_target"] in (0.0, 0.9) and cfg["estimate"] == "cluster"

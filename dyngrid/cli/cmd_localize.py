@@ -321,6 +321,8 @@ def run(args) -> int:
     beams = None if args.beams == 0 else args.beams
     idx = select_beams(log.num_beams, beams)
     sensor_opts = {"max_range_policy": args.max_range_policy, "max_range": log.laser.max_range}
+    if args.method in REAL_LOG_METHODS:
+        sensor_opts["unknown_occupied"] = real_defaults.UNKNOWN_OCCUPIED
     if args.sigma is not None:
         sensor_opts["sigma_hit"] = args.sigma
     if args.crossover is not None:
@@ -455,6 +457,7 @@ def _sensor_description(loc) -> dict:
     rc = getattr(s, "raycaster", None)
     if rc is not None:
         out["raycast_threshold"] = float(rc.threshold)
+        out["raycast_unknown_occupied"] = bool(getattr(rc, "unknown_occupied", False))
         out["raycast_max_range"] = float(rc.max_range)
     w = getattr(loc, "weigher", None)
     if hasattr(w, "reject_prob"):

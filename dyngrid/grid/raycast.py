@@ -659,6 +659,7 @@ class RayCaster:
         self.gridmap = gridmap
         self.threshold = float(threshold)
         self.max_range = float(max_range)
+        self.unknown_occupied = bool(unknown_occupied)
         if occupied is None:
             occupied = gridmap.occupied_mask(self.threshold, unknown_occupied=unknown_occupied)
         occupied = np.asarray(occupied, dtype=bool)

@@ -15,6 +15,10 @@ covariance), which the paper's experiments use.  A robot's own log needs more th
     reversing as driving forward, is among the proposals.
 ``estimate = "cluster"``
     The pose of the heaviest particle cluster, as AMCL reports it.
+``unknown_occupied = True``
+    Rays of the beam model stop at unknown cells, as AMCL's ``map_calc_range`` does: a map written as a
+    trinary PGM has unknown cells in the gaps of thin walls, and a ray through them expects a range the robot
+    never sees.
 ``init_cov = (0.25, 0.25, (π/12)²)``
     Nav2's initial covariance [m², m², rad²].
 ``alphas = (0.2, 0.2, 0.2, 0.2)``, ``update_min_d = update_min_a = 0.1``, 500 particles (10,000 for global
@@ -44,6 +48,7 @@ RESAMPLE_RATIO = 0.5
 #: median odometry step between scans [m] above which the default turns tempering off
 SPARSE_STEP_M = 0.3
 MAX_RANGE_POLICY = "skip"
+UNKNOWN_OCCUPIED = True
 
 
 def median_step(odom) -> float:
@@ -107,7 +112,7 @@ def default_mcl(gridmap, laser, rng: np.random.Generator, *, particles: int | No
 
         model = LikelihoodFieldModel(LikelihoodFieldConfig(max_range_policy=MAX_RANGE_POLICY),
                                      RayCaster(gridmap, threshold=0.6, max_range=laser.max_range))
-    opts = {"max_range_policy": MAX_RANGE_POLICY, "max_range": laser.max_range}
+    opts = {"max_range_policy": MAX_RANGE_POLICY, "max_range": laser.max_range, "unknown_occupied": UNKNOWN_OCCUPIED}
     loc = make_localizer("mcl", gridmap, laser, angles=laser.angles[idx],
                          config=default_config(particles, mode, odom=odom), motion=default_motion(), rng=rng,
                          sensor=model, options={"sensor": opts})

@@ -31,7 +31,8 @@ def default_sensor(gridmap, laser, options: dict | None = None):
     """The Blake–Zisserman beam model of :mod:`dyngrid.sensors.beam` on ``gridmap`` for ``laser``.
 
     ``options``: ``max_range`` [m] (default the laser's), ``threshold`` (occupied for ray casting when
-    P(occ) > threshold, default 0.6 as in the paper) and any :class:`~dyngrid.sensors.beam.BeamModelConfig`
+    P(occ) > threshold, default 0.6 as in the paper), ``unknown_occupied`` (rays stop at unknown cells, as
+    AMCL's ``map_calc_range``; default False) and any :class:`~dyngrid.sensors.beam.BeamModelConfig`
     field (``sigma_hit``, ``d_c``, ``max_range_policy``, ...).
     """
     from dyngrid.grid.raycast import RayCaster
@@ -40,7 +41,8 @@ def default_sensor(gridmap, laser, options: dict | None = None):
     opts = dict(options or {})
     max_range = float(opts.pop("max_range", laser.max_range))
     threshold = float(opts.pop("threshold", 0.6))
-    caster = RayCaster(gridmap, threshold=threshold, max_range=max_range)
+    unknown_occupied = bool(opts.pop("unknown_occupied", False))
+    caster = RayCaster(gridmap, threshold=threshold, max_range=max_range, unknown_occupied=unknown_occupied)
     return BeamModel(BeamModelConfig(**opts), caster)
 
 
