@@ -200,6 +200,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--sensor", choices=("bz", "likelihood-field"), default="bz",
                    help="scan model of mcl and static-robust: the Blake-Zisserman beam model on ray-cast ranges "
                         "(default, the paper's) or the likelihood field of PR Table 6.3 (Nav2's default model)")
+    p.add_argument("--unknown-cells", choices=("occupied", "free"), default=None,
+                   help="ray casting of the beam model: rays stop at unknown map cells (as AMCL; default for mcl "
+                        "and static-*) or pass through them (default of the others)")
     p.add_argument("--lf-max-dist", type=float, default=2.0, metavar="M",
                    help="likelihood field: distances to the nearest obstacle are capped here [m] (Nav2's "
                         "laser_likelihood_max_dist, 2.0)")
@@ -321,7 +324,9 @@ def run(args) -> int:
     beams = None if args.beams == 0 else args.beams
     idx = select_beams(log.num_beams, beams)
     sensor_opts = {"max_range_policy": args.max_range_policy, "max_range": log.laser.max_range}
-    if args.method in REAL_LOG_METHODS:
+    if args.unknown_cells is not None:
+        sensor_opts["unknown_occupied"] = args.unknown_cells == "occupied"
+    elif args.method in REAL_LOG_METHODS:
         sensor_opts["unknown_occupied"] = real_defaults.UNKNOWN_OCCUPIED
     if args.sigma is not None:
         sensor_opts["sigma_hit"] = args.sigma
