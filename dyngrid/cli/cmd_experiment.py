@@ -59,7 +59,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--history", choices=("all", "earlier"), default=None,
                    help="the other sessions MCL-S, MCL-TM, RBPF-HMM and experience maps may use: all of them "
                         "(default, the paper's leave-one-out) or only the earlier ones (the lifelong setting; "
-                        "the first session is then not run)")
+                        "the session that opens the day has none and is not run)")
     p.add_argument("--rbpf-dynamic", choices=("flip", "changed"), default=None,
                    help="RBPF-HMM's dynamic cells: those that flip back and forth (default) or every cell "
                         "that changed in the data")

@@ -20,7 +20,7 @@ def add_parser(subparsers):
                          "--sessions 3 --start-hour 8 --every 5 --duration 60)")
     pl.add_argument("--sessions", type=int, default=12, help="number of sessions (default 12)")
     pl.add_argument("--every", type=float, default=1.0, help="hours between sessions (default 1)")
-    pl.add_argument("--start-hour", type=float, default=7.0, help="hour of the first session (default 7)")
+    pl.add_argument("--start-hour", type=float, default=7.0, help="hour at which the day's sessions begin (default 7)")
     pl.add_argument("--duration", type=float, default=180.0,
                     help="target session length [s] (default 180: ~850 scans at 5 Hz, ~130 m)")
     pl.add_argument("--max-range", type=float, default=30.0, help="laser max range [m] (default 30)")

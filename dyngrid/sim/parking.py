@@ -74,7 +74,7 @@ def parking_lot_dict(sessions: int = 12, start_hour: float = 7.0, duration: floa
     sessions : int
         Number of hourly sessions.
     start_hour : float
-        Hour of the first session (7 = 7:00).
+        Hour at which the day's sessions begin (7 = 7:00).
     duration : float
         Target length of each session [s]; the robot's tour is cut to fit (at 0.6–0.9 m/s).
     max_range : float
