@@ -165,3 +165,67 @@ def simulate(gridmap, n_steps=120, seed=0, noise=0.02, obstacle=None):
     log = ScanLog(timestamps=t, ranges=ranges, odom=odom, pose=odom.copy(), laser=laser,
                   logger_timestamps=t - 100.0, true_pose=truth, source="synthetic")
     return log, truth
+
+
+# ----------------------------------------------------------------------- particle clusters (AMCL)
+_NEIGHBOURS = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)
+                        if (a, b, c) != (0, 0, 0)], dtype=np.int64)
+
+
+def particle_clusters(poses: np.ndarray, weights: np.ndarray, bin_xy: float = 0.5,
+                      bin_theta: float = math.radians(10.0)) -> list:
+    """Oracle of :func:`dyngrid.pf.kld.heaviest_cluster`: every cluster of adjacent occupied bins (26-neighbourhood,
+    heading bins wrapping), heaviest first, by scipy's connected components and the pose statistics of
+    :mod:`dyngrid.pf.stats`."""
+    from dyngrid.pf.kld import Cluster, pose_bins
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from dyngrid.pf.stats import weighted_mean_and_covariance
+
+    poses = np.asarray(poses, dtype=np.float64)
+    w = np.asarray(weights, dtype=np.float64)
+    if poses.ndim != 2 or poses.shape[1] != 3 or w.shape != (poses.shape[0],) or poses.shape[0] == 0:
+        raise OptionError(f"particle_clusters needs poses (N, 3) and weights (N,), got {poses.shape}, {w.shape}")
+    nth = max(1, int(math.ceil(2.0 * math.pi / bin_theta)))
+    bins = pose_bins(poses, bin_xy, bin_theta)
+    uniq, inv = np.unique(bins, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    m = uniq.shape[0]
+    # neighbours by lookup of each shifted bin among the sorted distinct bins (lexicographic keys)
+    lo = uniq.min(axis=0) - 1
+    span = uniq.max(axis=0) - lo + 2
+    span[2] = nth
+
+    def key(b):
+        return ((b[:, 0] - lo[0]) * span[1] + (b[:, 1] - lo[1])) * span[2] + b[:, 2]
+
+    keys = key(uniq)
+    order = np.argsort(keys)
+    sk = keys[order]
+    rows, cols = [], []
+    for off in _NEIGHBOURS:
+        nb = uniq + off
+        nb[:, 2] = np.mod(nb[:, 2], nth)
+        kk = key(nb)
+        p = np.searchsorted(sk, kk)
+        p = np.minimum(p, m - 1)
+        hit = sk[p] == kk
+        rows.append(np.flatnonzero(hit))
+        cols.append(order[p[hit]])
+    r = np.concatenate(rows)
+    c = np.concatenate(cols)
+    graph = coo_matrix((np.ones(r.size), (r, c)), shape=(m, m))
+    _, label_of_bin = connected_components(graph, directed=False)
+    label = label_of_bin[inv]
+    out = []
+    for lab in np.unique(label):
+        sel = label == lab
+        ws = float(w[sel].sum())
+        if ws > 0.0:
+            mean, cov = weighted_mean_and_covariance(poses[sel], w[sel] / ws)
+        else:
+            mean, cov = weighted_mean_and_covariance(poses[sel], np.full(int(sel.sum()), 1.0 / sel.sum()))
+        out.append(Cluster(ws, mean, cov, int(sel.sum())))
+    out.sort(key=lambda cl: -cl.weight)
+    return out

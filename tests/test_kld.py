@@ -7,7 +7,8 @@ import pytest
 from scipy.stats import chi2
 
 from dyngrid.errors import OptionError
-from dyngrid.pf.kld import KLDConfig, kld_resample_indexes, kld_sample_count, particle_clusters, pose_bins
+from dyngrid.pf.kld import KLDConfig, kld_resample_indexes, kld_sample_count, pose_bins
+from naive_pf import particle_clusters
 
 
 def test_count_matches_the_chi_square_bound():
@@ -80,6 +81,9 @@ def test_heaviest_cluster_on_a_planted_bimodal_set():
     poses = np.vstack([a, b])
     w = np.r_[np.full(400, 0.7 / 400), np.full(600, 0.3 / 600)]  # fewer particles but more weight in a
     cl = particle_clusters(poses, w)
+    from dyngrid.pf.kld import heaviest_cluster
+
+    assert heaviest_cluster(poses, w).count == 400  # the library's kernel picks the same mode
     assert len(cl) == 2
     assert cl[0].count == 400 and abs(cl[0].weight - 0.7) < 1e-9
     np.testing.assert_allclose(cl[0].mean[:2], a[:, :2].mean(axis=0), atol=1e-9)

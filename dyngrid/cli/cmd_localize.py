@@ -61,12 +61,12 @@ def _field_sensor(args, gridmap, log, resolved):
 
     if args.method not in ("mcl", "static-robust"):
         raise OptionError(f"--sensor likelihood-field works with mcl and static-robust, not {args.method}")
-    from dyngrid.grid.raycast import RayCaster
-    from dyngrid.sensors.likelihood_field import LikelihoodFieldConfig, LikelihoodFieldModel
+    from dyngrid.pf.defaults import likelihood_field_model
+    from dyngrid.sensors.likelihood_field import LikelihoodFieldConfig
 
     cfg = LikelihoodFieldConfig(**resolved.lf_options, sigma_hit=0.2 if args.sigma is None else args.sigma,
                                 max_dist=args.lf_max_dist, max_range_policy=args.max_range_policy)
-    return LikelihoodFieldModel(cfg, RayCaster(gridmap, threshold=0.6, max_range=log.laser.max_range))
+    return likelihood_field_model(gridmap, log.laser.max_range, cfg)
 #: methods that take the real-log defaults of dyngrid.pf.defaults; the others keep Table 8.2 and the paper's
 REAL_LOG_METHODS = KLD_METHODS
 

@@ -35,6 +35,7 @@ from numba import njit
 
 from dyngrid.config import NJIT
 from dyngrid.errors import OptionError
+from dyngrid.pf.stats import _mean_cov_kernel
 
 
 @dataclass(frozen=True)
@@ -139,66 +140,6 @@ class Cluster:
     count: int
 
 
-_NEIGHBOURS = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)
-                        if (a, b, c) != (0, 0, 0)], dtype=np.int64)
-
-
-def particle_clusters(poses: np.ndarray, weights: np.ndarray, bin_xy: float = 0.5,
-                      bin_theta: float = math.radians(10.0)) -> list[Cluster]:
-    """Clusters of adjacent occupied bins (module docstring), heaviest first."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    from dyngrid.pf.stats import weighted_mean_and_covariance
-
-    poses = np.asarray(poses, dtype=np.float64)
-    w = np.asarray(weights, dtype=np.float64)
-    if poses.ndim != 2 or poses.shape[1] != 3 or w.shape != (poses.shape[0],) or poses.shape[0] == 0:
-        raise OptionError(f"particle_clusters needs poses (N, 3) and weights (N,), got {poses.shape}, {w.shape}")
-    nth = max(1, int(math.ceil(2.0 * math.pi / bin_theta)))
-    bins = pose_bins(poses, bin_xy, bin_theta)
-    uniq, inv = np.unique(bins, axis=0, return_inverse=True)
-    inv = inv.reshape(-1)
-    m = uniq.shape[0]
-    # neighbours by lookup of each shifted bin among the sorted distinct bins (lexicographic keys)
-    lo = uniq.min(axis=0) - 1
-    span = uniq.max(axis=0) - lo + 2
-    span[2] = nth
-
-    def key(b):
-        return ((b[:, 0] - lo[0]) * span[1] + (b[:, 1] - lo[1])) * span[2] + b[:, 2]
-
-    keys = key(uniq)
-    order = np.argsort(keys)
-    sk = keys[order]
-    rows, cols = [], []
-    for off in _NEIGHBOURS:
-        nb = uniq + off
-        nb[:, 2] = np.mod(nb[:, 2], nth)
-        kk = key(nb)
-        p = np.searchsorted(sk, kk)
-        p = np.minimum(p, m - 1)
-        hit = sk[p] == kk
-        rows.append(np.flatnonzero(hit))
-        cols.append(order[p[hit]])
-    r = np.concatenate(rows)
-    c = np.concatenate(cols)
-    graph = coo_matrix((np.ones(r.size), (r, c)), shape=(m, m))
-    _, label_of_bin = connected_components(graph, directed=False)
-    label = label_of_bin[inv]
-    out = []
-    for lab in np.unique(label):
-        sel = label == lab
-        ws = float(w[sel].sum())
-        if ws > 0.0:
-            mean, cov = weighted_mean_and_covariance(poses[sel], w[sel] / ws)
-        else:
-            mean, cov = weighted_mean_and_covariance(poses[sel], np.full(int(sel.sum()), 1.0 / sel.sum()))
-        out.append(Cluster(ws, mean, cov, int(sel.sum())))
-    out.sort(key=lambda cl: -cl.weight)
-    return out
-
-
 @njit(**NJIT)
 def _find(parent: np.ndarray, i: int) -> int:
     """Union-find root of ``i`` with path halving."""
@@ -278,54 +219,22 @@ def _heaviest_cluster_kernel(poses: np.ndarray, w: np.ndarray, bin_xy: float, nt
             best = b
     root = best
     tw = wsum[root]
-    sx_ = 0.0
-    sy_ = 0.0
-    ss = 0.0
-    sc = 0.0
+    idx = np.empty(n, np.int64)
     cnt = 0
-    member = np.zeros(n, np.bool_)
     for i in range(n):
         if _find(parent, binof[i]) == root:
-            member[i] = True
+            idx[cnt] = i
             cnt += 1
-    uniform = tw <= 0.0
-    norm = 1.0 / cnt if uniform else 1.0 / tw
-    for i in range(n):
-        if member[i]:
-            wi = (1.0 if uniform else w[i]) * norm
-            sx_ += wi * poses[i, 0]
-            sy_ += wi * poses[i, 1]
-            ss += wi * math.sin(poses[i, 2])
-            sc += wi * math.cos(poses[i, 2])
-    th0 = math.atan2(ss, sc)
-    mean[0] = sx_
-    mean[1] = sy_
-    mean[2] = th0
-    for a in range(3):
-        for b in range(3):
-            cov[a, b] = 0.0
-    for i in range(n):
-        if member[i]:
-            wi = (1.0 if uniform else w[i]) * norm
-            r0 = poses[i, 0] - sx_
-            r1 = poses[i, 1] - sy_
-            d = poses[i, 2] - th0
-            r2 = math.pi - ((math.pi - d) % two_pi)
-            cov[0, 0] += wi * r0 * r0
-            cov[0, 1] += wi * r0 * r1
-            cov[0, 2] += wi * r0 * r2
-            cov[1, 1] += wi * r1 * r1
-            cov[1, 2] += wi * r1 * r2
-            cov[2, 2] += wi * r2 * r2
-    cov[1, 0] = cov[0, 1]
-    cov[2, 0] = cov[0, 2]
-    cov[2, 1] = cov[1, 2]
+    idx = idx[:cnt]
+    sub = poses[idx]
+    ws = np.full(cnt, 1.0 / cnt) if tw <= 0.0 else w[idx] / tw
+    _mean_cov_kernel(sub, ws, mean, cov)
     return tw, cnt
 
 
 def heaviest_cluster(poses: np.ndarray, weights: np.ndarray, bin_xy: float = 0.5,
                      bin_theta: float = math.radians(10.0)) -> Cluster:
-    """The first of :func:`particle_clusters` in one numba pass (what MCL reports each update)."""
+    """The heaviest cluster of the particle set (module docstring) in one numba pass (what MCL reports)."""
     p = np.ascontiguousarray(poses, dtype=np.float64)
     w = np.ascontiguousarray(weights, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3 or w.shape != (p.shape[0],) or p.shape[0] == 0:
