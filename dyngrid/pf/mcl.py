@@ -30,7 +30,7 @@ from numba import njit
 from dyngrid.config import NJIT
 from dyngrid.errors import InputError, OptionError
 from dyngrid.motion.odometry import OdometryMotionConfig, sample_motion_model_odometry
-from dyngrid.pf.kld import KLDConfig, kld_resample_indexes
+from dyngrid.pf.kld import KLDConfig, heaviest_cluster, kld_resample_indexes
 from dyngrid.pf.resample import RESAMPLERS, neff, resample_indexes
 from dyngrid.pf.stats import weighted_mean_and_covariance
 
@@ -451,8 +451,6 @@ class MCL:
 
     def _estimate(self) -> None:
         if self.config.estimate == "cluster":
-            from dyngrid.pf.kld import heaviest_cluster
-
             best = heaviest_cluster(self.particles, self.weights)
             self.mean, self.cov = best.mean, best.cov
         else:
