@@ -58,7 +58,12 @@ class GraphSlamOptions:
     resolution: float = 0.05          # lookup-table cell [m]
     sigma: float = 0.05               # likelihood-field width [m]
     local_keyframes: int = 10
-    inc_window: tuple = (0.25, 0.25, 0.2)
+    inc_window: tuple = (0.25, 0.25, 0.2)  # narrowest incremental window (the error model widens it)
+    odo_model: bool = True            # incremental windows from the odometry error model estimated from the log
+    odo_model_pairs: int = 200        # consecutive scan pairs matched to estimate it
+    odo_model_window: tuple = (1.0, 1.0, 0.5)  # search window of those scan-to-scan matches
+    odo_window_sigmas: float = 3.0    # incremental window = this many σ of the step's predicted error
+    inc_window_max: tuple = (1.5, 1.5, 0.8)
     inc_min_score: float = 0.25       # below: keep the odometry guess
     inc_widen: float = 1.0            # > 1: best match on the window's edge: search again this much wider
     loop_radius: float = 3.0
@@ -98,6 +103,94 @@ class GraphSlamOptions:
         return d
 
 
+@dataclass(frozen=True)
+class OdometryModel:
+    """Error of one odometry step (d [m] travelled, θ [rad] turned), per axis:
+    ``σ_xy² = xy_per_m²·d² + xy_per_rad²·θ² + xy0²`` and ``σ_θ² = th_per_rad²·θ² + th_per_m²·d² + th0²``
+    (the α parameters of Thrun et al.'s odometry model, as σ per metre and per radian).  ``pairs``: scan
+    pairs the fit used, of ``sampled``."""
+
+    xy_per_m: float
+    xy_per_rad: float
+    xy0: float
+    th_per_rad: float
+    th_per_m: float
+    th0: float
+    pairs: int = 0
+    sampled: int = 0
+
+    def sigma(self, d, theta):
+        """(σ_xy [m], σ_θ [rad]) of a step of ``d`` metres and ``theta`` radians."""
+        d, th = abs(float(d)), abs(float(theta))
+        sxy = np.sqrt((self.xy_per_m * d) ** 2 + (self.xy_per_rad * th) ** 2 + self.xy0 ** 2)
+        sth = np.sqrt((self.th_per_rad * th) ** 2 + (self.th_per_m * d) ** 2 + self.th0 ** 2)
+        return float(sxy), float(sth)
+
+
+def _fit_sigma(e2, d, th, rounds: int = 5):
+    """Robust fit of ``e2 ≈ a·d² + b·θ² + c`` (a, b, c ≥ 0): non-negative least squares, then refits on the
+    residuals within 3σ of the model (reversals and jumps are not the error the windows are for)."""
+    from scipy.optimize import nnls
+
+    A = np.column_stack([d ** 2, th ** 2, np.ones_like(d)])
+    keep = e2 <= np.percentile(e2, 80)
+    coef = np.zeros(3)
+    for _ in range(rounds):
+        if keep.sum() < 3:
+            break
+        coef, _ = nnls(A[keep], e2[keep])
+        pred = A @ coef
+        new = e2 <= 9.0 * np.maximum(pred, 1e-12)
+        if np.array_equal(new, keep):
+            break
+        keep = new
+    return np.sqrt(coef), int(keep.sum())
+
+
+def estimate_odometry_model(odo, pts_scan, opt: "GraphSlamOptions") -> OdometryModel | None:
+    """The odometry's error model from the log itself: up to ``opt.odo_model_pairs`` consecutive scan pairs,
+    evenly spread over the log, are matched scan to scan in the wide window ``opt.odo_model_window``
+    around the odometry step; the differences between the odometry steps and the matched steps are fitted by
+    :func:`_fit_sigma`.  ``None`` when fewer than 20 pairs match (too few to fit)."""
+    n = len(odo)
+    cand = [k for k in range(1, n) if len(pts_scan[k - 1]) >= 20 and len(pts_scan[k]) >= 20]
+    if len(cand) < 20:
+        return None
+    pick = np.unique(np.linspace(0, len(cand) - 1, min(opt.odo_model_pairs, len(cand))).round().astype(int))
+    rows = []
+    for c in pick:
+        k = cand[c]
+        u = ominus(odo[k - 1], odo[k])
+        tab = local_map_table([np.zeros(3)], [pts_scan[k - 1]], opt.resolution, opt.sigma)
+        m = match(tab, pts_scan[k], u, window=opt.odo_model_window)
+        if m.score < opt.inc_min_score:
+            continue
+        # an ambiguous match (a featureless hall: the response spreads along it) says little about the error
+        if np.sqrt(np.linalg.eigvalsh(m.covariance[:2, :2]).max()) > 0.1:
+            continue
+        e = ominus(m.pose, u)
+        rows.append((np.hypot(u[0], u[1]), abs(u[2]), e[0] ** 2 + e[1] ** 2, e[2] ** 2))
+    if len(rows) < 20:
+        return None
+    d, th, exy2, eth2 = (np.array(c) for c in zip(*rows))
+    (a, b, c0), n_xy = _fit_sigma(0.5 * exy2, d, th)  # per axis: the 2-D error's half
+    (bd, bt, ct), n_th = _fit_sigma(eth2, d, th)
+    return OdometryModel(xy_per_m=float(a), xy_per_rad=float(b), xy0=float(c0), th_per_rad=float(bt),
+                         th_per_m=float(bd), th0=float(ct), pairs=min(n_xy, n_th), sampled=len(pick))
+
+
+def incremental_window(model: OdometryModel | None, u_odo, opt: "GraphSlamOptions") -> tuple:
+    """Half-widths (x, y, θ) of the incremental search around a step ``u_odo``: ``opt.odo_window_sigmas`` σ
+    of the model's predicted error, between ``opt.inc_window`` and ``opt.inc_window_max``."""
+    if model is None:
+        return tuple(opt.inc_window)
+    sxy, sth = model.sigma(np.hypot(u_odo[0], u_odo[1]), u_odo[2])
+    k = opt.odo_window_sigmas
+    lo, hi = opt.inc_window, opt.inc_window_max
+    w = np.clip([k * sxy, k * sxy, k * sth], lo, hi)
+    return (float(w[0]), float(w[1]), float(w[2]))
+
+
 @dataclass
 class GraphSlamResult:
     """poses : (N, 3) robot poses of every scan; node_scan : (K,) scan index of each node;
@@ -115,6 +208,7 @@ class GraphSlamResult:
     edge_error: np.ndarray | None = None   # (E, 3) final edge errors (x [m], y [m], θ [rad])
     hypotheses: list = field(default_factory=list)  # (a, b, score, accepted by SCGP) of every hypothesis
     odometry: dict = field(default_factory=dict)    # odometry check (see :func:`graph_slam`)
+    odometry_model: OdometryModel | None = None     # the odometry's error model estimated from the log
 
 
 class _Graph:
@@ -174,6 +268,11 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
     scan_node = np.zeros(n, dtype=np.int64)
     scan_rel = np.zeros((n, 3))
     table = _local_table(nodes, node_pts, 0, opt)
+    model = estimate_odometry_model(odo, pts_scan, opt) if opt.odo_model and opt.incremental else None
+    t_model = time.perf_counter() - t_start
+    win_sum = np.zeros(3)
+    win_max = np.zeros(3)
+    win_n = 0
     P = odo[0].copy()
     pool = []  # (a, b, z, cov)
     score_pool = []  # match score of each pooled hypothesis
@@ -239,7 +338,11 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
         if not opt.incremental:
             P = guess
         elif len(pts) >= 10:
-            m = match(table, pts, guess, window=opt.inc_window)
+            win = incremental_window(model, u_odo, opt)
+            win_sum += win
+            win_n += 1
+            win_max = np.maximum(win_max, win)
+            m = match(table, pts, guess, window=win)
             m2 = m2_guess = None
             if opt.motion_fallback and vel is not None:
                 # constant velocity: the last matched translation scaled to this time step, with the
@@ -247,9 +350,8 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
                 f = float(np.clip(dt[k - 1] / max(vel[1], 1e-6), 0.0, 3.0))
                 cv = oplus(P, np.array([vel[0][0] * f, vel[0][1] * f, u_odo[2]]))
                 d = ominus(guess, cv)
-                if (abs(d[0]) > 0.5 * opt.inc_window[0] or abs(d[1]) > 0.5 * opt.inc_window[1]
-                        or abs(d[2]) > 0.5 * opt.inc_window[2]):
-                    m2, m2_guess = match(table, pts, cv, window=opt.inc_window), cv
+                if abs(d[0]) > 0.5 * win[0] or abs(d[1]) > 0.5 * win[1] or abs(d[2]) > 0.5 * win[2]:
+                    m2, m2_guess = match(table, pts, cv, window=win), cv
                     if m2.score > m.score + opt.fallback_margin:
                         m = m2
                         odo_check["fallback"] += 1
@@ -258,7 +360,7 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
                 # odometry jump); search again wider around the better guess
                 base = guess if m2 is None or m is not m2 else m2_guess
                 sh = np.abs(np.array([m.pose[0] - base[0], m.pose[1] - base[1], wrap_angle(m.pose[2] - base[2])]))
-                w = np.array(opt.inc_window)
+                w = np.array(win)
                 if np.any(sh >= w - np.array([2 * opt.resolution, 2 * opt.resolution, 0.02])):
                     m4 = match(table, pts, base, window=tuple(w * opt.inc_widen))
                     st["inc_widened"] += 1
@@ -400,13 +502,14 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
     st.update(switched_off=int(np.sum(loop & (scale < opt.switch_off_scale))) if len(loop) else 0,
               odom_reversals=odo_check["reversals"], odom_jumps=odo_check["jumps"],
               motion_fallbacks=odo_check["fallback"])
-    st.update(nodes=len(nodes), edges=int(len(i)), loop_edges=int(loop.sum()),
+    st.update(inc_window_mean=[float(v) for v in win_sum / max(win_n, 1)], inc_window_max=[float(v) for v in win_max])
+    st.update(nodes=len(nodes), edges=int(len(i)), loop_edges=int(loop.sum()), t_odometry_model=t_model,
               t_match=t_match, t_loop=t_loop, t_optimize=t_opt, t_refine=t_refine,
               t_total=time.perf_counter() - t_start)
     return GraphSlamResult(poses=robot, node_scan=np.array(node_scan), node_poses=X,
                            edges=np.column_stack([i, j]) if len(i) else np.zeros((0, 2), int),
                            loop=loop, stats=st, edge_chi2=chi2, edge_scale=scale, edge_error=err,
-                           hypotheses=hyps, odometry=odo_check)
+                           hypotheses=hyps, odometry=odo_check, odometry_model=model)
 
 
 def laser_summary(log) -> dict:
@@ -464,4 +567,8 @@ def consistency_report(res: GraphSlamResult, log, opt: GraphSlamOptions) -> dict
         sequential_chi2=dict(median=float(np.median(chi_seq)) if chi_seq.size else None,
                              max=float(chi_seq.max()) if chi_seq.size else None),
         odometry=dict(res.odometry, warning=odometry_warning(res)),
+        odometry_model=asdict(res.odometry_model) if res.odometry_model is not None else None,
+        incremental_window=dict(mean=st.get("inc_window_mean"), max=st.get("inc_window_max"),
+                                sigmas=opt.odo_window_sigmas, floor=list(opt.inc_window),
+                                cap=list(opt.inc_window_max)),
         closures=closures, edges_columns=["node_i", "node_j", "loop", "chi2", "scale"], edges=edges)
