@@ -13,8 +13,8 @@ from naive_slam import cast, loop_log, loop_world  # noqa: E402
 from dyngrid.geometry import ominus  # noqa: E402
 from dyngrid.io.relations import Relations, seconds_to_us  # noqa: E402
 from dyngrid.io.scanlog import LaserConfig, ScanLog  # noqa: E402
-from dyngrid.slam.variants import (VARIANTS, corrupt_odometry, cut_at_loop, make_variant,  # noqa: E402
-                                   resample_beams, write_variant)
+from dyngrid.slam.variants import (VARIANTS, corrupt_odometry, cut_at_loop, fan_360, make_variant,  # noqa: E402
+                                   resample_beams, thin_scans, write_variant)
 
 
 def _relations(t, poses, pairs):
@@ -115,6 +115,36 @@ def test_write_variant_reads_back(tmp_path):
         make_variant("nope", log, rel)
 
 
+def test_thin_scans_keeps_the_relations_and_about_the_target():
+    log, truth = loop_log(seed=0)
+    n = len(log)
+    pairs = [(k, k + 5) for k in range(3, n - 5, 37)]
+    rel = _relations(log.timestamps, truth, pairs)
+    idx = thin_scans(log, rel, target=n // 4)
+    named = {a for a, _ in pairs} | {b for _, b in pairs}
+    assert named <= set(idx.tolist())
+    assert abs(len(idx) - n // 4) <= len(named) + 2 and np.all(np.diff(idx) > 0)
+    v, r = make_variant("sparse", log, rel)  # fewer scans than the variant's 2,000: all kept
+    assert len(r) == len(rel) and v.num_beams == 361 and len(v) == n
+
+
+def test_fan_360_against_exact_ranges():
+    """Bearings in front take the nearest source beam (exact within half a source step), the rear none."""
+    segs = loop_world(0)
+    pose = np.array([6.0, 5.0, 0.4])
+    ang = np.radians(np.arange(-90.0, 90.0, 0.5))  # a 360-beam source, 0.5° apart
+    src = ScanLog(timestamps=np.array([1.0]), ranges=cast(segs, pose, ang, 30.0)[None, :],
+                  odom=pose[None, :], pose=pose[None, :], laser=LaserConfig(360, ang[0], np.radians(0.5), 30.0),
+                  stamp_strings=["1.000000"])
+    v = fan_360(src, 361)
+    dst = v.laser.angles
+    assert v.num_beams == 361 and abs(dst[0] + np.pi) < 1e-12 and abs(dst[-1] - np.pi) < 1e-12
+    front = (dst >= ang[0] - 1e-9) & (dst <= ang[-1] + 1e-9)
+    assert front.sum() == 180  # -90° .. 89° in 1° steps
+    np.testing.assert_allclose(v.ranges[0, front], cast(segs, pose, dst[front], 30.0), rtol=0, atol=1e-12)
+    assert np.all(v.ranges[0, ~front] == 30.0)
+
+
 # ------------------------------------------------------------------------------------- real logs (slow)
 LOGS = {"intel": "intel-lab/intel", "fr079": "fr079/fr079"}
 
@@ -128,9 +158,14 @@ def _real_variant(shared_data, stem, name, tmp_path):
     rel = read_relations(f"{base}.relations")
     if name == "original":
         return log, rel
-    # through the file, as dyngrid slam reads it (ROBOTLASER1 without ODOM records for laserodom)
+    # through the file, as dyngrid slam reads it (ROBOTLASER1 without ODOM records for laserodom), with the
+    # fan dyngrid slam takes (fan360: the data's 360°)
+    from dyngrid.slam.fan import resolve_fan, states_angles
+
     lp, rp = write_variant(name, log, rel, tmp_path, stem)
-    return read_scanlog(lp), read_relations(rp)
+    v, fan = resolve_fan(read_scanlog(lp), stated=states_angles(lp))
+    assert fan["fov_deg"] == (360.0 if name == "fan360" else 180.0) or name == "original"
+    return v, read_relations(rp)
 
 
 @pytest.mark.slow

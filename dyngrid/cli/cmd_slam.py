@@ -27,6 +27,10 @@ def add_parser(subparsers):
     p.add_argument("--particles", type=int, default=30, help="rbpf: number of particles (default 30)")
     p.add_argument("--seed", type=int, default=0, help="rbpf: random seed (default 0)")
     p.add_argument("--no-refine", action="store_true", help="graph: skip the final re-matching on the map")
+    p.add_argument("--fov", type=float, default=None, metavar="DEG",
+                   help="the laser's field of view [deg], beams centred on its axis (default: the log's angles; "
+                        "for FLASER, which has none, PARAM laser_front_laser_fov/resolution, else the fan the "
+                        "scans line up over, 180 or 360 degrees, ...)")
     p.add_argument("--lenient", action="store_true", help="skip (and count) malformed log lines")
     add_bag_arguments(p)
     p.set_defaults(func=run)
@@ -55,6 +59,8 @@ def run(args) -> int:
     integer(args.particles, "--particles", 1, MAX_PARTICLES, " (dyngrid.limits.MAX_PARTICLES)")
     seed(args.seed)
     real(args.map_resolution, "--map-resolution", 0.0, open_lo=True)
+    if args.fov is not None:
+        real(args.fov, "--fov", 0.0, 360.0, open_lo=True)
     check_outputs([Output("--out", args.out, TUM), Output("--corrected-log", args.corrected_log, CARMEN),
                    *map_outputs("--map-out", args.map_out), Output("--png", args.png, PNG),
                    Output("--stats", args.stats, JSON), Output("--report", args.report, JSON)],
@@ -66,6 +72,11 @@ def run(args) -> int:
     if args.max_scans is not None:
         log = log.subset(slice(0, args.max_scans))
     print(f"dyngrid slam: {len(log)} scans, method {args.method}", file=sys.stderr)
+    from dyngrid.slam.fan import resolve_fan, states_angles
+
+    log, fan = resolve_fan(log, args.fov, stated=args.fov is None and states_angles(args.log, args.lenient))
+    if fan.get("note"):
+        print(f"dyngrid slam: {fan['note']}", file=sys.stderr)
     if args.method == "graph":
         from dyngrid.slam.graph import GraphSlamOptions, consistency_report, graph_slam, odometry_warning
 
@@ -78,7 +89,7 @@ def run(args) -> int:
         if warn:
             print(f"dyngrid slam: {warn}", file=sys.stderr)
         if args.report:
-            write_json(args.report, dict(consistency_report(res, log, opt), log=args.log), indent=1)
+            write_json(args.report, dict(consistency_report(res, log, opt), log=args.log, fan=fan), indent=1)
     else:
         from dyngrid.slam.rbpf import RBPFOptions, rbpf_slam
 
@@ -106,6 +117,6 @@ def run(args) -> int:
     stats = dict(stats, t_wall=time.perf_counter() - t0)
     if args.stats:
         write_json(args.stats, {"method": args.method, "log": args.log, "scans": len(log), "stats": stats,
-                                "options": options}, indent=2, default=float)
+                                "options": options, "fan": fan}, indent=2, default=float)
     print(f"dyngrid slam: {stats_line}; {stats['t_wall']:.1f} s; wrote {args.out}", file=sys.stderr)
     return 0

@@ -17,6 +17,12 @@ scans' timestamps, so the original relations still score it:
 ``loopcut``
     the log cut right after the scan where the first long loop closes (the first relation whose two stamps
     lie at least ``loop_gap`` s apart); the relations are kept where both stamps remain.
+``sparse``
+    about 2,000 scans (every scan a relation names, and every k-th of the rest), 361 beams over 180°, written
+    as FLASER records without any ODOM record: few scans far apart, the odometry only in the laser messages.
+``fan360``
+    361 beams 1° apart over 360° (the source's 180° in front, no return behind), written as FLASER without
+    ODOM records: the file says only "361 beams", which CARMEN's convention reads as 0.5° over 180°.
 
 :func:`make_variant` returns the variant as a :class:`~dyngrid.io.scanlog.ScanLog` with its relations;
 :func:`write_variant` writes ``NAME.log`` and ``NAME.relations`` for ``dyngrid slam`` / ``dyngrid evaluate``.
@@ -35,7 +41,8 @@ from dyngrid.io.carmen import flaser_angles, write_scanlog
 from dyngrid.io.relations import Relations, seconds_to_us, write_relations
 from dyngrid.io.scanlog import LaserConfig, ScanLog
 
-VARIANTS = ("beams361", "laserodom", "reversals", "loopcut")
+VARIANTS = ("beams361", "laserodom", "reversals", "loopcut", "sparse", "fan360")
+SPARSE_SCANS = 2000
 _BLEND_GAP = 0.2  # [m] neighbouring readings closer than this are interpolated, else the nearest is kept
 
 
@@ -126,6 +133,37 @@ def restrict_relations(relations: Relations, stamps_us: np.ndarray, tol_us: int 
                      source=relations.source)
 
 
+def thin_scans(log: ScanLog, relations: Relations, target: int = SPARSE_SCANS, tol_us: int = 1000):
+    """Indices of the scans kept by ``sparse``: every scan within ``tol_us`` of a relation's stamp, and every
+    k-th scan with k chosen so that about ``target`` scans remain."""
+    ts = seconds_to_us(log.timestamps)
+    stamps = np.unique(np.concatenate([relations.t1_us, relations.t2_us]))
+    pos = np.clip(np.searchsorted(ts, stamps), 1, len(ts) - 1)
+    near = np.where(np.abs(ts[pos] - stamps) < np.abs(ts[pos - 1] - stamps), pos, pos - 1)
+    keep = np.zeros(len(ts), dtype=bool)
+    keep[near[np.abs(ts[near] - stamps) <= tol_us]] = True
+    rest = target - int(keep.sum())
+    if rest > 0:
+        keep[:: max(1, len(ts) // rest)] = True
+    return np.nonzero(keep)[0]
+
+
+def fan_360(log: ScanLog, n: int = 361) -> ScanLog:
+    """The log as an ``n``-beam laser over 360° (odd ``n``: first and last beam both point backwards): each
+    bearing within the source's fan takes the nearest source beam, the others get no return."""
+    amin, inc = -np.pi, 2 * np.pi / (n - 1 if n % 2 else n)
+    dst = amin + inc * np.arange(n)
+    src = log.laser.angles
+    step = float(log.laser.angle_increment)
+    f = (dst - src[0]) / step
+    idx = np.clip(np.round(f).astype(np.int64), 0, src.size - 1)
+    out = log.ranges[:, idx].copy()
+    out[:, (f < -0.5) | (f > src.size - 0.5)] = log.laser.max_range
+    laser = LaserConfig(num_beams=n, angle_min=float(amin), angle_increment=float(inc),
+                        max_range=log.laser.max_range, offset=log.laser.offset)
+    return replace(log, ranges=np.ascontiguousarray(out), laser=laser)
+
+
 def make_variant(name: str, log: ScanLog, relations: Relations, seed: int = 0) -> tuple[ScanLog, Relations]:
     """Variant ``name`` (one of :data:`VARIANTS`) of a raw log; the robot pose is set to the odometry."""
     base = replace(log, pose=log.odom.copy(), true_pose=None)
@@ -137,6 +175,11 @@ def make_variant(name: str, log: ScanLog, relations: Relations, seed: int = 0) -
         return corrupt_odometry(base, seed), relations
     if name == "loopcut":
         return cut_at_loop(base, relations)
+    if name == "sparse":
+        v = resample_beams(base, 361).subset(thin_scans(base, relations))
+        return v, restrict_relations(relations, seconds_to_us(v.timestamps))
+    if name == "fan360":
+        return fan_360(base, 361), relations
     raise ValueError(f"unknown variant {name!r}; valid: {', '.join(VARIANTS)}")
 
 
@@ -148,6 +191,11 @@ def write_variant(name: str, log: ScanLog, relations: Relations, out_dir, stem: 
     lp, rp = out / f"{stem}-{name}.log", out / f"{stem}-{name}.relations"
     if name == "laserodom":
         write_scanlog(lp, v, odom=False, truepos=False, kind="ROBOTLASER1")
+    elif name in ("sparse", "fan360"):
+        # FLASER carries only the ranges: the file does not say how the beams are laid out
+        amin, inc = flaser_angles(v.laser.num_beams)
+        flat = replace(v, laser=replace(v.laser, angle_min=float(amin), angle_increment=float(inc)))
+        write_scanlog(lp, flat, odom=False, truepos=False, kind="FLASER")
     else:
         write_scanlog(lp, v, odom=True, truepos=False, kind="FLASER")
     write_relations(rp, rel.t1, rel.t2, rel.delta)
