@@ -85,7 +85,7 @@ def test_slam_comparison_end_to_end_and_resume(tiny_day, tmp_path):
         a = s["methods"][m]["ate"]
         assert a["n_matched"] == s["scans"]
         # the tiny day's empty lot leaves ~30 end points within 15 m per scan: SLAM stays within metres,
-        # not centimetres (measured 1.2 m RMS graph); a broken front end would be tens of metres off
+        # not centimetres (measured 1.04 m RMS graph); a broken front end would be tens of metres off
         assert a["rmse"] < 3.0, (m, a["rmse"])
     assert [mp["from"] for mp in s["maps"]] == ["graph", "truepos"]
     # the paper's claim (Fig. 6) on the true trajectory: the dynamic grid judges at least as many of the
