@@ -25,6 +25,11 @@ def add_parser(subparsers):
                     help="target session length [s] (default 180: ~850 scans at 5 Hz, ~130 m)")
     pl.add_argument("--max-range", type=float, default=30.0, help="laser max range [m] (default 30)")
     pl.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    pl.add_argument("--days", type=int, default=1,
+                    help="simulate this many days from Monday 2026-06-01, the sessions at the same hours each "
+                         "day, files named dDD_<session> (default 1: the single day). Weekdays draw their own "
+                         "arrival peak and volume, 12 regulars park on their own spots every weekday, weekends "
+                         "have few cars")
     pl.add_argument("--write-world", metavar="YAML",
                     help="also write the lot as a world file (for 'dyngrid simulate world')")
     pl.add_argument("--quiet", action="store_true")
@@ -33,6 +38,9 @@ def add_parser(subparsers):
     pw.add_argument("world", help="world YAML")
     pw.add_argument("--out", required=True, help="output directory")
     pw.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    pw.add_argument("--days", type=int, default=1,
+                    help="simulate this many days from the world's start_date, the sessions at the same hours "
+                         "each day, per-day 'present' schedules resolved for each date (default 1)")
     pw.add_argument("--quiet", action="store_true")
     pw.set_defaults(func=run)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
@@ -47,6 +55,10 @@ def run(args) -> int:
     from dyngrid.io.outputs import WORLD_YAML, Output, check_outputs
 
     seed(args.seed)
+    from dyngrid.sim.day import MAX_DAYS
+
+    if not 1 <= args.days <= MAX_DAYS:
+        raise OptionError(f"--days must lie in 1..{MAX_DAYS}, got {args.days}")
     check_outputs([Output("--out", args.out, kind="dir"),
                    Output("--write-world", getattr(args, "write_world", None), WORLD_YAML)],
                   [("WORLD", getattr(args, "world", None))])
@@ -65,7 +77,7 @@ def run(args) -> int:
         from dyngrid.sim.world import world_from_dict
 
         doc = parking_lot_dict(args.sessions, args.start_hour, args.duration, args.max_range,
-                               every=args.every)
+                               every=args.every, days=args.days)
         if args.write_world:
             import yaml
 
@@ -79,13 +91,14 @@ def run(args) -> int:
         from dyngrid.sim.world import load_world
 
         world = load_world(args.world)
-    from dyngrid.sim.day import simulate_day
+    from dyngrid.sim.day import simulate_days
 
     t0 = time.perf_counter()
     say = None if args.quiet else print
-    man = simulate_day(world, args.out, seed=args.seed, progress=say)
+    man = simulate_days(world, args.out, args.days, seed=args.seed, progress=say)
     if not args.quiet:
         n = sum(s["scans"] for s in man["sessions"])
-        print(f"{len(man['sessions'])} sessions, {n} scans written to {args.out} in "
+        days = f" over {args.days} days" if args.days > 1 else ""
+        print(f"{len(man['sessions'])} sessions{days}, {n} scans written to {args.out} in "
               f"{time.perf_counter() - t0:.1f} s (manifest.json)")
     return 0

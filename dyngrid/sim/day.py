@@ -25,10 +25,21 @@ polygons into cell masks on the maps' grid.
 Randomness: every stream is ``numpy.random.default_rng([seed, stream, session])``, so a session does not
 depend on how many sessions are generated (a reduced day is a prefix of the full one), and the same seed
 gives byte-identical files.
+
+**Several days** (:func:`simulate_days`, ``dyngrid simulate … --days N``): the same directory holds every
+day's sessions, named ``dDD_<session>`` (``d01_s01_0700`` …), with one manifest in the same format.  Each
+session adds ``day`` (1-based), ``date`` (``YYYY-MM-DD``), ``weekday`` (``Mon`` … ``Sun``) and ``t_abs_s``
+(seconds since midnight of the first day; ``start_s`` and ``hour`` stay the time of day, ``timestamp0`` is the
+absolute ipc time); the manifest adds ``days`` (one entry per day: ``day``, ``date``, ``weekday``, ``epoch``,
+``sessions``, and for parking worlds ``arrival_shift_h``, ``volume``, ``regulars``, ``cars``) and
+``start_date``; parked ``cars`` carry their ``day`` (their ``t0``/``t1`` are times of that day), and
+``parking_regulars`` lists the regulars' spots.  The streams of day ``d`` are
+``default_rng([seed, stream, session, d])``, so day ``d`` does not depend on how many days are simulated.
 """
 
 from __future__ import annotations
 
+import datetime
 import json
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -45,11 +56,20 @@ EPOCH = 1780272000.0
 #: spot by up to ~0.2 m, so the lane polygons hold only cells no parked car ever covers.
 LANE_MARGIN = 0.5
 
-STREAM_PROCESS, STREAM_ROUTE, STREAM_PEOPLE, STREAM_LASER, STREAM_ODOM = 0, 1, 2, 3, 4
+STREAM_PROCESS, STREAM_ROUTE, STREAM_PEOPLE, STREAM_LASER, STREAM_ODOM, STREAM_DAYS = 0, 1, 2, 3, 4, 5
+WEEKDAY_NAMES = ("Mon", "Tue", "Wed", "Thu", "Fri", "Sat", "Sun")
+#: At most this many days per simulated directory (a year).
+MAX_DAYS = 366
 
 
-def _rng(seed: int, stream: int, k: int = 0) -> np.random.Generator:
-    return np.random.default_rng([int(seed), stream, k])
+def _rng(seed: int, stream: int, k: int = 0, day: int | None = None) -> np.random.Generator:
+    key = [int(seed), stream, k] if day is None else [int(seed), stream, k, int(day)]
+    return np.random.default_rng(key)
+
+
+def day_epoch(date: datetime.date) -> float:
+    """ipc timestamp [s] of midnight (UTC) of ``date``."""
+    return float(datetime.datetime(date.year, date.month, date.day, tzinfo=datetime.timezone.utc).timestamp())
 
 
 def hhmm(t: float) -> str:
@@ -78,19 +98,32 @@ class SessionResult:
 
 
 # --------------------------------------------------------------------------------------------- populate
-def populate(world, seed: int):
+def populate(world, seed: int, day: int | None = None, weekday: int = 0, info: dict | None = None):
     """Fill a world with the day's cars, pedestrians and routes when it has a ``parking`` section.
 
     Returns the new world and the list of parked cars (dicts, see
     :func:`dyngrid.sim.parking.simulate_occupancy`); worlds without ``parking`` come back unchanged.
+    ``day`` (1-based) and ``weekday`` (0 = Monday): one day of several, with the day-to-day variation of
+    :class:`dyngrid.sim.parking.DayVariation` (``None``: the single day); ``info`` (a dict) receives that
+    day's ``arrival_shift_h``, ``volume`` and ``regulars`` (spots).
     """
-    from dyngrid.sim.parking import lane_tour, session_dynamics, simulate_occupancy
+    from dyngrid.sim.parking import day_process, lane_tour, regular_cars, session_dynamics, simulate_occupancy
     from dyngrid.sim.world import DynamicObject, SemiStaticObject, Shape, rectangle_polygon
 
     park = world.parking
     if park is None:
         return world, []
-    cars = simulate_occupancy(park["spots"], park["entrance"], park["process"], _rng(seed, STREAM_PROCESS))
+    if day is None:
+        cars = simulate_occupancy(park["spots"], park["entrance"], park["process"], _rng(seed, STREAM_PROCESS))
+    else:
+        var = park["days"]
+        proc, come, shift, vol = day_process(park["process"], var, weekday, _rng(seed, STREAM_DAYS, 0, day))
+        regs = regular_cars(park["spots"], var.regulars, park["process"], _rng(seed, STREAM_DAYS)) if come else []
+        cars = simulate_occupancy(park["spots"], park["entrance"], proc, _rng(seed, STREAM_PROCESS, 0, day), regs,
+                                  (var.regular_arrival_mean, var.regular_arrival_sd))
+        if info is not None:
+            info.update(arrival_shift_h=round(shift, 4), volume=round(vol, 4),
+                        regulars=[r["spot"] for r in regs])
     semi = list(world.semi_static)
     for i, c in enumerate(cars):
         poly = rectangle_polygon(c["center"], c["size"], c["yaw"])
@@ -102,13 +135,13 @@ def populate(world, seed: int):
     dur = park["session_duration"]
     for k, s in enumerate(world.sessions):
         now = [c for c in cars if c["t0"] <= s.start < c["t1"]]
-        for d in session_dynamics(park, now, s.start, dur, _rng(seed, STREAM_PEOPLE, k), s.name):
+        for d in session_dynamics(park, now, s.start, dur, _rng(seed, STREAM_PEOPLE, k, day), s.name):
             kind = "circle" if "circle" in d else "rectangle"
             dyn.append(DynamicObject(d["name"], kind, d.get("circle", {}).get("radius", 0.0),
                                      tuple(d.get("rectangle", {}).get("size", (0.0, 0.0))),
                                      np.array(d["path"], dtype=float)))
         if s.route is None:
-            rr = _rng(seed, STREAM_ROUTE, k)
+            rr = _rng(seed, STREAM_ROUTE, k, day)
             speed = s.speed or float(rr.uniform(*park["speed_range"]))
             # leave ~15% of the time for turning in place
             route = lane_tour(park, 0.85 * speed * dur, rr)
@@ -118,8 +151,9 @@ def populate(world, seed: int):
 
 
 # --------------------------------------------------------------------------------------------- session
-def simulate_session(world, k: int, seed: int) -> SessionResult:
-    """Simulate session ``k`` of a (populated) world: trajectory, odometry and laser."""
+def simulate_session(world, k: int, seed: int, day: int | None = None, epoch: float = EPOCH) -> SessionResult:
+    """Simulate session ``k`` of a (populated) world: trajectory, odometry and laser (``day``: its random
+    streams are those of that day of several; ``epoch``: ipc time of the day's midnight)."""
     from dyngrid.sim.render import render, session_scene
     from dyngrid.sim.robot import corrupt_ranges, follow_route, simulate_odometry
 
@@ -139,9 +173,9 @@ def simulate_session(world, k: int, seed: int) -> SessionResult:
         hit_cat = np.full(ids.shape, -1, dtype=np.int8)
     else:
         hit_cat = np.where(ids >= 0, cat[np.maximum(ids, 0)], -1).astype(np.int8)
-    ranges, labels = corrupt_ranges(exact, hit_cat, laser, _rng(seed, STREAM_LASER, k))
-    odom = simulate_odometry(poses, world.odometry, _rng(seed, STREAM_ODOM, k))
-    return SessionResult(s.name, s.start, EPOCH + t_day, poses, odom, tv, rv, ranges, exact, labels, ids,
+    ranges, labels = corrupt_ranges(exact, hit_cat, laser, _rng(seed, STREAM_LASER, k, day))
+    odom = simulate_odometry(poses, world.odometry, _rng(seed, STREAM_ODOM, k, day))
+    return SessionResult(s.name, s.start, epoch + t_day, poses, odom, tv, rv, ranges, exact, labels, ids,
                          speed, np.asarray(route, dtype=float))
 
 
@@ -261,28 +295,98 @@ def simulate_day(world, out_dir, seed: int = 0, progress=None) -> dict:
         Called with one line of text per finished session.
     """
     from dyngrid.io.mapserver import save_map
-    from dyngrid.io.outputs import atomic_open, write_text
+    from dyngrid.io.outputs import write_text
     from dyngrid.sim.raster import world_map
-    from dyngrid.sim.robot import HIT_SEMI_STATIC, HIT_STATIC
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     world, cars = populate(world, seed)
     static_map = world_map(world, None)
     save_map(static_map, out / "static.yaml")
+    sessions, occupancy = _simulate_sessions(world, cars, out, seed, progress=progress)
+    manifest = _manifest(world, sessions, occupancy, cars, seed)
+    write_text(out / "manifest.json", json.dumps(manifest, indent=1) + "\n")  # last: a day with a manifest is whole
+    return manifest
+
+
+def simulate_days(world, out_dir, days: int, seed: int = 0, progress=None) -> dict:
+    """Simulate ``days`` consecutive days of ``world`` from ``world.start_date`` into one directory; return the
+    manifest (layout and keys in the module docstring).
+
+    Every day runs the world's sessions at the same hours, with per-day ``present`` schedules resolved for its
+    date (:meth:`dyngrid.sim.world.World.on_date`) and, in parking worlds, the day's own arrival process
+    (:class:`dyngrid.sim.parking.DayVariation`).  ``days = 1`` is :func:`simulate_day` (the same files).
+    """
+    from dyngrid.errors import OptionError
+    from dyngrid.io.mapserver import save_map
+    from dyngrid.io.outputs import write_text
+    from dyngrid.sim.raster import world_map
+
+    if isinstance(days, bool) or not isinstance(days, int) or not 1 <= days <= MAX_DAYS:
+        raise OptionError(f"--days must be an integer from 1 to {MAX_DAYS}, got {days!r}")
+    if days == 1:
+        return simulate_day(world.on_date(world.start_date), out_dir, seed=seed, progress=progress)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    width = max(2, len(str(days)))
+    sessions, occupancy, cars, day_entries = [], [], [], []
+    for d in range(1, days + 1):
+        date = world.start_date + datetime.timedelta(days=d - 1)
+        wd = date.weekday()
+        info: dict = {}
+        w, day_cars = populate(world.on_date(date), seed, day=d, weekday=wd, info=info)
+        if d == 1:
+            save_map(world_map(w, None), out / "static.yaml")
+        prefix = f"d{d:0{width}d}_"
+        extra = {"day": d, "date": date.isoformat(), "weekday": WEEKDAY_NAMES[wd]}
+        ss, occ = _simulate_sessions(w, day_cars, out, seed, progress=progress, day=d, epoch=day_epoch(date),
+                                     prefix=prefix, extra=extra, index0=len(sessions))
+        sessions += ss
+        occupancy += occ
+        for c in day_cars:
+            c["name"] = prefix + c["name"]
+            c["day"] = d
+        cars += day_cars
+        day_entries.append({**extra, "epoch": day_epoch(date), "sessions": [e["name"] for e in ss],
+                            **({**info, "cars": len(day_cars)} if w.parking is not None else {})})
+    manifest = _manifest(world, sessions, occupancy, cars, seed, epoch=day_epoch(world.start_date))
+    manifest["start_date"] = world.start_date.isoformat()
+    manifest["days"] = day_entries
+    if world.parking is not None:
+        from dyngrid.sim.parking import regular_cars
+
+        var = world.parking["days"]
+        manifest["parking_regulars"] = [r["spot"] for r in regular_cars(world.parking["spots"], var.regulars,
+                                                                        world.parking["process"],
+                                                                        _rng(seed, STREAM_DAYS))]
+    write_text(out / "manifest.json", json.dumps(manifest, indent=1) + "\n")  # last: a run with a manifest is whole
+    return manifest
+
+
+def _simulate_sessions(world, cars, out: Path, seed: int, progress=None, day: int | None = None,
+                       epoch: float = EPOCH, prefix: str = "", extra: dict | None = None, index0: int = 0):
+    """Simulate and write every session of a populated world; return the manifest entries and the per-session
+    spot occupancy (files and entries are named ``prefix + session name``; ``extra`` keys are added to each
+    entry, ``t_abs_s`` with them: the start in seconds since midnight of ``epoch``'s first day)."""
+    from dyngrid.io.mapserver import save_map
+    from dyngrid.io.outputs import atomic_open
+    from dyngrid.sim.raster import world_map
+    from dyngrid.sim.robot import HIT_SEMI_STATIC, HIT_STATIC
+
     laser = world.laser
     park = world.parking
     n_spots = 0 if park is None else len(park["spots"])
     sessions = []
     occupancy = []
     for k, s in enumerate(world.sessions):
-        res = simulate_session(world, k, seed)
+        res = simulate_session(world, k, seed, day=day, epoch=epoch)
         gmap = world_map(world, s.start)
-        base = s.name
+        base = prefix + s.name
         save_map(gmap, out / f"{base}.yaml")
+        when = f"at {hhmm(s.start)}" if extra is None else f"on {extra['date']} at {hhmm(s.start)}"
         write_session_log(out / f"{base}.log", res, laser,
                           comment=f"dyngrid simulator {SIM_VERSION}: world {world.name}, session {base} "
-                                  f"at {hhmm(s.start)}, seed {seed}")
+                                  f"{when}, seed {seed}")
         with atomic_open(out / f"{base}.labels.npy", "wb") as fh:
             np.save(fh, res.labels)
         lposes = oplus(res.true_pose, np.array([laser.offset, 0.0, 0.0])[None, :])
@@ -299,7 +403,7 @@ def simulate_day(world, out_dir, seed: int = 0, progress=None) -> dict:
                      and o.path[-1, 0] >= s.start]
         counts = np.bincount(res.labels.ravel(), minlength=6)
         entry = {
-            "index": k, "name": base, "start": hhmm(s.start), "start_s": s.start,
+            "index": index0 + k, "name": base, "start": hhmm(s.start), "start_s": s.start,
             "hour": round(s.start / 3600.0, 4),
             "timestamp0": float(res.timestamps[0]), "duration_s": round(float(res.timestamps[-1]
                                                                               - res.timestamps[0]), 3),
@@ -317,18 +421,28 @@ def simulate_day(world, out_dir, seed: int = 0, progress=None) -> dict:
             "odometry": _odometry_drift(res),
             "route": _r(res.route, 3),
         }
+        if extra is not None:
+            entry.update(extra)
+            entry["t_abs_s"] = (extra["day"] - 1) * 86400.0 + s.start
         sessions.append(entry)
         if progress is not None:
             what = (f"{len(present)} parked cars" if park is not None
                     else f"{entry['semi_static_present']} semi-static objects")
             progress(f"{base} {hhmm(s.start)}: {entry['scans']} scans, {entry['odometry']['distance_m']:.0f} m, "
                      f"{what}, end points on occupied cells {frac:.3f}")
+    return sessions, occupancy
 
+
+def _manifest(world, sessions: list, occupancy: list, cars: list, seed: int, epoch: float = EPOCH) -> dict:
+    """The manifest of simulated sessions (keys in the module docstring)."""
     from dyngrid import __version__
 
+    park = world.parking
+    n_spots = 0 if park is None else len(park["spots"])
+    laser = world.laser
     manifest = {
         "simulator": "dyngrid.sim", "simulator_version": SIM_VERSION, "dyngrid_version": __version__,
-        "world": world.name, "seed": int(seed), "epoch": EPOCH,
+        "world": world.name, "seed": int(seed), "epoch": epoch,
         "bounds": list(world.bounds), "resolution": world.resolution,
         "static_map": "static.yaml",
         "laser": asdict(laser), "odometry": asdict(world.odometry),
@@ -368,8 +482,8 @@ def simulate_day(world, out_dir, seed: int = 0, progress=None) -> dict:
         manifest["connector"] = _r(conn)
         manifest["cars"] = [{"name": c["name"], "spot": c["spot"], "spot_name": park["spot_names"][c["spot"]],
                              "t0": round(c["t0"], 3), "t1": round(c["t1"], 3), "center": _r(c["center"]),
-                             "yaw": round(c["yaw"], 6), "size": _r(c["size"])} for c in cars]
-    write_text(out / "manifest.json", json.dumps(manifest, indent=1) + "\n")  # last: a day with a manifest is whole
+                             "yaw": round(c["yaw"], 6), "size": _r(c["size"]),
+                             **({"day": c["day"]} if "day" in c else {})} for c in cars]
     return manifest
 
 

@@ -21,6 +21,13 @@ world file):
 
 Each session the robot drives a tour of the lanes from one of the fixed ``places`` to another, a few pedestrians
 walk between the entrance, the building door and parked cars, and sometimes a car drives in.
+
+Over several days (``dyngrid simulate parking-lot --days N``; the parameters live in ``parking.days``,
+:class:`DayVariation`) every day draws its own process: on weekdays the arrival schedule is shifted by
+``N(0, peak_shift_sd)`` hours (the morning peak comes earlier or later) and its rates scaled by
+``exp(N(0, volume_sd))``; ``regulars`` spots (drawn once per seed) hold the same car every weekday, arriving at
+``N(regular_arrival_mean, regular_arrival_sd)`` and leaving as a commuter; on Saturdays and Sundays the rates
+are scaled by ``weekend_volume`` and the regulars stay away.
 """
 
 from __future__ import annotations
@@ -59,6 +66,47 @@ class ParkingProcess:
     heading_jitter_deg: float = 3.0
 
 
+@dataclass(frozen=True)
+class DayVariation:
+    """How the parking process varies from day to day (hours, cars; see the module docstring)."""
+
+    peak_shift_sd: float = 0.3
+    max_peak_shift: float = 1.0
+    volume_sd: float = 0.2
+    weekend_volume: float = 0.12
+    regulars: int = 12
+    regular_arrival_mean: float = 8.2
+    regular_arrival_sd: float = 0.3
+
+
+def day_process(proc: ParkingProcess, var: DayVariation, weekday: int, rng: np.random.Generator):
+    """The process of one day (``weekday`` 0 = Monday) and whether the regulars come: the arrival steps
+    shifted and scaled on weekdays, scaled by ``weekend_volume`` on weekends.  Returns
+    ``(process, regulars_come, shift [h], volume)``."""
+    from dataclasses import replace
+
+    if weekday >= 5:
+        shift, vol = 0.0, var.weekend_volume
+    else:
+        shift = float(np.clip(rng.normal(0.0, var.peak_shift_sd), -var.max_peak_shift, var.max_peak_shift))
+        vol = float(math.exp(rng.normal(0.0, var.volume_sd)))
+    steps = [(h if h == 0.0 else min(max(h + shift, 0.0), 23.99), lam * vol) for h, lam in proc.arrival_rates]
+    hours = [h for h, _ in steps]
+    if any(b <= a for a, b in zip(hours[:-1], hours[1:])):  # a shift pushed steps together: keep them unshifted
+        steps = [(h, lam * vol) for h, lam in proc.arrival_rates]
+        shift = 0.0
+    return replace(proc, arrival_rates=tuple(steps)), weekday < 5, shift, vol
+
+
+def regular_cars(spots: np.ndarray, n: int, proc: ParkingProcess, rng: np.random.Generator) -> list:
+    """The regulars: ``n`` distinct spots drawn uniformly and the size ``(length, width)`` [m] of each one's
+    car (the same car every weekday)."""
+    n = min(int(n), len(spots))
+    idx = np.sort(rng.choice(len(spots), size=n, replace=False)) if n else np.zeros(0, int)
+    return [{"spot": int(k), "size": [float(rng.uniform(*proc.length)), float(rng.uniform(*proc.width))]}
+            for k in idx]
+
+
 # --------------------------------------------------------------------------------------------- layout
 LANE_Y = (7.725, 22.975, 38.225)
 CONNECTOR_X = 3.5
@@ -66,7 +114,7 @@ ROW_Y0 = {"A": 0.1, "B": 10.35, "C": 15.35, "D": 25.6, "E": 30.6, "F": 40.85}
 
 
 def parking_lot_dict(sessions: int = 12, start_hour: float = 7.0, duration: float = 180.0,
-                     max_range: float = 30.0, rate_hz: float = 5.0, every: float = 1.0) -> dict:
+                     max_range: float = 30.0, rate_hz: float = 5.0, every: float = 1.0, days: int = 1) -> dict:
     """The built-in parking-lot world as a world-file document (see :mod:`dyngrid.sim.world`).
 
     Parameters
@@ -83,6 +131,8 @@ def parking_lot_dict(sessions: int = 12, start_hour: float = 7.0, duration: floa
         Scan rate [Hz].
     every : float
         Hours between session starts (1: hourly, as in the paper).
+    days : int
+        Days to be simulated: above 1 the document has the ``parking.days`` section (:class:`DayVariation`).
     """
     if sessions < 1:
         raise ValueError("need at least one session")
@@ -117,7 +167,7 @@ def parking_lot_dict(sessions: int = 12, start_hour: float = 7.0, duration: floa
     sess = [{"name": f"s{k + 1:02d}_{int(h):02d}{int(round((h % 1) * 60)):02d}",
              "start": f"{int(h):02d}:{int(round((h % 1) * 60)):02d}"} for k, h in enumerate(hours)]
     proc = ParkingProcess()
-    return {
+    doc = {
         "name": "parking-lot",
         "bounds": [-0.5, -0.5, 37.5, 46.5],
         "resolution": 0.1,
@@ -144,6 +194,9 @@ def parking_lot_dict(sessions: int = 12, start_hour: float = 7.0, duration: floa
                         for f in fields(ParkingProcess)},
         },
     }
+    if days > 1:
+        doc["parking"]["days"] = {f.name: getattr(DayVariation(), f.name) for f in fields(DayVariation)}
+    return doc
 
 
 # --------------------------------------------------------------------------------------------- validation
@@ -151,7 +204,7 @@ def validate_parking(d, ctx) -> dict:
     """Check the ``parking`` section of a world file; return it with arrays and a :class:`ParkingProcess`."""
     where = "parking"
     schema.check_keys(d, {"rows", "entrance", "connector", "lanes", "places", "doors", "session_duration",
-                          "speed_range", "pedestrians", "driving_car_probability", "process"}, ctx, where,
+                          "speed_range", "pedestrians", "driving_car_probability", "process", "days"}, ctx, where,
                       required=("rows", "entrance", "connector", "lanes", "places"))
     spots, names = [], []
     if not isinstance(d["rows"], list) or not d["rows"]:
@@ -206,6 +259,19 @@ def validate_parking(d, ctx) -> dict:
     proc = ParkingProcess(**kw)
     for k in ("night_fraction", "commuter_before_10", "commuter_after_10"):
         schema.number(getattr(proc, k), ctx, pd, f"parking.process.{k}", lo=0.0, hi=1.0)
+    dv = d.get("days") or {}
+    schema.check_keys(dv, {f.name for f in fields(DayVariation)}, ctx, "parking.days")
+    vkw = {}
+    for k, v in dv.items():
+        if k == "__line__":
+            continue
+        if k == "regulars":
+            vkw[k] = schema.integer(v, ctx, dv, "parking.days.regulars", lo=0, hi=len(spots))
+        elif k == "regular_arrival_mean":
+            vkw[k] = schema.number(v, ctx, dv, f"parking.days.{k}", lo=0.0, hi=24.0)
+        else:
+            vkw[k] = schema.number(v, ctx, dv, f"parking.days.{k}", nonneg=True)
+    variation = DayVariation(**vkw)
     sr = schema.points([d.get("speed_range", [0.6, 0.9])], ctx, d, "parking.speed_range", 1)[0]
     if not 0 < sr[0] <= sr[1]:
         raise ctx.err("speed_range is [min, max] [m/s] with 0 < min <= max", d, "parking.speed_range")
@@ -228,6 +294,7 @@ def validate_parking(d, ctx) -> dict:
         "driving_car_probability": schema.number(d.get("driving_car_probability", 0.5), ctx, d,
                                                  "parking.driving_car_probability", lo=0.0, hi=1.0),
         "process": proc,
+        "days": variation,
     }
 
 
@@ -246,7 +313,8 @@ def _arrival_times(rates, rng: np.random.Generator) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros(0)
 
 
-def simulate_occupancy(spots: np.ndarray, entrance, proc: ParkingProcess, rng: np.random.Generator):
+def simulate_occupancy(spots: np.ndarray, entrance, proc: ParkingProcess, rng: np.random.Generator,
+                       regulars=(), regular_arrival=(8.2, 0.3)):
     """One day of cars: which spot, when, and how each is parked.
 
     Parameters
@@ -257,6 +325,9 @@ def simulate_occupancy(spots: np.ndarray, entrance, proc: ParkingProcess, rng: n
         Where cars enter [m]; nearer spots are preferred.
     proc : ParkingProcess
     rng : numpy.random.Generator
+    regulars : list of dict, optional
+        Cars that come today to their own spot (``spot``, ``size`` from :func:`regular_cars`): each arrives
+        at ``N(*regular_arrival)`` hours and leaves as a commuter; nobody else parks there that day.
 
     Returns
     -------
@@ -274,12 +345,15 @@ def simulate_occupancy(spots: np.ndarray, entrance, proc: ParkingProcess, rng: n
     def leave_commuter(t):
         return max(proc.leave_min + 0.5 * rng.random(), rng.normal(proc.leave_mean, proc.leave_sd), t + 0.5)
 
-    def park(spot, t0, t1):
+    def park(spot, t0, t1, size=None):
         sx0, sy0, sx1, sy1 = spots[spot]
         along_y = (sy1 - sy0) >= (sx1 - sx0)
         sw, sd = (sx1 - sx0, sy1 - sy0) if along_y else (sy1 - sy0, sx1 - sx0)
-        w = rng.uniform(*proc.width)
-        ln = rng.uniform(*proc.length)
+        if size is None:
+            w = rng.uniform(*proc.width)
+            ln = rng.uniform(*proc.length)
+        else:
+            ln, w = size
         lat_max = max(0.0, min(proc.lateral_jitter, 0.5 * (sw - w) - 0.1))
         lon_max = max(0.0, min(proc.longitudinal_jitter, 0.5 * (sd - ln) + 0.1))
         lat = rng.uniform(-lat_max, lat_max)
@@ -296,8 +370,14 @@ def simulate_occupancy(spots: np.ndarray, entrance, proc: ParkingProcess, rng: n
                      "yaw": float(math.atan2(math.sin(base + dyaw), math.cos(base + dyaw))),
                      "size": [float(ln), float(w)]})
 
+    reserved = np.zeros(n, dtype=bool)
+    for r in regulars:
+        t0 = float(np.clip(rng.normal(*regular_arrival), 5.0, 12.0))
+        park(r["spot"], t0, min(leave_commuter(t0), 24.0), size=r["size"])
+        free_at[r["spot"]] = np.inf
+        reserved[r["spot"]] = True
     # overnight cars: half leave in the morning, half stay the day
-    night = np.nonzero(rng.random(n) < proc.night_fraction)[0]
+    night = np.nonzero((rng.random(n) < proc.night_fraction) & ~reserved)[0]
     for s in night:
         t1 = rng.uniform(7.0, 10.0) if rng.random() < 0.5 else leave_commuter(10.0)
         park(s, 0.0, min(t1, 24.0))

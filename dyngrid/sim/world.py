@@ -39,13 +39,27 @@ the file, the line and the object)::
     sessions: [{name: s1, start: "08:00"}, {name: s2, start: "12:00", route: [[1, 3], [19, 3]]}]
 
 Times are seconds since midnight or ``"HH:MM"`` / ``"HH:MM:SS"`` strings.
+
+**Days.**  ``dyngrid simulate world W.yaml --days N`` runs the sessions at the same hours on ``N`` consecutive
+days from ``start_date`` (top-level key, ``"YYYY-MM-DD"``, default 2026-06-01, a Monday).  A semi-static
+object's ``present`` is either a list of intervals (the same every day) or a per-day schedule::
+
+    present:
+      weekdays: [["08:00", "17:00"]]        # Monday to Friday
+      sat: [["09:00", "12:00"]]             # mon tue wed thu fri sat sun: one day of the week
+      dates: {"2026-06-03": []}             # one date (an empty list: absent that day)
+
+with the keys ``daily``, ``weekdays``, ``weekend``, ``mon`` … ``sun`` and ``dates``; for a given date the most
+specific key that is given applies (``dates``, then the day of the week, then ``weekdays`` / ``weekend``, then
+``daily``); none: absent that day.  Dynamic objects move along their paths every day.
 """
 
 from __future__ import annotations
 
+import datetime
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +70,10 @@ from dyngrid.limits import (MAX_BEAMS, MAX_COORDINATE_M, MAX_GRID_CELLS, MAX_REA
 from dyngrid.sim import schema
 
 STATIC, SEMI_STATIC, DYNAMIC = 0, 1, 2
+#: The date of the first simulated day unless the world file gives ``start_date`` (a Monday).
+DEFAULT_START_DATE = datetime.date(2026, 6, 1)
+WEEKDAY_KEYS = ("mon", "tue", "wed", "thu", "fri", "sat", "sun")
+SCHEDULE_KEYS = ("daily", "weekdays", "weekend", *WEEKDAY_KEYS, "dates")
 CATEGORY_NAMES = ("static", "semi_static", "dynamic")
 SHAPE_KEYS = ("polygon", "rectangle", "circle", "polyline", "posts")
 
@@ -141,13 +159,34 @@ class StaticObject:
 
 
 @dataclass(frozen=True)
+class DaySchedule:
+    """A per-day ``present`` schedule: intervals ``(n, 2)`` [s since midnight] under each given key of
+    :data:`SCHEDULE_KEYS` (``dates`` maps ISO dates to intervals); see the module docstring."""
+
+    by_key: dict  # key -> (n, 2) array, for the keys given (not "dates")
+    dates: dict  # datetime.date -> (n, 2) array
+
+    def intervals(self, date: datetime.date) -> np.ndarray:
+        """The intervals that apply on ``date`` (``(0, 2)``: absent that day)."""
+        if date in self.dates:
+            return self.dates[date]
+        wd = date.weekday()
+        for key in (WEEKDAY_KEYS[wd], "weekend" if wd >= 5 else "weekdays", "daily"):
+            if key in self.by_key:
+                return self.by_key[key]
+        return np.zeros((0, 2))
+
+
+@dataclass(frozen=True)
 class SemiStaticObject:
-    """An object present at a fixed pose during the intervals ``present`` ``(n, 2)`` [s since midnight]."""
+    """An object present at a fixed pose during the intervals ``present`` ``(n, 2)`` [s since midnight] of
+    the simulated day (``schedule``: the per-day schedule they were taken from, if the file gave one)."""
 
     name: str
     shape: Shape
     kind: str
     present: np.ndarray
+    schedule: DaySchedule | None = None
 
     def present_at(self, t: float) -> bool:
         p = self.present
@@ -288,6 +327,13 @@ class World:
     sessions: list
     parking: dict | None = None
     source: str | None = None
+    start_date: datetime.date = DEFAULT_START_DATE
+
+    def on_date(self, date: datetime.date) -> "World":
+        """The world of one day: every per-day ``present`` schedule resolved for ``date``."""
+        semi = [replace(o, present=o.schedule.intervals(date)) if o.schedule is not None else o
+                for o in self.semi_static]
+        return replace(self, semi_static=semi)
 
     def objects(self) -> list:
         """All objects in id order: static, then semi-static, then dynamic (ids index this list)."""
@@ -403,12 +449,71 @@ def _check_session_scans(sessions, route, robot, laser, doc, ctx) -> None:
                           where)
 
 
+def _intervals(pres, ctx, node, where: str, one_day: bool = False) -> np.ndarray:
+    """A list of ``[t0, t1]`` intervals as an ``(n, 2)`` array; ``node`` gives the line.  ``one_day``: the
+    intervals of a per-day schedule, which must lie within the day."""
+    iv = []
+    for j, p in enumerate(pres):
+        fj = f"{where}[{j}]"
+        if not isinstance(p, (list, tuple)) or len(p) != 2:
+            raise ctx.err(f"an interval is [t0, t1], got {p!r}", node, fj)
+        t0, t1 = schema.parse_time(p[0], ctx, node, fj), schema.parse_time(p[1], ctx, node, fj)
+        if not t1 > t0:
+            raise ctx.err(f"schedule ends before it starts ({p[0]!r} to {p[1]!r})", node, fj)
+        if one_day and (t0 < 0 or t1 > 86400.0):
+            raise ctx.err(f"an interval of a day lies within 00:00 and 24:00 (0 to 86400 s), got {p!r}", node, fj)
+        iv.append((t0, t1))
+    return np.array(iv, dtype=np.float64).reshape(-1, 2)
+
+
+def parse_date(v, ctx, node, field: str) -> datetime.date:
+    """A ``"YYYY-MM-DD"`` date (a YAML date value is accepted too)."""
+    if isinstance(v, datetime.date) and not isinstance(v, datetime.datetime):
+        return v
+    if isinstance(v, str) and re.match(r"^\d{4}-\d{2}-\d{2}$", v.strip()):
+        try:
+            return datetime.date.fromisoformat(v.strip())
+        except ValueError:
+            pass
+    raise ctx.err(f"expected a date 'YYYY-MM-DD', got {v!r}", node, field)
+
+
+def _day_schedule(d: dict, ctx, where: str) -> DaySchedule:
+    """A per-day ``present`` mapping (keys :data:`SCHEDULE_KEYS`) as a :class:`DaySchedule`."""
+    schema.check_keys(d, set(SCHEDULE_KEYS), ctx, where)
+    if not any(k in d for k in SCHEDULE_KEYS):
+        raise ctx.err(f"a per-day schedule needs at least one of {', '.join(SCHEDULE_KEYS)}", d, where)
+    by_key, dates = {}, {}
+    for k in SCHEDULE_KEYS:
+        if k not in d or k == "dates":
+            continue
+        v = d[k]
+        if not isinstance(v, (list, tuple)):
+            raise ctx.err(f"expected a list of [t0, t1] intervals (empty: absent), got {v!r}", d, f"{where}.{k}")
+        by_key[k] = _intervals(v, ctx, d, f"{where}.{k}", one_day=True)
+    if "dates" in d:
+        dd = d["dates"]
+        if not isinstance(dd, dict):
+            raise ctx.err("dates maps 'YYYY-MM-DD' to a list of [t0, t1] intervals", d, f"{where}.dates")
+        for k, v in dd.items():
+            if k == schema.LINE_KEY:
+                continue
+            date = parse_date(k, ctx, dd, f"{where}.dates")
+            if not isinstance(v, (list, tuple)):
+                raise ctx.err(f"expected a list of [t0, t1] intervals (empty: absent), got {v!r}", dd,
+                              f"{where}.dates.{k}")
+            dates[date] = _intervals(v, ctx, dd, f"{where}.dates.{k}", one_day=True)
+    return DaySchedule(by_key, dates)
+
+
 def world_from_dict(doc: dict, path: str | Path | None = None) -> World:
     """Build and validate a :class:`World` from a parsed YAML document (see the module docstring)."""
     ctx = schema.Context(path)
     top = {"name", "bounds", "resolution", "static", "semi_static", "dynamic", "robot", "laser", "odometry",
-           "sessions", "parking"}
+           "sessions", "parking", "start_date"}
     schema.check_keys(doc, top, ctx, "", required=("bounds", "sessions"))
+    start_date = (parse_date(doc["start_date"], ctx, doc, "start_date") if "start_date" in doc
+                  else DEFAULT_START_DATE)
     name = doc.get("name", "world")
     if not isinstance(name, str):
         raise ctx.err("name must be a string", doc, "name")
@@ -447,18 +552,14 @@ def world_from_dict(doc: dict, path: str | Path | None = None) -> World:
         w = f"{w} ({n})"
         kind, shp = _shape(d, ctx, w)
         pres = d["present"]
+        if isinstance(pres, dict):
+            sched = _day_schedule(pres, ctx, w + ".present")
+            semi.append(SemiStaticObject(n, shp, kind, sched.intervals(start_date), sched))
+            continue
         if not isinstance(pres, (list, tuple)) or not pres:
-            raise ctx.err("present must be a non-empty list of [t0, t1] intervals", d, w + ".present")
-        iv = []
-        for j, p in enumerate(pres):
-            fj = f"{w}.present[{j}]"
-            if not isinstance(p, (list, tuple)) or len(p) != 2:
-                raise ctx.err(f"an interval is [t0, t1], got {p!r}", d, fj)
-            t0, t1 = schema.parse_time(p[0], ctx, d, fj), schema.parse_time(p[1], ctx, d, fj)
-            if not t1 > t0:
-                raise ctx.err(f"schedule ends before it starts ({p[0]!r} to {p[1]!r})", d, fj)
-            iv.append((t0, t1))
-        semi.append(SemiStaticObject(n, shp, kind, np.array(iv, dtype=np.float64)))
+            raise ctx.err("present must be a non-empty list of [t0, t1] intervals or a per-day schedule "
+                          f"(a mapping with keys {', '.join(SCHEDULE_KEYS)})", d, w + ".present")
+        semi.append(SemiStaticObject(n, shp, kind, _intervals(pres, ctx, d, w + ".present")))
 
     dyn = []
     for i, d in enumerate(_section(doc, "dynamic", ctx)):
@@ -534,7 +635,7 @@ def world_from_dict(doc: dict, path: str | Path | None = None) -> World:
         parking = validate_parking(parking, ctx)
     return World(name=name, bounds=bounds, resolution=res, static=static, semi_static=semi, dynamic=dyn,
                  robot=robot, laser=laser, odometry=odo, sessions=sessions, parking=parking,
-                 source=None if path is None else str(path))
+                 source=None if path is None else str(path), start_date=start_date)
 
 
 def load_world(path: str | Path) -> World:
