@@ -17,7 +17,17 @@ def add_parser(subparsers):
                         "(simulated day)")
     p.add_argument("--map", required=True, help="static map YAML: gives the grid (and the prior of unseen cells)")
     p.add_argument("--out", required=True, help="output .npz")
-    p.add_argument("--method", default="em", choices=("em", "count"), help="estimator (default em)")
+    p.add_argument("--method", default="em", choices=("em", "count"), help="estimator of the rates (default em)")
+    p.add_argument("--model", default="hmm", choices=("hmm", "periodic"),
+                   help="cell model: hmm, the homogeneous two-state HMM (default); periodic, also FreMEn's "
+                        "time-of-day/day-of-week model p(t) = p0 + sum a_k cos(w_k t - phi_k) per cell, "
+                        "periods of a week and its harmonics (a day, 12 h, ...), stored with the rates "
+                        "(docs/lifelong.md)")
+    p.add_argument("--components", type=int, default=3,
+                   help="periodic: most components per cell (default 3)")
+    p.add_argument("--min-cycles", type=float, default=1.0,
+                   help="periodic: a period is a candidate for a cell only if its sessions span this many "
+                        "periods (default 1)")
     p.add_argument("--exclude", action="append", default=[], metavar="LOG",
                    help="leave this session out (path, file name or session name; repeatable)")
     p.add_argument("--poses", default="auto", choices=("auto", "true", "pose"),
@@ -100,6 +110,11 @@ def run(args) -> int:
     opt = LearnOptions(method=args.method, h_o=args.h_o, h_f=args.h_f, prior_rate=args.prior_rate,
                        prior_time=args.prior_time, unobserved_occupancy=args.unobserved,
                        learn_observation=args.learn_observation)
+    popt = None
+    if args.model == "periodic":
+        from dyngrid.hmm.periodic import PeriodicOptions
+
+        popt = PeriodicOptions(components=args.components, min_cycles=args.min_cycles, h_o=args.h_o, h_f=args.h_f)
     from dyngrid.cli.options import real
     from dyngrid.io.mapserver import map_inputs
     from dyngrid.io.outputs import NPZ, PNG, Output, check_outputs
@@ -149,7 +164,14 @@ def run(args) -> int:
     t2 = time.perf_counter()
     result = learn_rates(obs, opt, prior_occupancy=static.prob)
     t3 = time.perf_counter()
-    dg = from_learn_result(result, geom, opt, origin=static.origin)
+    periodic = None
+    if popt is not None:
+        from dyngrid.hmm.periodic import learn_periodic
+
+        prior = static.prob if args.unobserved is None else np.full(static.shape, float(args.unobserved))
+        periodic = learn_periodic(obs, popt, prior_occupancy=prior)
+    t4 = time.perf_counter()
+    dg = from_learn_result(result, geom, opt, origin=static.origin, periodic=periodic)
     dg.save(args.out)
     if args.png:
         from dyngrid.hmm.plot import show_dynamic
@@ -162,4 +184,13 @@ def run(args) -> int:
     print(f"{args.out}: {len(logs)} sessions, {sum(len(g) for g in logs)} scans, {obs.num_records} records, "
           f"{int(seen.sum())} of {geom.num_cells} cells observed, {dyn} dynamic{it_txt}; read {t1 - t0:.1f} s, "
           f"traced {t2 - t1:.1f} s, learned ({args.method}) {t3 - t2:.1f} s")
+    bpc = dg.bytes_per_cell()
+    if periodic is None:
+        print(f"model hmm: {bpc['hmm']:.0f} bytes/cell (entry rate, exit rate, belief at the end: float64)")
+    else:
+        used = periodic.used_components()[seen.reshape(periodic.shape)]
+        hist = ", ".join(f"{k}: {int((used == k).sum())}" for k in range(periodic.components + 1))
+        print(f"model periodic: {bpc['periodic']:.0f} bytes/cell (p0 and {periodic.components} components of "
+              f"amplitude, phase, period), with the HMM rates {bpc['periodic'] + bpc['hmm']:.0f} bytes/cell; "
+              f"observed cells by components used: {hist}; fitted {t4 - t3:.1f} s")
     return 0

@@ -19,7 +19,22 @@ key                shape / dtype    meaning
 ``method``         () str           "em" or "count"
 ``hit_occupied``   (H, W) float64   optional: per-cell P(hit | occ) when EM learned it
 ``hit_free``       (H, W) float64   optional: per-cell P(hit | free) when EM learned it
+``model``          () str           optional: "periodic" when the file holds a FreMEn model too
+                                    (absent: "hmm", the rates only)
 =================  ===============  ===========================================================
+
+With ``model = "periodic"`` (``dyngrid learn --model periodic``, :mod:`dyngrid.hmm.periodic`) the file also
+holds the per-cell components of ``p(t) = clip(p₀ + Σₖ aₖ cos(2π t / T[iₖ] − φₖ), ε, 1 − ε)``:
+
+=======================  ==================  ===================================================
+``periodic_p0``          (H, W) float32      p₀
+``periodic_amplitude``   (H, W, K) float32   aₖ >= 0 (0: component unused)
+``periodic_phase``       (H, W, K) float32   φₖ [rad], relative to t = 0 of the logs' clock
+``periodic_index``       (H, W, K) uint8     iₖ: index of the component's period in ``periodic_periods``
+``periodic_periods``     (P,) float64        candidate periods T [s]
+``periodic_eps``         () float64          ε
+``periodic_samples``     (H, W) int32        sessions each cell was learned from
+=======================  ==================  ===================================================
 
 Row 0 is the bottom row (smallest y), as :class:`~dyngrid.grid.GridMap`.
 """
@@ -49,6 +64,11 @@ DEFAULT_FLIP_RATE = 1e-5
 #: :class:`dyngrid.hmm.learn.LearnOptions`), so only a transition in the data lifts a rate above it.
 DEFAULT_CHANGE_RATE = 2.0 / 86400.0
 DYNAMIC_RULES = ("flip", "changed")
+MODELS = ("hmm", "periodic")
+PERIODIC_KEYS = ("periodic_p0", "periodic_amplitude", "periodic_phase", "periodic_index", "periodic_periods",
+                 "periodic_eps")
+#: Most components per cell a file may hold.
+MAX_PERIODIC_COMPONENTS = 16
 
 
 def dynamic_cells(entry_rate, exit_rate, stationary, rule: str = "flip", rate_threshold: float = DEFAULT_FLIP_RATE,
@@ -114,6 +134,29 @@ class DynamicGrid:
     source: str | None = None
     hit_occupied: np.ndarray | None = None
     hit_free: np.ndarray | None = None
+    periodic: object | None = None  # a dyngrid.hmm.periodic.PeriodicModel on the same grid
+
+    @property
+    def model(self) -> str:
+        """``"periodic"`` when the grid carries a FreMEn model (:attr:`periodic`), else ``"hmm"``."""
+        return "hmm" if self.periodic is None else "periodic"
+
+    def bytes_per_cell(self) -> dict:
+        """Memory of the cell model per cell: ``{"hmm": …}`` (entry and exit rate and the belief at the end,
+        float64) and, with a periodic model, ``"periodic"`` (p₀ and its components)."""
+        n = self.entry_rate.size
+        out = {"hmm": (self.entry_rate.nbytes + self.exit_rate.nbytes + self.occupancy.nbytes) / n}
+        if self.periodic is not None:
+            out["periodic"] = self.periodic.bytes_per_cell
+        return out
+
+    def occupancy_at(self, t: float) -> np.ndarray:
+        """P(occupied) of every cell at absolute time ``t`` [s] as the cell model has it, ``(H, W)``: the
+        periodic model's ``p(t)``, or the homogeneous model's stationary occupancy (the belief it relaxes to;
+        :meth:`predict` gives its belief forward from the end of the data)."""
+        from dyngrid.hmm.periodic import start_belief
+
+        return start_belief(self, t)
 
     def __post_init__(self):
         self.entry_rate = np.asarray(self.entry_rate, dtype=np.float64)
@@ -134,6 +177,9 @@ class DynamicGrid:
                 if a.shape != shape:
                     raise InputError(f"shape {a.shape} differs from entry_rate's {shape}", self.source, field=name)
                 setattr(self, name, a)
+        if self.periodic is not None and tuple(self.periodic.shape) != tuple(shape):
+            raise InputError(f"periodic model has shape {self.periodic.shape}, the grid {shape}", self.source,
+                             field="periodic_p0")
 
     # ----------------------------------------------------------------------------------------- geometry
     @property
@@ -230,6 +276,11 @@ class DynamicGrid:
         extra = {}
         if self.hit_occupied is not None and self.hit_free is not None:
             extra = dict(hit_occupied=self.hit_occupied, hit_free=self.hit_free)
+        if self.periodic is not None:
+            pm = self.periodic
+            extra.update(model=np.str_("periodic"), periodic_p0=pm.p0, periodic_amplitude=pm.amplitude,
+                         periodic_phase=pm.phase, periodic_index=pm.index, periodic_periods=pm.periods,
+                         periodic_eps=np.float64(pm.eps), periodic_samples=np.asarray(pm.samples, np.int32))
         from dyngrid.io.outputs import atomic_open
 
         with atomic_open(path, "wb") as f:
@@ -264,6 +315,8 @@ def load_dynamic(path: str | Path) -> DynamicGrid:
     check_member(members, "shape", path, shape=(2,), kinds="iu")
     if "method" in members:
         check_member(members, "method", path, shape=(), kinds="U")
+    if "model" in members:
+        check_member(members, "model", path, shape=(), kinds="U")
     try:
         npz = np.load(path, allow_pickle=False)
     except FileNotFoundError:
@@ -324,14 +377,64 @@ def load_dynamic(path: str | Path) -> DynamicGrid:
         if not (0 < h_f < h_o < 1):
             raise InputError(f"need 0 < h_f < h_o < 1, got {h_o}, {h_f}", path, field="h_o")
         method = str(get("method")) if "method" in npz.files else "em"
+        kind = str(get("model")) if "model" in npz.files else "hmm"
+        if kind not in MODELS:
+            raise InputError(f"unknown cell model {kind!r} (this dyngrid reads {', '.join(MODELS)})", path,
+                             field="model")
+        periodic = _load_periodic(members, get, shape, path) if kind == "periodic" else None
         return DynamicGrid(arrays["entry_rate"], arrays["exit_rate"], arrays["occupancy"], res, tuple(origin),
                            last_time, h_o, h_f, arrays.get("observations"), method, source=path,
-                           hit_occupied=arrays.get("hit_occupied"), hit_free=arrays.get("hit_free"))
+                           hit_occupied=arrays.get("hit_occupied"), hit_free=arrays.get("hit_free"),
+                           periodic=periodic)
 
 
-def from_learn_result(result, geometry: GridGeometry, options, origin=None) -> DynamicGrid:
+def _load_periodic(members, get, shape, path):
+    """The FreMEn members of a ``model = "periodic"`` file, checked from their headers first."""
+    from dyngrid.hmm.periodic import PeriodicModel
+    from dyngrid.io.npz import check_member
+
+    missing = [k for k in PERIODIC_KEYS if k not in members]
+    if missing:
+        raise InputError(f"model 'periodic' needs the key(s) {', '.join(missing)}", path, field=missing[0])
+    m = check_member(members, "periodic_amplitude", path, kinds="f")
+    if len(m.shape) != 3 or m.shape[:2] != shape or not 1 <= m.shape[2] <= MAX_PERIODIC_COMPONENTS:
+        raise InputError(f"expected shape ({shape[0]}, {shape[1]}, K) with 1 <= K <= {MAX_PERIODIC_COMPONENTS}, "
+                         f"got {m.shape}", path, field="periodic_amplitude")
+    check_member(members, "periodic_p0", path, shape=shape, kinds="f")
+    check_member(members, "periodic_phase", path, shape=m.shape, kinds="f")
+    check_member(members, "periodic_index", path, shape=m.shape, kinds="iu")
+    pm = check_member(members, "periodic_periods", path, kinds="f")
+    if len(pm.shape) != 1 or not 1 <= pm.shape[0] <= 255:
+        raise InputError(f"expected 1 to 255 periods, got shape {pm.shape}", path, field="periodic_periods")
+    check_member(members, "periodic_eps", path, shape=(), kinds="f")
+    if "periodic_samples" in members:
+        check_member(members, "periodic_samples", path, shape=shape, kinds="iu")
+    a = {k: get(k) for k in PERIODIC_KEYS}
+    samples = get("periodic_samples") if "periodic_samples" in members else None
+    for k in ("periodic_p0", "periodic_amplitude", "periodic_phase", "periodic_periods"):
+        if not np.all(np.isfinite(a[k])):
+            raise InputError("array holds NaN or infinite values", path, field=k)
+    if np.any(a["periodic_amplitude"] < 0):
+        raise InputError("amplitudes must be >= 0", path, field="periodic_amplitude")
+    if np.any(a["periodic_periods"] <= 0):
+        raise InputError("periods must be > 0 s", path, field="periodic_periods")
+    idx = a["periodic_index"]
+    if np.any(idx < 0) or np.any(idx >= a["periodic_periods"].size):
+        raise InputError(f"period indices must lie in 0..{a['periodic_periods'].size - 1}", path,
+                         field="periodic_index")
+    eps = float(a["periodic_eps"])
+    if not 0.0 <= eps < 0.5:
+        raise InputError(f"must lie in [0, 0.5), got {eps}", path, field="periodic_eps")
+    if samples is not None and np.any(samples < 0):
+        raise InputError("sample counts must be >= 0", path, field="periodic_samples")
+    return PeriodicModel(a["periodic_p0"], a["periodic_amplitude"], a["periodic_phase"], idx.astype(np.uint8),
+                         a["periodic_periods"], eps, None if samples is None else samples.astype(np.int32))
+
+
+def from_learn_result(result, geometry: GridGeometry, options, origin=None, periodic=None) -> DynamicGrid:
     """Wrap a :class:`~dyngrid.hmm.learn.LearnResult` on ``geometry`` as a :class:`DynamicGrid`
-    (``origin``: the static map's full origin, to keep its yaw)."""
+    (``origin``: the static map's full origin, to keep its yaw; ``periodic``: a
+    :class:`~dyngrid.hmm.periodic.PeriodicModel` learned from the same observations)."""
     sh = geometry.shape
     if origin is None:
         origin = (geometry.origin_x, geometry.origin_y, 0.0)
@@ -340,4 +443,4 @@ def from_learn_result(result, geometry: GridGeometry, options, origin=None) -> D
                        geometry.resolution, tuple(origin), result.last_time,
                        options.h_o, options.h_f, result.observed.reshape(sh), options.method,
                        hit_occupied=result.hit_occupied.reshape(sh) if learned_h else None,
-                       hit_free=result.hit_free.reshape(sh) if learned_h else None)
+                       hit_free=result.hit_free.reshape(sh) if learned_h else None, periodic=periodic)
