@@ -72,6 +72,13 @@ def test_world_over_days_manifest(tmp_path):
     assert man["start_date"] == "2026-06-05" and [d["date"] for d in man["days"]][-1] == "2026-06-08"
     for s in man["sessions"]:
         assert (tmp_path / "out" / s["log"]).exists() and (tmp_path / "out" / s["map"]).exists()
+    # the days join into one run: every session in the manifest's order, time increasing
+    from dyngrid.io.carmen import read_scanlog
+
+    assert main(["sessions", "concat", str(tmp_path / "out"), "--out", str(tmp_path / "all.log")]) == 0
+    joined = read_scanlog(tmp_path / "all.log")
+    assert len(joined) == sum(s["scans"] for s in man["sessions"])
+    assert np.all(np.diff(joined.timestamps) > 0)
 
 
 def test_one_day_is_the_single_day(tmp_path):

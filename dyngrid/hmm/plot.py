@@ -13,7 +13,7 @@ def show_dynamic(npz_path, out_png, title: str | None = None, dynamic_threshold:
     Panels: stationary occupancy ``q_e / (q_e + q_x)`` (white free, black occupied, grey never observed),
     mean free holding time ``1/q_e`` and mean occupied holding time ``1/q_x`` in hours (log colour scale,
     observed cells only), and the dynamic cells (:meth:`DynamicGrid.dynamic_mask`) outlined in red on the
-    first panel.
+    first panel.  The default title names the cell model and its bytes per cell.
 
     Returns the path written.
     """
@@ -55,7 +55,10 @@ def show_dynamic(npz_path, out_png, title: str | None = None, dynamic_threshold:
     for ax in axes:
         ax.set_xlabel("x [m]")
     axes[0].set_ylabel("y [m]")
-    fig.suptitle(title or f"{Path(npz_path).name} ({dg.method}, {dg.resolution:g} m)", fontsize=10)
+    bpc = dg.bytes_per_cell()
+    model = (f"model periodic, {bpc['periodic']:.0f} bytes/cell + rates {bpc['hmm']:.0f}" if dg.periodic is not None
+             else f"model hmm, {bpc['hmm']:.0f} bytes/cell")
+    fig.suptitle(title or f"{Path(npz_path).name} ({dg.method}, {dg.resolution:g} m; {model})", fontsize=10)
     fig.tight_layout()
     out = Path(out_png)
     from dyngrid.io.outputs import save_figure
