@@ -281,3 +281,23 @@ def test_without_sessions_equals_tracing_the_rest_again():
         np.testing.assert_allclose(a.occupancy, b.occupancy, rtol=1e-12)
     with pytest.raises(Exception, match="no session"):
         full.without(["s9"])
+
+
+def test_sort_parts_is_the_stable_sort_of_the_joined_records():
+    """collect_observations sorts the traced parts by cell without joining them: the same order as a stable
+    argsort of the joined records (oracle), records of a cell in time order."""
+    from dyngrid.hmm.observations import _sort_parts
+
+    rng = np.random.default_rng(5)
+    n_cells = 50
+    sizes = [0, 17, 300, 1, 999]
+    cells = [rng.integers(0, n_cells, n).astype(np.int32) for n in sizes]
+    scans = [np.sort(rng.integers(0, 10_000, n)).astype(np.int32) for n in sizes]
+    hits = [rng.integers(0, 2, n).astype(np.uint8) for n in sizes]
+    jc, js, jh = (np.concatenate(a) for a in (cells, scans, hits))
+    order = np.argsort(jc, kind="stable")
+    offsets, scan, hit = _sort_parts(list(cells), list(scans), list(hits), n_cells)
+    np.testing.assert_array_equal(scan, js[order])
+    np.testing.assert_array_equal(hit, jh[order])
+    np.testing.assert_array_equal(offsets, np.concatenate([[0], np.cumsum(np.bincount(jc, minlength=n_cells))]))
+    assert scan.dtype == np.int32 and hit.dtype == np.uint8

@@ -157,6 +157,37 @@ def _counting_sort_kernel(cells, n_cells, offsets, perm):
         pos[c] += 1
 
 
+@njit(**NJIT)
+def _scatter_kernel(cells, scans, hits, pos, out_scan, out_hit):
+    """Second pass of a counting sort over one part of the records: each record goes to its cell's next free
+    slot (``pos``), so records keep their order within a cell."""
+    for k in range(cells.shape[0]):
+        c = cells[k]
+        j = pos[c]
+        out_scan[j] = scans[k]
+        out_hit[j] = hits[k]
+        pos[c] = j + 1
+
+
+def _sort_parts(cells_parts, scan_parts, hit_parts, n_cells: int):
+    """Stable counting sort by cell of records held in parts (in time order), without joining them first:
+    ``(offsets (C + 1,), scan (M,), hit (M,))``.  The parts are emptied as they are placed, so the peak memory
+    is the parts plus the sorted arrays."""
+    counts = np.zeros(n_cells, dtype=np.int64)
+    for cp in cells_parts:
+        counts += np.bincount(cp, minlength=n_cells)
+    offsets = np.zeros(n_cells + 1, dtype=np.int64)
+    np.cumsum(counts, out=offsets[1:])
+    del counts
+    total = int(offsets[-1])
+    out_scan = np.empty(total, dtype=np.int32)
+    out_hit = np.empty(total, dtype=np.uint8)
+    pos = offsets[:-1].copy()
+    while cells_parts:
+        _scatter_kernel(cells_parts.pop(0), scan_parts.pop(0), hit_parts.pop(0), pos, out_scan, out_hit)
+    return offsets, out_scan, out_hit
+
+
 def _counting_sort(cells: np.ndarray, n_cells: int):
     """Stable sort of records by cell: ``(offsets (C+1,), perm (M,))``."""
     offsets = np.empty(n_cells + 1, dtype=np.int64)
@@ -242,7 +273,7 @@ def collect_observations(logs, geometry: GridGeometry, *, poses: str = "auto", m
             hi = min(len(log), lo + batch)
             ob = scan_observations(laser_poses[lo:hi], angles, ranges[lo:hi], geometry, mr, min(miss_range, mr))
             per_scan = np.diff(ob.offsets)
-            cells_parts.append(ob.cells.astype(np.int64))
+            cells_parts.append(ob.cells.astype(np.int32))  # MAX_GRID_CELLS < 2**31
             scan_parts.append(np.repeat(np.arange(n_scans + lo, n_scans + hi, dtype=np.int32), per_scan))
             hit_parts.append(ob.hit)
         times_parts.append(t)
@@ -250,11 +281,6 @@ def collect_observations(logs, geometry: GridGeometry, *, poses: str = "auto", m
         infos.append(Session(name, n_scans, len(log), float(t[0]), float(t[-1]), which))
         n_scans += len(log)
         prev_end, prev_name = float(t[-1]), name
-    cells = np.concatenate(cells_parts) if cells_parts else np.empty(0, np.int64)
-    scan = np.concatenate(scan_parts) if scan_parts else np.empty(0, np.int32)
-    hit = np.concatenate(hit_parts) if hit_parts else np.empty(0, np.uint8)
-    del cells_parts, scan_parts, hit_parts
-    offsets, perm = _counting_sort(cells, geometry.num_cells)
-    del cells
-    return CellObservations(geometry, offsets, scan[perm], hit[perm], np.concatenate(times_parts),
+    offsets, scan, hit = _sort_parts(cells_parts, scan_parts, hit_parts, geometry.num_cells)
+    return CellObservations(geometry, offsets, scan, hit, np.concatenate(times_parts),
                             np.concatenate(sess_parts), infos)
