@@ -2,17 +2,18 @@
 
 Simulates a week (``dyngrid simulate parking-lot --days 7``: 7 days of the default 12 hourly sessions from
 7:00, Monday to Sunday) unless ``--data`` names one, then runs ``dyngrid learn``'s pipeline once — read the 84
-logs, ray trace every beam into per-cell records, learn the HMM rates (``--method``, default EM) and fit the
-FreMEn model (:mod:`dyngrid.hmm.periodic`) on the same records — and reports, per model, the time of
-``dyngrid learn --model hmm`` (read + trace + rates) and ``--model periodic`` (the same plus the fit), wall
-and CPU (with the load average: the machine is shared), the peak memory of the process, and the bytes per
-cell of each model.  For scale it also gives, over the spot cells hit at least once in the week, the Brier
+logs, ray trace every beam into per-cell records, learn the HMM rates by each of ``--methods`` (default
+count and EM) and fit the FreMEn model (:mod:`dyngrid.hmm.periodic`) on the same records — and reports, per
+model and rate estimator, the time of ``dyngrid learn --model hmm --method M`` (read + trace + rates) and
+``--model periodic --method M`` (the same plus the fit), wall and CPU (with the load average: the machine is
+shared), the peak memory of the process, and the bytes per cell of each model.  For scale it also gives, over the spot cells hit at least once in the week, the Brier
 score of each model's P(occupied) at each session's start against the cell's ground truth in that session
-(the sessions' maps), in sample: the HMM's stationary occupancy against the periodic ``p(t)``.
+(the sessions' maps), in sample: the HMM's stationary occupancy (of the first method) against the periodic
+``p(t)``.
 
 Usage::
 
-    python benchmarks/bench_learn_week.py [--data DIR] [--seed 0] [--method em] [--json OUT.json]
+    python benchmarks/bench_learn_week.py [--data DIR] [--seed 0] [--methods count,em] [--json OUT.json]
 
 Writes JSON (default ``benchmarks/results/bench_learn_week.json``) and prints a summary.
 """
@@ -41,7 +42,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", default=None, help="simulated week (directory with manifest.json)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--method", default="em", choices=("em", "count"), help="estimator of the HMM rates")
+    ap.add_argument("--methods", default="count,em", help="estimators of the HMM rates (comma-separated)")
     ap.add_argument("--components", type=int, default=3)
     ap.add_argument("--json", default=str(Path(__file__).resolve().parent / "results" / "bench_learn_week.json"))
     args = ap.parse_args(argv)
@@ -58,7 +59,7 @@ def main(argv=None) -> int:
     report = {"machine": {"cpus": os.cpu_count(), "load_avg_start": os.getloadavg()},
               "command": " ".join(["python", "benchmarks/bench_learn_week.py"] + list(argv if argv is not None
                                                                                       else sys.argv[1:])),
-              "options": {"seed": args.seed, "method": args.method, "components": args.components}}
+              "options": {"seed": args.seed, "methods": args.methods, "components": args.components}}
     if args.data is None:
         tmp = tempfile.mkdtemp(prefix="dyngrid-week-")
         from dyngrid.cli.main import main as cli
@@ -77,28 +78,34 @@ def main(argv=None) -> int:
     obs, w_tr, c_tr = timed(collect_observations, logs, geom)
     n_scans = int(sum(len(g) for g in logs))
     del logs
-    opt = LearnOptions(method=args.method)
-    res, w_l, c_l = timed(learn_rates, obs, opt, static.prob)
+    methods = [m for m in args.methods.split(",") if m]
+    for m in methods:
+        LearnOptions(method=m)  # checks the name before the long runs
     popt = PeriodicOptions(components=args.components)
     pm, w_p, c_p = timed(learn_periodic, obs, popt, static.prob)
-    dg = from_learn_result(res, geom, opt, origin=static.origin, periodic=pm)
-    bpc = dg.bytes_per_cell()
+    shared_w, shared_c = w_read + w_tr, c_read + c_tr
+    report.update(data=str(data), days=len(manifest.get("days", [1])), sessions=len(paths), scans=n_scans,
+                  records=obs.num_records, cells=geom.num_cells, resolution=geom.resolution,
+                  read_s={"wall": w_read, "cpu": c_read}, trace_s={"wall": w_tr, "cpu": c_tr},
+                  periodic_fit_s={"wall": w_p, "cpu": c_p}, hmm={}, periodic={})
+    dg = None
+    for m in methods:
+        opt = LearnOptions(method=m)
+        res, w_l, c_l = timed(learn_rates, obs, opt, static.prob)
+        g = from_learn_result(res, geom, opt, origin=static.origin, periodic=pm)
+        bpc = g.bytes_per_cell()
+        report["hmm"][m] = {"learn_s": {"wall": w_l, "cpu": c_l},
+                            "total_s": {"wall": shared_w + w_l, "cpu": shared_c + c_l},
+                            "bytes_per_cell": bpc["hmm"], "dynamic_cells": int(g.dynamic_mask().sum())}
+        report["periodic"][m] = {"total_s": {"wall": shared_w + w_l + w_p, "cpu": shared_c + c_l + c_p},
+                                 "bytes_per_cell": bpc["periodic"],
+                                 "bytes_per_cell_with_rates": bpc["periodic"] + bpc["hmm"]}
+        dg = g if dg is None else dg
     seen = dg.observations > 0
     used = pm.used_components()[seen]
-    report.update(
-        data=str(data), days=len(manifest.get("days", [1])), sessions=len(paths), scans=n_scans,
-        records=obs.num_records, cells=geom.num_cells, cells_observed=int(seen.sum()),
-        resolution=geom.resolution,
-        read_s={"wall": w_read, "cpu": c_read}, trace_s={"wall": w_tr, "cpu": c_tr},
-        hmm={"learn_s": {"wall": w_l, "cpu": c_l},
-             "total_s": {"wall": w_read + w_tr + w_l, "cpu": c_read + c_tr + c_l},
-             "bytes_per_cell": bpc["hmm"], "dynamic_cells": int(dg.dynamic_mask().sum())},
-        periodic={"fit_s": {"wall": w_p, "cpu": c_p},
-                  "total_s": {"wall": w_read + w_tr + w_l + w_p, "cpu": c_read + c_tr + c_l + c_p},
-                  "bytes_per_cell": bpc["periodic"], "bytes_per_cell_with_rates": bpc["periodic"] + bpc["hmm"],
-                  "observed_cells_by_components": {str(k): int((used == k).sum())
-                                                   for k in range(pm.components + 1)}},
-    )
+    report["cells_observed"] = int(seen.sum())
+    report["periodic_observed_cells_by_components"] = {str(k): int((used == k).sum())
+                                                       for k in range(pm.components + 1)}
     # in-sample Brier score over the spot cells hit at least once (truth: the sessions' maps)
     reg = manifest_regions(manifest)
     spot = reg["spot"].ravel() >= 0
@@ -127,16 +134,19 @@ def main(argv=None) -> int:
     report["machine"]["load_avg_end"] = os.getloadavg()
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     Path(args.json).write_text(json.dumps(report, indent=1) + "\n")
-    h, p = report["hmm"], report["periodic"]
     print(f"{report['sessions']} sessions over {report['days']} days, {n_scans} scans, {report['records']:,} "
-          f"records, {report['cells_observed']} of {report['cells']} cells observed")
-    print(f"read {w_read:.1f} s, trace {w_tr:.1f} s, rates ({args.method}) {w_l:.1f} s, periodic fit {w_p:.1f} s "
-          f"(wall); peak {report['peak_rss_mb']:.0f} MB")
-    print(f"--model hmm:      {h['total_s']['wall']:.1f} s wall ({h['total_s']['cpu']:.1f} s CPU), "
-          f"{h['bytes_per_cell']:.0f} bytes/cell")
-    print(f"--model periodic: {p['total_s']['wall']:.1f} s wall ({p['total_s']['cpu']:.1f} s CPU), "
-          f"{p['bytes_per_cell']:.0f} bytes/cell ({p['bytes_per_cell_with_rates']:.0f} with the rates); "
-          f"observed cells by components {p['observed_cells_by_components']}")
+          f"records, {report['cells_observed']} of {report['cells']} cells observed; peak "
+          f"{report['peak_rss_mb']:.0f} MB")
+    print(f"read {w_read:.1f} s, trace {w_tr:.1f} s, periodic fit {w_p:.1f} s (wall; CPU {c_read:.1f}, {c_tr:.1f}, "
+          f"{c_p:.1f} s)")
+    for m in methods:
+        h, p = report["hmm"][m], report["periodic"][m]
+        print(f"--method {m}: rates {h['learn_s']['wall']:.1f} s wall ({h['learn_s']['cpu']:.1f} s CPU); "
+              f"--model hmm {h['total_s']['wall']:.1f} s wall ({h['total_s']['cpu']:.1f} s CPU), "
+              f"{h['bytes_per_cell']:.0f} bytes/cell; --model periodic {p['total_s']['wall']:.1f} s wall "
+              f"({p['total_s']['cpu']:.1f} s CPU), {p['bytes_per_cell']:.0f} bytes/cell "
+              f"({p['bytes_per_cell_with_rates']:.0f} with the rates)")
+    print(f"observed cells by periodic components used: {report['periodic_observed_cells_by_components']}")
     b = report["in_sample_brier_spot_cells_hit"]
     print(f"in-sample Brier, {b['cells']} spot cells hit: hmm stationary {b['hmm_stationary']:.4f}, periodic "
           f"{b['periodic']:.4f}; on the {b['cells_with_components']} with components "
