@@ -219,4 +219,13 @@ def test_cli_learns_periodic_and_reports_bytes_per_cell(tmp_path, capsys):
     np.testing.assert_array_equal(h.exit_rate, dg.exit_rate)
     assert main(["learn", str(d), "--map", str(d / "static.yaml"), "--out", str(tmp_path / "x.npz"),
                  "--model", "periodic", "--components", "40"]) == 1
-    assert "components" in capsys.readouterr().err
+    assert "components must be an integer in 0..16" in capsys.readouterr().err
+    assert main(["learn", str(d), "--map", str(d / "static.yaml"), "--out", str(tmp_path / "x.npz"),
+                 "--components", "2"]) == 1
+    assert "add --model periodic" in capsys.readouterr().err
+    # no components at all: p(t) = p0, and the file reads back
+    assert main(["learn", str(d), "--map", str(d / "static.yaml"), "--out", str(tmp_path / "k0.npz"),
+                 "--method", "count", "--model", "periodic", "--components", "0"]) == 0
+    assert "model periodic: 4 bytes/cell" in capsys.readouterr().out
+    k0 = load_dynamic(tmp_path / "k0.npz")
+    np.testing.assert_allclose(k0.occupancy_at(T0 + 5 * DAY), np.clip(k0.periodic.p0, 0.01, 0.99), rtol=1e-6)

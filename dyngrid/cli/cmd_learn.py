@@ -23,9 +23,9 @@ def add_parser(subparsers):
                         "time-of-day/day-of-week model p(t) = p0 + sum a_k cos(w_k t - phi_k) per cell, "
                         "periods of a week and its harmonics (a day, 12 h, ...), stored with the rates "
                         "(docs/lifelong.md)")
-    p.add_argument("--components", type=int, default=3,
+    p.add_argument("--components", type=int, default=None,
                    help="periodic: most components per cell (default 3)")
-    p.add_argument("--min-cycles", type=float, default=1.0,
+    p.add_argument("--min-cycles", type=float, default=None,
                    help="periodic: a period is a candidate for a cell only if its sessions span this many "
                         "periods (default 1)")
     p.add_argument("--exclude", action="append", default=[], metavar="LOG",
@@ -114,7 +114,11 @@ def run(args) -> int:
     if args.model == "periodic":
         from dyngrid.hmm.periodic import PeriodicOptions
 
-        popt = PeriodicOptions(components=args.components, min_cycles=args.min_cycles, h_o=args.h_o, h_f=args.h_f)
+        popt = PeriodicOptions(components=3 if args.components is None else args.components,
+                               min_cycles=1.0 if args.min_cycles is None else args.min_cycles, h_o=args.h_o,
+                               h_f=args.h_f)
+    elif args.components is not None or args.min_cycles is not None:
+        raise OptionError("--components and --min-cycles belong to the periodic model: add --model periodic")
     from dyngrid.cli.options import real
     from dyngrid.io.mapserver import map_inputs
     from dyngrid.io.outputs import NPZ, PNG, Output, check_outputs

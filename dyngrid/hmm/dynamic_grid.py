@@ -397,8 +397,8 @@ def _load_periodic(members, get, shape, path):
     if missing:
         raise InputError(f"model 'periodic' needs the key(s) {', '.join(missing)}", path, field=missing[0])
     m = check_member(members, "periodic_amplitude", path, kinds="f")
-    if len(m.shape) != 3 or m.shape[:2] != shape or not 1 <= m.shape[2] <= MAX_PERIODIC_COMPONENTS:
-        raise InputError(f"expected shape ({shape[0]}, {shape[1]}, K) with 1 <= K <= {MAX_PERIODIC_COMPONENTS}, "
+    if len(m.shape) != 3 or m.shape[:2] != shape or not 0 <= m.shape[2] <= MAX_PERIODIC_COMPONENTS:
+        raise InputError(f"expected shape ({shape[0]}, {shape[1]}, K) with 0 <= K <= {MAX_PERIODIC_COMPONENTS}, "
                          f"got {m.shape}", path, field="periodic_amplitude")
     check_member(members, "periodic_p0", path, shape=shape, kinds="f")
     check_member(members, "periodic_phase", path, shape=m.shape, kinds="f")
