@@ -56,7 +56,7 @@ def scenario(data_dir: Path, name: str) -> dict:
     from dyngrid.io.carmen import read_scanlog
     from dyngrid.io.relations import read_relations
     from dyngrid.mapping.occupancy import MappingOptions, build_occupancy_map
-    from dyngrid.pf.runner import load_reference
+    from dyngrid.io.reference import load_reference
 
     sub, raw, corrected, rel = LOGS[name]
     d = data_dir / sub

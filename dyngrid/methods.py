@@ -16,7 +16,9 @@ numba kernel (the factories import their filters when called).
     (:mod:`dyngrid.baselines.methods`).
 
 A factory has the signature ``factory(gridmap, laser, *, angles, config, motion, rng, sensor, options)`` and
-returns an object with the :class:`~dyngrid.pf.mcl.MCL` interface (docs/algorithms.md §6).
+returns an object with the :class:`~dyngrid.pf.mcl.MCL` interface (docs/algorithms.md §6); its ``options`` are
+the ``factory_options()`` of the method's typed options (:mod:`dyngrid.options`), which
+:func:`make_localizer` passes.
 """
 
 from __future__ import annotations
@@ -51,11 +53,15 @@ def get_method(name: str) -> Callable:
         raise OptionError(f"unknown method {name!r}; valid methods: {', '.join(method_names())}") from None
 
 
-def make_localizer(name: str, gridmap, laser, *, angles, config, motion, rng, sensor=None,
-                   options: dict | None = None):
-    """Build the localizer registered as ``name`` (see the module docstring)."""
-    return get_method(name)(gridmap, laser, angles=angles, config=config, motion=motion, rng=rng,
-                            sensor=sensor, options=options)
+def make_localizer(name: str, gridmap, laser, *, angles, config, motion, rng, sensor=None, options=None):
+    """Build the localizer registered as ``name`` (see the module docstring) with its typed ``options``
+    (:func:`dyngrid.options.method_options`; None: the method's defaults).  ``sensor``, when given, is the
+    scan model to use in place of the one the options describe."""
+    factory = get_method(name)
+    if sensor is None and options is not None:
+        sensor = options.scan_model(gridmap, laser)
+    return factory(gridmap, laser, angles=angles, config=config, motion=motion, rng=rng, sensor=sensor,
+                   options=None if options is None else options.factory_options())
 
 
 for _name, _factory in (("mcl", mcl_factory), ("static-robust", mcl_factory),

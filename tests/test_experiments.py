@@ -68,11 +68,13 @@ def test_spec_validation():
         resolve_spec("tracking", {"runs": 0})
     with pytest.raises(OptionError, match="listed twice"):
         resolve_spec("tracking", {"methods": ["mcl-s", "mcl-s"]})
-    with pytest.raises(OptionError, match="rbpf_prior must be"):
+    # the names experiment configurations were written with before (rbpf_*) read as the current ones
+    with pytest.raises(OptionError, match="prior must be"):
         resolve_spec("tracking", {"rbpf_prior": "m0"})
-    with pytest.raises(OptionError, match="rbpf_weight must be"):
+    with pytest.raises(OptionError, match="unknown weight 'robust'"):
         resolve_spec("tracking", {"rbpf_weight": "robust"})
-    assert resolve_spec("tracking", {}).rbpf_prior == "stationary"
+    assert resolve_spec("tracking", {}).prior == "stationary"
+    assert resolve_spec("tracking", {"rbpf_weight": "joint", "rbpf_static": "place"}).static_source == "place"
 
 
 @given(st.integers(0, 2**31), st.text(min_size=1, max_size=12), st.integers(0, 10**6))
@@ -651,7 +653,7 @@ def test_rows_are_reused_from_another_results_directory_per_method(tiny_day, tmp
     run_experiment(old, workers=1, progress=False)
     (tmp_path / "new").mkdir()
     (tmp_path / "new" / "cache").symlink_to(tmp_path / "old" / "cache")
-    b = dict(a, rbpf_weight="marginal", rbpf_dynamic_rule="changed")
+    b = dict(a, weight="marginal", dynamic_rule="changed")
     new = plan_experiment("tracking", tiny_day, tmp_path / "new", b)
     s = run_experiment(new, workers=1, progress=False, reuse_from=[tmp_path / "old"])
     assert s["reused"] == 2 and s["done"] == 2
@@ -676,7 +678,7 @@ def test_rows_are_reused_from_another_results_directory_per_method(tiny_day, tmp
 
 
 def test_smoothed_prior_is_prepared_and_used(tiny_day, tmp_path):
-    """``rbpf_prior="smoothed"``: the prepare step writes each session's smoothed belief at its first scan,
+    """``prior="smoothed"``: the prepare step writes each session's smoothed belief at its first scan,
     equal to :func:`smoothed_belief_at` on the other sessions' records with that session's leave-one-out
     grid (from the stationary belief); RBPF-HMM runs from it, with the ``"changed"`` dynamic rule too."""
     from dyngrid.experiments.prepare import prepare_day
@@ -687,14 +689,14 @@ def test_smoothed_prior_is_prepared_and_used(tiny_day, tmp_path):
     from dyngrid.io.carmen import read_scanlog
     from dyngrid.io.mapserver import load_map
 
-    with pytest.raises(OptionError, match="rbpf_prior"):
-        default_spec("tracking").with_options(rbpf_prior="later")
-    with pytest.raises(OptionError, match="rbpf_dynamic_rule"):
-        default_spec("tracking").with_options(rbpf_dynamic_rule="some")
-    with pytest.raises(OptionError, match="rbpf_static"):
-        default_spec("tracking").with_options(rbpf_static="walls")
-    with pytest.raises(OptionError, match="rbpf_weight"):
-        default_spec("tracking").with_options(rbpf_weight="some")
+    with pytest.raises(OptionError, match="prior must be"):
+        default_spec("tracking").with_options(prior="later")
+    with pytest.raises(OptionError, match="dynamic_rule"):
+        default_spec("tracking").with_options(dynamic_rule="some")
+    with pytest.raises(OptionError, match="static_source"):
+        default_spec("tracking").with_options(static_source="walls")
+    with pytest.raises(OptionError, match="weight"):
+        default_spec("tracking").with_options(weight="some")
     day = prepare_day(tiny_day, tmp_path, need=("mcl_s", "smoothed"), sessions=["s02_0800"])
     path = day.smoothed_belief("s02_0800")
     with np.load(path) as z:
@@ -707,14 +709,14 @@ def test_smoothed_prior_is_prepared_and_used(tiny_day, tmp_path):
     np.testing.assert_allclose(belief.ravel(), ref, atol=1e-12)
     with pytest.raises(OptionError, match="no smoothed belief"):
         day.smoothed_belief("s01_0700")
-    ov = dict(SMALL, runs=1, methods=("rbpf-hmm",), sessions=("s02_0800",), rbpf_prior="smoothed",
-              rbpf_dynamic_rule="changed", rbpf_weight="marginal")
+    ov = dict(SMALL, runs=1, methods=("rbpf-hmm",), sessions=("s02_0800",), prior="smoothed",
+              dynamic_rule="changed", weight="marginal")
     plan = plan_experiment("tracking", tiny_day, tmp_path, ov)
     run_experiment(plan, workers=1, progress=False)
     rows = _rows(plan.csv)
     assert len(rows) == 1 and rows[0]["error_m"] is not None and rows[0]["dynamic_cells"] > 0
     # the object weight with static cells from the leave-one-out grid: another row, same start
-    ov2 = dict(ov, rbpf_weight="objects", rbpf_static="learned")
+    ov2 = dict(ov, weight="objects", static_source="learned")
     plan2 = plan_experiment("tracking", tiny_day, tmp_path / "objects", ov2)
     run_experiment(plan2, workers=1, progress=False, reuse=False)
     rows2 = _rows(plan2.csv)
@@ -724,7 +726,7 @@ def test_smoothed_prior_is_prepared_and_used(tiny_day, tmp_path):
     # grid saw occupied where the empty place is free
     from dyngrid.rbpf.filter import RBPFConfig
 
-    plan3 = plan_experiment("tracking", tiny_day, tmp_path / "place", dict(ov2, rbpf_static="place"))
+    plan3 = plan_experiment("tracking", tiny_day, tmp_path / "place", dict(ov2, static_source="place"))
     run_experiment(plan3, workers=1, progress=False, reuse=False)
     rows3 = _rows(plan3.csv)
     cfg = RBPFConfig(dynamic_rule="changed", static_source="place")
@@ -734,34 +736,34 @@ def test_smoothed_prior_is_prepared_and_used(tiny_day, tmp_path):
 
 
 
-def test_rbpf_prior_clip_reaches_the_filter_and_only_its_rows(tiny_day, tmp_path):
-    """``rbpf_prior_clip`` (``--rbpf-prior-clip``) bounds RBPF-HMM's smoothed start to [c, 1 − c]: the run's
+def test_prior_clip_reaches_the_filter_and_only_its_rows(tiny_day, tmp_path):
+    """``prior_clip`` (``--rbpf-prior-clip``) bounds RBPF-HMM's smoothed start to [c, 1 − c]: the run's
     ``RBPFConfig`` gets it, its row is another computation than the default's, the other methods' rows are
     the same; a clip outside [0, 0.5) is refused by name."""
     from dyngrid.experiments import runs as R
     from dyngrid.experiments.plan import row_settings
-    from dyngrid.rbpf.filter import RBPFConfig, SharedBelief
+    from dyngrid.rbpf.filter import SharedBelief
 
     for bad in (-0.1, 0.5):
-        with pytest.raises(OptionError, match="rbpf_prior_clip"):
-            default_spec("tracking").with_options(rbpf_prior_clip=bad)
-    ov = dict(SMALL, runs=1, methods=("mcl-s", "rbpf-hmm"), sessions=("s02_0800",), rbpf_prior="smoothed",
-              rbpf_dynamic_rule="changed", rbpf_weight="marginal")
+        with pytest.raises(OptionError, match="prior_clip"):
+            default_spec("tracking").with_options(prior_clip=bad)
+    ov = dict(SMALL, runs=1, methods=("mcl-s", "rbpf-hmm"), sessions=("s02_0800",), prior="smoothed",
+              dynamic_rule="changed", weight="marginal")
     base = plan_experiment("tracking", tiny_day, tmp_path / "base", ov)
-    plan = plan_experiment("tracking", tiny_day, tmp_path / "clip", dict(ov, rbpf_prior_clip=0.25))
+    plan = plan_experiment("tracking", tiny_day, tmp_path / "clip", dict(ov, prior_clip=0.25))
     a, b = base.spec.to_dict(), plan.spec.to_dict()
     assert row_settings(a, "mcl-s") == row_settings(b, "mcl-s")
     assert row_settings(a, "rbpf-hmm") != row_settings(b, "rbpf-hmm")
     task = [t for t in plan.tasks if t.method == "rbpf-hmm"][0]
-    fields, initial, t0 = R._rbpf_settings(task)
-    assert fields["prior_clip"] == 0.25 and R._rbpf_settings(
-        [t for t in base.tasks if t.method == "rbpf-hmm"][0])[0]["prior_clip"] == 0.02
+    opts = R._rbpf_options(task)
+    cfg, initial, t0 = opts.rbpf, opts.initial, opts.t_initial
+    assert cfg.prior_clip == 0.25 and R._rbpf_options(
+        [t for t in base.tasks if t.method == "rbpf-hmm"][0]).rbpf.prior_clip == 0.02
     assert initial.min() < 0.25 or initial.max() > 0.75  # the smoothed belief is sure of some cells
     from dyngrid.hmm.dynamic_grid import load_dynamic
     from dyngrid.io.mapserver import load_map
 
     dg = load_dynamic(plan.day.dynamic_grid("s02_0800"))
-    cfg = RBPFConfig(**fields)
     sh = SharedBelief(load_map(plan.day.mcl_s_map), dg.entry_rate, dg.exit_rate, dg.stationary, config=cfg,
                       dynamic=cfg.dynamic_cells(dg), initial=initial, t_initial=t0)
     start = sh.shared_at(t0)
@@ -782,7 +784,7 @@ def test_history_earlier_uses_only_the_sessions_before(tiny_day, tmp_path):
     from dyngrid.io.carmen import read_scanlog
     from dyngrid.io.mapserver import load_map
 
-    ov = dict(SMALL, runs=1, methods=("mcl-gt", "mcl-s", "rbpf-hmm"), history="earlier", rbpf_prior="learned")
+    ov = dict(SMALL, runs=1, methods=("mcl-gt", "mcl-s", "rbpf-hmm"), history="earlier", prior="learned")
     plan = plan_experiment("tracking", tiny_day, tmp_path, ov)
     assert sorted({t.session for t in plan.tasks}) == ["s02_0800", "s03_0900"]
     day = plan.day
@@ -805,7 +807,7 @@ def test_history_earlier_uses_only_the_sessions_before(tiny_day, tmp_path):
     with pytest.raises(OptionError, match="first session has none"):
         day.earlier_map("s01_0700")
     # the paper's setting first: its MCL-GT rows are reused, MCL-S and RBPF-HMM rows computed anew
-    allh = plan_experiment("tracking", tiny_day, tmp_path / "all", dict(ov, history="all", rbpf_prior="stationary"))
+    allh = plan_experiment("tracking", tiny_day, tmp_path / "all", dict(ov, history="all", prior="stationary"))
     run_experiment(allh, workers=1, progress=False)
     (tmp_path / "life").mkdir()
     (tmp_path / "life" / "cache").symlink_to(tmp_path / "all" / "cache")
@@ -821,13 +823,14 @@ def test_history_earlier_uses_only_the_sessions_before(tiny_day, tmp_path):
 
     t3 = [t for t in life.tasks if t.session == "s03_0900" and t.method == "rbpf-hmm"][0]
     assert R._map_of(t3, "mcl-s") == R._map_of(t3, "rbpf-hmm") == life.day.earlier_map("s03_0900")
-    fields, initial, t_init = R._rbpf_settings(t3)
-    assert fields["prior"] == "learned" and t_init == got.last_time
+    opts = R._rbpf_options(t3)
+    initial = opts.initial
+    assert opts.rbpf.prior == "learned" and opts.t_initial == got.last_time
     np.testing.assert_array_equal(initial, got.occupancy)
     with pytest.raises(OptionError, match="no runs: with history earlier"):
         plan_experiment("tracking", tiny_day, tmp_path, dict(ov, sessions=("s01_0700",)))
     # the options that need the other history are refused
-    with pytest.raises(OptionError, match="rbpf_prior smoothed needs history all"):
-        resolve_spec("tracking", dict(ov, rbpf_prior="smoothed"))
-    with pytest.raises(OptionError, match="rbpf_prior learned needs history earlier"):
+    with pytest.raises(OptionError, match="prior smoothed needs history all"):
+        resolve_spec("tracking", dict(ov, prior="smoothed"))
+    with pytest.raises(OptionError, match="prior learned needs history earlier"):
         resolve_spec("tracking", dict(ov, history="all"))

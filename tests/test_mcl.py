@@ -12,10 +12,12 @@ from dyngrid.errors import OptionError
 from dyngrid.geometry import wrap_angle
 from dyngrid.grid.raycast import RayCaster
 from dyngrid.motion.odometry import OdometryMotionConfig
-from dyngrid.pf.mcl import MCL, MCLConfig, select_beams
+from dyngrid.pf.mcl import MCL, MCLConfig
 from dyngrid.methods import get_method, make_localizer, method_names
 from dyngrid.pf.methods import RejectionWeigher
-from dyngrid.pf.runner import match_reference, run_localizer
+from dyngrid.io.reference import match_reference
+from dyngrid.pf.runner import run_localizer
+from dyngrid.sensors.beam import subsample_beams
 
 import naive_pf
 
@@ -35,7 +37,7 @@ def sim(gm):
 
 
 def _mcl(gm, log, n, seed, beams=60, sensor=None, cfg=None, motion=None):
-    idx = select_beams(log.num_beams, beams)
+    idx = subsample_beams(log.num_beams, beams)
     sensor = sensor or naive_pf.NaiveBZSensor(RayCaster(gm, max_range=MAX_RANGE), sigma=0.2)
     cfg = cfg or MCLConfig(particles=n, update_min_d=0.0, update_min_a=0.0)
     motion = motion or OdometryMotionConfig(0.1, 0.1, 0.1, 0.05)

@@ -116,23 +116,20 @@ def _print_table(csv_path) -> None:
 def _map_pictures(day, test: str, out, args) -> list:
     import numpy as np
 
-    from dyngrid.hmm.dynamic_grid import load_dynamic
     from dyngrid.io.carmen import read_scanlog
     from dyngrid.io.mapserver import load_map, save_map
-    from dyngrid.pf.mcl import MCLConfig
+    from dyngrid.methods import make_localizer
+    from dyngrid.options import filter_options, method_options
     from dyngrid.pf.runner import run_localizer
-    from dyngrid.rbpf.filter import RBPFConfig, RBPFHMM, SharedBelief
 
     sess = day.session(test)
     log = read_scanlog(sess.log)
     prior = load_map(day.mcl_s_map)
     gt = load_map(day.gt_map(test))
-    dg = load_dynamic(day.dynamic_grid(test))
-    cfg = RBPFConfig()
-    shared = SharedBelief(prior, dg.entry_rate, dg.exit_rate, dg.stationary, config=cfg,
-                          dynamic=cfg.dynamic_cells(dg))
-    rb = RBPFHMM(shared, log.laser.angles, log.laser.max_range, log.laser.offset,
-                 config=MCLConfig(particles=args.particles), rbpf=cfg, rng=np.random.default_rng(args.seed))
+    config, motion = filter_options("rbpf-hmm", {"particles": args.particles})
+    rb = make_localizer("rbpf-hmm", prior, log.laser, angles=log.laser.angles, config=config, motion=motion,
+                        rng=np.random.default_rng(args.seed),
+                        options=method_options("rbpf-hmm", {"dynamic": day.dynamic_grid(test)}))
     res = run_localizer(rb, log, mode="tracking", init_pose=log.true_pose[0], reference=log.true_pose)
     current = rb.current_map("mean")
     save_map(current, out / "rbpf_current_map.yaml")

@@ -52,7 +52,7 @@ def add_parser(subparsers) -> None:
                    help="at most this many filter updates per global run (default 150)")
     p.add_argument("--beams", type=int, default=None, help="beams per scan, evenly spread (default all)")
     p.add_argument("--seed", type=int, default=None, help="base seed mixed into every run seed (default 0)")
-    p.add_argument("--rbpf-prior", choices=("stationary", "map", "smoothed", "learned"), default=None,
+    p.add_argument("--rbpf-prior", dest="prior", choices=("stationary", "map", "smoothed", "learned"), default=None,
                    help="RBPF-HMM's initial map: the learned stationary occupancy (default), the MCL-S map "
                         "(the paper's m0), the grid's smoothed belief at the session start given the other "
                         "sessions, or (--history earlier) the grid's belief at the end of the earlier sessions")
@@ -60,16 +60,16 @@ def add_parser(subparsers) -> None:
                    help="the other sessions MCL-S, MCL-TM, RBPF-HMM and experience maps may use: all of them "
                         "(default, the paper's leave-one-out) or only the earlier ones (the lifelong setting; "
                         "the session that opens the day has none and is not run)")
-    p.add_argument("--rbpf-dynamic", choices=("flip", "changed"), default=None,
+    p.add_argument("--rbpf-dynamic", dest="dynamic_rule", choices=("flip", "changed"), default=None,
                    help="RBPF-HMM's dynamic cells: those that flip back and forth (default) or every cell "
                         "that changed in the data")
-    p.add_argument("--rbpf-static", choices=RBPF_STATIC_SOURCES, default=None,
+    p.add_argument("--rbpf-static", dest="static_source", choices=RBPF_STATIC_SOURCES, default=None,
                    help="RBPF-HMM's static obstacles: from the MCL-S map (default, the paper's m0), from the "
                         "leave-one-out dynamic grid where it has observations, or from the map of the empty "
                         "place (the manifest's static_map; every other cell the grid saw occupied is dynamic)")
-    p.add_argument("--rbpf-weight", choices=RBPF_WEIGHTS, default=None,
+    p.add_argument("--rbpf-weight", dest="weight", choices=RBPF_WEIGHTS, default=None,
                    help="RBPF-HMM's scan likelihood (default bz, the paper's; see dyngrid localize --help)")
-    p.add_argument("--rbpf-prior-clip", type=float, default=None, metavar="C",
+    p.add_argument("--rbpf-prior-clip", dest="prior_clip", type=float, default=None, metavar="C",
                    help="bound RBPF-HMM's initial beliefs of the dynamic cells to [C, 1 - C], 0 <= C < 0.5 "
                         "(default 0.02): how far the start trusts its prior")
     p.add_argument("--likelihood-scale", type=float, default=None, metavar="S",
@@ -111,72 +111,39 @@ def run(args) -> int:
 
 
 def _run(args) -> int:
-    from pathlib import Path
-
-    from dyngrid.errors import OptionError
-    from dyngrid.experiments.plan import check_sources, plan_experiment, run_experiment
-    from dyngrid.experiments.protocol import EXPERIMENTS
-    from dyngrid.experiments.report import write_report
-
     from dyngrid.cli.options import integer, real, seed
+    from dyngrid.errors import OptionError
+    from dyngrid.experiments.plan import run_experiments
     from dyngrid.limits import MAX_BEAMS, MAX_PARTICLES
 
-    out = Path(args.out)
     seed(args.seed)
     integer(args.particles, "--particles", 1, MAX_PARTICLES, " (dyngrid.limits.MAX_PARTICLES)")
     integer(args.beams, "--beams", 1, MAX_BEAMS, " (dyngrid.limits.MAX_BEAMS)")
     integer(args.steps, "--steps", 1)
     integer(args.global_steps, "--global-steps", 1)
     real(args.likelihood_scale, "--likelihood-scale", 0.0, 1.0, open_lo=True)
-    real(args.rbpf_prior_clip, "--rbpf-prior-clip", 0.0)
-    if args.rbpf_prior_clip is not None and not args.rbpf_prior_clip < 0.5:
-        raise OptionError(f"--rbpf-prior-clip must be < 0.5, got {args.rbpf_prior_clip:g}")
-    if args.which == "report":
-        if not out.is_dir():
-            raise OptionError(f"{out}: no such results directory")
-        path = write_report(out)
-        print(f"{path}")
-        return 0
-    if args.data is None:
-        raise OptionError("--data DIR (the day directory) is required")
-    if args.runs is not None and args.runs < 1:
-        raise OptionError(f"--runs must be >= 1, got {args.runs}")
-    if args.workers is not None and args.workers < 1:
-        raise OptionError(f"--workers must be >= 1, got {args.workers}")
-    if args.which == "slam":
-        return _slam(args, args.methods, args.particles)
-    names = EXPERIMENTS if args.which == "all" else (args.which,)
+    real(args.prior_clip, "--rbpf-prior-clip", 0.0)
+    if args.prior_clip is not None and not args.prior_clip < 0.5:
+        raise OptionError(f"--rbpf-prior-clip must be < 0.5, got {args.prior_clip:g}")
+    if args.which != "report":
+        if args.data is None:
+            raise OptionError("--data DIR (the day directory) is required")
+        if args.runs is not None and args.runs < 1:
+            raise OptionError(f"--runs must be >= 1, got {args.runs}")
+        if args.workers is not None and args.workers < 1:
+            raise OptionError(f"--workers must be >= 1, got {args.workers}")
     overrides = {"runs": args.runs, "methods": args.methods, "sessions": args.sessions,
                  "particles_global": args.particles, "particles_tracking": args.particles,
                  "tracking_steps": args.steps, "global_steps": args.global_steps, "beams": args.beams,
-                 "base_seed": args.seed, "learn_method": args.learn, "rbpf_prior": args.rbpf_prior,
-                 "rbpf_weight": args.rbpf_weight, "rbpf_dynamic_rule": args.rbpf_dynamic,
-                 "rbpf_static": args.rbpf_static, "rbpf_prior_clip": args.rbpf_prior_clip,
+                 "base_seed": args.seed, "learn_method": args.learn, "prior": args.prior,
+                 "weight": args.weight, "dynamic_rule": args.dynamic_rule,
+                 "static_source": args.static_source, "prior_clip": args.prior_clip,
                  "likelihood_scale": args.likelihood_scale, "max_range_policy": args.max_range_policy,
                  "history": args.history}
-    # everything is checked (methods available, options valid, config consistent) before any run starts
-    plans = [plan_experiment(n, args.data, out, overrides, progress=print) for n in names]
-    sources = check_sources(out, args.reuse_from) if not args.no_reuse else []
-    for plan in plans:
-        summary = run_experiment(plan, workers=args.workers, scheduler=args.scheduler,
-                                 progress=not args.no_progress,
-                                 command=["dyngrid", *getattr(args, "argv", ["experiment", args.which])],
-                                 reuse=not args.no_reuse, reuse_from=sources)
-        reused = f", {summary['reused']} copied from other experiments" if summary["reused"] else ""
-        print(f"{plan.spec.name}: {summary['done']} runs done now, {summary['skipped']} were finished before"
-              f"{reused}, {summary['total']} in all -> {plan.csv}")
-    if args.which == "all":  # --methods / --particles there are the localization experiments'
-        _slam(args, methods=None, particles=None)
-    if not args.no_report:
-        print(write_report(out))
-    return 0
-
-
-def _slam(args, methods, particles) -> int:
-    from dyngrid.experiments.slam import METHODS, run_slam_comparison
-
-    summary = run_slam_comparison(args.data, args.out, methods=methods or METHODS, particles=particles or 30,
-                                  seed=args.seed if args.seed is not None else 0, progress=print)
-    for m, info in summary["methods"].items():
-        print(f"slam {m}: ATE rmse {info['ate']['rmse']:.3f} m, relations {info['relations']['trans_mean']:.3f} m")
+    if args.which == "slam":  # --methods / --particles there are the SLAM comparison's
+        overrides.update(slam_methods=args.methods, slam_particles=args.particles)
+    command = ["dyngrid", *getattr(args, "argv", ["experiment", args.which])]
+    run_experiments(args.which, args.data, args.out, overrides, workers=args.workers, scheduler=args.scheduler,
+                    progress=not args.no_progress, command=command, reuse=not args.no_reuse,
+                    reuse_from=args.reuse_from, report=not args.no_report)
     return 0

@@ -28,91 +28,6 @@ in LOG serve. Tracking without --init starts at the first scan that has a refere
 """
 
 
-def _recovery(text):
-    """``--recovery SLOW,FAST`` as MCLConfig fields (empty when not given)."""
-    if text is None:
-        return {}
-    slow, fast = numbers(text, "--recovery", 2)
-    return {"recovery_alpha_slow": slow, "recovery_alpha_fast": fast}
-
-
-KLD_METHODS = ("mcl", "static-robust", "static-rejection")
-def _auto_ess(args, log, config):
-    """The default --ess-target from the log (:func:`dyngrid.pf.defaults.ess_target_for`); returns
-    (config, note), the note None when --ess-target was given."""
-    import dataclasses
-
-    from dyngrid.pf.defaults import SPARSE_STEP_M, ess_target_for, median_step
-
-    if not getattr(args, "ess_auto", False):
-        return config, None
-    step = median_step(log.odom)
-    ess = ess_target_for(log.odom)
-    args.ess_target = ess
-    return (dataclasses.replace(config, ess_target=ess),
-            f"auto: median odometry step {step:.3f} m between scans {'<=' if ess else '>'} {SPARSE_STEP_M} m")
-
-
-def _field_sensor(args, gridmap, log, resolved):
-    """The likelihood field model for ``--sensor likelihood-field`` (None: the method's own model)."""
-    if args.sensor != "likelihood-field":
-        return None
-    from dyngrid.errors import OptionError
-
-    if args.method not in ("mcl", "static-robust"):
-        raise OptionError(f"--sensor likelihood-field works with mcl and static-robust, not {args.method}")
-    from dyngrid.pf.defaults import likelihood_field_model
-    from dyngrid.sensors.likelihood_field import LikelihoodFieldConfig
-
-    cfg = LikelihoodFieldConfig(**resolved.lf_options, sigma_hit=0.2 if args.sigma is None else args.sigma,
-                                max_dist=args.lf_max_dist, max_range_policy=args.max_range_policy)
-    return likelihood_field_model(gridmap, log.laser.max_range, cfg)
-#: methods that take the real-log defaults of dyngrid.pf.defaults; the others keep Table 8.2 and the paper's
-REAL_LOG_METHODS = KLD_METHODS
-
-
-def _method_defaults(args, d) -> None:
-    """Fill the options left at None: :mod:`dyngrid.pf.defaults` for the MCL methods, the textbook and the
-    paper's values (no tempering, Gaussian odometry noise, the mean, all beams, covariance 1, 1, 0.5) for the
-    lifelong methods, whose options were measured with those."""
-    real = args.method in REAL_LOG_METHODS
-    if args.particles is None:
-        args.particles = d.PARTICLES_GLOBAL if args.mode == "global" else d.PARTICLES
-    if args.init_cov is None:
-        args.init_cov = ",".join(repr(v) for v in (d.INIT_COV if real else (1.0, 1.0, 0.5)))
-    args.ess_auto = args.ess_target is None and real  # set from the log once it is read (_auto_ess)
-    if args.ess_target is None:
-        args.ess_target = d.ESS_TARGET if real else 0.0
-    if args.motion_outliers is None:
-        args.motion_outliers = f"{d.OUTLIER_FRACTION},{d.OUTLIER_SCALE}" if real else "0,1"
-    if args.estimate is None:
-        args.estimate = d.ESTIMATE if real else "mean"
-    args.beams_defaulted = args.beams is None and real
-    if args.beams_defaulted:
-        args.beams = d.BEAMS
-
-
-
-
-def _kld(args):
-    """The KLD-sampling options as a :class:`~dyngrid.pf.kld.KLDConfig` (None when off)."""
-    from dyngrid.errors import OptionError
-
-    lo, hi = args.kld_min_particles, args.kld_max_particles
-    if (lo is not None or hi is not None) and args.method not in KLD_METHODS:
-        raise OptionError(f"KLD-sampling (--kld-*, or min/max_particles of --params) works with the methods "
-                          f"{', '.join(KLD_METHODS)}, not {args.method} (its particles carry their own maps)")
-    lo, hi = args.kld_min_particles, args.kld_max_particles
-    if lo is None and hi is None:
-        return None
-    from dyngrid.pf.kld import KLDConfig
-
-    lo = KLDConfig.n_min if lo is None else lo  # the other bound: AMCL's default
-    hi = max(KLDConfig.n_max, lo) if hi is None else hi
-
-    return KLDConfig(n_min=lo, n_max=hi, epsilon=args.kld_err, z=args.kld_z)
-
-
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("localize", help=HELP, description=DESCRIPTION,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -123,23 +38,23 @@ def add_parser(subparsers) -> None:
                    help="mcl, static-rejection, static-robust, rbpf-hmm, mcl-tm or experience (default mcl)")
     p.add_argument("--dynamic", default=None, metavar="DYN.npz",
                    help="rbpf-hmm: the dynamic grid learned with 'dyngrid learn' on MAP's grid")
-    p.add_argument("--weight", choices=RBPF_WEIGHTS, default="bz",
+    p.add_argument("--rbpf-weight", "--weight", dest="weight", choices=RBPF_WEIGHTS, default="bz",
                    help="rbpf-hmm: Blake-Zisserman on ray-cast ranges (default, the paper's), the exact "
                         "hit/miss marginal likelihood, Blake-Zisserman marginalised over the cells' beliefs "
                         "(marginal), that with each run of dynamic cells on a beam one object, there or "
                         "not (objects), or with each patch of dynamic cells one object for all the beams "
                         "that meet it (joint)")
-    p.add_argument("--prior", choices=("stationary", "map", "learned"), default="stationary",
+    p.add_argument("--rbpf-prior", "--prior", dest="prior", choices=("stationary", "map", "learned"), default="stationary",
                    help="rbpf-hmm: initial belief of the dynamic cells: the learned stationary occupancy "
                         "(default), MAP (the paper's m0), or the grid's belief at the end of its data moved "
                         "forward to the first scan (learned: for a grid learned on earlier logs of the place)")
-    p.add_argument("--prior-clip", type=float, default=0.02, metavar="C",
+    p.add_argument("--rbpf-prior-clip", "--prior-clip", dest="prior_clip", type=float, default=0.02, metavar="C",
                    help="rbpf-hmm: bound the initial beliefs of the dynamic cells to [C, 1 - C], 0 <= C < 0.5 "
                         "(default 0.02): how far the start trusts its prior")
-    p.add_argument("--dynamic-rule", choices=("flip", "changed"), default="flip",
+    p.add_argument("--rbpf-dynamic", "--dynamic-rule", dest="dynamic_rule", choices=("flip", "changed"), default="flip",
                    help="rbpf-hmm: dynamic cells are those that flip back and forth (default) or every cell "
                         "that changed in the learning data (also a car that came and stayed)")
-    p.add_argument("--static-cells", choices=RBPF_STATIC_SOURCES, default="map",
+    p.add_argument("--rbpf-static", "--static-cells", dest="static_source", choices=RBPF_STATIC_SOURCES, default="map",
                    help="rbpf-hmm: static obstacles from MAP (default, the paper's m0), from the dynamic grid's "
                         "stationary occupancy where it has observations (learned; MAP only where it has none), "
                         "or from the map of the empty place given by --static-map (place; every other cell "
@@ -207,7 +122,7 @@ def add_parser(subparsers) -> None:
                    help="likelihood field: distances to the nearest obstacle are capped here [m] (Nav2's "
                         "laser_likelihood_max_dist, 2.0)")
     p.add_argument("--sigma", type=float, default=None, help="beam model sigma_hit [m] (default 0.2)")
-    p.add_argument("--crossover", type=float, default=None,
+    p.add_argument("--crossover", dest="d_c", type=float, default=None,
                    help="Blake-Zisserman crossover d_c [m] (the paper's 1 m)")
     p.add_argument("--max-range", type=float, default=None,
                    help="readings at or beyond this [m] are no-return (default: the log's)")
@@ -230,51 +145,63 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
-    import sys
+    """Parse and check the options, build the method's and the filter's typed options
+    (:mod:`dyngrid.options`) and run :func:`dyngrid.localize.localize`."""
     from pathlib import Path
 
-    import numpy as np
-
-    from dyngrid.errors import OptionError
     from dyngrid.cli.bagopts import bag_topics
-    from dyngrid.io.logs import read_log
-    from dyngrid.io.mapserver import load_map
-    from dyngrid.io.tum import write_tum
-    from dyngrid.motion.odometry import OdometryMotionConfig
-    from dyngrid.pf.mcl import MCLConfig, select_beams
-    from dyngrid.methods import get_method
-    from dyngrid.pf.runner import load_reference, run_localizer
-
-    from dyngrid.cli.options import integer, real, seed
-    from dyngrid.io.mapserver import map_inputs
-    from dyngrid.io.outputs import JSON, PNG, TUM, Output, check_outputs, map_outputs, write_json
-    from dyngrid.limits import MAX_BEAMS, MAX_COORDINATE_M, MAX_PARTICLES
-
-    factory = get_method(args.method)  # unknown names fail before any file is read
     from dyngrid.cli.nav2opts import resolve
+    from dyngrid.cli.options import integer, real, seed
+    from dyngrid.errors import OptionError
+    from dyngrid.io.mapserver import map_inputs
+    from dyngrid.io.outputs import JSON, PNG, TUM, Output, check_outputs, map_outputs
+    from dyngrid.limits import MAX_BEAMS, MAX_COORDINATE_M, MAX_PARTICLES
+    from dyngrid.localize import LocalizeJob, localize, localize_defaults
+    from dyngrid.methods import get_method
+    from dyngrid.options import filter_options, method_options
 
+    get_method(args.method)  # unknown names fail before any file is read
     resolved = resolve(args)  # --params: a Nav2 AMCL file sets the options the command line did not give
-    from dyngrid.pf import defaults as real_defaults
+    defaults = localize_defaults(args.method, args.mode)
+    ess_auto = args.ess_target is None and defaults["ess_target"] is None  # set from the log once it is read
+    beams_defaulted = args.beams is None and defaults["beams"] is not None
+    for name in ("particles", "estimate", "beams"):
+        if getattr(args, name) is None:
+            setattr(args, name, defaults[name])
+    if args.init_cov is None:
+        args.init_cov = ",".join(repr(v) for v in defaults["init_cov"])
+    if args.motion_outliers is None:
+        args.motion_outliers = "{},{}".format(*defaults["motion_outliers"])
+    if args.ess_target is None:
+        from dyngrid.pf.defaults import ESS_TARGET
 
-    _method_defaults(args, real_defaults)
+        args.ess_target = ESS_TARGET if ess_auto else defaults["ess_target"]
     integer(args.particles, "--particles", 1, MAX_PARTICLES, " (dyngrid.limits.MAX_PARTICLES)")
     integer(args.beams, "--beams", 0, MAX_BEAMS, " (dyngrid.limits.MAX_BEAMS)")
     real(args.ess_target, "--ess-target", 0.0, 1.0)
     real(args.lf_max_dist, "--lf-max-dist", 0.0, MAX_COORDINATE_M, open_lo=True)
     if args.ess_target >= 1.0:
         raise OptionError(f"--ess-target must be < 1, got {args.ess_target}")
-    kld = _kld(args)
     seed(args.seed)
     integer(args.min_experiences, "--min-experiences", 0)
     for name in ("update_min_d", "update_min_a"):
         real(getattr(args, name), "--" + name.replace("_", "-"), 0.0)
     real(args.resample_ratio, "--resample-ratio", 0.0, 1.0)
-    for name in ("sigma", "crossover", "max_range"):  # lengths [m]: positive, at most MAX_COORDINATE_M
-        real(getattr(args, name), "--" + name.replace("_", "-"), 0.0, MAX_COORDINATE_M, open_lo=True)
+    for name, flag in (("sigma", "--sigma"), ("d_c", "--crossover"), ("max_range", "--max-range")):
+        real(getattr(args, name), flag, 0.0, MAX_COORDINATE_M, open_lo=True)  # lengths [m]
     real(args.likelihood_scale, "--likelihood-scale", 0.0, 1.0, open_lo=True)
     real(args.prior_clip, "--prior-clip", 0.0)
     real(args.reject_prob, "--reject-prob", 0.0, 1.0)
     real(args.reject_delta, "--reject-delta", 0.0)
+    values = dict(vars(args))
+    values.update(init_cov=numbers(args.init_cov, "--init-cov"), alphas=numbers(args.alphas, "--alphas", 4),
+                  motion_outliers=numbers(args.motion_outliers, "--motion-outliers", 2),
+                  recovery=None if args.recovery is None else numbers(args.recovery, "--recovery", 2),
+                  beam_model=resolved.sensor_options, lf_model=resolved.lf_options, max_range=None,
+                  unknown_occupied=(defaults["unknown_occupied"] if args.unknown_cells is None
+                                    else args.unknown_cells == "occupied"))
+    config, motion = filter_options(args.method, values)  # checks KLD-sampling against the method
+    options = method_options(args.method, values)
     outputs = [Output("--out", args.out, TUM), Output("--stats", args.stats, JSON),
                *map_outputs("--map-out", args.map_out), Output("--plot", args.plot, PNG)]
     if args.map_out is not None:
@@ -282,142 +209,21 @@ def run(args) -> int:
     check_outputs(outputs, [("LOG", args.log), *map_inputs("--map", args.map), ("--dynamic", args.dynamic),
                             *map_inputs("--static-map", args.static_map), ("--reference", args.reference),
                             ("--experiences", args.experiences)])
-    init = numbers(args.init, "--init") if args.init is not None else None
-    init_cov = numbers(args.init_cov, "--init-cov")
-    alphas = numbers(args.alphas, "--alphas", 4)
-    outlier_fraction, outlier_scale = numbers(args.motion_outliers, "--motion-outliers", 2)
-    motion = OdometryMotionConfig(*alphas, outlier_fraction=outlier_fraction, outlier_scale=outlier_scale)
-    config = MCLConfig(particles=args.particles, resample_ratio=args.resample_ratio,
-                       update_min_d=args.update_min_d, update_min_a=args.update_min_a,
-                       init_cov=tuple(init_cov), likelihood_scale=args.likelihood_scale,
-                       ess_target=args.ess_target, estimate=args.estimate, kld=kld,
-                       **_recovery(args.recovery))
+    job = LocalizeJob(log=args.log, map=args.map, method=args.method, options=options, config=config,
+                      motion=motion, out=args.out, stats=args.stats, mode=args.mode, seed=args.seed,
+                      init=None if args.init is None else tuple(numbers(args.init, "--init")),
+                      start=args.start, stop=args.stop, beams=args.beams,
+                      beams_fallback=beams_defaulted or "beams" in resolved.from_file, ess_auto=ess_auto,
+                      reference=args.reference, lenient=args.lenient, max_range=args.max_range,
+                      topics=bag_topics(args), map_out=args.map_out, plot=args.plot, progress=args.progress)
 
-    gridmap = load_map(args.map)
-    topics = bag_topics(args)
-    log = read_log(args.log, lenient=args.lenient, max_range=args.max_range, topics=topics)
-    log = resolved.adapt_log(log, args)
-    if args.reference is not None:
-        reference = load_reference(args.reference, log, lenient=args.lenient, topics=topics)
-    elif log.true_pose is not None and np.isfinite(log.true_pose).all(axis=1).any():
-        reference = log.true_pose
-    else:
-        reference = None
+    def record(effective):  # STATS.json records the values the run used
+        args.ess_target = effective["ess_target"]
+        if effective["beams"] != (args.beams or 0):
+            args.beams = effective["beams"]
+        return resolved.record(args)
 
-    start = 0 if args.start is None else int(args.start)
-    if not (0 <= start < len(log)):
-        raise OptionError(f"--start must lie in [0, {len(log)}), got {start}")
-    if args.mode == "tracking" and init is None:
-        if reference is None:
-            raise OptionError("tracking needs --init X,Y,THETA, a --reference, or TRUEPOS lines in the log")
-        have = np.flatnonzero(np.isfinite(reference).all(axis=1))
-        have = have[have >= start]
-        if have.size == 0:
-            raise OptionError(f"no reference pose at or after scan {start} to start tracking from")
-        start = int(have[0])
-        init = reference[start].tolist()
-
-    if args.beams is not None and args.beams > log.num_beams and getattr(args, "beams_defaulted", False):
-        args.beams = 0  # the default on a scan with fewer beams: all of them
-    if args.beams is not None and args.beams > log.num_beams:
-        raise OptionError(f"--beams {args.beams} is more than the {log.num_beams} beams of each scan of {args.log}")
-    beams = None if args.beams == 0 else args.beams
-    idx = select_beams(log.num_beams, beams)
-    sensor_opts = {"max_range_policy": args.max_range_policy, "max_range": log.laser.max_range}
-    if args.unknown_cells is not None:
-        sensor_opts["unknown_occupied"] = args.unknown_cells == "occupied"
-    elif args.method in REAL_LOG_METHODS:
-        sensor_opts["unknown_occupied"] = real_defaults.UNKNOWN_OCCUPIED
-    if args.sigma is not None:
-        sensor_opts["sigma_hit"] = args.sigma
-    if args.crossover is not None:
-        sensor_opts["d_c"] = args.crossover
-    sensor_opts.update(resolved.sensor_options)
-    options = {"sensor": sensor_opts, "reject_prob": args.reject_prob, "reject_delta": args.reject_delta}
-    if args.method == "rbpf-hmm":
-        if args.dynamic is None:
-            raise OptionError("--method rbpf-hmm needs --dynamic DYN.npz (learn one with 'dyngrid learn')")
-        options["dynamic"] = args.dynamic
-        options["rbpf"] = {"weight": args.weight, "prior": args.prior, "dynamic_rule": args.dynamic_rule,
-                           "static_source": args.static_cells, "prior_clip": args.prior_clip}
-        if (args.static_cells == "place") != (args.static_map is not None):
-            raise OptionError("--static-cells place and --static-map PLACE.yaml go together")
-        options["static_map"] = args.static_map
-    elif args.map_out is not None:
-        raise OptionError("--map-out needs --method rbpf-hmm (the only method that updates its map)")
-    if args.method == "experience":
-        if args.experiences is None:
-            raise OptionError("--method experience needs --experiences DIR (one map per earlier session)")
-        options["experiences"] = args.experiences
-    rng = np.random.default_rng(args.seed)
-    loc = factory(gridmap, log.laser, angles=log.laser.angles[idx], config=config, motion=motion, rng=rng,
-                  sensor=_field_sensor(args, gridmap, log, resolved), options=options)
-    gap = None  # --prior learned: how long after the grid's learning data the log starts [s]
-    if args.method == "rbpf-hmm" and args.prior == "learned":
-        gap = float(log.timestamps[start]) - float(loc.shared.t_ref)
-        if gap < 0:
-            print(f"dyngrid: note: the log starts {-gap:.0f} s before the end of the grid's learning data; "
-                  "--prior learned starts from that end-of-data belief as it is (learn the grid on earlier logs "
-                  "only)", file=sys.stderr)
-    config, ess_note = _auto_ess(args, log, config)
-    if ess_note is not None:
-        loc.config = config
-    res = run_localizer(loc, log, mode=args.mode, init_pose=init, reference=reference, start=start,
-                        stop=args.stop, beam_index=idx, progress=args.progress)
-
-    write_tum(args.out, res.timestamps, res.poses,
-              header=f"dyngrid localize {args.method} {args.mode} on {args.map}: {Path(args.log).name}")
-    stats = dict(res.stats)
-    stats["config"] = {
-        "log": str(args.log), "map": str(args.map), "method": args.method, "mode": args.mode,
-        "particles": args.particles, "beams": int(idx.size), "seed": args.seed, "init": init,
-        "init_cov": init_cov, "start_scan": start, "reference": args.reference,
-        "motion": {"alpha1": motion.alpha1, "alpha2": motion.alpha2, "alpha3": motion.alpha3,
-                   "alpha4": motion.alpha4, "min_trans": motion.min_trans,
-                   "outlier_fraction": motion.outlier_fraction, "outlier_scale": motion.outlier_scale},
-        "update_min_d": config.update_min_d, "update_min_a": config.update_min_a,
-        "resample_ratio": config.resample_ratio, "resampler": config.resampler,
-        "likelihood_scale": config.likelihood_scale, "ess_target": config.ess_target,
-        "ess_target_from": ess_note or ("default" if getattr(args, "ess_auto", False) else "given"),
-        "estimate": config.estimate,
-        "kld": None if kld is None else {"min_particles": kld.n_min, "max_particles": kld.n_max,
-                                         "pf_err": kld.epsilon, "pf_z": kld.z},
-        "recovery_alpha_slow": config.recovery_alpha_slow, "recovery_alpha_fast": config.recovery_alpha_fast,
-        "sensor": _sensor_description(loc), "max_range": log.laser.max_range,
-    }
-    stats["config"].update(resolved.record(args))
-    if config.recovery:
-        stats["injected_particles"] = int(getattr(loc, "injected", 0))
-    if hasattr(loc, "local_map_stats"):
-        stats.update(loc.local_map_stats())
-    if args.method == "rbpf-hmm":
-        stats["config"]["rbpf"] = dict(options["rbpf"], dynamic=str(args.dynamic))
-        if gap is not None:
-            stats["config"]["rbpf"]["start_after_grid_s"] = gap
-    if args.method == "experience" and reference is not None:
-        ok = loc.successes(reference[res.scan_index])
-        stats["experiences"] = {n: bool(v) for n, v in zip(loc.names, ok)}
-        stats["experiences_succeeded"] = int(ok.sum())
-        stats["min_experiences"] = args.min_experiences
-        stats["lost"] = loc.lost(ok, args.min_experiences)
-    if args.map_out is not None:
-        from dyngrid.io.mapserver import save_map
-
-        current = loc.current_map("mean")
-        save_map(current, args.map_out)
-        _map_png(current, gridmap, Path(args.map_out).with_suffix(".png"), res.poses)
-        stats["map_out"] = str(args.map_out)
-    import resource
-
-    stats["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    if hasattr(getattr(loc, "weigher", None), "rejected_fraction") and loc.weigher.rejected_fraction:
-        stats["rejected_beam_fraction_mean"] = float(np.mean(loc.weigher.rejected_fraction))
-    write_json(args.stats, stats, indent=2)
-    if args.plot:
-        from dyngrid.pf.plot import plot_trajectory
-
-        plot_trajectory(gridmap, res.poses, None if reference is None else reference[res.scan_index],
-                        args.plot, title=f"{args.method} {args.mode}, {args.particles} particles")
+    stats = localize(job, adapt_log=lambda log: resolved.adapt_log(log, args), record=record)
     summary = [f"{stats['updates']} updates", f"median {stats['update_ms_median']:.1f} ms/update"]
     if args.mode == "global":
         summary.append("converged" if stats["converged"] else "not converged")
@@ -427,45 +233,3 @@ def run(args) -> int:
         summary.append("success" if stats["success"] else "FAILURE")
     print(f"{args.out}: " + ", ".join(summary))
     return 0
-
-
-def _map_png(current, prior, path, poses) -> None:
-    """The up-to-date map with what changed against the prior (new obstacles red, vanished ones blue)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    fig, ax = plt.subplots(figsize=(7, 7 * current.height / max(current.width, 1)), constrained_layout=True)
-    ax.imshow(1.0 - np.nan_to_num(current.prob, nan=0.5), cmap="gray", origin="lower", extent=current.extent,
-              vmin=0, vmax=1)
-    from dyngrid.rbpf.plot import change_overlay
-
-    ax.imshow(change_overlay(current, prior), origin="lower", extent=current.extent, interpolation="nearest")
-    ax.plot(poses[:, 0], poses[:, 1], "k-", lw=0.8)
-    ax.set_title("RBPF-HMM up-to-date map (red: new, blue: gone)")
-    from dyngrid.io.outputs import save_figure
-
-    save_figure(fig, path, dpi=110)
-    plt.close(fig)
-
-
-def _sensor_description(loc) -> dict:
-    s = getattr(getattr(loc, "weigher", None), "sensor", None)
-    if s is None:
-        return {}
-    out = {"type": type(s).__name__}
-    cfg = getattr(s, "config", None)
-    if cfg is not None and hasattr(cfg, "to_dict"):
-        out.update(cfg.to_dict())
-    rc = getattr(s, "raycaster", None)
-    if rc is not None:
-        out["raycast_threshold"] = float(rc.threshold)
-        out["raycast_unknown_occupied"] = bool(getattr(rc, "unknown_occupied", False))
-        out["raycast_max_range"] = float(rc.max_range)
-    w = getattr(loc, "weigher", None)
-    if hasattr(w, "reject_prob"):
-        out["reject_prob"] = w.reject_prob
-        out["reject_delta"] = w.delta
-    return out

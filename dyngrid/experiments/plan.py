@@ -20,6 +20,7 @@ from dyngrid.errors import OptionError
 from dyngrid.experiments.prepare import PreparedDay, prepare_day
 from dyngrid.experiments.protocol import ExperimentSpec, default_spec
 from dyngrid.experiments.runs import Task, check_method, make_tasks
+from dyngrid.options import canonical_names
 
 #: Fields that may change between parts of one experiment.
 EXTENSIBLE = ("runs", "methods", "sessions")
@@ -28,16 +29,16 @@ EXTENSIBLE = ("runs", "methods", "sessions")
 NOT_IN_ROW = ("name", "modes", "methods", "runs", "sessions")
 #: Fields only some methods read (RBPF-HMM's options and the estimator of its dynamic grids; the sessions the
 #: history-using methods draw on): a row of any other method does not depend on them.
-FIELD_METHODS = {"learn_method": ("rbpf-hmm",), "rbpf_prior": ("rbpf-hmm",), "rbpf_weight": ("rbpf-hmm",),
-                 "rbpf_dynamic_rule": ("rbpf-hmm",), "rbpf_static": ("rbpf-hmm",),
-                 "rbpf_prior_clip": ("rbpf-hmm",),
+FIELD_METHODS = {"learn_method": ("rbpf-hmm",), "prior": ("rbpf-hmm",), "weight": ("rbpf-hmm",),
+                 "dynamic_rule": ("rbpf-hmm",), "static_source": ("rbpf-hmm",), "prior_clip": ("rbpf-hmm",),
                  "history": ("mcl-s", "mcl-tm", "rbpf-hmm", "experience", "experience-gt")}
 
 
 def row_settings(spec: dict, method: str) -> dict:
-    """The fields of a resolved spec (:meth:`ExperimentSpec.to_dict`; fields it lacks read as their defaults)
-    that decide a row of ``method``: all but :data:`NOT_IN_ROW` and the fields :data:`FIELD_METHODS` gives to
-    other methods only."""
+    """The fields of a resolved spec (:meth:`ExperimentSpec.to_dict`; fields it lacks read as their defaults,
+    earlier names as the current ones: :func:`dyngrid.options.canonical_names`) that decide a row of
+    ``method``: all but :data:`NOT_IN_ROW` and the fields :data:`FIELD_METHODS` gives to other methods only."""
+    spec = canonical_names(spec)
     defaults = ExperimentSpec(name="tracking", methods=("mcl-s",)).to_dict()
     return {k: spec.get(k, v) for k, v in defaults.items()
             if k not in NOT_IN_ROW and method in FIELD_METHODS.get(k, (method,))}
@@ -70,15 +71,16 @@ def needs(spec: ExperimentSpec) -> set:
         out.add("mapped")
     if "rbpf-hmm" in m:
         out.add("dynamic_earlier" if earlier else "dynamic")
-        if spec.rbpf_prior == "smoothed":
+        if spec.prior == "smoothed":
             out.add("smoothed")
     return out
 
 
 def resolve_spec(name: str, overrides: dict | None = None) -> ExperimentSpec:
-    """The paper's spec of ``name`` with the non-None ``overrides`` applied (validated)."""
+    """The paper's spec of ``name`` with the non-None ``overrides`` applied (validated; earlier names of
+    fields read as the current ones)."""
     spec = default_spec(name)
-    ov = dict(overrides or {})
+    ov = canonical_names(overrides or {})
     for k in ("methods", "sessions"):
         if ov.get(k) is not None:
             ov[k] = tuple(ov[k])
@@ -108,8 +110,8 @@ def _check_config(path: Path, spec: ExperimentSpec) -> None:
     if not path.exists():
         return
     try:
-        old = json.loads(path.read_text())["experiment"]
-    except (ValueError, KeyError, TypeError):
+        old = canonical_names(json.loads(path.read_text())["experiment"])
+    except (ValueError, KeyError, TypeError, AttributeError):
         raise OptionError(f"{path} is unreadable; move the directory away or use another --out") from None
     new = spec.to_dict()
     # a field added to the spec after the results were written reads as its default there
@@ -229,4 +231,52 @@ def run_experiment(plan: Plan, *, workers=None, scheduler=None, client=None, pro
     return summary
 
 
-__all__ = ["Plan", "Task", "needs", "resolve_spec", "plan_experiment", "FIELD_METHODS", "check_sources", "reuse_rows", "row_settings", "run_experiment", "write_config"]
+def run_experiments(which: str, data_dir, results_dir, overrides: dict | None = None, *, workers=None,
+                    scheduler=None, progress=True, command=None, reuse: bool = True, reuse_from=(),
+                    report: bool = True, say=print) -> None:
+    """What ``dyngrid experiment WHICH`` does: plan every experiment of ``which`` (one of
+    :data:`~dyngrid.experiments.protocol.EXPERIMENTS`, ``"all"``, ``"slam"`` or ``"report"``; all of them
+    checked before any run starts), run them (:func:`run_experiment`; ``"all"`` and ``"slam"`` also the SLAM
+    comparison, :func:`dyngrid.experiments.slam.run_slam_comparison`, with ``overrides``' ``slam_methods``,
+    ``slam_particles`` and ``base_seed``), and rewrite the report (:func:`dyngrid.experiments.report.write_report`)
+    unless ``report`` is False (``"report"``: only that).  ``say`` gets one line per experiment done."""
+    from dyngrid.experiments.protocol import EXPERIMENTS
+    from dyngrid.experiments.report import write_report
+
+    ov = dict(overrides or {})
+    slam = {k: ov.pop(k, None) for k in ("slam_methods", "slam_particles")}
+    out = Path(results_dir)
+    if which == "report":
+        if not out.is_dir():
+            raise OptionError(f"{out}: no such results directory")
+        say(f"{write_report(out)}")
+        return
+    if which == "slam":
+        _slam(data_dir, out, slam["slam_methods"], slam["slam_particles"], ov.get("base_seed"), say)
+        return
+    names = EXPERIMENTS if which == "all" else (which,)
+    plans = [plan_experiment(n, data_dir, out, ov, progress=say) for n in names]
+    sources = check_sources(out, reuse_from) if reuse else []
+    for plan in plans:
+        summary = run_experiment(plan, workers=workers, scheduler=scheduler, progress=progress, command=command,
+                                 reuse=reuse, reuse_from=sources)
+        reused = f", {summary['reused']} copied from other experiments" if summary["reused"] else ""
+        say(f"{plan.spec.name}: {summary['done']} runs done now, {summary['skipped']} were finished before"
+            f"{reused}, {summary['total']} in all -> {plan.csv}")
+    if which == "all":  # the methods and particles of the localization experiments are not SLAM's
+        _slam(data_dir, out, None, None, ov.get("base_seed"), say)
+    if report:
+        say(f"{write_report(out)}")
+
+
+def _slam(data_dir, out, methods, particles, seed, say) -> None:
+    from dyngrid.experiments.slam import METHODS, run_slam_comparison
+
+    summary = run_slam_comparison(data_dir, out, methods=methods or METHODS, particles=particles or 30,
+                                  seed=seed if seed is not None else 0, progress=say)
+    for m, info in summary["methods"].items():
+        say(f"slam {m}: ATE rmse {info['ate']['rmse']:.3f} m, relations {info['relations']['trans_mean']:.3f} m")
+
+
+__all__ = ["Plan", "run_experiments", "Task", "needs", "resolve_spec", "plan_experiment", "FIELD_METHODS",
+           "check_sources", "reuse_rows", "row_settings", "run_experiment", "write_config"]

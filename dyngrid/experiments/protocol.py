@@ -21,19 +21,19 @@ Choices the paper leaves open (stated here, written next to every result in ``co
   ... we then compare the estimated pose with the ground truth"); the error at the scan where convergence
   was confirmed is kept in the row too (with 180 beams the particle set often collapses within the first
   updates, so that moment alone says little);
-* RBPF-HMM's prior (``rbpf_prior``): the paper starts the particles' maps from the MCL-S map m0 ("for a fair
+* RBPF-HMM's prior (``prior``): the paper starts the particles' maps from the MCL-S map m0 ("for a fair
   comparison"); we start them from the learned stationary occupancy of the leave-one-out dynamic grid
   (``"stationary"``, docs/algorithms.md §3 and §7: a log-odds map of all sessions as one run keeps a car
   only where its hits outnumber the misses of the whole day); ``"map"`` reproduces the paper's choice; ``"smoothed"`` starts
   them from the grid's smoothed belief at the session's first scan given the other sessions before and
-  after it (the information experience maps hold; prepared as ``cache/dynamic/<session>.smoothed.npz``).  ``rbpf_weight``: the paper's thresholded BZ
+  after it (the information experience maps hold; prepared as ``cache/dynamic/<session>.smoothed.npz``).  ``weight``: the paper's thresholded BZ
   (``"bz"``) or one of the alternatives of :class:`dyngrid.rbpf.filter.RBPFConfig`;
 * ``history`` (default ``"all"``, the paper's): which other sessions the methods may draw on.  ``"all"``: the
   MCL-S map of every session joined (the test session included, as in the paper), the dynamic grid learned
   on every other session (leave one out), experiences of every other session.  ``"earlier"`` — the lifelong
   setting, beyond the paper: only the sessions that started before the test session, as a robot running
   forward in time has them: MCL-S and MCL-TM on the map of the earlier sessions joined, RBPF-HMM on that map
-  with the grid learned on them (``rbpf_prior="learned"`` starts from the grid's belief at the end of its
+  with the grid learned on them (``prior="learned"`` starts from the grid's belief at the end of its
   data, moved forward), experiences of the earlier sessions; sessions with no earlier one are not run;
 * ``likelihood_scale`` (default 1, the paper's untempered product over beams): the exponent s of
   :attr:`dyngrid.pf.mcl.MCLConfig.likelihood_scale`, the same for every method;
@@ -51,7 +51,7 @@ import hashlib
 import json
 from dataclasses import asdict, dataclass, field, replace
 
-from dyngrid.config import MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
+from dyngrid.config import MAX_RANGE_POLICIES
 from dyngrid.errors import OptionError
 
 #: Experiments of Sec. 6 (``all`` on the command line runs them in this order).
@@ -60,7 +60,7 @@ MODES = ("global", "tracking")
 
 #: ``ExperimentSpec.history``: the other sessions the methods may use (see the module docstring).
 HISTORIES = ("all", "earlier")
-#: RBPF-HMM's initial beliefs (``rbpf_prior``) and the histories they need.
+#: RBPF-HMM's initial beliefs (``prior``) and the histories they need.
 RBPF_PRIORS = {"stationary": HISTORIES, "map": HISTORIES, "smoothed": ("all",), "learned": ("earlier",)}
 
 #: Methods the harness knows: what each means is in :mod:`dyngrid.experiments.runs`.
@@ -127,19 +127,19 @@ class ExperimentSpec:
         Mixed into every run seed (:func:`run_seed`).
     learn_method : {"em", "count"}
         Estimator of the leave-one-out dynamic grids.
-    rbpf_prior : {"stationary", "map", "smoothed", "learned"}
+    prior : {"stationary", "map", "smoothed", "learned"}
         RBPF-HMM's initial shared belief of the dynamic cells (see the module docstring; ``"smoothed"`` needs
         ``history="all"``, ``"learned"`` needs ``history="earlier"``).
-    rbpf_dynamic_rule : {"flip", "changed"}
+    dynamic_rule : {"flip", "changed"}
         Which cells RBPF-HMM treats as dynamic (:func:`dyngrid.hmm.dynamic_grid.dynamic_cells`).
-    rbpf_weight : {"bz", "exact", "marginal", "objects", "joint"}
+    weight : {"bz", "exact", "marginal", "objects", "joint"}
         RBPF-HMM's scan likelihood (:class:`dyngrid.rbpf.filter.RBPFConfig`).
-    rbpf_static : {"map", "learned", "place"}
+    static_source : {"map", "learned", "place"}
         Where RBPF-HMM's static obstacles come from: the MCL-S map (the paper's m0), the leave-one-out grid
         where it has observations, or the map of the empty place (the manifest's ``static_map``, which Static +
         Rejection localizes on), every other cell the grid saw occupied being dynamic
         (``RBPFConfig.static_source``).
-    rbpf_prior_clip : float
+    prior_clip : float
         RBPF-HMM's initial beliefs of the dynamic cells are bounded to ``[c, 1 − c]`` (``RBPFConfig.prior_clip``,
         default 0.02): how far the start may trust the prior it was given.
     likelihood_scale : float
@@ -178,11 +178,11 @@ class ExperimentSpec:
     resample_ratio: float = 0.5
     base_seed: int = 0
     learn_method: str = "em"
-    rbpf_prior: str = "stationary"
-    rbpf_weight: str = "bz"
-    rbpf_dynamic_rule: str = "flip"
-    rbpf_static: str = "map"
-    rbpf_prior_clip: float = 0.02
+    prior: str = "stationary"
+    weight: str = "bz"
+    dynamic_rule: str = "flip"
+    static_source: str = "map"
+    prior_clip: float = 0.02
     likelihood_scale: float = 1.0
     max_range_policy: str = "compare"
     history: str = "all"
@@ -217,20 +217,14 @@ class ExperimentSpec:
             raise OptionError(f"learn_method must be em or count, got {self.learn_method!r}")
         if self.history not in HISTORIES:
             raise OptionError(f"history must be all or earlier, got {self.history!r}")
-        if self.rbpf_prior not in RBPF_PRIORS:
-            raise OptionError(f"rbpf_prior must be one of {', '.join(RBPF_PRIORS)}, got {self.rbpf_prior!r}")
-        if self.history not in RBPF_PRIORS[self.rbpf_prior]:
-            raise OptionError(f"rbpf_prior {self.rbpf_prior} needs history {RBPF_PRIORS[self.rbpf_prior][0]} "
+        if self.prior not in RBPF_PRIORS:
+            raise OptionError(f"prior must be one of {', '.join(RBPF_PRIORS)}, got {self.prior!r}")
+        if self.history not in RBPF_PRIORS[self.prior]:
+            raise OptionError(f"prior {self.prior} needs history {RBPF_PRIORS[self.prior][0]} "
                               f"(got history {self.history})")
-        if self.rbpf_dynamic_rule not in ("flip", "changed"):
-            raise OptionError(f"rbpf_dynamic_rule must be flip or changed, got {self.rbpf_dynamic_rule!r}")
-        if self.rbpf_static not in RBPF_STATIC_SOURCES:
-            raise OptionError(f"rbpf_static must be one of {', '.join(RBPF_STATIC_SOURCES)}, "
-                              f"got {self.rbpf_static!r}")
-        if self.rbpf_weight not in RBPF_WEIGHTS:
-            raise OptionError(f"rbpf_weight must be one of {', '.join(RBPF_WEIGHTS)}, got {self.rbpf_weight!r}")
-        if not (isinstance(self.rbpf_prior_clip, (int, float)) and 0.0 <= self.rbpf_prior_clip < 0.5):
-            raise OptionError(f"rbpf_prior_clip must lie in [0, 0.5), got {self.rbpf_prior_clip!r}")
+        if not (isinstance(self.prior_clip, (int, float)) and not isinstance(self.prior_clip, bool)):
+            raise OptionError(f"prior_clip must be a number, got {self.prior_clip!r}")
+        self.rbpf_config()  # RBPF-HMM's options, checked where its filter checks them
         if not (isinstance(self.likelihood_scale, (int, float)) and 0.0 < self.likelihood_scale <= 1.0):
             raise OptionError(f"likelihood_scale must lie in (0, 1], got {self.likelihood_scale!r}")
         if self.max_range_policy not in MAX_RANGE_POLICIES:
@@ -238,6 +232,14 @@ class ExperimentSpec:
                               f"got {self.max_range_policy!r}")
         if self.sessions is not None and not self.sessions:
             raise OptionError("sessions must be None (all) or a non-empty list")
+
+    def rbpf_config(self):
+        """RBPF-HMM's :class:`~dyngrid.rbpf.filter.RBPFConfig` in this experiment (the prior ``smoothed`` is
+        the stationary one with the smoothed belief as the initial one: :mod:`dyngrid.experiments.runs`)."""
+        from dyngrid.options import rbpf_config
+
+        values = dict(self.to_dict(), prior={"smoothed": "stationary"}.get(self.prior, self.prior))
+        return rbpf_config(values)
 
     def particles(self, mode: str) -> int:
         """Particle count of ``mode``."""

@@ -7,7 +7,7 @@ Blake–Zisserman beam model (occupancy threshold 0.6, crossover 1 m), the same 
 ``mcl-gt``             registry ``mcl`` on the session's own ground-truth map (upper bound)
 ``mcl-s``              registry ``mcl`` on the MCL-S map (all sessions as one run)
 ``mcl-tm``             registry ``mcl-tm`` (temporary maps) on the MCL-S map
-``rbpf-hmm``           registry ``rbpf-hmm`` with the leave-one-out dynamic grid, initial map the spec's ``rbpf_prior``
+``rbpf-hmm``           registry ``rbpf-hmm`` with the leave-one-out dynamic grid, initial map the spec's ``prior``
                        (``history="earlier"``: the map and the grid of the earlier sessions only, as for
                        ``mcl-s``, ``mcl-tm`` and the experiences)
 ``static-rejection``   registry ``static-rejection`` on the empty-place map
@@ -21,8 +21,9 @@ Blake–Zisserman beam model (occupancy threshold 0.6, crossover 1 m), the same 
                        no robot has): an upper bound of experience maps.
 =====================  ======================================================================================
 
-A method whose registry entry does not exist (yet) raises :class:`MethodUnavailable` naming it; no row is
-ever made up.
+A method whose registry entry does not exist raises :class:`MethodUnavailable` naming it; no row is ever made
+up.  Every method's options come from the spec through :mod:`dyngrid.options` (:func:`_values`: the spec's
+fields are that module's names).
 
 Random start: the run's seed (:func:`dyngrid.experiments.protocol.run_seed`) seeds two independent streams,
 ``default_rng([seed, 0])`` for the start (a uniformly drawn scan of the session with a ground-truth pose and
@@ -37,7 +38,6 @@ the start of the run; with several runs in one process at once, as Dask threads,
 
 from __future__ import annotations
 
-import math
 import os
 import resource
 import socket
@@ -112,29 +112,11 @@ def make_tasks(spec: ExperimentSpec, day: PreparedDay) -> list[Task]:
     return out
 
 
-def _library_fallback(method: str):
-    """Import check of the library class a method can be built from when the registry lacks it."""
-    try:
-        if method == "mcl-tm":
-            from dyngrid.baselines.temporary import TemporaryMapMCL  # noqa: F401
-        elif method == "rbpf-hmm":
-            from dyngrid.rbpf.filter import RBPFHMM  # noqa: F401
-        else:
-            return False
-    except ImportError:
-        return False
-    return True
-
-
 def available(method: str) -> bool:
-    """Whether ``method`` can run: its localizer is registered (:mod:`dyngrid.methods`), or for
-    ``mcl-tm`` / ``rbpf-hmm`` the library class exists (:mod:`dyngrid.baselines.temporary`,
-    :mod:`dyngrid.rbpf.filter`)."""
+    """Whether ``method`` can run: its localizer is registered (:mod:`dyngrid.methods`)."""
     from dyngrid.methods import method_names
 
-    if method not in REGISTRY_NAME:
-        return False
-    return REGISTRY_NAME[method] in method_names() or _library_fallback(method)
+    return method in REGISTRY_NAME and REGISTRY_NAME[method] in method_names()
 
 
 def check_method(method: str) -> None:
@@ -194,23 +176,16 @@ def _map(path: str):
     return _cached("map", path, lambda: load_map(path))
 
 
-def _sensor(path: str, spec: ExperimentSpec, max_range: float):
-    """The BZ beam model of every method on the map at ``path`` (cached per map and parameters)."""
-    from dyngrid.grid.raycast import RayCaster
-    from dyngrid.sensors.beam import BeamModel
-
-    def make():
-        rc = RayCaster(_map(path), threshold=spec.occ_thresh, max_range=max_range)
-        return BeamModel(_beam_config(spec), rc)
-
-    return _cached("sensor", (path, spec.occ_thresh, spec.sigma, spec.d_c, spec.max_range_policy, max_range), make)
+def _values(task: Task) -> dict:
+    """The experiment's settings in the vocabulary of :mod:`dyngrid.options` (the spec's own field names)."""
+    spec = task.spec
+    return dict(spec.to_dict(), particles=spec.particles(task.mode), likelihood_scale=float(spec.likelihood_scale))
 
 
-def _beam_config(spec: ExperimentSpec):
-    """The BZ beam-model parameters every method shares (:class:`~dyngrid.sensors.beam.BeamModelConfig`)."""
-    from dyngrid.sensors.beam import BeamModelConfig
-
-    return BeamModelConfig(robust="bz", sigma_hit=spec.sigma, d_c=spec.d_c, max_range_policy=spec.max_range_policy)
+def _sensor(path: str, beam, laser):
+    """The beam model :class:`~dyngrid.options.BeamOptions` ``beam`` describes on the map at ``path``
+    (cached per map and options)."""
+    return _cached("sensor", (path, beam, float(laser.max_range)), lambda: beam.build(_map(path), laser))
 
 
 def _dynamic(path: str):
@@ -239,30 +214,32 @@ def _grid_path(task: Task) -> str:
 
 
 def _place_map(task: Task):
-    """The empty place's map for RBPF-HMM's ``rbpf_static="place"`` (else None)."""
-    if task.spec.rbpf_static != "place":
+    """The empty place's map for RBPF-HMM's ``static_source="place"`` (else None)."""
+    if task.spec.static_source != "place":
         return None
     if task.day.static_map is None:
-        raise OptionError(f"rbpf_static 'place' needs the map of the empty place: the manifest of "
+        raise OptionError(f"static_source 'place' needs the map of the empty place: the manifest of "
                           f"{task.day.data_dir} has no static_map")
     return _map(task.day.static_map)
 
 
-def _rbpf_settings(task: Task):
-    """RBPF-HMM's ``RBPFConfig`` fields from the spec, and its initial belief and that belief's time (both None
-    unless ``rbpf_prior`` is ``"smoothed"``: the belief at the session's first scan, or ``"learned"``: the
-    grid's belief at the end of its data; either moved forward from then)."""
+def _rbpf_options(task: Task):
+    """RBPF-HMM's :class:`~dyngrid.options.RBPFOptions` from the spec: its dynamic grid, the empty place's map
+    (``static_source="place"``) and the initial belief with that belief's time (None unless ``prior`` is
+    ``"smoothed"``: the belief at the session's first scan, which RBPFConfig's stationary start takes, or
+    ``"learned"``: the grid's belief at the end of its data; either moved forward from then)."""
+    from dyngrid.options import method_options
+
     spec = task.spec
-    prior = {"map": "map", "learned": "learned"}.get(spec.rbpf_prior, "stationary")
-    fields = {"occ_thresh": spec.occ_thresh, "sigma": spec.sigma, "d_c": spec.d_c, "prior": prior,
-              "weight": spec.rbpf_weight, "dynamic_rule": spec.rbpf_dynamic_rule, "static_source": spec.rbpf_static,
-              "max_range_policy": spec.max_range_policy, "prior_clip": spec.rbpf_prior_clip}
-    if spec.rbpf_prior == "learned":
-        dg = _dynamic(_grid_path(task))
-        return fields, dg.occupancy, float(dg.last_time)
-    if spec.rbpf_prior != "smoothed":
-        return fields, None, None
-    return (fields, *_smoothed(task.day.smoothed_belief(task.session)))
+    dg = _dynamic(_grid_path(task))
+    initial = t_initial = None
+    if spec.prior == "learned":
+        initial, t_initial = dg.occupancy, float(dg.last_time)
+    elif spec.prior == "smoothed":
+        initial, t_initial = _smoothed(task.day.smoothed_belief(task.session))
+    values = dict(_values(task), prior={"smoothed": "stationary"}.get(spec.prior, spec.prior), dynamic=dg,
+                  static_map=_place_map(task), initial=initial, t_initial=t_initial)
+    return method_options("rbpf-hmm", values)
 
 
 def _reset_peak_rss() -> bool:
@@ -292,16 +269,17 @@ def _peak_rss_mb() -> float:
 
 # ------------------------------------------------------------------------------------------ start selection
 def update_schedule(odom, start: int, stop: int, min_d: float, min_a: float, limit: int | None = None):
-    """Scan indexes in ``[start, stop)`` at which an MCL filter updates (:meth:`dyngrid.pf.mcl.MCL.moved_enough`:
+    """Scan indexes in ``[start, stop)`` at which an MCL filter updates (:func:`dyngrid.pf.mcl.moved_enough`:
     the first scan, then whenever the odometry moved ``≥ min_d`` [m] or turned ``≥ min_a`` [rad] since the
     last update); at most ``limit`` of them."""
+    from dyngrid.pf.mcl import moved_enough
+
     odom = np.asarray(odom, dtype=np.float64)
     out = []
     last = None
     for i in range(int(start), int(stop)):
         o = odom[i]
-        if (last is None or math.hypot(o[0] - last[0], o[1] - last[1]) >= min_d
-                or abs(math.remainder(o[2] - last[2], 2.0 * math.pi)) >= min_a):
+        if moved_enough(last, o, min_d, min_a):
             out.append(i)
             last = o
             if limit is not None and len(out) >= limit:
@@ -389,8 +367,8 @@ def score(result, mode: str, spec: ExperimentSpec) -> dict:
 
 # ------------------------------------------------------------------------------------------ one run
 def _common(task: Task):
-    from dyngrid.motion.odometry import OdometryMotionConfig
-    from dyngrid.pf.mcl import MCLConfig, select_beams
+    from dyngrid.options import filter_options
+    from dyngrid.sensors.beam import subsample_beams
     from dyngrid.pf.stats import ConvergenceCriteria
 
     spec = task.spec
@@ -398,70 +376,29 @@ def _common(task: Task):
     log = _log(s.log)
     if log.true_pose is None:
         raise OptionError(f"{s.log}: the session has no TRUEPOS ground truth to score against")
-    idx = select_beams(log.num_beams, spec.beams)
-    config = MCLConfig(particles=spec.particles(task.mode), resample_ratio=spec.resample_ratio,
-                       update_min_d=spec.update_min_d, update_min_a=spec.update_min_a,
-                       init_cov=tuple(spec.init_cov), likelihood_scale=float(spec.likelihood_scale))
-    motion = OdometryMotionConfig(*spec.alphas)
+    idx = subsample_beams(log.num_beams, spec.beams)
+    config, motion = filter_options(REGISTRY_NAME[task.method], _values(task))
     criteria = ConvergenceCriteria(spec.max_det_xy, spec.max_var_theta, spec.min_travel_m)
     return log, idx, config, motion, criteria
 
 
 def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion, rng, start: int):
-    """Build the localizer of ``method`` on the map at ``map_path`` (registry first, then the library class)."""
+    """Build the localizer of ``method`` on the map at ``map_path`` from the method registry, with the options
+    :func:`dyngrid.options.method_options` builds from the spec."""
     import inspect
 
-    from dyngrid.methods import get_method, method_names
+    from dyngrid.methods import make_localizer
+    from dyngrid.options import method_options
 
     check_method(method)
-    spec = task.spec
-    gm = _map(map_path)
-    angles = log.laser.angles[idx]
-    max_range = float(log.laser.max_range)
     reg = REGISTRY_NAME[method]
-    if reg in method_names():
-        if method == "rbpf-hmm":
-            sensor = None
-            rb, initial, t_initial = _rbpf_settings(task)
-            options = {"dynamic": _dynamic(_grid_path(task)), "dynamic_path": _grid_path(task), "rbpf": rb,
-                       "initial": initial, "t_initial": t_initial, "static_map": _place_map(task)}
-        elif method == "mcl-tm":  # its temporary-map sensors get the same BZ parameters as the static one
-            sensor = _sensor(map_path, spec, max_range)
-            options = {"sensor": {"sigma_hit": spec.sigma, "d_c": spec.d_c, "threshold": spec.occ_thresh,
-                                  "max_range_policy": spec.max_range_policy},
-                       "tm": {"occ_thresh": spec.occ_thresh}}
-        else:
-            sensor, options = _sensor(map_path, spec, max_range), {}
-        loc = get_method(reg)(gm, log.laser, angles=angles, config=config, motion=motion, rng=rng,
-                              sensor=sensor, options=options)
-    elif method == "mcl-tm":
-        from dyngrid.baselines.temporary import TemporaryMapConfig, TemporaryMapMCL
-        from dyngrid.grid.raycast import RayCaster
-        from dyngrid.sensors.beam import BeamModel
-
-        static_sensor = _sensor(map_path, spec, max_range)
-
-        def factory(m):
-            if m is gm:
-                return static_sensor
-            return BeamModel(_beam_config(spec), RayCaster(m, threshold=spec.occ_thresh, max_range=max_range))
-
-        loc = TemporaryMapMCL(gm, factory, angles, max_range, log.laser.offset, motion, config,
-                              TemporaryMapConfig(occ_thresh=spec.occ_thresh), rng)
-    elif method == "rbpf-hmm":
-        from dyngrid.rbpf.filter import RBPFHMM, RBPFConfig, SharedBelief
-
-        dg = _dynamic(_grid_path(task))
-        rb_fields, initial, t_initial = _rbpf_settings(task)
-        rb = RBPFConfig(**rb_fields)
-        # a fresh SharedBelief per run: it remembers the time of its first use (t_ref)
-        place = _place_map(task)
-        shared = SharedBelief(gm, dg.entry_rate, dg.exit_rate, dg.stationary, config=rb,
-                              source=_grid_path(task), dynamic=rb.dynamic_cells(dg, place),
-                              initial=initial, t_initial=t_initial, static_prob=rb.static_prob(dg, place))
-        loc = RBPFHMM(shared, angles, max_range, log.laser.offset, motion, config, rb, rng)
-    else:  # pragma: no cover - check_method already refused it
-        raise MethodUnavailable(f"method {method} is not available")
+    if reg == "rbpf-hmm":
+        options, sensor = _rbpf_options(task), None
+    else:
+        options = method_options(reg, _values(task))
+        sensor = _sensor(map_path, options.sensor, log.laser)  # the static map's model, built once per worker
+    loc = make_localizer(reg, _map(map_path), log.laser, angles=log.laser.angles[idx], config=config,
+                         motion=motion, rng=rng, sensor=sensor, options=options)
     try:
         needs_t = "t" in inspect.signature(loc.update).parameters
     except (TypeError, ValueError):

@@ -510,8 +510,10 @@ def cast_batch_exact(code, geom, poses, cos_a, sin_a, out):
 
 
 @njit(**NJIT_PARALLEL)
-def cast_batch_dda(occ, geom, poses, cos_a, sin_a, out):
-    """As :func:`cast_batch_exact` with the plain Amanatides–Woo traversal on ``occ`` uint8 (H, W)."""
+def cast_batch_cells(occ, step, geom, poses, cos_a, sin_a, out, march):
+    """As :func:`cast_batch_exact` on ``occ`` uint8 (H, W), cell by cell: the plain Amanatides–Woo traversal
+    (``march`` False; ``step`` is not read), or the approximate marcher (``march`` True, ``step`` float32
+    (H, W) [cells])."""
     n = poses.shape[0]
     nb = cos_a.shape[0]
     inv = 1.0 / geom[2]
@@ -523,24 +525,11 @@ def cast_batch_dda(occ, geom, poses, cos_a, sin_a, out):
         st = math.sin(poses[i, 2])
         for j in range(nb):
             c, s = ray_direction(ct, st, cos_a[j], sin_a[j])
-            out[i, j] = _to_metres(cast_cells_dda(occ, gx, gy, c, s, max_t), max_t, geom)
-
-
-@njit(**NJIT_PARALLEL)
-def cast_batch_march(occ, step, geom, poses, cos_a, sin_a, out):
-    """As :func:`cast_batch_exact` with the approximate marcher (``step`` float32 (H, W) [cells])."""
-    n = poses.shape[0]
-    nb = cos_a.shape[0]
-    inv = 1.0 / geom[2]
-    max_t = geom[3] * inv
-    for i in prange(n):
-        gx = (poses[i, 0] - geom[0]) * inv
-        gy = (poses[i, 1] - geom[1]) * inv
-        ct = math.cos(poses[i, 2])
-        st = math.sin(poses[i, 2])
-        for j in range(nb):
-            c, s = ray_direction(ct, st, cos_a[j], sin_a[j])
-            out[i, j] = _to_metres(cast_cells_march(occ, step, gx, gy, c, s, max_t), max_t, geom)
+            if march:
+                t = cast_cells_march(occ, step, gx, gy, c, s, max_t)
+            else:
+                t = cast_cells_dda(occ, gx, gy, c, s, max_t)
+            out[i, j] = _to_metres(t, max_t, geom)
 
 
 def edge_radius(shape) -> np.ndarray:
@@ -702,10 +691,8 @@ class RayCaster:
         ca, sa = np.cos(a), np.sin(a)
         if self._method == 0:
             cast_batch_exact(self.code, self.geom, p, ca, sa, out)
-        elif self._method == 1:
-            cast_batch_dda(self.occ, self.geom, p, ca, sa, out)
         else:
-            cast_batch_march(self.occ, self.march_step, self.geom, p, ca, sa, out)
+            cast_batch_cells(self.occ, self.march_step, self.geom, p, ca, sa, out, self._method != 1)
         return out
 
     def cast_rays(self, x, y, bearing) -> np.ndarray:

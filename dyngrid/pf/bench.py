@@ -83,7 +83,7 @@ def load_scenario(data_dir: Path | None = None, scans: int = 30, seed: int = 0):
     if data_dir is not None:
         from dyngrid.io.carmen import read_scanlog
         from dyngrid.mapping.occupancy import MappingOptions, build_occupancy_map
-        from dyngrid.pf.runner import load_reference
+        from dyngrid.io.reference import load_reference
 
         corrected = read_scanlog(data_dir / INTEL[0])
         gm = build_occupancy_map(corrected, "pose", MappingOptions(resolution=0.05))
@@ -165,8 +165,8 @@ def bench_filter(particles: int = 10000, beams: int = 180, scans: int = 12, seed
     from dyngrid.config import set_threads
     from dyngrid.grid.raycast import RayCaster
     from dyngrid.motion.odometry import OdometryMotionConfig
-    from dyngrid.pf.mcl import MCL, MCLConfig, select_beams
-    from dyngrid.sensors.beam import BeamModel, BeamModelConfig
+    from dyngrid.pf.mcl import MCL, MCLConfig
+    from dyngrid.sensors.beam import BeamModel, BeamModelConfig, subsample_beams
 
     if particles < 1 or beams < 1 or scans < 3:
         raise OptionError("need particles >= 1, beams >= 1 and scans >= 3")
@@ -177,7 +177,7 @@ def bench_filter(particles: int = 10000, beams: int = 180, scans: int = 12, seed
         data_dir = Path(data_dir)
     gm, log, ref, desc = load_scenario(data_dir, scans=scans + 1, seed=seed)
     init = ref[0]
-    idx = select_beams(log.num_beams, beams)
+    idx = subsample_beams(log.num_beams, beams)
     alphas = (0.2, 0.05, 0.02, 0.05)
     init_cov = (0.25, 0.25, 0.1)
     caster = RayCaster(gm, threshold=0.6, max_range=log.laser.max_range, unknown_occupied=True)

@@ -90,14 +90,6 @@ def default_config(particles: int | None = None, mode: str = "tracking", kld=Non
 SENSORS = ("bz", "likelihood-field")
 
 
-def likelihood_field_model(gridmap, max_range: float, config):
-    """The likelihood field (PR Table 6.3) on ``gridmap``: obstacles where P(occ) > 0.6, as the beam model's."""
-    from dyngrid.grid.raycast import RayCaster
-    from dyngrid.sensors.likelihood_field import LikelihoodFieldModel
-
-    return LikelihoodFieldModel(config, RayCaster(gridmap, threshold=0.6, max_range=max_range))
-
-
 def default_mcl(gridmap, laser, rng: np.random.Generator, *, particles: int | None = None,
                 mode: str = "tracking", beams: int | None = BEAMS, sensor: str = "bz", odom=None):
     """``(MCL, beam_index)``: the filter ``dyngrid localize`` builds with no option but ``--map``.
@@ -108,18 +100,15 @@ def default_mcl(gridmap, laser, rng: np.random.Generator, *, particles: int | No
     """
     from dyngrid.errors import OptionError
     from dyngrid.methods import make_localizer
-    from dyngrid.pf.mcl import select_beams
+    from dyngrid.options import method_options
+    from dyngrid.sensors.beam import subsample_beams
 
     if sensor not in SENSORS:
         raise OptionError(f"unknown sensor {sensor!r}; valid: {', '.join(SENSORS)}")
-    idx = select_beams(laser.num_beams, beams)
-    model = None
-    if sensor == "likelihood-field":
-        from dyngrid.sensors.likelihood_field import LikelihoodFieldConfig
-
-        model = likelihood_field_model(gridmap, laser.max_range, LikelihoodFieldConfig(max_range_policy=MAX_RANGE_POLICY))
-    opts = {"max_range_policy": MAX_RANGE_POLICY, "max_range": laser.max_range, "unknown_occupied": UNKNOWN_OCCUPIED}
+    idx = subsample_beams(laser.num_beams, beams)
+    opts = method_options("mcl", {"sensor": sensor, "max_range_policy": MAX_RANGE_POLICY,
+                                  "unknown_occupied": UNKNOWN_OCCUPIED})
     loc = make_localizer("mcl", gridmap, laser, angles=laser.angles[idx],
                          config=default_config(particles, mode, odom=odom), motion=default_motion(), rng=rng,
-                         sensor=model, options={"sensor": opts})
+                         options=opts)
     return loc, idx

@@ -29,6 +29,7 @@ from numba import njit
 
 from dyngrid.config import NJIT
 from dyngrid.errors import InputError, OptionError
+from dyngrid.geometry import wrap_angle
 from dyngrid.motion.odometry import OdometryMotionConfig, sample_motion_model_odometry
 from dyngrid.pf.kld import KLDConfig, heaviest_cluster, kld_resample_indexes
 from dyngrid.pf.resample import RESAMPLERS, neff, resample_indexes
@@ -227,13 +228,14 @@ def adaptive_tempering_exponent(w_prev: np.ndarray, loglik: np.ndarray, target: 
     return max(lo, 1e-12)
 
 
-def select_beams(num_beams: int, beams: int | None) -> np.ndarray:
-    """Indexes of ``beams`` evenly spread beams out of ``num_beams`` (all when ``None`` or larger)."""
-    if beams is None or beams >= num_beams:
-        return np.arange(num_beams)
-    if beams < 1:
-        raise OptionError(f"beams must be >= 1, got {beams}")
-    return np.unique(np.round(np.linspace(0, num_beams - 1, int(beams))).astype(np.int64))
+def moved_enough(last, odom, min_d: float, min_a: float) -> bool:
+    """AMCL's update rule: the odometry pose ``odom`` moved ``≥ min_d`` [m] or turned ``≥ min_a`` [rad] since
+    ``last`` (always when ``last`` is None: the first scan)."""
+    if last is None:
+        return True
+    d = math.hypot(odom[0] - last[0], odom[1] - last[1])
+    a = abs(math.remainder(odom[2] - last[2], 2.0 * math.pi))
+    return d >= min_d or a >= min_a
 
 
 @dataclass
@@ -345,7 +347,7 @@ class MCL:
         z = self.rng.standard_normal((n, 3))
         L = np.linalg.cholesky(cov + 1e-15 * np.eye(3))
         self.particles[:] = mean + z @ L.T
-        self.particles[:, 2] = np.pi - np.mod(np.pi - self.particles[:, 2], 2 * np.pi)
+        self.particles[:, 2] = wrap_angle(self.particles[:, 2])
         self.weights[:] = 1.0 / n
         self._lw_slow = self._lw_fast = None
         self._estimate()
@@ -458,12 +460,8 @@ class MCL:
 
     # -------------------------------------------------------------------------- update
     def moved_enough(self, odom) -> bool:
-        """AMCL's update rule: translation ≥ update_min_d or |rotation| ≥ update_min_a since the last update."""
-        if self._odom_last is None:
-            return True
-        d = math.hypot(odom[0] - self._odom_last[0], odom[1] - self._odom_last[1])
-        a = abs(math.remainder(odom[2] - self._odom_last[2], 2.0 * math.pi))
-        return d >= self.config.update_min_d or a >= self.config.update_min_a
+        """AMCL's update rule (:func:`moved_enough`) since the last update."""
+        return moved_enough(self._odom_last, odom, self.config.update_min_d, self.config.update_min_a)
 
     def update(self, odom, ranges) -> UpdateInfo:
         """Feed one scan with its odometry pose; runs a filter update when the robot moved enough.

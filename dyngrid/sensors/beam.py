@@ -248,7 +248,38 @@ def beam_loglik_from_expected(expected, z, mask, prm, out):
 
 
 # ----------------------------------------------------------------------------------------------- front
-class BeamModel:
+class ScanModel:
+    """What the scan models on a :class:`dyngrid.grid.raycast.RayCaster` share: their checked config (of
+    ``config_type``, with ``max_range_policy`` and ``max_beams``), the caster and its max range, and the
+    beams of a scan they use."""
+
+    config_type: type
+
+    def __init__(self, config, raycaster):
+        if not isinstance(config, self.config_type):
+            raise OptionError(f"config must be a {self.config_type.__name__}, got {type(config).__name__}")
+        self.config = config
+        self.raycaster = raycaster
+        self.max_range = float(raycaster.max_range)
+
+    def select_beams(self, ranges, beam_mask=None) -> np.ndarray:
+        """Indices of the beams used for a scan (mask, max-range policy, then even subsampling)."""
+        z = check_ranges(ranges)
+        keep = check_mask(beam_mask, z.shape[0]).copy()
+        if self.config.max_range_policy == "skip":
+            keep &= z < self.max_range
+        cand = np.flatnonzero(keep)
+        return cand[subsample_beams(cand.size, self.config.max_beams)]
+
+    def _prepare(self, ranges, angles, beam_mask):
+        """``(ranges capped at max range, angles, beams used)``, checked."""
+        a = check_angles(angles)
+        z = check_ranges(ranges, a.shape[0])
+        sel = self.select_beams(z, beam_mask)
+        return np.minimum(z, self.max_range), a, sel
+
+
+class BeamModel(ScanModel):
     """Beam model on a :class:`dyngrid.grid.raycast.RayCaster` (its map, threshold and max range).
 
     Parameters
@@ -259,12 +290,10 @@ class BeamModel:
         ``raycaster.method`` is; :meth:`expected_ranges` uses ``raycaster.method``.
     """
 
+    config_type = BeamModelConfig
+
     def __init__(self, config: BeamModelConfig, raycaster):
-        if not isinstance(config, BeamModelConfig):
-            raise OptionError(f"config must be a BeamModelConfig, got {type(config).__name__}")
-        self.config = config
-        self.raycaster = raycaster
-        self.max_range = float(raycaster.max_range)
+        super().__init__(config, raycaster)
         self.params = self._params()
 
     def _params(self) -> np.ndarray:
@@ -278,21 +307,6 @@ class BeamModel:
         prm[_P_LAMBDA] = c.lambda_short
         prm[_P_RANGE] = self.max_range
         return prm
-
-    def select_beams(self, ranges, beam_mask=None) -> np.ndarray:
-        """Indices of the beams used for a scan (mask, max-range policy, then even subsampling)."""
-        z = check_ranges(ranges)
-        keep = check_mask(beam_mask, z.shape[0]).copy()
-        if self.config.max_range_policy == "skip":
-            keep &= z < self.max_range
-        cand = np.flatnonzero(keep)
-        return cand[subsample_beams(cand.size, self.config.max_beams)]
-
-    def _prepare(self, ranges, angles, beam_mask):
-        a = check_angles(angles)
-        z = check_ranges(ranges, a.shape[0])
-        sel = self.select_beams(z, beam_mask)
-        return np.minimum(z, self.max_range), a, sel
 
     def log_likelihood(self, laser_poses, ranges, angles, beam_mask=None) -> np.ndarray:
         """Log-likelihood of one scan for every laser pose.

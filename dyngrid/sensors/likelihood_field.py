@@ -23,8 +23,8 @@ from numba import njit, prange
 
 from dyngrid.config import NJIT_PARALLEL, threads_for
 from dyngrid.errors import OptionError
-from dyngrid.grid.raycast import check_angles, check_poses, ray_direction
-from dyngrid.sensors.beam import MAX_RANGE_POLICIES, check_mask, check_ranges, subsample_beams
+from dyngrid.grid.raycast import check_poses, ray_direction
+from dyngrid.sensors.beam import MAX_RANGE_POLICIES, ScanModel
 
 _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
 
@@ -121,7 +121,7 @@ def likelihood_field_loglik(field, geom, prm, poses, z, cos_a, sin_a, out):
         out[i] = acc
 
 
-class LikelihoodFieldModel:
+class LikelihoodFieldModel(ScanModel):
     """Likelihood field model on the occupancy and max range of a :class:`~dyngrid.grid.raycast.RayCaster`.
 
     Parameters
@@ -131,12 +131,10 @@ class LikelihoodFieldModel:
         Supplies the occupancy (its threshold), the distance field and the max range; no ray is cast.
     """
 
+    config_type = LikelihoodFieldConfig
+
     def __init__(self, config: LikelihoodFieldConfig, raycaster):
-        if not isinstance(config, LikelihoodFieldConfig):
-            raise OptionError(f"config must be a LikelihoodFieldConfig, got {type(config).__name__}")
-        self.config = config
-        self.raycaster = raycaster
-        self.max_range = float(raycaster.max_range)
+        super().__init__(config, raycaster)
         from dyngrid.grid.distance import distance_field_cells
 
         d = distance_field_cells(raycaster.occ.astype(bool)) * raycaster.geom[2]
@@ -145,24 +143,12 @@ class LikelihoodFieldModel:
         self.params = np.array([c.z_hit, c.z_rand, c.z_max, c.sigma_hit, c.max_dist,
                                 1.0 if c.max_range_policy == "compare" else 0.0], dtype=np.float64)
 
-    def select_beams(self, ranges, beam_mask=None) -> np.ndarray:
-        """Indices of the beams used (mask, max-range policy, then even subsampling)."""
-        z = check_ranges(ranges)
-        keep = check_mask(beam_mask, z.shape[0]).copy()
-        if self.config.max_range_policy == "skip":
-            keep &= z < self.max_range
-        cand = np.flatnonzero(keep)
-        return cand[subsample_beams(cand.size, self.config.max_beams)]
-
     def log_likelihood(self, laser_poses, ranges, angles, beam_mask=None) -> np.ndarray:
         """Log-likelihood ``(N,)`` of one scan for every laser pose (same interface as ``BeamModel``)."""
         p = check_poses(laser_poses)
-        a = check_angles(angles)
-        z = check_ranges(ranges, a.shape[0])
-        sel = self.select_beams(z, beam_mask)
+        z, a, sel = self._prepare(ranges, angles, beam_mask)
         out = np.empty(p.shape[0], dtype=np.float64)
         with threads_for(p.shape[0] * int(sel.size)):
-            likelihood_field_loglik(self.field, self.raycaster.geom, self.params, p,
-                                    np.ascontiguousarray(np.minimum(z[sel], self.max_range)),
+            likelihood_field_loglik(self.field, self.raycaster.geom, self.params, p, np.ascontiguousarray(z[sel]),
                                     np.cos(a[sel]), np.sin(a[sel]), out)
         return out
