@@ -11,10 +11,11 @@ Writes JSON (``--out``, default ``benchmarks/results/bench_rbpf.json``) and prin
     python benchmarks/bench_rbpf.py [--data DAY_DIR] [--updates 15] [--weight bz|marginal|exact|objects|joint] [--static-source map|learned|place]
                                     [--dynamic-rule flip|changed] [--max-range-policy compare|skip]
 
-``--weight``/``--dynamic-rule`` time the RBPF-HMM options of the experiments' variants (the smoothed-start
-report uses ``--weight marginal --dynamic-rule changed``, the objects report ``--weight objects --dynamic-rule
-changed --static-source learned``); the default is the paper's BZ weight.  ``--max-range-policy skip``
-leaves the no-return readings out of both filters' weights (the skip report, ``--max-range skip``).
+``--weight``/``--dynamic-rule`` time the RBPF-HMM option sets of the ablation (``experiments/ablation.py``:
+its smoothed row uses ``--weight marginal --dynamic-rule changed``, its objects row ``--weight objects
+--dynamic-rule changed --static-source learned``); the default is the paper's BZ weight.
+``--max-range-policy skip`` leaves the no-return readings out of both filters' weights (the skip row,
+``--max-range skip``).
 """
 
 from __future__ import annotations

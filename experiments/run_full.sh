@@ -5,20 +5,10 @@
 # Resumable: run it again after an interruption and it continues where it stopped.
 #   DAY=/tmp/dyngrid-day OUT=experiments/results WORKERS=2 PY=python experiments/run_full.sh
 # On a Dask cluster: SCHEDULER=tcp://host:8786 experiments/run_full.sh (day and OUT/cache on shared paths).
-# The smoothed-start RBPF-HMM report (experiments/results/variants/smoothed), its MCL rows copied from the
-# protocol's results instead of recomputed:
-#   OUT=experiments/results/variants/smoothed REUSE_FROM=experiments/results \
+# The whole report of another RBPF-HMM option set, its MCL rows copied from the protocol's results instead of
+# recomputed (the ablation table's rows: python experiments/ablation.py --run ROW):
+#   OUT=/tmp/smoothed REUSE_FROM=experiments/results \
 #   RBPF="--rbpf-prior smoothed --rbpf-dynamic changed --rbpf-weight marginal" experiments/run_full.sh
-# The objects variant (experiments/results/variants/objects; global at 7 runs per session):
-#   OUT=experiments/results/variants/objects REUSE_FROM=experiments/results GLOBAL_RUNS=7 RBPF="--rbpf-prior \
-#   smoothed --rbpf-dynamic changed --rbpf-weight objects --rbpf-static learned" experiments/run_full.sh
-# The place variant (experiments/results/variants/place; static cells from the empty place's map):
-#   OUT=experiments/results/variants/place REUSE_FROM=experiments/results RBPF="--rbpf-prior \
-#   smoothed --rbpf-dynamic changed --rbpf-weight objects --rbpf-static place" experiments/run_full.sh
-# The skip variant (experiments/results/variants/skip; no-return readings out of every method's weight, so no
-# row is reused; global at 1 run per session, GLOBAL_RUNS=1):
-#   OUT=experiments/results/variants/skip GLOBAL_RUNS=1 RBPF="--rbpf-prior smoothed --rbpf-dynamic changed \
-#   --rbpf-weight objects --rbpf-static place --max-range skip" experiments/run_full.sh
 # (OUT/cache must then be a symbolic link to experiments/results/cache.)
 set -eu
 PY=${PY:-python}
