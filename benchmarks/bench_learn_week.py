@@ -9,7 +9,9 @@ model and rate estimator, the time of ``dyngrid learn --model hmm --method M`` (
 shared), the peak memory of the process, and the bytes per cell of each model.  For scale it also gives, over the spot cells hit at least once in the week, the Brier
 score of each model's P(occupied) at each session's start against the cell's ground truth in that session
 (the sessions' maps), in sample: the HMM's stationary occupancy (of the first method) against the periodic
-``p(t)``.
+``p(t)``; and forward in time: both models learned (rates by counting) on the sessions before day
+``--forward-day`` (default 5, a Friday), scored on that day's sessions — the HMM by its stationary occupancy
+and by its belief predicted from the end of the data, the periodic model by ``p(t)``.
 
 Usage::
 
@@ -38,12 +40,47 @@ def timed(fn, *a, **k):
     return out, time.perf_counter() - w0, time.process_time() - c0
 
 
+def forward(obs, manifest, data, static, geom, mask, day, popt) -> dict:
+    """Brier scores on the sessions of ``day`` of the models learned on the sessions of the days before it."""
+    from dyngrid.hmm.dynamic_grid import from_learn_result
+    from dyngrid.hmm.learn import LearnOptions, learn_rates
+    from dyngrid.hmm.periodic import learn_periodic
+    from dyngrid.io.mapserver import load_map
+
+    later = [s["name"] for s in manifest["sessions"] if s["day"] >= day]
+    test = [s for s in manifest["sessions"] if s["day"] == day]
+    past = obs.without(later)
+    opt = LearnOptions(method="count")
+    (res, w_l, _) = timed(learn_rates, past, opt, static.prob)
+    pm, w_p, _ = timed(learn_periodic, past, popt, static.prob)
+    dg = from_learn_result(res, geom, opt, origin=static.origin, periodic=pm)
+    del past
+    st = dg.stationary.ravel()[mask]
+    comp = (pm.used_components().ravel() > 0)[mask]
+    scores = {"hmm_stationary": [], "hmm_predicted": [], "periodic": []}
+    on_comp = {k: [] for k in scores}
+    for s in test:
+        t = float(s["timestamp0"])
+        truth = load_map(data / s["map"]).occupied_mask().ravel()[mask].astype(float)
+        for k, p in (("hmm_stationary", st), ("hmm_predicted", dg.predict(None, t).ravel()[mask]),
+                     ("periodic", pm.occupancy_at(t).ravel()[mask])):
+            scores[k].append(float(np.mean((p - truth) ** 2)))
+            if comp.any():
+                on_comp[k].append(float(np.mean((p[comp] - truth[comp]) ** 2)))
+    return {"train_days": f"1-{day - 1}", "test_day": day, "test_weekday": test[0]["weekday"] if test else None,
+            "rates_s": w_l, "periodic_fit_s": w_p, "cells": int(mask.sum()), "cells_with_components": int(comp.sum()),
+            "brier": {k: float(np.mean(v)) for k, v in scores.items()},
+            "brier_per_session": scores,
+            "brier_on_cells_with_components": {k: (float(np.mean(v)) if v else None) for k, v in on_comp.items()}}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", default=None, help="simulated week (directory with manifest.json)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--methods", default="count,em", help="estimators of the HMM rates (comma-separated)")
     ap.add_argument("--components", type=int, default=3)
+    ap.add_argument("--forward-day", type=int, default=5, help="day scored forward in time (0: none)")
     ap.add_argument("--json", default=str(Path(__file__).resolve().parent / "results" / "bench_learn_week.json"))
     args = ap.parse_args(argv)
 
@@ -112,8 +149,11 @@ def main(argv=None) -> int:
     hit = np.zeros(geom.num_cells, dtype=bool)
     cells_of_rec = np.repeat(np.arange(geom.num_cells), np.diff(obs.cell_offsets))
     hit[cells_of_rec[obs.hit == 1]] = True
-    del cells_of_rec, obs
+    del cells_of_rec
     mask = spot & hit & ~static.occupied_mask().ravel()
+    if args.forward_day > 1:
+        report["forward"] = forward(obs, manifest, data, static, geom, mask, args.forward_day, popt)
+    del obs
     st = dg.stationary.ravel()[mask]
     b_h, b_p, b_h_comp, b_p_comp = [], [], [], []
     comp = (pm.used_components().ravel() > 0)[mask]
@@ -151,6 +191,12 @@ def main(argv=None) -> int:
     print(f"in-sample Brier, {b['cells']} spot cells hit: hmm stationary {b['hmm_stationary']:.4f}, periodic "
           f"{b['periodic']:.4f}; on the {b['cells_with_components']} with components "
           f"{b['hmm_stationary_on_those']}, {b['periodic_on_those']}")
+    if "forward" in report:
+        f = report["forward"]
+        print(f"forward: learned on days {f['train_days']}, scored on day {f['test_day']} ({f['test_weekday']}), "
+              f"{f['cells']} spot cells: Brier " + ", ".join(f"{k} {v:.4f}" for k, v in f["brier"].items())
+              + f"; on the {f['cells_with_components']} with components "
+              + ", ".join(f"{k} {v:.4f}" for k, v in f["brier_on_cells_with_components"].items() if v is not None))
     print(f"wrote {args.json}")
     return 0
 
