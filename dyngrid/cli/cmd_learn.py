@@ -131,6 +131,13 @@ def run(args) -> int:
                    *((f"LOG {a}", a) for a in args.logs)])
     static = load_map(args.map)
     geom = GridGeometry.of(static)
+    if popt is not None:
+        from dyngrid.limits import MAX_ARRAY_BYTES
+
+        if geom.num_cells * popt.components * 4 > MAX_ARRAY_BYTES:
+            raise OptionError(f"--components {popt.components} on {geom.num_cells:,} cells makes arrays of "
+                              f"{geom.num_cells * popt.components * 4:,} bytes, more than dyngrid reads back "
+                              f"({MAX_ARRAY_BYTES:,}, dyngrid.limits.MAX_ARRAY_BYTES); use fewer components")
     keep, used_excl = [], set()
     for p in paths:
         hit = [e for e in args.exclude
