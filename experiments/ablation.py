@@ -206,12 +206,13 @@ def fig13(row: Row, results: Path = RESULTS) -> dict:
     return out
 
 
-def table_rows(results: Path = RESULTS, bench: Path = BENCH) -> list[dict]:
-    """One dict per :data:`ROWS` entry with its figures (None where the row has no such runs)."""
+def table_rows(results: Path = RESULTS, bench: Path = BENCH, rows=None) -> list[dict]:
+    """One dict per entry of ``rows`` (default :data:`ROWS`) with its figures (None where the row has no such
+    runs)."""
     from dyngrid.experiments.report import paired_margin
 
     out = []
-    for row in ROWS:
+    for row in ROWS if rows is None else rows:
         rec = {"row": row.name, "label": row.label, "options": " ".join(row.options),
                "tracking_failures_by_session": None,
                "command": " && ".join(" ".join(c) for c in row.commands(results=results))}
@@ -268,7 +269,7 @@ def _pts(v, lo, hi, scale=100.0, nd=1) -> str:
 
 
 def write_table(recs, results: Path = RESULTS) -> Path:
-    """``ablation.md`` and ``ablation.csv`` under ``results``."""
+    """``ablation.md`` (:func:`markdown`) and ``ablation.csv`` under ``results``."""
     from dyngrid.io.outputs import atomic_open, write_text
 
     cols = list(recs[0])
@@ -277,6 +278,13 @@ def write_table(recs, results: Path = RESULTS) -> Path:
         w.writerow(cols)
         for r in recs:
             w.writerow(["" if r[c] is None else r[c] for c in cols])
+    path = results / "ablation.md"
+    write_text(path, markdown(recs))
+    return path
+
+
+def markdown(recs) -> str:
+    """The table of ``recs`` (:func:`table_rows`), the failures per session and the commands, as Markdown."""
     head = ("| row | `dyngrid experiment` options | tracking failure | runs | points over MCL-S (95 %) "
             "| × over MCL-S (95 %) | global success rel. to MCL-GT | runs | points over MCL-S (95 %) "
             "| Fig. 13, 15 runs: RBPF-HMM / experience maps N = 2, 1 m; 0.2 m "
@@ -311,9 +319,7 @@ def write_table(recs, results: Path = RESULTS) -> Path:
     lines += ["", "Commands that write each row's rows (then `python experiments/ablation.py`):", ""]
     for r in recs:
         lines.append(f"- `{r['row']}`: `{r['command']}`")
-    path = results / "ablation.md"
-    write_text(path, "\n".join(lines) + "\n")
-    return path
+    return "\n".join(lines) + "\n"
 
 
 def run_row(row: Row, data: str, workers: int, results: Path = RESULTS) -> None:

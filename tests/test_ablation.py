@@ -1,0 +1,59 @@
+"""The RBPF-HMM ablation table (experiments/results/ablation.md) is what experiments/ablation.py computes from the
+committed rows: recomputed here for three rows, line by line, and the figures of two checked against counts
+made directly on the rows."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def ablation():
+    spec = importlib.util.spec_from_file_location("ablation", REPO / "experiments" / "ablation.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["ablation"] = mod  # its dataclasses look their module up
+    spec.loader.exec_module(mod)
+    cwd = os.getcwd()
+    os.chdir(REPO)
+    try:
+        yield mod
+    finally:
+        os.chdir(cwd)
+
+
+def test_committed_rows_give_the_committed_table(ablation):
+    rows = [ablation.ROWS_BY_NAME[n] for n in ("joint", "weight-exact", "skip")]
+    recs = ablation.table_rows(rows=rows)
+    committed = (REPO / "experiments/results/ablation.md").read_text().splitlines()
+    for line in ablation.markdown(recs).splitlines():
+        if line.startswith(("| `", "- `")):
+            assert line in committed
+
+
+def test_figures_against_direct_counts(ablation):
+    from dyngrid.experiments.execute import read_rows
+
+    joint, exact = ablation.table_rows(rows=[ablation.ROWS_BY_NAME["joint"], ablation.ROWS_BY_NAME["weight-exact"]])
+    own = read_rows(REPO / "experiments/results/ablation/joint/tracking/runs.csv")
+    rb = [r for r in own if r["method"] == "rbpf-hmm"]
+    assert len(rb) == joint["tracking_runs"] == 600
+    assert joint["tracking_rate"] == pytest.approx(sum(r["failure"] for r in rb) / 600, abs=1e-12)  # 50 per session
+    base = read_rows(REPO / "experiments/results/tracking/runs.csv")
+    mcl_s = sum(r["failure"] for r in base if r["method"] == "mcl-s") / 600
+    assert joint["tracking_points"] == pytest.approx(mcl_s - joint["tracking_rate"], abs=1e-12)
+    assert joint["tracking_points_lo"] < joint["tracking_points"] < joint["tracking_points_hi"]
+    # the 15-run subset is paired with the protocol's MCL-S rows of the same sessions and runs
+    ex = read_rows(REPO / "experiments/results/ablation/weight-exact/tracking/runs.csv")
+    keys = {(r["session"], r["run"]) for r in ex}
+    s = [r for r in base if r["method"] == "mcl-s" and (r["session"], r["run"]) in keys]
+    assert exact["tracking_runs"] == len(s) == 60
+    assert exact["tracking_points"] == pytest.approx((sum(r["failure"] for r in s) - sum(r["failure"] for r in ex)) / 60,
+                                                     abs=1e-12)
+    assert joint["bench"].endswith("bench_rbpf_joint.json") and exact["bench"] is None
