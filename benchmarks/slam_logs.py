@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/slam_logs.py [--data DIR] [--work DIR] [--logs intel,fr079] [--variants all|none|a,b]
-                                   [--label NAME] [--out benchmarks/results/slam_logs.json]
+                                   [--skip-original] [--label NAME] [--out benchmarks/results/slam_logs.json]
 
 Every raw CARMEN log ``*.clf*`` / ``*.log*`` with a ``*.relations`` file beside it is run as it is, and each
 variant of :mod:`dyngrid.slam.variants` (written under ``--work``) is run too.  SLAM runs as a user would run
@@ -112,6 +112,7 @@ def main(argv=None) -> int:
                                                  "temporary directory)")
     ap.add_argument("--logs", default=None, help="comma-separated log stems (default: every log found)")
     ap.add_argument("--variants", default="all", help="all, none, or a comma-separated list")
+    ap.add_argument("--skip-original", action="store_true", help="run only the variants, not the logs themselves")
     ap.add_argument("--seed", type=int, default=0, help="seed of the variants")
     ap.add_argument("--label", default="current", help="label of these runs in the JSON (e.g. the commit)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "slam_logs.json"))
@@ -150,7 +151,7 @@ def main(argv=None) -> int:
                               text=True, env=env).stdout
     with_report = "--report" in helptext
     for stem, (log_path, rel_path) in logs.items():
-        jobs = [("original", log_path, rel_path)]
+        jobs = [] if args.skip_original else [("original", log_path, rel_path)]
         if variants:
             log = read_scanlog(log_path)
             rel = read_relations(rel_path)

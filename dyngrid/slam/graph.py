@@ -351,7 +351,9 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
                 cv = oplus(P, np.array([vel[0][0] * f, vel[0][1] * f, u_odo[2]]))
                 d = ominus(guess, cv)
                 if abs(d[0]) > 0.5 * win[0] or abs(d[1]) > 0.5 * win[1] or abs(d[2]) > 0.5 * win[2]:
-                    m2, m2_guess = match(table, pts, cv, window=win), cv
+                    # searched in the narrowest window: the odometry's error model says nothing about this
+                    # guess, and a wide search around an extrapolated pose finds look-alike places
+                    m2, m2_guess = match(table, pts, cv, window=tuple(opt.inc_window)), cv
                     if m2.score > m.score + opt.fallback_margin:
                         m = m2
                         odo_check["fallback"] += 1
@@ -360,7 +362,7 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
                 # odometry jump); search again wider around the better guess
                 base = guess if m2 is None or m is not m2 else m2_guess
                 sh = np.abs(np.array([m.pose[0] - base[0], m.pose[1] - base[1], wrap_angle(m.pose[2] - base[2])]))
-                w = np.array(win)
+                w = np.array(opt.inc_window if m2 is not None and m is m2 else win)
                 if np.any(sh >= w - np.array([2 * opt.resolution, 2 * opt.resolution, 0.02])):
                     m4 = match(table, pts, base, window=tuple(w * opt.inc_widen))
                     st["inc_widened"] += 1
