@@ -49,7 +49,7 @@ def test_compact_drops_expired_then_oldest():
     horizon = np.full(100, 1e9)
     horizon[3] = 5.0  # cell 3 expired long ago
     sk, sp, stt = np.empty(32, np.int32), np.empty(32, np.uint16), np.empty(32, np.uint16)
-    n = lm_compact(lm.keys, lm.pq, lm.tq, 0, 19, times, horizon, 10, sk, sp, stt)
+    n = lm_compact(lm.keys, lm.pq, lm.tq, 0, 19, times, horizon, 10, (sk, sp, stt))
     assert n == 10
     kept = sorted(k for k in range(20) if lm_slot(lm.keys, 0, k) >= 0)
     assert kept == list(range(10, 20))  # the ten newest; cell 3 was expired anyway
@@ -158,7 +158,7 @@ def test_entries_expire_after_mixing_time():
     f.step = 1
     f.times[1] = tau * 1.01
     cnt = np.zeros(1, np.int64)
-    expire_maps(f.maps.keys, f.maps.pq, f.maps.tq, 1, f.times, f.shared.horizon, 1000, cnt)
+    expire_maps(f._maps(), f._belief(), 1000, cnt)
     assert cnt[0] == 0
 
 
@@ -499,34 +499,27 @@ def test_marginal_weight_two_pass_equals_cell_by_cell_trace(objects):
     z[::5] = 12.0
     z[18] = 12.0  # straight ahead (particle 3: free for 14.8 m)
     got = f._weigh(lp, z, f.angles, f.weights)
-    sh, m = f.shared, f.maps
-    H, W = sh.shape
-    code = f._code_marginal().ravel()
+    grid, bel, maps, par = f._candidate_grid(), f._belief(), f._maps(), f.params
     inv = 1.0 / f.geom[2]
-    sig2 = f.rbpf.sigma ** 2
     ref = np.zeros(lp.shape[0])
     for i, (x, y, th) in enumerate(lp):
         gx, gy = (x - f.geom[0]) * inv, (y - f.geom[1]) * inv
         for b in range(beams):
             c = math.cos(th) * f.cos_a[b] - math.sin(th) * f.sin_a[b]
             s = math.sin(th) * f.cos_a[b] + math.cos(th) * f.sin_a[b]
-            ref[i] += K._beam_marginal_ll(code, sh.dyn, W + 2, H, W, gx, gy, c, s, f.max_range * inv, f.geom[2],
-                                          z[b], (z[b] + 1.5 * f.rbpf.d_c) * inv, m.keys, m.pq, m.tq, f.touched,
-                                          i, sh.pi, sh.rate, f._shared_now, f.times, f.now, 1.0 / sig2,
-                                          math.exp(-f.rbpf.d_c ** 2 / sig2), objects)
+            ref[i] += K._beam_marginal_ll(grid, bel, maps, par, i, (gx, gy, c, s), z[b],
+                                          (z[b] + 1.5 * f.rbpf.d_c) * inv, objects)
     np.testing.assert_array_equal(got, ref)
     # the cases are there: beams whose record filled up, and beams that returned nothing
-    rec_t = np.empty((beams, K.STOPS_MAX))
-    rec_i = np.empty((beams, K.STOPS_MAX), np.int64)
-    n_rec = np.empty(beams, np.int64)
-    no_ret = np.empty(beams, np.bool_)
+    stops = K.Stops(np.empty((beams, K.STOPS_MAX)), np.empty((beams, K.STOPS_MAX), np.int64),
+                    np.empty(beams, np.int64), np.empty(beams, np.bool_))
     full = returned_none = 0
     cut = (z + 1.5 * f.rbpf.d_c) * inv
     for x, y, th in lp[:5]:
-        K.cast_fan_stops(code, sh.dyn, W + 2, (x - f.geom[0]) * inv, (y - f.geom[1]) * inv, math.cos(th),
-                         math.sin(th), f.cos_a, f.sin_a, cut, f.max_range * inv, rec_t, rec_i, n_rec, no_ret)
-        full += int((n_rec >= K.STOPS_MAX).sum())
-        returned_none += int(no_ret.sum())
+        K.cast_fan_stops(grid, (x - f.geom[0]) * inv, (y - f.geom[1]) * inv, math.cos(th), math.sin(th), f.cos_a,
+                         f.sin_a, cut, stops)
+        full += int((stops.n >= K.STOPS_MAX).sum())
+        returned_none += int(stops.no_ret.sum())
     assert full > 0 and returned_none > 0
 
 

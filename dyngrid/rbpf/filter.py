@@ -31,9 +31,11 @@ from dyngrid.config import MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
 from dyngrid.errors import InputError, OptionError
 from dyngrid.grid.gridmap import GridMap
 from dyngrid.hmm.dynamic_grid import DEFAULT_CHANGE_RATE, DYNAMIC_RULES, dynamic_cells
-from dyngrid.pf.mcl import MCL, MCLConfig, UpdateInfo
-from dyngrid.rbpf.localmap import EMPTY
 from dyngrid.motion.odometry import OdometryMotionConfig
+from dyngrid.pf.mcl import MCL, MCLConfig, UpdateInfo
+from dyngrid.rbpf import fronts
+from dyngrid.rbpf import kernels as K
+from dyngrid.rbpf.localmap import EMPTY
 
 WEIGHTS = RBPF_WEIGHTS
 PRIORS = ("map", "stationary", "learned")
@@ -298,7 +300,6 @@ class SharedBelief:
         self.dyn = dyn.ravel()
         # static cells' belief for the exact likelihood (unknown → 0.5)
         self.prior_static = np.where(np.isfinite(prior), prior, 0.5)
-        self.shape_arr = np.array(self.shape, dtype=np.int64)
         self.pi = np.ascontiguousarray(pi.ravel()[self.cell_index])
         self.rate = np.ascontiguousarray(rate.ravel()[self.cell_index])
         if config.prior == "learned" and initial is None:
@@ -409,6 +410,11 @@ class RBPFHMM(MCL):
         self.refresh_built = 0
         self.refresh_skipped = 0
         self._n_chunks = max(1, numba.get_num_threads())
+        #: the options in kernel units, and the scan likelihood's kernels (chosen once, by name)
+        self.params = fronts.params(rbpf, shared.geom[2], self._n_chunks)
+        self.weight_kernel = K.WEIGHT_KERNELS[rbpf.weight]
+        self._grid = self._make_grid(self.code)
+        self._grid_m = None
         self.cells_mean_history: list[float] = []
         self.cells_max = 0
         self.live_bytes_max = 0
@@ -416,17 +422,31 @@ class RBPFHMM(MCL):
         self.memory_t = np.zeros(shared.num_dynamic)  # ... at this time [s]
         self._refresh()
 
-    # ------------------------------------------------------------------ grids
-    def _hmm(self):
-        return (self.shared.pi, self.shared.rate, self._shared_now)
+    # ------------------------------------------------------------------ the kernels' inputs
+    def _belief(self) -> fronts.Belief:
+        """The dynamic cells' HMM state now, as the kernels read it."""
+        sh = self.shared
+        return fronts.belief(sh.pi, sh.rate, self._shared_now, sh.horizon, self.times, self.now, self.step)
 
+    def _maps(self) -> fronts.Maps:
+        """The particles' local maps, as the kernels read them."""
+        m = self.maps
+        return fronts.maps(m.keys, m.pq, m.tq, self.touched)
+
+    def _scan(self, laser_poses, ranges_m, cos_a=None, sin_a=None) -> fronts.Scan:
+        """The scan for the kernels: laser poses (N, 3), readings [m] (clipped by the caller) and their beams
+        (default: all beams of the laser)."""
+        if cos_a is None:
+            cos_a, sin_a = self.cos_a, self.sin_a
+        upd = self.upd_beam if cos_a.size == self.upd_beam.size else np.zeros(cos_a.size, np.bool_)
+        return fronts.scan(np.ascontiguousarray(laser_poses, dtype=np.float64), cos_a, sin_a, ranges_m, upd)
+
+    # ------------------------------------------------------------------ grids
     def _refresh(self) -> None:
         """Rebuild the stop-cell code and the touched flags from the shared belief and all local maps."""
-        from dyngrid.rbpf import kernels as K
-
         sh = self.shared
-        K.maybe_occupied(sh.static_occ, sh.cell_index, sh.pi, self._shared_now, self.maps.keys, self.maps.pq,
-                         self.rbpf.occ_thresh, self.touched, self._mask)
+        K.maybe_occupied(self._belief(), self._maps(), sh.static_occ, sh.cell_index, self.rbpf.occ_thresh,
+                         self._mask)
         if self._mask_built is not None and np.array_equal(self._mask, self._mask_built):
             self.refresh_skipped += 1
             return  # the same stop cells: the free radii are still exact
@@ -437,8 +457,6 @@ class RBPFHMM(MCL):
     def _code_marginal(self) -> np.ndarray:
         """Free-radius code whose stop cells are the static obstacles and every dynamic cell (built once)."""
         if self._code_m is None:
-            from dyngrid.rbpf import kernels as K
-
             sh = self.shared
             mask = sh.static_occ.copy()
             mask.ravel()[sh.cell_index] = True
@@ -446,26 +464,34 @@ class RBPFHMM(MCL):
             K.free_radius_code(mask, self._g, self._d2, self._code_m)
         return self._code_m
 
+    def _make_grid(self, code, obj=None, n_obj: int = 1) -> fronts.Grid:
+        """The kernels' view of the map with the stop-cell code ``code`` (H+2, W+2), refreshed in place."""
+        sh = self.shared
+        return fronts.grid(code.ravel(), sh.dyn, sh.prior_static, sh.shape, sh.geom[:2], sh.geom[2],
+                           self.max_range, obj, n_obj)
+
+    def _candidate_grid(self) -> fronts.Grid:
+        """The grid whose stop cells are the candidates of the marginal weights (static obstacles and every
+        dynamic cell), with the object ids of :meth:`SharedBelief.object_ids` when the weight reads them
+        (built once)."""
+        if self._grid_m is None:
+            obj, n_obj = None, 1
+            if self.weight_kernel.objects:
+                obj, n_obj = self.shared.object_ids(self.rbpf.object_size)
+            self._grid_m = self._make_grid(self._code_marginal(), obj, n_obj)
+        return self._grid_m
+
     def _step(self, laser_poses, ranges, weigh: bool, update: bool, sel=None) -> np.ndarray:
         """Weigh and/or update the local maps of the particles ``sel`` (default: all); returns the scan
         log-likelihoods (zero where not weighed; max-range readings left out of them under
         ``max_range_policy="skip"``).  The live-entry counts of the updated particles land in
         ``self._counts`` (:meth:`_record_counts` takes them into the statistics)."""
-        from dyngrid.rbpf import kernels as K
-
         r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
         out = np.zeros(laser_poses.shape[0])
         if sel is None:
             sel = self._all
-        m = self.maps
-        sig2 = self.rbpf.sigma ** 2
-        K.rbpf_step(self.code.ravel(), self.shared.dyn, self.shared.shape_arr, self.geom, laser_poses, self.cos_a,
-                    self.sin_a, r, m.keys, m.pq, m.tq, self.touched, self._hmm(), self.times, self.now,
-                    self.rbpf.occ_thresh, 1.0 / sig2, self.rbpf.d_c ** 2 / sig2, weigh,
-                    self.rbpf.max_range_policy == "skip", update, self.upd_beam,
-                    self.rbpf.max_misses, self.rbpf.miss_margin / self.shared.geom[2], self.rbpf.max_range_misses,
-                    self.step, self.rbpf.h_o, self.rbpf.h_f, self.rbpf.store_eps,
-                    self.shared.horizon, np.asarray(sel, dtype=np.int64), self._n_chunks, out, self._counts)
+        K.rbpf_step(self._grid, self._belief(), self._maps(), self._scan(laser_poses, r), self.params, bool(weigh),
+                    bool(update), np.ascontiguousarray(sel, dtype=np.int64), out, self._counts)
         return out
 
     def _record_counts(self, counts: np.ndarray) -> None:
@@ -485,45 +511,25 @@ class RBPFHMM(MCL):
         return r, self.cos_a, self.sin_a
 
     def _weigh(self, laser_poses, ranges, angles, weights):
-        """Scan log-likelihood of every particle under its predicted map (no map update)."""
-        from dyngrid.rbpf import kernels as K
-
-        if self.rbpf.weight == "bz":
-            return self._step(laser_poses, ranges, True, False)
-        r, cos_a, sin_a = self._weighed_beams(ranges)
+        """Scan log-likelihood of every particle under its predicted map (no map update), by the kernel of
+        :data:`~dyngrid.rbpf.kernels.WEIGHT_KERNELS` the configuration names."""
+        wk = self.weight_kernel
         out = np.empty(laser_poses.shape[0])
-        m = self.maps
-        if self.rbpf.weight in ("marginal", "objects"):
-            sig2 = self.rbpf.sigma ** 2
-            K.weigh_marginal(self._code_marginal().ravel(), self.shared.dyn, self.shared.shape_arr, self.geom,
-                             laser_poses, cos_a, sin_a, r, m.keys, m.pq, m.tq, self.touched,
-                             self._hmm(), self.times, self.now, 1.0 / sig2, self.rbpf.d_c ** 2 / sig2,
-                             self.rbpf.d_c, self.rbpf.weight == "objects", self._n_chunks, out)
-            return out
-        if self.rbpf.weight == "joint":
-            sig2 = self.rbpf.sigma ** 2
-            obj, n_obj = self.shared.object_ids(self.rbpf.object_size)
-            K.weigh_joint(self._code_marginal().ravel(), self.shared.dyn, obj, max(n_obj, 1), self.shared.shape_arr,
-                          self.geom, laser_poses, cos_a, sin_a, r, m.keys, m.pq, m.tq, self.touched, self._hmm(),
-                          self.times, self.now, 1.0 / sig2, self.rbpf.d_c ** 2 / sig2, self.rbpf.d_c,
-                          K.JOINT_EDGES, self._n_chunks, out)
-            return out
-        log_eps = -(self.rbpf.d_c ** 2) / (self.rbpf.sigma ** 2)
-        K.weigh_exact(self.shared.dyn, self.shared.prior_static, self.shared.shape_arr, self.geom, laser_poses,
-                      cos_a, sin_a, r, m.keys, m.pq, m.tq, self.touched, self._hmm(), self.times,
-                      self.now, self.rbpf.h_o, self.rbpf.h_f, log_eps, out)
+        if wk.fused:  # every beam; the kernel leaves the no-return readings out itself when asked
+            r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
+            scan = self._scan(laser_poses, r)
+        else:
+            scan = self._scan(laser_poses, *self._weighed_beams(ranges))
+        wk.weigh(self._candidate_grid() if wk.candidates else self._grid, self._belief(), self._maps(), scan,
+                 self.params, out)
         return out
 
     def expected_ranges(self, laser_poses=None) -> np.ndarray:
         """Expected ranges (N, B) [m] of every particle's beams under its predicted map."""
-        from dyngrid.rbpf import kernels as K
-
-        lp = self.laser_poses() if laser_poses is None else np.ascontiguousarray(laser_poses, dtype=np.float64)
+        lp = self.laser_poses() if laser_poses is None else laser_poses
         out = np.empty((lp.shape[0], self.angles.size))
-        m = self.maps
-        K.expected_ranges(self.code.ravel(), self.shared.dyn, self.shared.shape_arr, self.geom, lp, self.cos_a,
-                          self.sin_a, m.keys, m.pq, m.tq, self.touched, self._hmm(), self.times, self.now,
-                          self.rbpf.occ_thresh, out)
+        no_reading = np.full(self.angles.size, self.max_range)
+        K.expected_ranges(self._grid, self._belief(), self._maps(), self._scan(lp, no_reading), self.params, out)
         return out
 
     def particle_belief(self, i: int) -> np.ndarray:
@@ -606,7 +612,7 @@ class RBPFHMM(MCL):
         # (a 10,000-particle set often collapses onto a handful of parents); the same maps either way
         lazy = upd and self._lazy_update
         self.lazy_updates += int(lazy)
-        if self.rbpf.weight == "bz":
+        if self.weight_kernel.fused:
             loglik = self._step(lp, ranges, True, upd and not lazy)  # weight from the map before this scan
         else:
             loglik = self._weigh(lp, ranges, self.angles, self.weights)
@@ -641,13 +647,10 @@ class RBPFHMM(MCL):
 
     def _mean_belief(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Weighted mean belief now of every dynamic cell (D,) and which cells some particle holds."""
-        from dyngrid.rbpf import kernels as K
-
         sh = self.shared
         acc = np.empty(sh.num_dynamic)
         held = np.empty(sh.num_dynamic, dtype=np.bool_)
-        K.mean_belief(self.maps.keys, self.maps.pq, self.maps.tq, np.ascontiguousarray(w, dtype=np.float64),
-                      sh.pi, sh.rate, self._shared_now, self.times, self.now, acc, held)
+        K.mean_belief(self._maps(), self._belief(), np.ascontiguousarray(w, dtype=np.float64), acc, held)
         return acc, held
 
     def _fold_memory(self) -> None:

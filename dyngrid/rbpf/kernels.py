@@ -1,15 +1,19 @@
 """numba kernels of the RBPF-HMM: ray casting through each particle's predicted map, weighting, map update.
 
-Grids (one-cell frame as :func:`dyngrid.grid.raycast.ray_code`, flattened row-major with stride ``W + 2``):
+Every kernel reads the typed containers of :mod:`dyngrid.rbpf.fronts` — ``grid`` (:class:`~.fronts.Grid`),
+``bel`` (:class:`~.fronts.Belief`), ``maps`` (:class:`~.fronts.Maps`), ``scan`` (:class:`~.fronts.Scan`),
+``par`` (:class:`~.fronts.Params`) — which the filter builds through checked fronts.  The grid is traced in
+the one-cell frame of :func:`dyngrid.grid.raycast.ray_code`, flattened row-major with stride ``W + 2``:
 
-* ``code`` uint8: 0 on cells that *may be occupied for some particle* — static occupied cells, dynamic cells
-  whose shared belief or stationary occupancy exceeds the threshold, and dynamic cells some particle's local
-  map holds above it — 255 on the frame, else ``1 + r`` with ``r`` a conservative free radius [quarter cells]
-  (:func:`free_radius_code`).  It is rebuilt after every map update, so rays jump over all free space,
-  including free dynamic cells, and stop only where a particle might see an obstacle;
-* ``dyn``  int32: dynamic-cell id ``k`` of each cell, −1 for static cells and the frame;
-* ``touched`` uint8 (D,): 1 where some particle holds an entry for the cell (else its belief is the shared
-  one for every particle and no hash probe is needed).
+* ``grid.code`` uint8: 0 on cells that *may be occupied for some particle* — static occupied cells, dynamic
+  cells whose shared belief or stationary occupancy exceeds the threshold, and dynamic cells some particle's
+  local map holds above it — 255 on the frame, else ``1 + r`` with ``r`` a conservative free radius [quarter
+  cells] (:func:`free_radius_code`).  It is rebuilt after every map update, so rays jump over all free space,
+  including free dynamic cells, and stop only where a particle might see an obstacle.  The marginal weights
+  trace a second code whose stop cells are the static obstacles and every dynamic cell;
+* ``grid.dyn`` int32: dynamic-cell id ``k`` of each cell, −1 for static cells and the frame;
+* ``maps.touched`` uint8 (D,): 1 where some particle holds an entry for the cell (else its belief is the
+  shared one for every particle and no hash probe is needed).
 
 A stop cell is *occupied for particle i* when it is static (``dyn < 0``) or its predicted belief exceeds
 ``occ_thresh`` (0.6 in the paper): the particle's entry ``(p_s, t_s)`` moved forward to now,
@@ -17,13 +21,14 @@ A stop cell is *occupied for particle i* when it is static (``dyn < 0``) or its 
 Amanatides–Woo with the jumps of :func:`dyngrid.grid.raycast.cast_cells_exact`; on a materialised
 per-particle map the expected ranges are identical to the grid caster's (tested).
 
-``geom`` = float64 ``[origin_x, origin_y, resolution, max_range]``; ``hmm`` = ``(pi, rate, shared)`` float64
-(D,) arrays: stationary occupancy, ``q_e + q_x`` [1/s], the shared belief now.
+Ray parameters ``t`` are in cells (the ray moves one cell side per unit); a range [m] is ``t · grid.res_m``.
+The scan likelihoods are chosen by name from :data:`WEIGHT_KERNELS`.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Callable, NamedTuple
 
 import numpy as np
 from numba import njit, prange
@@ -40,6 +45,77 @@ _INF = np.inf
 QUANTUM = 0.25
 #: Code values (1 + radius in quarter cells) above this jump; below, Amanatides–Woo steps are cheaper.
 JUMP_MIN = 4
+#: Stop cells one beam may record in the lock-step pass of :func:`weigh_marginal`; a beam with more is
+#: traced again cell by cell (:func:`_beam_marginal_ll`).
+STOPS_MAX = 48
+#: Partition of [0, 1] on which :func:`weigh_joint` integrates an object's shared uniform u (midpoint rule;
+#: exact where no belief lies strictly inside an interval — finer near 0 and 1, where beliefs cluster, and with
+#: the default ``prior_clip`` 0.02 as an edge).
+JOINT_EDGES = np.array([0.0, 0.02, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98, 1.0])
+
+
+# ------------------------------------------------------------------------------ scratch containers
+class Obs(NamedTuple):
+    """A particle's observations of one scan (each dynamic cell at most once): cell ids and hit flags in
+    scan order, and per cell the serial of the particle-scan that last observed it and its slot."""
+
+    cells: np.ndarray  #: int64 (D + 1,)
+    hit: np.ndarray  #: uint8 (D + 1,)
+    stamp: np.ndarray  #: int64 (D,)
+    slot_of: np.ndarray  #: int64 (D,)
+
+
+class Stops(NamedTuple):
+    """The candidates of every beam of one pose (:func:`cast_fan_stops`)."""
+
+    t: np.ndarray  #: float64 (B, STOPS_MAX): entry parameters [cells]
+    idx: np.ndarray  #: int64 (B, STOPS_MAX): framed cell indexes
+    n: np.ndarray  #: int64 (B,): candidates recorded; STOPS_MAX: the record is full
+    no_ret: np.ndarray  #: bool (B,): the beam reached max range or the map's edge
+
+
+class Beam(NamedTuple):
+    """One beam of one particle for :func:`trace_beam`, in cells."""
+
+    gx: float  #: start [cells] in grid coordinates
+    gy: float
+    c: float  #: direction
+    s: float
+    t_lim: float  #: the trace's limit [cells]
+    t_end: float  #: the end point + half a cell [cells]
+    t_miss: float  #: misses only before this [cells]
+    end_idx: int  #: framed index of the end cell, −1 if none
+    record: bool  #: record misses
+    t_first: float  #: entry parameter of the first stop cell, when known (``idx_first >= 0``)
+    idx_first: int  #: framed index of the first stop cell, −1 if not known
+
+
+@njit(**NJIT)
+def _obs_buffers(D):
+    return Obs(np.empty(D + 1, np.int64), np.empty(D + 1, np.uint8), np.full(D, -1, np.int64),
+               np.zeros(D, np.int64))
+
+
+@njit(**NJIT)
+def _stop_records(B):
+    """Scratch records of :func:`cast_fan_stops` for ``B`` beams."""
+    return Stops(np.empty((B, STOPS_MAX)), np.empty((B, STOPS_MAX), np.int64), np.empty(B, np.int64),
+                 np.empty(B, np.bool_))
+
+
+@njit(**NJIT)
+def _observe(obs, nbuf, k, hit, serial):
+    """Record dynamic cell ``k`` as observed (a hit wins over a miss) by particle-scan ``serial``; returns the
+    new buffer length."""
+    if obs.stamp[k] != serial:
+        obs.stamp[k] = serial
+        obs.slot_of[k] = nbuf
+        obs.cells[nbuf] = k
+        obs.hit[nbuf] = hit
+        return nbuf + 1
+    if hit:
+        obs.hit[obs.slot_of[k]] = 1
+    return nbuf
 
 
 # ------------------------------------------------------------------------------------------ the grid
@@ -127,10 +203,12 @@ def free_radius_code(mask, g, d2, code):
 
 
 @njit(**NJIT_PARALLEL)
-def maybe_occupied(static_occ, cell_index, pi, shared, keys, pq, occ_thresh, touched, mask):
-    """``mask`` (H, W) bool = static occupied ∪ dynamic cells possibly occupied for some particle;
-    ``touched`` (D,) = 1 where some particle holds an entry.  Parallel over particles: threads may set the
-    same flag at once, always to the same value (1)."""
+def maybe_occupied(bel, maps, static_occ, cell_index, occ_thresh, mask):
+    """``mask`` (H, W) bool = static occupied ∪ dynamic cells (flat index ``cell_index``) possibly occupied
+    for some particle; ``maps.touched`` (D,) = 1 where some particle holds an entry.  Parallel over
+    particles: threads may set the same flag at once, always to the same value (1)."""
+    pi, shared = bel.pi, bel.shared
+    keys, pq, touched = maps.keys, maps.pq, maps.touched
     D = cell_index.size
     mask[:, :] = static_occ
     touched[:] = 0
@@ -144,7 +222,7 @@ def maybe_occupied(static_occ, cell_index, pi, shared, keys, pq, occ_thresh, tou
         for s in range(keys.shape[1]):
             k = keys[i, s]
             # write only a flag not yet set: particles share cells, and two threads writing the same cache
-            # line over and over would stall each other (a plain write made this 6x slower than serial)
+            # line over and over would stall each other
             if k >= 0:
                 if touched[k] == 0:
                     touched[k] = 1
@@ -165,26 +243,34 @@ def _predict(p, pi, x):
 
 
 @njit(**NJIT)
-def cell_belief(keys, pq, tq, i, k, pi, rate, shared, times, now_t):
-    """Predicted P(occupied) of dynamic cell ``k`` for particle ``i`` at ``now_t`` [s]."""
-    s = lm_slot(keys, i, k)
+def _entry_belief(maps, bel, i, s, k):
+    """Particle ``i``'s entry in slot ``s`` (cell ``k``) moved forward to ``bel.now_s``."""
+    return _predict(maps.pq[i, s] / PQ_SCALE, bel.pi[k], bel.rate[k] * (bel.now_s - bel.times_s[maps.tq[i, s]]))
+
+
+@njit(**NJIT)
+def cell_belief(maps, bel, i, k):
+    """Predicted P(occupied) of dynamic cell ``k`` for particle ``i`` at ``bel.now_s``."""
+    s = lm_slot(maps.keys, i, k)
     if s < 0:
-        return shared[k]
-    return _predict(pq[i, s] / PQ_SCALE, pi[k], rate[k] * (now_t - times[tq[i, s]]))
+        return bel.shared[k]
+    return _entry_belief(maps, bel, i, s, k)
 
 
 @njit(**NJIT)
-def _belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t):
-    if touched[k] == 0:
-        return shared[k]
-    return cell_belief(keys, pq, tq, i, k, pi, rate, shared, times, now_t)
+def _belief(maps, bel, i, k):
+    """:func:`cell_belief`, without the hash probe where no particle holds the cell."""
+    if maps.touched[k] == 0:
+        return bel.shared[k]
+    return cell_belief(maps, bel, i, k)
 
 
 @njit(**NJIT)
-def mean_belief(keys, pq, tq, w, pi, rate, shared, times, now_t, acc, held):
+def mean_belief(maps, bel, w, acc, held):
     """Weighted mean predicted belief of every dynamic cell over the particles (``w`` sums to 1):
     ``acc[k] = shared[k] + Σ_i w_i (p_ik − shared[k])`` over the particles i that hold k; ``held[k]`` = some
     particle holds k."""
+    keys, shared = maps.keys, bel.shared
     acc[:] = shared
     held[:] = False
     for i in range(keys.shape[0]):
@@ -192,31 +278,32 @@ def mean_belief(keys, pq, tq, w, pi, rate, shared, times, now_t, acc, held):
         for s in range(keys.shape[1]):
             k = keys[i, s]
             if k >= 0:
-                acc[k] += wi * (_predict(pq[i, s] / PQ_SCALE, pi[k], rate[k] * (now_t - times[tq[i, s]]))
-                                - shared[k])
+                acc[k] += wi * (_entry_belief(maps, bel, i, s, k) - shared[k])
                 held[k] = True
 
 
 # ------------------------------------------------------------------------------------------ tracing
 @njit(**NJIT)
-def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, t_miss, end_idx, record, max_misses,
-               keys, pq, tq, touched, i, pi, rate, shared, times, now_t, occ_thresh,
-               buf_k, buf_h, stamp, slot_of, nbuf, serial, t_first=0.0, idx_first=-1):
+def trace_beam(grid, bel, maps, par, i, beam, obs, nbuf, serial):
     """Trace one beam of particle ``i``.
 
-    Returns the ray parameter [cells] of the first cell occupied for the particle (``max_t`` if none).
-    With ``record``, the first ``max_misses`` dynamic cells *occupied for the particle* that the beam crosses
-    more than the margin before the end point (``t < t_miss``) — obstacles it expected where the beam went
-    through, beyond what pose and range errors explain — are
-    appended to the particle's observation buffer as misses (deduplicated by ``stamp``/``slot_of``), and the
-    trace goes on up to ``t_end`` or until they are found; it never passes a static obstacle.  Returns ``(t_hit, nbuf,
-    t_static)``, ``t_static`` the parameter of the static obstacle that ended the trace (``max_t`` if none).
+    Returns the ray parameter [cells] of the first cell occupied for the particle (``beam.t_lim`` if none).
+    With ``beam.record``, the first ``par.max_misses`` dynamic cells *occupied for the particle* that the beam
+    crosses more than the margin before the end point (``t < beam.t_miss``) — obstacles it expected where the
+    beam went through, beyond what pose and range errors explain — are appended to the particle's
+    observations ``obs`` as misses (particle-scan ``serial``, each cell once), and the trace goes on up to
+    ``beam.t_end`` or until they are found; it never passes a static obstacle.  Returns ``(t_hit, nbuf,
+    t_static)``, ``t_static`` the parameter of the static obstacle that ended the trace (``t_lim`` if none).
 
-    ``idx_first >= 0``: the ray's first stop cell (framed index) and its entry parameter ``t_first``, as
+    ``beam.idx_first >= 0``: the ray's first stop cell (framed index) and its entry parameter ``t_first``, as
     :func:`dyngrid.grid.raycast.cast_fan_exact` found them — the trace resumes there instead of walking the
     free cells before it again.  The traversal state on entering a cell follows from the cell alone (the
     crossings come from its integer grid lines), so the result is the same as tracing from the start.
     """
+    code, dyn, stride, H, W = grid.code, grid.dyn, grid.stride, grid.H, grid.W
+    gx, gy, c, s = beam.gx, beam.gy, beam.c, beam.s
+    max_t, t_miss, record = beam.t_lim, beam.t_miss, beam.record
+    max_misses, occ_thresh = par.max_misses, par.occ_thresh
     t_hit = max_t
     found = False
     misses = 0
@@ -225,9 +312,10 @@ def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, t_miss, end_
     # the grid caster's traversal state and step (jumps in quarter cells, branch-free Amanatides-Woo)
     idx, bx, by, tx, ty, invx, invy, stepx, stepy = _exact_start(stride, gx, gy, c, s)
     t = 0.0
+    idx_first = beam.idx_first
     if idx_first >= 0:  # resume at the first stop cell: the state on entering it, from its grid lines
         idx = np.uint64(idx_first)
-        t = t_first
+        t = beam.t_first
         bx, by, tx, ty = _cell_entry(idx_first % stride - 1, idx_first // stride - 1, gx, gy, invx, invy, stepx,
                                      stepy)
     v = code[idx]
@@ -238,19 +326,14 @@ def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, t_miss, end_
                 if not found:
                     t_hit = t
                 return t_hit, nbuf, t
-            occ = _belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t) > occ_thresh
+            occ = _belief(maps, bel, i, k) > occ_thresh
             if occ and not found:
                 t_hit = t
                 found = True
-            if occ and record and misses < max_misses and np.int64(idx) != end_idx and t < t_miss:
+            if occ and record and misses < max_misses and np.int64(idx) != beam.end_idx and t < t_miss:
                 # the particle expected an obstacle here, the beam went through: a miss
                 misses += 1
-                if stamp[k] != serial:
-                    stamp[k] = serial
-                    slot_of[k] = nbuf
-                    buf_k[nbuf] = k
-                    buf_h[nbuf] = 0
-                    nbuf += 1
+                nbuf = _observe(obs, nbuf, k, 0, serial)
         if found and (not record or t >= t_miss or misses >= max_misses):
             return t_hit, nbuf, max_t
         done, r, v, t, idx, bx, by, tx, ty = _exact_advance(code, stride, W, H, gx, gy, c, s, max_t, v, t, idx,
@@ -261,105 +344,125 @@ def trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, t_end, t_miss, end_
 
 
 @njit(**NJIT)
-def _apply_observations(keys, pq, tq, i, buf_k, buf_h, nbuf, pi, rate, shared, times, step, h_o, h_f,
-                        store_eps, horizon, scratch_k, scratch_p, scratch_t):
+def _apply_observations(maps, bel, par, i, obs, nbuf, scratch):
     """HMM correction (Bayes, P(hit|o) = h_o, P(hit|f) = h_f) of the particle's observed cells; a result
-    within ``store_eps`` of the shared belief is not stored.  Rows over 3/4 full are compacted first."""
+    within ``store_eps`` of the shared belief is not stored.  Rows over 3/4 full are compacted first
+    (``scratch``: the row buffers of :func:`~dyngrid.rbpf.localmap.lm_compact`)."""
+    keys, pq, tq = maps.keys, maps.pq, maps.tq
+    h_o, h_f, step = par.h_o, par.h_f, bel.step
     C = keys.shape[1]
     limit = (3 * C) // 4
-    now_t = times[step & 0xFFFF]
     used = 0
     for sl in range(C):
         if keys[i, sl] != -1:
             used += 1
     for j in range(nbuf):
-        k = buf_k[j]
-        p = cell_belief(keys, pq, tq, i, k, pi, rate, shared, times, now_t)
-        if buf_h[j]:
+        k = obs.cells[j]
+        p = cell_belief(maps, bel, i, k)
+        if obs.hit[j]:
             p = p * h_o / (p * h_o + (1.0 - p) * h_f)
         else:
             p = p * (1.0 - h_o) / (p * (1.0 - h_o) + (1.0 - p) * (1.0 - h_f))
-        if abs(p - shared[k]) <= store_eps:
+        if abs(p - bel.shared[k]) <= par.store_eps:
             lm_delete(keys, i, k)
             continue
         if used >= limit:
-            used = lm_compact(keys, pq, tq, i, step, times, horizon, limit // 2, scratch_k, scratch_p, scratch_t)
+            used = lm_compact(keys, pq, tq, i, step, bel.times_s, bel.horizon_s, limit // 2, scratch)
         if lm_slot(keys, i, k) < 0:
             used += 1
         lm_put(keys, pq, tq, i, k, p, step)
 
 
-@njit(**NJIT_PARALLEL)
-def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, touched, hmm, times, now_t,
-              occ_thresh, inv_sigma2, c_bz, weigh, skip_max, update, upd_beam, max_misses, miss_margin, nohit_misses,
-              step, h_o, h_f, store_eps, horizon, sel, n_chunks, out_ll, counts):
-    """Weight and/or map update of the particles ``sel`` (int64 indexes; all of them, or those that survive
-    resampling) in one traversal per beam.
+class StepPlan(NamedTuple):
+    """Per scan, the beams :func:`rbpf_step` traces: which weigh (``w_b``) and which record misses
+    (``rec_b``), each trace's limit [cells], and the traced beams ``fb`` with their directions and limits."""
 
-    ``weigh``: ``out_ll[i] = Σ_b log BZ(z_b − ẑ_b)`` under the particle's predicted map
-    (:func:`dyngrid.sensors.robust.bz_logp`, ``c_bz = d_c²/σ²``; a max-range reading is compared with the
-    expected range truncated at max range, or with ``skip_max`` left out of the weight — it still updates the
-    map); a trace stops at ``z_b +``
-    :func:`~dyngrid.sensors.robust.bz_floor_distance`, beyond which every ẑ gives the same (floor) term.  ``update``: for the beams with ``upd_beam[b]``, the first
-    ``max_misses`` cells the particle believed occupied on the way, more than ``miss_margin`` [cells] before
-    the end point, get a miss and the end cell — the cell half a cell beyond the
-    measured end point, which lies on the obstacle's surface — a hit; a max-range reading gives misses only
-    (docs/algorithms.md §1), along its whole length, when ``nohit_misses`` (else it updates nothing);
-    each observed cell once per scan, a hit winning; then the HMM correction (:func:`_apply_observations`).
-    The weight is computed from the map *before* this scan's update.  ``counts[i]``: live entries after.
-    """
-    H, W = shape[0], shape[1]
-    stride = W + 2
-    pi, rate, shared = hmm
-    inv = 1.0 / geom[2]
-    max_t = geom[3] * inv
-    N = poses.shape[0]
-    D = pi.size
-    C = keys.shape[1]
-    B = cos_a.size
+    lim_b: np.ndarray
+    rec_b: np.ndarray
+    w_b: np.ndarray
+    fb: np.ndarray
+    f_cos: np.ndarray
+    f_sin: np.ndarray
+    f_lim: np.ndarray
+
+
+@njit(**NJIT)
+def _step_plan(grid, scan, par, weigh, update):
+    """The :class:`StepPlan` of one scan."""
+    ranges, upd_beam = scan.ranges_m, scan.upd_beam
+    inv, max_t, zmax = grid.cells_per_m, grid.max_range_cells, grid.max_range_m
+    B = ranges.size
     # an expected range beyond z + this [cells] weighs exactly the BZ floor: the weighing trace stops there
-    cut_t = bz_floor_distance(inv_sigma2, c_bz) * inv
+    cut_t = bz_floor_distance(par.inv_sigma2, par.c_bz) * inv
     lim_b = np.full(B, max_t)
     rec_b = np.zeros(B, np.bool_)
     w_b = np.zeros(B, np.bool_)  # beams that enter the weight
-    # every traced beam (fb) is first cast in lock step, four at a time, on the stop cells of all particles
-    # (cast_fan_exact); only where the first stop cell leaves the outcome open (a dynamic cell free for the
-    # particle, or one occupied for it where a map-update beam would record a miss) is it traced cell by cell
     fb = np.empty(B, np.int64)
     nf = 0
     for b in range(B):
         z = ranges[b]
-        rec_b[b] = update and upd_beam[b] and (z < geom[3] or nohit_misses)
-        w_b[b] = weigh and not (skip_max and z >= geom[3])
+        rec_b[b] = update and upd_beam[b] and (z < zmax or par.max_range_misses)
+        w_b[b] = weigh and not (par.skip_max_range and z >= zmax)
         if w_b[b]:
             lim_b[b] = min(max_t, z * inv + cut_t)
         if w_b[b] or rec_b[b]:
             fb[nf] = b
             nf += 1
     fb = fb[:nf]
-    f_cos = cos_a[fb]
-    f_sin = sin_a[fb]
-    f_lim = lim_b[fb]
+    return StepPlan(lim_b, rec_b, w_b, fb, scan.cos_a[fb], scan.sin_a[fb], lim_b[fb])
+
+
+@njit(**NJIT_PARALLEL)
+def rbpf_step(grid, bel, maps, scan, par, weigh, update, sel, out_ll, counts):
+    """Weight and/or map update of the particles ``sel`` (int64 indexes; all of them, or those that survive
+    resampling) in one traversal per beam.
+
+    ``weigh``: ``out_ll[i] = Σ_b log BZ(z_b − ẑ_b)`` under the particle's predicted map
+    (:func:`dyngrid.sensors.robust.bz_logp`, ``c_bz = d_c²/σ²``; a max-range reading is compared with the
+    expected range truncated at max range, or with ``par.skip_max_range`` left out of the weight — it still
+    updates the map); a trace stops at ``z_b +`` :func:`~dyngrid.sensors.robust.bz_floor_distance`, beyond
+    which every ẑ gives the same (floor) term.  ``update``: for the beams with ``scan.upd_beam[b]``, the first
+    ``par.max_misses`` cells the particle believed occupied on the way, more than ``par.miss_margin_cells``
+    before the end point, get a miss and the end cell — the cell half a cell beyond the measured end point,
+    which lies on the obstacle's surface — a hit; a max-range reading gives misses only (docs/algorithms.md
+    §1), along its whole length, when ``par.max_range_misses`` (else it updates nothing); each observed cell
+    once per scan, a hit winning; then the HMM correction (:func:`_apply_observations`).  The weight is
+    computed from the map *before* this scan's update.  ``counts[i]``: live entries after.
+
+    Every traced beam is first cast in lock step, four at a time, on the stop cells of all particles
+    (:func:`~dyngrid.grid.raycast.cast_fan_exact`); only where the first stop cell leaves the outcome open (a
+    dynamic cell free for the particle, or one occupied for it where a map-update beam would record a miss)
+    is it traced cell by cell (:func:`trace_beam`, resumed at that cell).
+    """
+    code, dyn, stride, H, W = grid.code, grid.dyn, grid.stride, grid.H, grid.W
+    inv, max_t, res, zmax = grid.cells_per_m, grid.max_range_cells, grid.res_m, grid.max_range_m
+    poses, cos_a, sin_a, ranges = scan.poses, scan.cos_a, scan.sin_a, scan.ranges_m
+    keys = maps.keys
+    inv_sigma2, c_bz, occ_thresh, miss_margin_cells = par.inv_sigma2, par.c_bz, par.occ_thresh, par.miss_margin_cells
+    plan = _step_plan(grid, scan, par, weigh, update)
+    lim_b, rec_b, w_b = plan.lim_b, plan.rec_b, plan.w_b
+    f_cos, f_sin, f_lim = plan.f_cos, plan.f_sin, plan.f_lim
+    nf = plan.fb.size
+    N = poses.shape[0]
+    D = bel.pi.size
+    C = keys.shape[1]
+    B = cos_a.size
     M = sel.size
+    n_chunks = par.n_chunks
     for ch in prange(n_chunks):
         lo = (M * ch) // n_chunks
         hi = (M * (ch + 1)) // n_chunks
-        stamp = np.full(D, -1, np.int64)
-        slot_of = np.zeros(D, np.int64)
-        cap = D + 1  # each dynamic cell at most once per particle and scan
-        buf_k = np.empty(cap, np.int64)
-        buf_h = np.empty(cap, np.uint8)
-        sk = np.empty(C, np.int32)
-        sp = np.empty(C, np.uint16)
-        st_ = np.empty(C, np.uint16)
+        obs = _obs_buffers(D)  # each dynamic cell at most once per particle and scan
+        scratch = (np.empty(C, np.int32), np.empty(C, np.uint16), np.empty(C, np.uint16))
         t_u = np.empty(nf)
         cell_u = np.empty(nf, np.uint64)
         for ii in range(lo, hi):
             i = sel[ii]
+            serial = i + N * bel.step
             ct = math.cos(poses[i, 2])
             stn = math.sin(poses[i, 2])
-            gx = (poses[i, 0] - geom[0]) * inv
-            gy = (poses[i, 1] - geom[1]) * inv
+            gx = (poses[i, 0] - grid.origin_x_m) * inv
+            gy = (poses[i, 1] - grid.origin_y_m) * inv
             acc = 0.0
             nbuf = 0
             if nf > 0:
@@ -381,9 +484,9 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
                 end_k = -1
                 if rec:
                     # a no-return reading crossed every cell up to max range: misses only
-                    hit = z < geom[3]
+                    hit = z < zmax
                     t_end = z * inv + 0.5 if hit else max_t
-                    t_miss = z * inv - miss_margin if hit else max_t
+                    t_miss = z * inv - miss_margin_cells if hit else max_t
                     if hit:
                         ex = gx + t_end * c
                         ey = gy + t_end * s
@@ -398,34 +501,23 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
                     k = dyn[cell_u[jf]]
                     if k < 0:  # static obstacle: the ray ends here, nothing before it can be occupied
                         t_static = t
-                    elif not (_belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t) > occ_thresh):
+                    elif not (_belief(maps, bel, i, k) > occ_thresh):
                         exact = False  # free for this particle: the ray goes on
                     elif rec and t < t_miss:
                         exact = False  # occupied, well before the end point: misses to record
                 jf += 1
                 if not exact:  # resumed at the stop cell (nothing before it can be occupied or missed)
-                    t, nbuf, t_static = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, lim, t_end, t_miss,
-                                                   end_idx, rec, max_misses, keys, pq, tq, touched, i, pi, rate,
-                                                   shared, times, now_t, occ_thresh, buf_k, buf_h, stamp, slot_of,
-                                                   nbuf, i + N * step, t, np.int64(cell_u[jf - 1]))
+                    beam = Beam(gx, gy, c, s, lim, t_end, t_miss, end_idx, rec, t, np.int64(cell_u[jf - 1]))
+                    t, nbuf, t_static = trace_beam(grid, bel, maps, par, i, beam, obs, nbuf, serial)
                 if wgt:
-                    zhat = geom[3] if t >= max_t else min(t * geom[2], geom[3])
+                    zhat = zmax if t >= max_t else min(t * res, zmax)
                     acc += bz_logp(z - zhat, inv_sigma2, c_bz)
                 if end_k >= 0 and t_static > t_end - 1.0:
                     # the end cell is observed unless a static obstacle blocks the particle's ray before it
                     # (a trace that stopped early, after its misses, is taken as unblocked)
-                    serial = i + N * step
-                    if stamp[end_k] != serial:
-                        stamp[end_k] = serial
-                        slot_of[end_k] = nbuf
-                        buf_k[nbuf] = end_k
-                        buf_h[nbuf] = 1
-                        nbuf += 1
-                    else:
-                        buf_h[slot_of[end_k]] = 1
+                    nbuf = _observe(obs, nbuf, end_k, 1, serial)
             if update and nbuf > 0:
-                _apply_observations(keys, pq, tq, i, buf_k, buf_h, nbuf, pi, rate, shared, times, step, h_o,
-                                    h_f, store_eps, horizon, sk, sp, st_)
+                _apply_observations(maps, bel, par, i, obs, nbuf, scratch)
             if weigh:
                 out_ll[i] = acc
             if update:
@@ -436,42 +528,45 @@ def rbpf_step(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq,
                 counts[i] = n
 
 
+@njit(**NJIT)
+def weigh_bz(grid, bel, maps, scan, par, out):
+    """The paper's weight: ``out[i] = Σ_b log BZ(z_b − ẑ_b)`` with ẑ ray cast in particle i's thresholded
+    predicted map (:func:`rbpf_step` without the map update)."""
+    rbpf_step(grid, bel, maps, scan, par, True, False, np.arange(scan.poses.shape[0]), out, np.empty(0, np.int64))
+
+
 @njit(**NJIT_PARALLEL)
-def expected_ranges(code, dyn, shape, geom, poses, cos_a, sin_a, keys, pq, tq, touched, hmm, times, now_t,
-                    occ_thresh, out):
+def expected_ranges(grid, bel, maps, scan, par, out):
     """Expected range [m] of every beam of every particle under its predicted map, into ``out`` (N, B)."""
-    H, W = shape[0], shape[1]
-    stride = W + 2
-    pi, rate, shared = hmm
-    inv = 1.0 / geom[2]
-    max_t = geom[3] * inv
-    dummy_k = np.empty(1, np.int64)
-    dummy_h = np.empty(1, np.uint8)
-    dummy_s = np.empty(1, np.int64)
+    inv, max_t, res, zmax = grid.cells_per_m, grid.max_range_cells, grid.res_m, grid.max_range_m
+    poses, cos_a, sin_a = scan.poses, scan.cos_a, scan.sin_a
     for i in prange(poses.shape[0]):
+        obs = _obs_buffers(0)  # no misses are recorded (a container made before the loop cannot enter it)
         ct = math.cos(poses[i, 2])
         st = math.sin(poses[i, 2])
-        gx = (poses[i, 0] - geom[0]) * inv
-        gy = (poses[i, 1] - geom[1]) * inv
+        gx = (poses[i, 0] - grid.origin_x_m) * inv
+        gy = (poses[i, 1] - grid.origin_y_m) * inv
         for b in range(cos_a.size):
             c = ct * cos_a[b] - st * sin_a[b]
             s = st * cos_a[b] + ct * sin_a[b]
-            t, _, _ = trace_beam(code, dyn, stride, H, W, gx, gy, c, s, max_t, max_t, max_t, -1, False, 0, keys, pq, tq,
-                              touched, i, pi, rate, shared, times, now_t, occ_thresh, dummy_k, dummy_h,
-                              dummy_s, dummy_s, 0, -2)
-            out[i, b] = geom[3] if t >= max_t else min(t * geom[2], geom[3])
+            t, _, _ = trace_beam(grid, bel, maps, par, i, Beam(gx, gy, c, s, max_t, max_t, max_t, -1, False, 0.0, -1),
+                                 obs, 0, -2)
+            out[i, b] = zmax if t >= max_t else min(t * res, zmax)
 
 
 # ------------------------------------------------------------------------------ the exact likelihood
 @njit(**NJIT)
-def _beam_exact_ll(dyn, prior, stride, H, W, gx, gy, c, s, t_end, hit, keys, pq, tq, touched, i, pi, rate,
-                   shared, times, now_t, h_o, h_f):
+def _beam_exact_ll(grid, bel, maps, par, i, ray, t_end, hit):
     """Σ log P(miss) over the cells before the end point + log P(hit) at it, relative to a perfect fit
-    (P(miss | free) = 1 − h_f per crossed cell, h_o at the end).
+    (P(miss | free) = 1 − h_f per crossed cell, h_o at the end); ``ray = (gx, gy, c, s)`` [cells], ``t_end``
+    the end point [cells].
 
     To tolerate range noise and the discretisation, the hit is scored with the most occupied cell within
     one cell of the end point along the beam, and those cells are not scored as misses.
     """
+    dyn, prior, stride, H, W = grid.dyn, grid.prior, grid.stride, grid.H, grid.W
+    h_o, h_f = par.h_o, par.h_f
+    gx, gy, c, s = ray
     ll = 0.0
     ix = int(math.floor(gx))
     iy = int(math.floor(gy))
@@ -493,7 +588,7 @@ def _beam_exact_ll(dyn, prior, stride, H, W, gx, gy, c, s, t_end, hit, keys, pq,
         idx = (iy + 1) * stride + ix + 1
         k = dyn[idx]
         if k >= 0:
-            p = _belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t)
+            p = _belief(maps, bel, i, k)
         else:
             p = prior[iy, ix]
         if hit and t_next >= t_end - 1.0:
@@ -523,31 +618,28 @@ def _beam_exact_ll(dyn, prior, stride, H, W, gx, gy, c, s, t_end, hit, keys, pq,
 
 
 @njit(**NJIT_PARALLEL)
-def weigh_exact(dyn, prior, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, touched, hmm, times,
-                now_t, h_o, h_f, log_eps, out):
-    """Marginal log-likelihood of the scan under each particle's map belief, hit/miss model (§2).
+def weigh_exact(grid, bel, maps, scan, par, out):
+    """Marginal log-likelihood of the scan under each particle's map belief, hit/miss model
+    (docs/algorithms.md §3).
 
     Per beam (:func:`_beam_exact_ll`): Σ over traversed cells of log P(miss | belief) and log P(hit | belief)
-    at the end point (none for a max-range reading), relative to a perfectly explained beam, then floored like Blake–Zisserman: ``log(exp(ll) + ε)``, so one unexplained beam costs at most
-    ``−log ε``.
+    at the end point (none for a max-range reading), relative to a perfectly explained beam, then floored
+    like Blake–Zisserman: ``log(exp(ll) + ε)``, so one unexplained beam costs at most ``−log ε``.
     """
-    H, W = shape[0], shape[1]
-    stride = W + 2
-    pi, rate, shared = hmm
-    inv = 1.0 / geom[2]
+    inv, zmax, log_eps = grid.cells_per_m, grid.max_range_m, par.log_eps
+    poses, cos_a, sin_a, ranges = scan.poses, scan.cos_a, scan.sin_a, scan.ranges_m
     for i in prange(poses.shape[0]):
         ct = math.cos(poses[i, 2])
         st = math.sin(poses[i, 2])
-        gx = (poses[i, 0] - geom[0]) * inv
-        gy = (poses[i, 1] - geom[1]) * inv
+        gx = (poses[i, 0] - grid.origin_x_m) * inv
+        gy = (poses[i, 1] - grid.origin_y_m) * inv
         acc = 0.0
         for b in range(cos_a.size):
             c = ct * cos_a[b] - st * sin_a[b]
             s = st * cos_a[b] + ct * sin_a[b]
-            hit = ranges[b] < geom[3]
+            hit = ranges[b] < zmax
             t_end = ranges[b] * inv
-            ll = _beam_exact_ll(dyn, prior, stride, H, W, gx, gy, c, s, t_end, hit, keys, pq, tq, touched, i,
-                                pi, rate, shared, times, now_t, h_o, h_f)
+            ll = _beam_exact_ll(grid, bel, maps, par, i, (gx, gy, c, s), t_end, hit)
             m = ll if ll > log_eps else log_eps
             acc += m + math.log1p(math.exp(-abs(ll - log_eps)))
         out[i] = acc
@@ -576,9 +668,9 @@ def _first_return(lik, mass, mass_run, q_run, t_prev, t, q, g, objects):
 
 
 @njit(**NJIT)
-def _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z, cut_t, keys, pq, tq, touched, i,
-                      pi, rate, shared, times, now_t, inv_sigma2, eps, objects):
-    """``log(Σ_k w_k·exp(−(z − r_k)²/σ²) + ε)`` for one beam: Blake–Zisserman marginalised over the map.
+def _beam_marginal_ll(grid, bel, maps, par, i, ray, z, cut_t, objects):
+    """``log(Σ_k w_k·exp(−(z − r_k)²/σ²) + ε)`` for one beam ``ray = (gx, gy, c, s)`` [cells] of particle
+    ``i`` with reading ``z`` [m]: Blake–Zisserman marginalised over the map.
 
     Along the beam, the cells that may be occupied (``code == 0``: static obstacles and every dynamic cell)
     are the candidates k for the first return, at the range r_k where the beam enters them; with q_k the
@@ -594,9 +686,13 @@ def _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z, cut_
     coupled comonotonically (cell j occupied when its belief exceeds a uniform u shared by the run): the return
     comes at the run's j-th cell with probability ``mass·(q_j − max_{l<j} q_l)⁺`` and the beam leaves the run
     with ``mass·(1 − max q)``.  Independent cells (``objects`` False) let a car believed present with 0.3
-    block the beam with 1 − 0.7ⁿ over its n ≈ 20–45 cells — nearly surely — where the object model gives 0.3.
-    On beliefs 0 / 1, and on runs of one cell, the two are equal.
+    block the beam with 1 − 0.7ⁿ over its n cells — nearly surely for a car's 20–45 cells — where the object
+    model gives 0.3.  On beliefs 0 / 1, and on runs of one cell, the two are equal.
     """
+    code, dyn, stride, H, W = grid.code, grid.dyn, grid.stride, grid.H, grid.W
+    max_t, res = grid.max_range_cells, grid.res_m
+    inv_sigma2, eps = par.inv_sigma2, par.eps
+    gx, gy, c, s = ray
     mass = 1.0
     lik = 0.0
     zmax = max_t * res
@@ -618,7 +714,7 @@ def _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z, cut_
                 lik += mass * g
                 mass = 0.0
                 break
-            q = _belief(touched, keys, pq, tq, i, k, pi, rate, shared, times, now_t)
+            q = _belief(maps, bel, i, k)
             lik, mass, mass_run, q_run, t_prev = _first_return(lik, mass, mass_run, q_run, t_prev, t, q, g, objects)
             if mass < 1e-12:
                 break
@@ -633,16 +729,11 @@ def _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, c, s, max_t, res, z, cut_
     return math.log(lik + eps)
 
 
-#: Stop cells one beam may record in the lock-step pass of :func:`weigh_marginal`; a beam with more is
-#: traced again cell by cell (:func:`_beam_marginal_ll`).
-STOPS_MAX = 48
-
-
 @njit(inline="always", **NJIT)
 def _stop_test(dyn, v, t, idx, cut, max_t, j, n, rec_t, rec_i):
     """The candidate test of :func:`_beam_marginal_ll` at one position of lane ``j``, for the start cell
-    (:func:`cast_fan_stops` writes it out in its lanes: a call there ran 2× slower).  The position is
-    written to the record's next slot, which a stop cell (``v == 0``) keeps.  The lane ends at max range or
+    (:func:`cast_fan_stops` writes it out in its lanes, which keeps the four traversals in registers).  The
+    position is written to the record's next slot, which a stop cell (``v == 0``) keeps.  The lane ends at max range or
     the map's edge (the beam returns nothing; the position is no candidate), at a static obstacle, beyond
     ``cut`` [cells], or when the record is full.  Returns ``(n, live)``."""
     rec_t[j, n] = t
@@ -653,19 +744,22 @@ def _stop_test(dyn, v, t, idx, cut, max_t, j, n, rec_t, rec_i):
 
 
 @njit(**NJIT)
-def cast_fan_stops(code, dyn, stride, gx, gy, ct, st, cos_a, sin_a, cut_t, max_t, rec_t, rec_i, n_rec, no_ret):
-    """Every candidate of :func:`_beam_marginal_ll` of all beams of one pose, four beams in lock step.
+def cast_fan_stops(grid, gx, gy, ct, st, cos_a, sin_a, cut_t, stops):
+    """Every candidate of :func:`_beam_marginal_ll` of all beams of one pose (``(gx, gy)`` [cells], heading
+    ``(ct, st)``), four beams in lock step.
 
     Each beam moves as :func:`dyngrid.grid.raycast.cast_fan_exact` moves it (the same jumps and steps,
     :func:`~dyngrid.grid.raycast._lane_advance`), but goes on through dynamic stop cells, recording each one
-    it enters — ``rec_t[j, :n_rec[j]]`` [cells], ``rec_i[j, :n_rec[j]]`` (framed cell index; the last is a
-    static obstacle when it ended the beam) — until a static obstacle, the first position beyond
-    ``cut_t[j]``, or max range / the map's edge (``no_ret[j]``: the beam returns nothing there).  These are
-    exactly the positions at which the cell-by-cell trace tests for a candidate, so
-    :func:`_marginal_from_stops` gives its result bit for bit; ``n_rec[j] == STOPS_MAX`` means the record is
+    it enters — ``stops.t[j, :stops.n[j]]`` [cells], ``stops.idx[j, :stops.n[j]]`` (framed cell index; the
+    last is a static obstacle when it ended the beam) — until a static obstacle, the first position beyond
+    ``cut_t[j]`` [cells], or max range / the map's edge (``stops.no_ret[j]``: the beam returns nothing there).
+    These are exactly the positions at which the cell-by-cell trace tests for a candidate, so
+    :func:`_marginal_from_stops` gives its result bit for bit; ``stops.n[j] == STOPS_MAX`` means the record is
     full and the beam must be traced again.  The belief lookups are left to the second pass, so the four
     traversals stay in registers.  Needs a code whose free radii stop short of the map's edge
     (:func:`free_radius_code`) and a pose inside the map."""
+    code, dyn, stride, max_t = grid.code, grid.dyn, grid.stride, grid.max_range_cells
+    rec_t, rec_i, n_rec, no_ret = stops.t, stops.idx, stops.n, stops.no_ret
     nb = cos_a.shape[0]
     i_s = np.int64((int(gy) + 1) * stride + int(gx) + 1)
     v_s = code[i_s]
@@ -704,7 +798,7 @@ def cast_fan_stops(code, dyn, stride, gx, gy, ct, st, cos_a, sin_a, cut_t, max_t
         l1 = l1 and lanes > 1
         l2 = l2 and lanes > 2
         l3 = l3 and lanes > 3
-        # four lanes written out, as in cast_fan_exact (the test as a call, _stop_test, ran 2x slower): each
+        # four lanes written out, as in cast_fan_exact (the test inline, not as a call to _stop_test): each
         # position goes to the record's next slot, kept when it is a candidate (a stop cell short of max range)
         while l0 or l1 or l2 or l3:
             if l0:
@@ -755,36 +849,42 @@ def cast_fan_stops(code, dyn, stride, gx, gy, ct, st, cos_a, sin_a, cut_t, max_t
 
 
 @njit(**NJIT)
-def _scatter_beliefs(keys, pq, tq, i, pi, rate, times, now_t, belief):
-    """Write particle ``i``'s local-map entries, moved forward to ``now_t`` as :func:`cell_belief` does, into
+def _scatter_beliefs(maps, bel, i, belief):
+    """Write particle ``i``'s local-map entries, moved forward to now as :func:`cell_belief` does, into
     ``belief`` (D,), which holds the shared belief elsewhere: every lookup is then one load instead of a
-    hash probe (a candidate cell is one some particle holds about one time in five)."""
+    hash probe."""
+    keys = maps.keys
     for sl in range(keys.shape[1]):
         k = keys[i, sl]
         if k >= 0:
-            belief[k] = _predict(pq[i, sl] / PQ_SCALE, pi[k], rate[k] * (now_t - times[tq[i, sl]]))
+            belief[k] = _entry_belief(maps, bel, i, sl, k)
 
 
 @njit(**NJIT)
-def _unscatter_beliefs(keys, i, shared, belief):
+def _unscatter_beliefs(maps, bel, i, belief):
     """Undo :func:`_scatter_beliefs`: the shared belief again at particle ``i``'s cells."""
+    keys = maps.keys
     for sl in range(keys.shape[1]):
         k = keys[i, sl]
         if k >= 0:
-            belief[k] = shared[k]
+            belief[k] = bel.shared[k]
 
 
 @njit(**NJIT)
-def _tail_lik(dyn, rec_t, rec_i, j, start, n, no_ret, z, res, zmax, belief, inv_sigma2, objects):
+def _tail_lik(grid, par, stops, j, start, z, belief, objects):
     """The first-return sum of :func:`_beam_marginal_ll` (before ``+ ε`` and the log) over beam ``j``'s
-    recorded candidates ``start … n − 1`` (:func:`cast_fan_stops`), the beam reaching ``start`` with mass 1;
-    ``belief`` (D,) holds the particle's predicted beliefs (:func:`_scatter_beliefs`)."""
+    recorded candidates ``start … stops.n[j] − 1`` (:func:`cast_fan_stops`), the beam reaching ``start`` with
+    mass 1, reading ``z`` [m]; ``belief`` (D,) holds the particle's predicted beliefs
+    (:func:`_scatter_beliefs`)."""
+    dyn, res, inv_sigma2 = grid.dyn, grid.res_m, par.inv_sigma2
+    zmax = grid.max_range_cells * res
+    rec_t, rec_i = stops.t, stops.idx
     mass = 1.0
     lik = 0.0
     t_prev = -2.0
     mass_run = 1.0
     q_run = 0.0
-    for m in range(start, n):
+    for m in range(start, stops.n[j]):
         t = rec_t[j, m]
         k = dyn[rec_i[j, m]]
         d = z - t * res
@@ -796,120 +896,116 @@ def _tail_lik(dyn, rec_t, rec_i, j, start, n, no_ret, z, res, zmax, belief, inv_
                                                            objects)
         if mass < 1e-12:
             return lik
-    if no_ret:
+    if stops.no_ret[j]:
         d = z - zmax
         lik += mass * math.exp(-d * d * inv_sigma2)
     return lik
 
 
 @njit(**NJIT)
-def _marginal_from_stops(dyn, rec_t, rec_i, j, n, no_ret, z, res, zmax, belief, inv_sigma2, eps, objects):
+def _marginal_from_stops(grid, par, stops, j, z, belief, objects):
     """:func:`_beam_marginal_ll` of beam ``j`` from its recorded candidates (:func:`cast_fan_stops`), with
     ``belief`` (D,) the particle's predicted beliefs (:func:`_scatter_beliefs`): the same sums in the same
     order."""
-    return math.log(_tail_lik(dyn, rec_t, rec_i, j, 0, n, no_ret, z, res, zmax, belief, inv_sigma2, objects)
-                    + eps)
+    return math.log(_tail_lik(grid, par, stops, j, 0, z, belief, objects) + par.eps)
 
 
 @njit(**NJIT)
-def _scan_constants(geom, ranges, c_bz, d_c):
-    """What :func:`weigh_marginal` and :func:`weigh_joint` derive from the map geometry and the scan: the
-    resolution, its inverse, max range [cells] and [m], the BZ floor ε = exp(−c_bz) and each beam's cut
-    z + 1.5·d_c [cells]."""
-    res = geom[2]
-    inv = 1.0 / res
-    max_t = geom[3] * inv
+def _cut_cells(grid, par, ranges):
+    """Each beam's cut z + 1.5·d_c [cells]: candidates beyond it are not visited (:func:`_beam_marginal_ll`)."""
     cut_t = np.empty(ranges.size)
     for b in range(ranges.size):
-        cut_t[b] = (ranges[b] + 1.5 * d_c) * inv
-    return res, inv, max_t, max_t * res, math.exp(-c_bz), cut_t
+        cut_t[b] = (ranges[b] + 1.5 * par.d_c_m) * grid.cells_per_m
+    return cut_t
 
 
 @njit(**NJIT)
-def _stop_records(B):
-    """Scratch records of :func:`cast_fan_stops` for ``B`` beams: entry parameters, cells, counts, no-return
-    flags."""
-    return (np.empty((B, STOPS_MAX)), np.empty((B, STOPS_MAX), np.int64), np.empty(B, np.int64),
-            np.empty(B, np.bool_))
-
-
-@njit(**NJIT)
-def _off_map_ll(ranges, zmax, inv_sigma2, eps):
+def _off_map_ll(grid, par, ranges):
     """Scan log-likelihood of a particle outside the map: every beam returns nothing (as
     :func:`_beam_marginal_ll`)."""
+    zmax = grid.max_range_cells * grid.res_m
     acc = 0.0
     for b in range(ranges.size):
         d = ranges[b] - zmax
-        acc += math.log(math.exp(-d * d * inv_sigma2) + eps)
+        acc += math.log(math.exp(-d * d * par.inv_sigma2) + par.eps)
     return acc
 
 
-@njit(**NJIT_PARALLEL)
-def weigh_marginal(code, dyn, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, touched, hmm, times,
-                   now_t, inv_sigma2, c_bz, d_c, objects, n_chunks, out):
-    """Scan log-likelihood of every particle, BZ marginalised over its map belief (:func:`_beam_marginal_ll`,
-    runs of dynamic cells as objects when ``objects``); ``code`` is the free-radius code of static obstacles ∪
-    all dynamic cells.
-
-    Two passes per particle: its beams' candidates are found four beams at a time (:func:`cast_fan_stops`),
-    then weighed with the particle's beliefs, scattered into a dense copy of the shared belief
-    (:func:`_scatter_beliefs`, :func:`_marginal_from_stops`); a beam with more than
-    ``STOPS_MAX`` candidates is traced again cell by cell.  Equal bit for bit to :func:`_beam_marginal_ll`
-    beam by beam (tested), 3–4× faster: one traversal alone waits on each cell it loads."""
-    H, W = shape[0], shape[1]
-    stride = W + 2
-    pi, rate, shared = hmm
-    res, inv, max_t, zmax, eps, cut_t = _scan_constants(geom, ranges, c_bz, d_c)
-    B = cos_a.size
-    N = poses.shape[0]
-    for ch in prange(n_chunks):
-        lo = (N * ch) // n_chunks
-        hi = (N * (ch + 1)) // n_chunks
-        rec_t, rec_i, n_rec, no_ret = _stop_records(B)
-        belief = shared.copy()
-        for i in range(lo, hi):
-            ct = math.cos(poses[i, 2])
-            st = math.sin(poses[i, 2])
-            gx = (poses[i, 0] - geom[0]) * inv
-            gy = (poses[i, 1] - geom[1]) * inv
-            if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
-                out[i] = _off_map_ll(ranges, zmax, inv_sigma2, eps)
-                continue
-            acc = 0.0
-            cast_fan_stops(code, dyn, stride, gx, gy, ct, st, cos_a, sin_a, cut_t, max_t, rec_t, rec_i, n_rec,
-                           no_ret)
-            _scatter_beliefs(keys, pq, tq, i, pi, rate, times, now_t, belief)
-            for b in range(B):
-                z = ranges[b]
-                if n_rec[b] >= STOPS_MAX:  # more candidates than the record holds: cell by cell
-                    acc += _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, ct * cos_a[b] - st * sin_a[b],
-                                             st * cos_a[b] + ct * sin_a[b], max_t, res, z, cut_t[b], keys, pq, tq,
-                                             touched, i, pi, rate, shared, times, now_t, inv_sigma2, eps, objects)
-                else:
-                    acc += _marginal_from_stops(dyn, rec_t, rec_i, b, n_rec[b], no_ret[b], z, res, zmax, belief,
-                                                inv_sigma2, eps, objects)
-            _unscatter_beliefs(keys, i, shared, belief)
-            out[i] = acc
-
-
-# ------------------------------------------------------------------ objects across the scan
-#: Partition of [0, 1] on which :func:`weigh_joint` integrates an object's shared uniform u (midpoint rule;
-#: exact where no belief lies strictly inside an interval — finer near 0 and 1, where beliefs cluster, and with
-#: the default ``prior_clip`` 0.02 as an edge).
-JOINT_EDGES = np.array([0.0, 0.02, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98, 1.0])
+@njit(**NJIT)
+def _grid_pose(grid, poses, i):
+    """Particle ``i``'s laser pose in grid coordinates: ``(gx, gy, cos θ, sin θ)``."""
+    return ((poses[i, 0] - grid.origin_x_m) * grid.cells_per_m, (poses[i, 1] - grid.origin_y_m) * grid.cells_per_m,
+            math.cos(poses[i, 2]), math.sin(poses[i, 2]))
 
 
 @njit(**NJIT)
-def _joint_beam(dyn, obj, rec_t, rec_i, j, n, no_ret, z, res, zmax, belief, inv_sigma2, eps, mids, lbuf):
-    """Beam ``j`` of :func:`weigh_joint` from its recorded candidates.  When its first candidate is a dynamic
-    cell, of object ``o``, the candidates of ``o`` that come first on the beam are its segment: given the
-    object's uniform u the return comes at the segment's first cell whose belief exceeds u, else the beam
-    goes on to the rest (the per-beam object marginal :func:`_tail_lik`, from mass 1).  Writes
+def _marginal_chunk(grid, bel, maps, scan, par, lo, hi, objects, out):
+    """:func:`weigh_marginal` / :func:`weigh_objects` for particles ``lo … hi − 1``."""
+    H, W = grid.H, grid.W
+    cos_a, sin_a, ranges = scan.cos_a, scan.sin_a, scan.ranges_m
+    cut_t = _cut_cells(grid, par, ranges)
+    B = cos_a.size
+    stops = _stop_records(B)
+    belief = bel.shared.copy()
+    for i in range(lo, hi):
+        gx, gy, ct, st = _grid_pose(grid, scan.poses, i)
+        if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
+            out[i] = _off_map_ll(grid, par, ranges)
+            continue
+        acc = 0.0
+        cast_fan_stops(grid, gx, gy, ct, st, cos_a, sin_a, cut_t, stops)
+        _scatter_beliefs(maps, bel, i, belief)
+        for b in range(B):
+            z = ranges[b]
+            if stops.n[b] >= STOPS_MAX:  # more candidates than the record holds: cell by cell
+                ray = (gx, gy, ct * cos_a[b] - st * sin_a[b], st * cos_a[b] + ct * sin_a[b])
+                acc += _beam_marginal_ll(grid, bel, maps, par, i, ray, z, cut_t[b], objects)
+            else:
+                acc += _marginal_from_stops(grid, par, stops, b, z, belief, objects)
+        _unscatter_beliefs(maps, bel, i, belief)
+        out[i] = acc
+
+
+@njit(**NJIT_PARALLEL)
+def weigh_marginal(grid, bel, maps, scan, par, out):
+    """Scan log-likelihood of every particle, BZ marginalised over its map belief, the cells independent
+    (:func:`_beam_marginal_ll`); ``grid.code`` is the free-radius code of static obstacles ∪ all dynamic cells.
+
+    Two passes per particle: its beams' candidates are found four beams at a time (:func:`cast_fan_stops`),
+    then weighed with the particle's beliefs, scattered into a dense copy of the shared belief
+    (:func:`_scatter_beliefs`, :func:`_marginal_from_stops`); a beam with more than ``STOPS_MAX`` candidates is
+    traced again cell by cell.  Equal bit for bit to :func:`_beam_marginal_ll` beam by beam (tested): one
+    traversal alone waits on each cell it loads, four in lock step do not."""
+    N = scan.poses.shape[0]
+    n_chunks = par.n_chunks
+    for ch in prange(n_chunks):
+        _marginal_chunk(grid, bel, maps, scan, par, (N * ch) // n_chunks, (N * (ch + 1)) // n_chunks, False, out)
+
+
+@njit(**NJIT_PARALLEL)
+def weigh_objects(grid, bel, maps, scan, par, out):
+    """:func:`weigh_marginal` with each run of dynamic cells a beam crosses taken as one object that is there
+    or not (:func:`_beam_marginal_ll` with ``objects``)."""
+    N = scan.poses.shape[0]
+    n_chunks = par.n_chunks
+    for ch in prange(n_chunks):
+        _marginal_chunk(grid, bel, maps, scan, par, (N * ch) // n_chunks, (N * (ch + 1)) // n_chunks, True, out)
+
+
+# ------------------------------------------------------------------ objects across the scan
+@njit(**NJIT)
+def _joint_beam(grid, par, stops, j, z, belief, mids, lbuf):
+    """Beam ``j`` of :func:`weigh_joint` from its recorded candidates, reading ``z`` [m].  When its first
+    candidate is a dynamic cell, of object ``o``, the candidates of ``o`` that come first on the beam are its
+    segment: given the object's uniform u the return comes at the segment's first cell whose belief exceeds u,
+    else the beam goes on to the rest (the per-beam object marginal :func:`_tail_lik`, from mass 1).  Writes
     ``log(l(u_m) + ε)`` for every node ``u_m`` of ``mids`` into ``lbuf`` and returns ``(o, 0)``; a beam whose
     first candidate is static, or that has none, returns ``(−1, its log-likelihood)``."""
+    dyn, obj, res, inv_sigma2, eps = grid.dyn, grid.obj, grid.res_m, par.inv_sigma2, par.eps
+    rec_t, rec_i = stops.t, stops.idx
+    n = stops.n[j]
     if n == 0 or dyn[rec_i[j, 0]] < 0:
-        return -1, math.log(_tail_lik(dyn, rec_t, rec_i, j, 0, n, no_ret, z, res, zmax, belief, inv_sigma2, True)
-                            + eps)
+        return -1, math.log(_tail_lik(grid, par, stops, j, 0, z, belief, True) + eps)
     o = obj[dyn[rec_i[j, 0]]]
     s = 1
     while s < n:
@@ -917,7 +1013,7 @@ def _joint_beam(dyn, obj, rec_t, rec_i, j, n, no_ret, z, res, zmax, belief, inv_
         if k < 0 or obj[k] != o:
             break
         s += 1
-    rest = _tail_lik(dyn, rec_t, rec_i, j, s, n, no_ret, z, res, zmax, belief, inv_sigma2, True)
+    rest = _tail_lik(grid, par, stops, j, s, z, belief, True)
     # the first cell above u only moves on as u grows (mids ascend), so each value is logged once
     c = 0
     c_done = -1
@@ -938,96 +1034,123 @@ def _joint_beam(dyn, obj, rec_t, rec_i, j, n, no_ret, z, res, zmax, belief, inv_
     return o, 0.0
 
 
-@njit(**NJIT_PARALLEL)
-def weigh_joint(code, dyn, obj, n_obj, shape, geom, poses, cos_a, sin_a, ranges, keys, pq, tq, touched, hmm,
-                times, now_t, inv_sigma2, c_bz, d_c, edges, n_chunks, out):
-    """Scan log-likelihood of every particle with each object (``obj`` (D,): object id of each dynamic cell,
-    ``n_obj`` ids) there or not for *all* the beams whose first candidate it is.
-
-    :func:`weigh_marginal` with ``objects`` couples a run of cells along one beam; the 20–40 beams that cross
-    one parked car still count its absence 20–40 times over, as if each saw another car.  Here an object's
-    cells are occupied where their belief exceeds one uniform u_o shared by every beam (comonotone, as along
-    a beam), so the object's factor is ``∫ Π_b (l_b(u) + ε) du`` over the beams b it is first on — one
-    factor (1 − q) for a car that is gone, not one per beam.  The integral is the midpoint rule on ``edges``.
-    Beams meet later objects and static cells as in the per-beam object marginal; a beam with more than
-    ``STOPS_MAX`` candidates is weighed per beam (:func:`_beam_marginal_ll`).  With one beam per object this
-    is :func:`weigh_marginal`'s object weight wherever no belief lies inside an interval of ``edges``."""
-    H, W = shape[0], shape[1]
-    stride = W + 2
-    pi, rate, shared = hmm
-    res, inv, max_t, zmax, eps, cut_t = _scan_constants(geom, ranges, c_bz, d_c)
+@njit(**NJIT)
+def _joint_chunk(grid, bel, maps, scan, par, lo, hi, out):
+    """:func:`weigh_joint` for particles ``lo … hi − 1``."""
+    H, W = grid.H, grid.W
+    cos_a, sin_a, ranges = scan.cos_a, scan.sin_a, scan.ranges_m
+    cut_t = _cut_cells(grid, par, ranges)
     B = cos_a.size
-    N = poses.shape[0]
+    edges = JOINT_EDGES
     M = edges.size - 1
     mids = np.empty(M)
     logw = np.empty(M)
     for m in range(M):
         mids[m] = 0.5 * (edges[m] + edges[m + 1])
         logw[m] = math.log(edges[m + 1] - edges[m])
-    for ch in prange(n_chunks):
-        lo = (N * ch) // n_chunks
-        hi = (N * (ch + 1)) // n_chunks
-        rec_t, rec_i, n_rec, no_ret = _stop_records(B)
-        belief = shared.copy()
-        acc = np.zeros((n_obj, M))
-        seen = np.zeros(n_obj, np.bool_)
-        olist = np.empty(B, np.int64)
-        lbuf = np.empty(M)
-        for i in range(lo, hi):
-            ct = math.cos(poses[i, 2])
-            st = math.sin(poses[i, 2])
-            gx = (poses[i, 0] - geom[0]) * inv
-            gy = (poses[i, 1] - geom[1]) * inv
-            if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
-                out[i] = _off_map_ll(ranges, zmax, inv_sigma2, eps)
+    n_obj = grid.n_obj
+    stops = _stop_records(B)
+    belief = bel.shared.copy()
+    acc = np.zeros((n_obj, M))
+    seen = np.zeros(n_obj, np.bool_)
+    olist = np.empty(B, np.int64)
+    lbuf = np.empty(M)
+    for i in range(lo, hi):
+        gx, gy, ct, st = _grid_pose(grid, scan.poses, i)
+        if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
+            out[i] = _off_map_ll(grid, par, ranges)
+            continue
+        tot = 0.0
+        cast_fan_stops(grid, gx, gy, ct, st, cos_a, sin_a, cut_t, stops)
+        _scatter_beliefs(maps, bel, i, belief)
+        n_o = 0
+        for b in range(B):
+            z = ranges[b]
+            if stops.n[b] >= STOPS_MAX:  # more candidates than the record holds: per beam, cell by cell
+                ray = (gx, gy, ct * cos_a[b] - st * sin_a[b], st * cos_a[b] + ct * sin_a[b])
+                tot += _beam_marginal_ll(grid, bel, maps, par, i, ray, z, cut_t[b], True)
                 continue
-            tot = 0.0
-            cast_fan_stops(code, dyn, stride, gx, gy, ct, st, cos_a, sin_a, cut_t, max_t, rec_t, rec_i, n_rec,
-                           no_ret)
-            _scatter_beliefs(keys, pq, tq, i, pi, rate, times, now_t, belief)
-            n_o = 0
-            for b in range(B):
-                z = ranges[b]
-                if n_rec[b] >= STOPS_MAX:  # more candidates than the record holds: per beam, cell by cell
-                    tot += _beam_marginal_ll(code, dyn, stride, H, W, gx, gy, ct * cos_a[b] - st * sin_a[b],
-                                             st * cos_a[b] + ct * sin_a[b], max_t, res, z, cut_t[b], keys, pq, tq,
-                                             touched, i, pi, rate, shared, times, now_t, inv_sigma2, eps, True)
-                    continue
-                o, ll = _joint_beam(dyn, obj, rec_t, rec_i, b, n_rec[b], no_ret[b], z, res, zmax, belief,
-                                    inv_sigma2, eps, mids, lbuf)
-                if o < 0:
-                    tot += ll
-                    continue
-                if not seen[o]:
-                    seen[o] = True
-                    olist[n_o] = o
-                    n_o += 1
-                    for m in range(M):
-                        acc[o, m] = 0.0
+            o, ll = _joint_beam(grid, par, stops, b, z, belief, mids, lbuf)
+            if o < 0:
+                tot += ll
+                continue
+            if not seen[o]:
+                seen[o] = True
+                olist[n_o] = o
+                n_o += 1
                 for m in range(M):
-                    acc[o, m] += lbuf[m]
-            for r in range(n_o):  # each object's factor: log Σ_m w_m Π_b (l_b(u_m) + ε)
-                o = olist[r]
-                seen[o] = False
-                top = -np.inf
-                for m in range(M):
-                    v = logw[m] + acc[o, m]
-                    if v > top:
-                        top = v
-                ssum = 0.0
-                for m in range(M):
-                    ssum += math.exp(logw[m] + acc[o, m] - top)
-                tot += top + math.log(ssum)
-            _unscatter_beliefs(keys, i, shared, belief)
-            out[i] = tot
+                    acc[o, m] = 0.0
+            for m in range(M):
+                acc[o, m] += lbuf[m]
+        for r in range(n_o):  # each object's factor: log Σ_m w_m Π_b (l_b(u_m) + ε)
+            o = olist[r]
+            seen[o] = False
+            top = -np.inf
+            for m in range(M):
+                v = logw[m] + acc[o, m]
+                if v > top:
+                    top = v
+            ssum = 0.0
+            for m in range(M):
+                ssum += math.exp(logw[m] + acc[o, m] - top)
+            tot += top + math.log(ssum)
+        _unscatter_beliefs(maps, bel, i, belief)
+        out[i] = tot
 
 
 @njit(**NJIT_PARALLEL)
-def expire_maps(keys, pq, tq, step, times, horizon, keep_max, counts):
-    """Drop expired entries (older than their cell's mixing-time horizon) from every particle."""
+def weigh_joint(grid, bel, maps, scan, par, out):
+    """Scan log-likelihood of every particle with each object (``grid.obj`` (D,): object id of each dynamic
+    cell, ``grid.n_obj`` ids) there or not for *all* the beams whose first candidate it is.
+
+    :func:`weigh_objects` couples a run of cells along one beam; the 20–40 beams that cross one parked car
+    still count its absence 20–40 times over, as if each saw another car.  Here an object's cells are
+    occupied where their belief exceeds one uniform u_o shared by every beam (comonotone, as along a beam), so
+    the object's factor is ``∫ Π_b (l_b(u) + ε) du`` over the beams b it is first on — one factor (1 − q) for a
+    car that is gone, not one per beam.  The integral is the midpoint rule on :data:`JOINT_EDGES`.  Beams meet
+    later objects and static cells as in the per-beam object marginal; a beam with more than ``STOPS_MAX``
+    candidates is weighed per beam (:func:`_beam_marginal_ll`).  With one beam per object this is
+    :func:`weigh_objects` wherever no belief lies inside an interval of the edges."""
+    N = scan.poses.shape[0]
+    n_chunks = par.n_chunks
+    for ch in prange(n_chunks):
+        _joint_chunk(grid, bel, maps, scan, par, (N * ch) // n_chunks, (N * (ch + 1)) // n_chunks, out)
+
+
+@njit(**NJIT_PARALLEL)
+def expire_maps(maps, bel, keep_max, counts):
+    """Drop expired entries (older than their cell's mixing-time horizon) from every particle; at most
+    ``keep_max`` newest stay.  ``counts[i]``: live entries after."""
+    keys, pq, tq = maps.keys, maps.pq, maps.tq
     C = keys.shape[1]
     for i in prange(keys.shape[0]):
-        sk = np.empty(C, np.int32)
-        sp = np.empty(C, np.uint16)
-        st_ = np.empty(C, np.uint16)
-        counts[i] = lm_compact(keys, pq, tq, i, step, times, horizon, keep_max, sk, sp, st_)
+        scratch = (np.empty(C, np.int32), np.empty(C, np.uint16), np.empty(C, np.uint16))
+        counts[i] = lm_compact(keys, pq, tq, i, bel.step, bel.times_s, bel.horizon_s, keep_max, scratch)
+
+
+# ------------------------------------------------------------------ the table of scan likelihoods
+class WeightKernel(NamedTuple):
+    """One scan likelihood of :data:`WEIGHT_KERNELS`.
+
+    ``weigh(grid, bel, maps, scan, par, out)`` writes each particle's scan log-likelihood into ``out`` (N,).
+    ``candidates``: it traces the code whose stop cells are every dynamic cell (else the cells occupied for
+    some particle).  ``fused``: :func:`rbpf_step` computes the same weight in the map update's traversal, so the
+    filter weighs and updates in one pass; a fused kernel gets every beam and leaves the no-return readings
+    out itself (``par.skip_max_range``), the others get only the beams the weight uses.  A new weight is a
+    kernel of this signature and a row here (and its name in :data:`dyngrid.config.RBPF_WEIGHTS`)."""
+
+    weigh: Callable
+    candidates: bool
+    fused: bool = False
+    #: it reads the object ids ``grid.obj`` (:meth:`~dyngrid.rbpf.filter.SharedBelief.object_ids`)
+    objects: bool = False
+
+
+#: The scan likelihoods by :class:`~dyngrid.rbpf.filter.RBPFConfig` ``weight`` (docs/algorithms.md §3).
+WEIGHT_KERNELS = {
+    "bz": WeightKernel(weigh_bz, candidates=False, fused=True),
+    "exact": WeightKernel(weigh_exact, candidates=False),
+    "marginal": WeightKernel(weigh_marginal, candidates=True),
+    "objects": WeightKernel(weigh_objects, candidates=True),
+    "joint": WeightKernel(weigh_joint, candidates=True, objects=True),
+}

@@ -92,13 +92,15 @@ def lm_delete(keys, i, k):
 
 
 @njit(**NJIT)
-def lm_compact(keys, pq, tq, i, now_step, times, horizon, keep_max, scratch_k, scratch_p, scratch_t):
+def lm_compact(keys, pq, tq, i, now_step, times, horizon, keep_max, scratch):
     """Rebuild row ``i``: drop entries older than their cell's horizon, keep at most ``keep_max`` newest.
 
     ``horizon[k]`` [s] is the mixing time of cell ``k``: after it, the stored deviation from the shared
-    belief has decayed below the tolerance ε (``|λ|^k ≤ ε``), so the entry carries no information.
-    Returns the number of live entries kept.
+    belief has decayed below the tolerance ε (``|λ|^k ≤ ε``), so the entry carries no information;
+    ``times[s]`` [s] is the time of filter step ``s`` (modulo 65536).  ``scratch``: three row buffers
+    (int32, uint16, uint16) of the row's length.  Returns the number of live entries kept.
     """
+    scratch_k, scratch_p, scratch_t = scratch
     C = keys.shape[1]
     now_t = times[now_step & 0xFFFF]
     n = 0
