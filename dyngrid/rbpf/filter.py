@@ -43,105 +43,86 @@ PRIORS = ("map", "stationary", "learned")
 
 @dataclass(frozen=True)
 class RBPFConfig:
-    """RBPF-HMM options (defaults as in the paper where it states them).
+    """RBPF-HMM options (Tipaldi et al. 2013; docs/algorithms.md §1 and §3); defaults are the paper's where it
+    states them.  :class:`SharedBelief` and :class:`RBPFHMM` read them; the kernels get them in their own units
+    (:func:`dyngrid.rbpf.fronts.params`).
 
     Parameters
     ----------
     occ_thresh : float
         A cell is occupied for ray casting when its predicted belief exceeds this (paper: 0.6).
-    sigma : float
-        Blake–Zisserman σ [m].
-    d_c : float
-        Blake–Zisserman crossover [m] (paper: 1 m): ε = exp(−d_c²/σ²).
+    sigma, d_c : float
+        Blake–Zisserman σ and crossover d_c [m] (paper: d_c = 1 m): a beam costs at most −log ε, ε = exp(−d_c²/σ²).
     weight : {"bz", "exact", "marginal", "objects", "joint"}
-        Scan likelihood: ray cast in the thresholded predicted map + BZ (the paper); the marginal hit/miss
-        likelihood ("exact", docs/algorithms.md §3); or BZ marginalised over the particle's belief of the cells on
-        the beam ("marginal": the first return is at each possibly occupied cell with its probability —
-        :func:`dyngrid.rbpf.kernels.weigh_marginal`), which equals "bz" on a map of beliefs 0 / 1;
-        "objects": the same, with each run of dynamic cells a beam crosses taken as one object that is there
-        or not (a parked car), not as independent cells; "joint": objects across the scan — each connected
-        patch of dynamic cells (:meth:`SharedBelief.object_ids`) is there or not for all the beams that
-        meet it first, so a car that is gone costs one factor, not one per beam
-        (:func:`dyngrid.rbpf.kernels.weigh_joint`).
+        The scan likelihood (:data:`dyngrid.rbpf.kernels.WEIGHT_KERNELS`): ``"bz"`` ray casts in the thresholded
+        predicted map (the paper; the fastest, weighing and map update in one pass); ``"exact"`` the hit/miss
+        likelihood of the cells' beliefs; ``"marginal"`` BZ marginalised over the beliefs of the cells on each
+        beam (equal to "bz" on beliefs 0 / 1), for maps whose beliefs are uncertain; ``"objects"`` the same with
+        each run of dynamic cells along a beam one object that is there or not (a parked car); ``"joint"``
+        objects across the scan: each patch (``object_size``) is there or not for every beam that meets it
+        first, so an object that left costs one factor, not one per beam.
     object_size : float
-        [m] ``weight="joint"``: a connected patch of dynamic cells longer or wider than this is cut into
-        squares of this side, each one object (a row of cars parked side by side is several cars).
+        [m] ``"joint"``: patches of dynamic cells larger than this are cut into squares of this side, one object
+        each (a row of parked cars is several cars).
     h_o, h_f : float
         P(hit | occupied), P(hit | free) of the cell observation model.
     store_eps : float
-        A corrected belief within this of the shared belief is not stored.
+        A corrected belief within this of the shared belief is not stored (smaller: larger local maps).
     mix_eps : float
         Mixing tolerance ε: an entry expires after its cell's mixing time ``ln ε / ln|λ|``.
     capacity : int or None
-        Local-map slots per particle (a power of two; 8 bytes each).  None: the largest power of two that
-        keeps all particles' maps within ``memory_budget``, at most 1024 (10,000 particles: 256 slots,
-        20.5 MB; 500 particles: 1024 slots, 4.1 MB).
+        Local-map slots per particle (a power of two, 8 bytes each); None: the largest that keeps all local maps
+        within ``memory_budget``, at most 1024.
     memory_budget : float
         Bytes for all local maps together when ``capacity`` is None.
     rate_threshold : float
-        Cells whose stationary flip rate ``q_e·q_x/(q_e + q_x)`` exceeds this [1/s] and whose stationary
-        occupancy lies in [0.01, 0.99] are dynamic (per-particle state), as
-        :meth:`dyngrid.hmm.dynamic_grid.DynamicGrid.dynamic_mask` (default: one cycle per ~28 h).
+        ``dynamic_rule="flip"``: a cell is dynamic when its stationary flip rate ``q_e·q_x/(q_e + q_x)`` exceeds
+        this [1/s] and its stationary occupancy lies in [0.01, 0.99] (default: one cycle per ~28 h).
     dynamic_rule : {"flip", "changed"}
-        Which cells are dynamic (:func:`dyngrid.hmm.dynamic_grid.dynamic_cells`): ``"flip"`` (default) by
-        ``rate_threshold`` as above; ``"changed"``: every cell whose larger rate exceeds ``change_rate`` (the
-        data show it changing at least once) and whose occupancy is at least 0.01 — also the spots whose car
-        came and stayed, which ``"flip"`` makes static obstacles.
+        Which cells carry per-particle state (:func:`dyngrid.hmm.dynamic_grid.dynamic_cells`): ``"flip"`` by
+        ``rate_threshold``; ``"changed"`` every cell whose larger rate exceeds ``change_rate`` and whose
+        occupancy is at least 0.01 — also the spots whose car came and stayed, which "flip" makes walls.
     change_rate : float
-        Threshold of the ``"changed"`` rule [1/s] (default twice the learner's prior rate, 2/day).
+        [1/s] the ``"changed"`` rule's threshold (default twice the learner's prior rate, 2/day).
     max_rate : float
-        Cap on ``q_e + q_x`` [1/s] (π kept): the localizer models *semi-static* change; cells the learner
-        found flipping faster than this (sensor noise on object edges, people walking) would forget the
-        prior within a minute.  Default 1/600 s⁻¹ (mixing time ≈ 46 min at ε = 0.01).
+        Cap on ``q_e + q_x`` [1/s] (π kept), so that cells flipping fast (sensor noise on object edges, people
+        walking) keep their prior for minutes, not seconds: the localizer models *semi-static* change.
     prior : {"stationary", "map", "learned"}
-        Shared belief of the dynamic cells at the start: the learned stationary occupancy π (default), the
-        prior map m0 (the paper: the MCL-S map), or ``"learned"``: the dynamic grid's own belief at the end of
-        its data (``occupancy`` at ``last_time``) moved forward in closed form — the lifelong case, a grid learned
-        on the earlier sessions of the place (the registry passes it as ``SharedBelief(initial=, t_initial=)``).
-        Why π is the default: docs/algorithms.md §7; the tracking runs of each: docs/experiments.md.
+        The dynamic cells' shared belief at the start: the stationary occupancy π; the prior map m0 (the paper);
+        or the dynamic grid's belief at the end of its data moved forward (``"learned"``: a grid learned on the
+        earlier sessions of the place; :class:`SharedBelief` ``initial=``, ``t_initial=``).  docs/algorithms.md
+        §7 discusses the choice.
     static_source : {"map", "learned", "place"}
-        Where the static obstacles (every non-dynamic cell occupied above ``occ_thresh``) come from: the prior
-        map m0 (default; the paper: the MCL-S map, which holds the test session's own scans), or
-        ``"learned"``: the dynamic grid's stationary occupancy where the grid has observations, m0 only where
-        it has none — with a leave-one-out grid, the other sessions alone, so a car that stood in the test
-        session only is not a wall, nor is an artefact of a log-odds map of the whole day.  ``"place"``: the
-        map of the empty place (the one Static + Rejection localizes on, the paper's Fig. 11) — its obstacles
-        are the static ones, and every other cell the grid saw occupied (stationary occupancy above
-        ``occ_thresh``) is dynamic whatever its rates, so a car that stood through all the learning sessions
-        is a parked car that may be gone, not a wall (:meth:`dynamic_cells`, :meth:`static_prob` with
-        ``place=``).
+        Where the static obstacles (non-dynamic cells occupied above ``occ_thresh``) come from: the prior map
+        m0 (the paper); ``"learned"`` the dynamic grid's stationary occupancy where it has observations (m0
+        elsewhere), when m0 holds objects of the test session; ``"place"`` the map of the empty place, every
+        other cell the grid saw occupied then being dynamic (:meth:`dynamic_cells`, :meth:`static_prob`).
     prior_clip : float
-        Prior-map beliefs of dynamic cells are clipped to ``[prior_clip, 1 − prior_clip]``: a trinary map
-        says 0 or 1, and a belief of exactly 0 or 1 could never be corrected by observations.
+        Prior-map beliefs of dynamic cells are clipped to ``[prior_clip, 1 − prior_clip]`` (a belief of exactly
+        0 or 1 could never be corrected).
     map_beams : int or None
-        Beams used for the map update (evenly spread over those given; default 60, like AMCL's max_beams);
-        None: all.
+        Beams of the map update, evenly spread (default 60, like AMCL's max_beams); None: all.
     max_misses : int
-        Per beam, at most this many cells the particle believed occupied but the beam went through get a
-        miss (the nearest ones; the beam's own end cell gets the hit)...
+        Per beam, at most this many cells the particle believed occupied but the beam went through get a miss
+        (the nearest ones; the beam's end cell gets the hit) ...
     miss_margin : float
-        ... when the beam passed it by more than this [m] before its end point: nearer cells may be the
-        obstacle itself, seen from a slightly wrong pose or with range noise.
+        ... and only those more than this [m] before the end point (nearer ones may be the obstacle itself, seen
+        from a slightly wrong pose or with range noise).
     max_range_misses : bool
-        A max-range reading (no return) gives misses to the cells the particle believed occupied along its
-        whole length (docs/algorithms.md §1) — the evidence that clears a
-        parked car that has left when nothing stands behind it.  False: no-return readings update nothing.
+        A max-range reading (no return) gives misses to the cells believed occupied along its whole length —
+        the evidence that clears a parked car that left when nothing stands behind it; False: it updates nothing.
     max_range_policy : {"compare", "skip"}
-        Max-range readings (no return) in the weight: compared with the expected range like any reading
-        (default, as :class:`~dyngrid.sensors.beam.BeamModelConfig`'s ``"compare"``), or left out of it
-        (``"skip"``, as the likelihood field of Thrun et al., *Probabilistic Robotics*, Table 6.3, and AMCL).
-        Either way they still update the local maps (``max_range_misses``).  A no-return beam through a car the
-        predicted map holds scores the chance that the car is gone; where the start belief holds cars the lot
-        does not have, the beams that see nothing would otherwise outvote the few that return.
+        No-return readings in the weight: compared with the expected range like any reading (as
+        :class:`~dyngrid.sensors.beam.BeamModelConfig`), or left out (``"skip"``, as the likelihood field of
+        *Probabilistic Robotics*, Table 6.3, and AMCL) when the start belief holds objects the place does not
+        have; they update the local maps either way.
     map_update : {"always", "concentrated"}
-        When particles integrate scans into their local maps: at every update (the paper), or only once the
-        particle set has concentrated (the paper's convergence thresholds on the covariance: det Σ_xy < 0.5,
-        σ²_θ < 0.3).  While the set is wide, each particle would explain part of the scan with obstacles it
-        painted itself from a wrong pose; before concentration the weights use the shared predicted map.
+        Integrate scans into the local maps at every update (the paper), or only once the particle set has
+        concentrated (the paper's thresholds det Σ_xy < 0.5, σ²_θ < 0.3), so that a wide set does not paint
+        obstacles from wrong poses; before that the weights use the shared predicted map.
     map_every : int
-        Every this many updates the weighted-mean belief of the cells the particles hold is folded into the
-        filter's map memory, which :meth:`RBPFHMM.current_map` shows (local maps forget their oldest cells
-        when full; the memory keeps what was seen, moved forward in time with the HMM).
+        Every this many updates the weighted-mean belief of the cells the particles hold is folded into the map
+        memory that :meth:`RBPFHMM.current_map` shows (0: never).
     """
 
     occ_thresh: float = 0.6
