@@ -32,6 +32,7 @@ from dyngrid.errors import InputError, OptionError
 from dyngrid.geometry import wrap_angle
 from dyngrid.motion.odometry import OdometryMotionConfig, sample_motion_model_odometry
 from dyngrid.pf.kld import KLDConfig, heaviest_cluster, kld_resample_indexes
+from dyngrid.pf.odomcheck import DirectionCheck, DirectionCheckConfig
 from dyngrid.pf.resample import RESAMPLERS, neff, resample_indexes
 from dyngrid.pf.stats import weighted_mean_and_covariance
 
@@ -88,6 +89,11 @@ class MCLConfig:
         resampling draws as many as the bound needs, between ``kld.n_min`` and ``kld.n_max`` (AMCL's
         ``min_particles``, ``max_particles``, ``pf_err``, ``pf_z``); ``particles`` is then ignored.  None: a
         fixed count.
+    direction_check : DirectionCheckConfig or None
+        Check each step's direction of travel against the scans before the prediction
+        (:mod:`dyngrid.pf.odomcheck`): where the previous and the current scan say the robot drove the
+        odometry's step backwards, the particles move by the reversed step.  None (default): the odometry as
+        it is.
     """
 
     particles: int = 500
@@ -103,6 +109,7 @@ class MCLConfig:
     ess_target: float = 0.0
     estimate: str = "mean"
     kld: "KLDConfig | None" = None
+    direction_check: "DirectionCheckConfig | None" = None
 
     @property
     def recovery(self) -> bool:
@@ -112,6 +119,9 @@ class MCLConfig:
     def __post_init__(self):
         if self.kld is not None and not isinstance(self.kld, KLDConfig):
             raise OptionError(f"kld must be a KLDConfig or None, got {type(self.kld).__name__}")
+        if self.direction_check is not None and not isinstance(self.direction_check, DirectionCheckConfig):
+            raise OptionError("direction_check must be a DirectionCheckConfig or None, got "
+                              f"{type(self.direction_check).__name__}")
         if self.estimate not in ("mean", "cluster"):
             raise OptionError(f"estimate must be 'mean' or 'cluster', got {self.estimate!r}")
         if not (0.0 <= self.ess_target < 1.0):
@@ -285,6 +295,10 @@ class MCL:
         self.weights = np.full(n, 1.0 / n)
         self._laser = np.empty((n, 3))
         self._odom_last: np.ndarray | None = None
+        self._ranges_last: np.ndarray | None = None
+        #: :class:`~dyngrid.pf.odomcheck.DirectionCheck` of ``config.direction_check`` (built at the first
+        #: update, with the sensor model's max range)
+        self.direction_checker = None
         self.mean = np.full(3, np.nan)
         self.cov = np.full((3, 3), np.nan)
         self.updates = 0
@@ -472,13 +486,35 @@ class MCL:
         if not self.moved_enough(odom):
             return UpdateInfo(False)
         if self._odom_last is not None:
-            self.predict(self._odom_last, odom)
+            self.predict(self._odom_last, self._checked_odometry(odom, ranges))
+        else:
+            self._checked_odometry(odom, ranges)  # keeps the scan for the next step's check
         self._odom_last = odom.copy()
         lm = self.weight(ranges)
         resampled, ne = self.resample_if_needed()
         self._estimate()
         self.updates += 1
         return UpdateInfo(True, resampled, ne, lm)
+
+    def _checked_odometry(self, odom, ranges) -> np.ndarray:
+        """The odometry pose to predict to from the last update's: ``odom``, or with ``config.direction_check``
+        the pose the scans' direction check gives (:meth:`dyngrid.pf.odomcheck.DirectionCheck.step`).  The
+        next step starts from the odometry as read, so a reversed step does not carry over."""
+        cfg = self.config.direction_check
+        if cfg is None:
+            return odom
+        ranges = np.asarray(ranges, dtype=np.float64)
+        prev, self._ranges_last = self._ranges_last, ranges.copy()
+        if prev is None or prev.shape != ranges.shape or self._odom_last is None:
+            return odom
+        if self.direction_checker is None:
+            max_range = getattr(self, "max_range", None)
+            if max_range is None:
+                max_range = getattr(getattr(self.weigher, "sensor", None), "max_range", None)
+            if max_range is None:
+                raise OptionError("direction_check needs a sensor model with a max_range")
+            self.direction_checker = DirectionCheck(self.angles, float(max_range), self.laser_offset, cfg)
+        return self.direction_checker.step(self._odom_last, odom, prev, ranges)
 
     @property
     def odom_last(self) -> np.ndarray | None:
