@@ -26,7 +26,7 @@ REAL_LOG_METHODS = ("mcl", "static-robust", "static-rejection")
 def localize_defaults(method: str, mode: str) -> dict:
     """The defaults of ``method`` in ``mode`` (module docstring), in the vocabulary of :mod:`dyngrid.options`:
     ``particles``, ``init_cov``, ``ess_target`` (None: from the log, :func:`dyngrid.pf.defaults.ess_target_for`),
-    ``motion_outliers``, ``estimate``, ``beams`` (None: all) and ``unknown_occupied`` (None: the ray caster's)."""
+    ``motion_outliers``, ``direction_check``, ``estimate``, ``beams`` (None: all) and ``unknown_occupied`` (None: the ray caster's)."""
     from dyngrid.pf import defaults as d
 
     real = method in REAL_LOG_METHODS
@@ -35,6 +35,7 @@ def localize_defaults(method: str, mode: str) -> dict:
             "ess_target": None if real else 0.0,
             "motion_outliers": (d.OUTLIER_FRACTION, d.OUTLIER_SCALE) if real else (0, 1),
             "estimate": d.ESTIMATE if real else "mean",
+            "direction_check": d.DIRECTION_CHECK if real else False,
             "beams": d.BEAMS if real else None,
             "unknown_occupied": d.UNKNOWN_OCCUPIED if real else None}
 
@@ -164,6 +165,9 @@ def localize(job: LocalizeJob, *, adapt_log: Callable | None = None, record: Cal
         "likelihood_scale": config.likelihood_scale, "ess_target": config.ess_target,
         "ess_target_from": ess_note or ("default" if job.ess_auto else "given"),
         "estimate": config.estimate,
+        "direction_check": None if config.direction_check is None else {
+            "steps_checked": int(getattr(loc.direction_checker, "checked", 0)),
+            "steps_reversed": int(getattr(loc.direction_checker, "reversed", 0))},
         "kld": None if kld is None else {"min_particles": kld.n_min, "max_particles": kld.n_max,
                                          "pf_err": kld.epsilon, "pf_z": kld.z},
         "recovery_alpha_slow": config.recovery_alpha_slow, "recovery_alpha_fast": config.recovery_alpha_fast,

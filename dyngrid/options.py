@@ -269,7 +269,7 @@ def method_options(method: str, values: Mapping[str, Any]):
 def filter_options(method: str, values: Mapping[str, Any]):
     """``(MCLConfig, OdometryMotionConfig)`` of ``values``: ``particles``, ``resample_ratio``,
     ``update_min_d``, ``update_min_a``, ``init_cov``, ``likelihood_scale``, ``ess_target``, ``estimate``,
-    ``recovery`` (slow, fast), ``kld_min_particles``, ``kld_max_particles``, ``kld_err``, ``kld_z``,
+    ``recovery`` (slow, fast), ``direction_check`` (bool), ``kld_min_particles``, ``kld_max_particles``, ``kld_err``, ``kld_z``,
     ``alphas`` (α1..α4) and ``motion_outliers`` (fraction, scale); a missing name is the config class's
     default.  KLD-sampling only for :data:`KLD_METHODS`."""
     from dyngrid.motion.odometry import OdometryMotionConfig
@@ -279,6 +279,14 @@ def filter_options(method: str, values: Mapping[str, Any]):
                                   "likelihood_scale", "ess_target", "estimate") if values.get(k) is not None}
     if values.get("init_cov") is not None:
         cfg["init_cov"] = tuple(values["init_cov"])
+    if values.get("direction_check"):
+        from dyngrid.pf.odomcheck import DirectionCheckConfig
+
+        if method == "rbpf-hmm":
+            raise OptionError("--direction-check on works with the MCL-based methods, not rbpf-hmm (its update "
+                              "moves the particles with the odometry as read)")
+
+        cfg["direction_check"] = DirectionCheckConfig()
     if values.get("recovery") is not None:
         cfg["recovery_alpha_slow"], cfg["recovery_alpha_fast"] = values["recovery"]
     lo, hi = values.get("kld_min_particles"), values.get("kld_max_particles")

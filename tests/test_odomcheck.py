@@ -126,3 +126,25 @@ def test_bad_direction_check_options_are_errors(bad):
 def test_mcl_config_rejects_a_wrong_direction_check_type():
     with pytest.raises(OptionError, match="direction_check"):
         dataclasses.replace(MCLConfig(), direction_check=True)
+
+
+def test_the_real_log_defaults_check_the_direction_and_the_paper_methods_do_not():
+    from dyngrid.localize import localize_defaults
+    from dyngrid.options import filter_options
+    from dyngrid.pf.defaults import default_config
+
+    assert isinstance(default_config().direction_check, DirectionCheckConfig)
+    for method in ("mcl", "static-robust", "static-rejection"):
+        assert localize_defaults(method, "tracking")["direction_check"] is True
+    for method in ("rbpf-hmm", "mcl-tm", "experience"):
+        assert localize_defaults(method, "tracking")["direction_check"] is False
+    on, _ = filter_options("mcl", {"direction_check": True})
+    off, _ = filter_options("mcl", {"direction_check": False})
+    assert isinstance(on.direction_check, DirectionCheckConfig) and off.direction_check is None
+
+
+def test_rbpf_hmm_refuses_the_direction_check():
+    from dyngrid.options import filter_options
+
+    with pytest.raises(OptionError, match="rbpf-hmm"):
+        filter_options("rbpf-hmm", {"direction_check": True})

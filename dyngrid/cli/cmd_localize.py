@@ -96,6 +96,9 @@ def add_parser(subparsers) -> None:
                    help="contaminated odometry noise: this fraction of the particles draw each step with SCALE "
                         "times the noise (default 0.2,10 for mcl and static-*; 0,1 = off, PR Table 5.6, the "
                         "default of the others)")
+    p.add_argument("--direction-check", choices=("on", "off"), default=None,
+                   help="check each step's direction of travel against the scans, for odometry that reads "
+                        "reversing as driving forward (default on for mcl and static-*, off for the others)")
     p.add_argument("--estimate", choices=("cluster", "mean"), default=None,
                    help="reported pose: mean of the heaviest particle cluster (as AMCL; default for mcl and "
                         "static-*) or the weighted mean of all particles (default of the others)")
@@ -196,6 +199,8 @@ def run(args) -> int:
     values = dict(vars(args))
     values.update(init_cov=numbers(args.init_cov, "--init-cov"), alphas=numbers(args.alphas, "--alphas", 4),
                   motion_outliers=numbers(args.motion_outliers, "--motion-outliers", 2),
+                  direction_check=(defaults["direction_check"] if args.direction_check is None
+                                   else args.direction_check == "on"),
                   recovery=None if args.recovery is None else numbers(args.recovery, "--recovery", 2),
                   beam_model=resolved.sensor_options, lf_model=resolved.lf_options, max_range=None,
                   unknown_occupied=(defaults["unknown_occupied"] if args.unknown_cells is None

@@ -13,6 +13,9 @@ covariance), which the paper's experiments use.  A robot's own log needs more th
     Contaminated-Gaussian odometry noise (:class:`~dyngrid.motion.odometry.OdometryMotionConfig`): a fifth
     of the particles try a step with ten times the noise each update, so a wheel slip, or odometry that reads
     reversing as driving forward, is among the proposals.
+``direction_check = True``
+    Each step's direction of travel checked against the two scans (:mod:`dyngrid.pf.odomcheck`): odometry
+    that reads reversing as driving forward moves the particles backwards where the scans say so.
 ``estimate = "cluster"``
     The pose of the heaviest particle cluster, as AMCL reports it.
 ``unknown_occupied = True``
@@ -41,6 +44,7 @@ OUTLIER_FRACTION = 0.2
 OUTLIER_SCALE = 10.0
 ESS_TARGET = 0.9
 ESTIMATE = "cluster"
+DIRECTION_CHECK = True
 INIT_COV = (0.25, 0.25, (math.pi / 12.0) ** 2)
 UPDATE_MIN_D = 0.1
 UPDATE_MIN_A = 0.1
@@ -78,13 +82,14 @@ def default_config(particles: int | None = None, mode: str = "tracking", kld=Non
     """:class:`~dyngrid.pf.mcl.MCLConfig` with the defaults above (``particles`` None: by ``mode``; ``odom``, the
     log's odometry, sets the tempering target by :func:`ess_target_for`, else ``ESS_TARGET``)."""
     from dyngrid.pf.mcl import MCLConfig
+    from dyngrid.pf.odomcheck import DirectionCheckConfig
 
     if particles is None:
         particles = PARTICLES_GLOBAL if mode == "global" else PARTICLES
     return MCLConfig(particles=int(particles), resample_ratio=RESAMPLE_RATIO, update_min_d=UPDATE_MIN_D,
                      update_min_a=UPDATE_MIN_A, init_cov=INIT_COV,
                      ess_target=ESS_TARGET if odom is None else ess_target_for(odom), estimate=ESTIMATE,
-                     kld=kld)
+                     kld=kld, direction_check=DirectionCheckConfig() if DIRECTION_CHECK else None)
 
 
 SENSORS = ("bz", "likelihood-field")
