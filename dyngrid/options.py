@@ -7,8 +7,8 @@ what only it reads) and :func:`filter_options` (the particle filter and the moti
 The names are the library's own: RBPF-HMM's are the fields of :class:`~dyngrid.rbpf.filter.RBPFConfig`
 (``weight``, ``prior``, ``dynamic_rule``, ``static_source``, ``prior_clip``, ``occ_thresh``, ``sigma``,
 ``d_c``, ``max_range_policy``), the beam model's those of the experiment protocol (``sigma``, ``d_c``,
-``occ_thresh``, ``max_range_policy``).  Experiment configurations written with the earlier ``rbpf_*`` names
-read through :data:`LEGACY_NAMES` (:func:`canonical_names`).
+``occ_thresh``, ``max_range_policy``).  Configurations that name RBPF-HMM's options ``rbpf_*`` read as the
+current names (:data:`LEGACY_NAMES`, :func:`canonical_names`).
 
 =====================  ===================================  ==================================================
 method                 options                              names it reads besides the sensor's
@@ -18,7 +18,7 @@ method                 options                              names it reads besid
 ``static-rejection``   :class:`RejectionOptions`            ``reject_prob``, ``reject_delta``
 ``mcl-tm``             :class:`TemporaryMapOptions`         ``occ_thresh`` (the temporary maps' threshold)
 ``experience``         :class:`ExperienceOptions`           ``experiences``, ``min_experiences``
-``rbpf-hmm``           :class:`RBPFOptions`                 the RBPFConfig fields above, ``dynamic``,
+``rbpf-hmm``           :class:`RBPFHMMOptions`              the RBPFConfig fields above, ``dynamic``,
                                                             ``static_map``, ``initial``, ``t_initial``
 =====================  ===================================  ==================================================
 
@@ -39,7 +39,8 @@ from typing import Any, Mapping
 
 from dyngrid.errors import OptionError
 
-#: Experiment-configuration names written before the experiment harness took the library's names.
+#: Names an experiment configuration may give RBPF-HMM's options besides the current ones (the ``rbpf_*`` keys
+#: of configurations written by earlier versions), with the current name of each.
 LEGACY_NAMES = {"rbpf_weight": "weight", "rbpf_prior": "prior", "rbpf_dynamic_rule": "dynamic_rule",
                 "rbpf_static": "static_source", "rbpf_prior_clip": "prior_clip"}
 #: RBPF-HMM's options that the command line and the experiments set (RBPFConfig's names).
@@ -194,7 +195,7 @@ class ExperienceOptions(_Options):
 
 
 @dataclass(frozen=True, eq=False)
-class RBPFOptions(_Options):
+class RBPFHMMOptions(_Options):
     """``rbpf-hmm``: the filter's :class:`~dyngrid.rbpf.filter.RBPFConfig`, its dynamic grid (a
     DynamicGrid or the path of its ``.npz``), the map of the empty place (``static_source="place"``), and the
     dynamic cells' initial belief (H, W) at time ``t_initial`` [s] (None: by ``rbpf.prior``)."""
@@ -240,7 +241,7 @@ def method_options(method: str, values: Mapping[str, Any]):
         rb = rbpf_config(values)
         if (rb.static_source == "place") != (values.get("static_map") is not None):
             raise OptionError("--static-cells place and --static-map PLACE.yaml go together")
-        return RBPFOptions(rb, values["dynamic"], values.get("static_map"), values.get("initial"),
+        return RBPFHMMOptions(rb, values["dynamic"], values.get("static_map"), values.get("initial"),
                            values.get("t_initial"), values.get("max_range"))
     if method in FIELD_METHODS:
         return MCLOptions(field_options(values) if sensor == "likelihood-field" else beam_options(values))

@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 
 from dyngrid.errors import OptionError
-from dyngrid.options import (LEGACY_NAMES, BeamOptions, FieldOptions, RBPFOptions, canonical_names, filter_options,
-                             method_options)
+from dyngrid.options import (LEGACY_NAMES, BeamOptions, FieldOptions, RBPFHMMOptions, canonical_names,
+                             filter_options, method_options)
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -128,4 +128,4 @@ def test_registry_gets_the_typed_options(tmp_path):
         model = loc.weigher.sensor
         assert type(model).__name__ == kind and model.config.sigma_hit == 0.3
     rb = method_options("rbpf-hmm", {"dynamic": "d.npz", "prior_clip": 0.1})
-    assert isinstance(rb, RBPFOptions) and rb.factory_options()["rbpf"]["prior_clip"] == 0.1
+    assert isinstance(rb, RBPFHMMOptions) and rb.factory_options()["rbpf"]["prior_clip"] == 0.1

@@ -224,7 +224,7 @@ def _place_map(task: Task):
 
 
 def _rbpf_options(task: Task):
-    """RBPF-HMM's :class:`~dyngrid.options.RBPFOptions` from the spec: its dynamic grid, the empty place's map
+    """RBPF-HMM's :class:`~dyngrid.options.RBPFHMMOptions` from the spec: its dynamic grid, the empty place's map
     (``static_source="place"``) and the initial belief with that belief's time (None unless ``prior`` is
     ``"smoothed"``: the belief at the session's first scan, which RBPFConfig's stationary start takes, or
     ``"learned"``: the grid's belief at the end of its data; either moved forward from then)."""
