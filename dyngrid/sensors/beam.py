@@ -57,6 +57,16 @@ _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
 _P_MODEL, _P_INV_SIGMA2, _P_C, _P_SIGMA, _P_ZHIT, _P_ZSHORT, _P_ZMAX, _P_ZRAND, _P_LAMBDA, _P_RANGE = range(10)
 
 
+def check_beam_use(max_range_policy: str, max_beams) -> None:
+    """The options every scan model shares: ``max_range_policy`` one of :data:`MAX_RANGE_POLICIES`,
+    ``max_beams`` a positive integer or None; else :class:`OptionError`."""
+    if max_range_policy not in MAX_RANGE_POLICIES:
+        raise OptionError(f"unknown max_range_policy {max_range_policy!r}; choose one of "
+                          f"{', '.join(MAX_RANGE_POLICIES)}")
+    if max_beams is not None and (int(max_beams) != max_beams or max_beams < 1):
+        raise OptionError(f"max_beams must be a positive integer or None, got {max_beams!r}")
+
+
 @dataclass(frozen=True)
 class BeamModelConfig:
     """Options of the beam model (textbook names; defaults of Nav2 AMCL's ``beam`` model, d_c of the paper).
@@ -93,17 +103,13 @@ class BeamModelConfig:
     def __post_init__(self):
         if self.robust not in ROBUST:
             raise OptionError(f"unknown beam model robust={self.robust!r}; choose one of {', '.join(ROBUST)}")
-        if self.max_range_policy not in MAX_RANGE_POLICIES:
-            raise OptionError(f"unknown max_range_policy {self.max_range_policy!r}; choose one of "
-                              f"{', '.join(MAX_RANGE_POLICIES)}")
+        check_beam_use(self.max_range_policy, self.max_beams)
         check_bz(self.sigma_hit, self.d_c)
         w = (self.z_hit, self.z_short, self.z_max, self.z_rand)
         if not all(np.isfinite(v) and v >= 0 for v in w) or sum(w) <= 0:
             raise OptionError(f"mixture weights z_hit, z_short, z_max, z_rand must be >= 0 and not all 0, got {w}")
         if not (np.isfinite(self.lambda_short) and self.lambda_short > 0):
             raise OptionError(f"lambda_short must be a positive rate [1/m], got {self.lambda_short!r}")
-        if self.max_beams is not None and (int(self.max_beams) != self.max_beams or self.max_beams < 1):
-            raise OptionError(f"max_beams must be a positive integer or None, got {self.max_beams!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -24,7 +24,7 @@ from numba import njit, prange
 from dyngrid.config import NJIT_PARALLEL, threads_for
 from dyngrid.errors import OptionError
 from dyngrid.grid.raycast import check_poses, ray_direction
-from dyngrid.sensors.beam import MAX_RANGE_POLICIES, ScanModel
+from dyngrid.sensors.beam import ScanModel, check_beam_use
 
 _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
 
@@ -55,9 +55,7 @@ class LikelihoodFieldConfig:
     max_range_policy: str = "skip"
 
     def __post_init__(self):
-        if self.max_range_policy not in MAX_RANGE_POLICIES:
-            raise OptionError(f"unknown max_range_policy {self.max_range_policy!r}; choose one of "
-                              f"{', '.join(MAX_RANGE_POLICIES)}")
+        check_beam_use(self.max_range_policy, self.max_beams)
         w = (self.z_hit, self.z_rand, self.z_max)
         if not all(np.isfinite(v) and v >= 0 for v in w) or self.z_hit + self.z_rand <= 0:
             raise OptionError(f"weights z_hit, z_rand, z_max must be >= 0 with z_hit + z_rand > 0, got {w}")
@@ -65,8 +63,6 @@ class LikelihoodFieldConfig:
             raise OptionError(f"sigma_hit must be a positive number of metres, got {self.sigma_hit!r}")
         if not (np.isfinite(self.max_dist) and self.max_dist > 0):
             raise OptionError(f"max_dist must be a positive number of metres, got {self.max_dist!r}")
-        if self.max_beams is not None and (int(self.max_beams) != self.max_beams or self.max_beams < 1):
-            raise OptionError(f"max_beams must be a positive integer or None, got {self.max_beams!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
