@@ -324,6 +324,7 @@ def markdown(recs) -> str:
 
 def run_row(row: Row, data: str, workers: int, results: Path = RESULTS) -> None:
     """Run ``row``'s commands (its cache and its baseline's linked to the results' cache)."""
+    (results / "cache").mkdir(parents=True, exist_ok=True)
     for r in {row.name, row.baseline, *(row.reuse or ())} - {"protocol"}:
         d = ROWS_BY_NAME[r].dir(results)
         d.mkdir(parents=True, exist_ok=True)
