@@ -24,6 +24,7 @@ from numba import njit
 
 from dyngrid.config import NJIT
 from dyngrid.errors import InputError
+from dyngrid.geometry import wrap_angle
 
 
 @njit(**NJIT)
@@ -102,7 +103,7 @@ def pose_error(estimate, reference) -> tuple[np.ndarray, np.ndarray]:
     e = np.asarray(estimate, dtype=float)
     r = np.asarray(reference, dtype=float)
     d = np.hypot(e[..., 0] - r[..., 0], e[..., 1] - r[..., 1])
-    a = np.abs(np.pi - np.mod(np.pi - (e[..., 2] - r[..., 2]), 2 * np.pi))
+    a = np.abs(wrap_angle(e[..., 2] - r[..., 2]))
     return d, a
 
 
