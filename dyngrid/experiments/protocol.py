@@ -51,7 +51,6 @@ import hashlib
 import json
 from dataclasses import asdict, dataclass, field, replace
 
-from dyngrid.config import MAX_RANGE_POLICIES
 from dyngrid.errors import OptionError
 
 #: Experiments of Sec. 6 (``all`` on the command line runs them in this order).
@@ -211,8 +210,6 @@ class ExperimentSpec:
             raise OptionError(f"beams must be an integer >= 1 or None, got {self.beams!r}")
         if len(self.init_cov) != 3 or not all(v > 0 for v in self.init_cov):
             raise OptionError(f"init_cov must be 3 positive variances, got {self.init_cov!r}")
-        if not (0.0 < self.occ_thresh < 1.0 and self.sigma > 0 and self.d_c > 0):
-            raise OptionError("need 0 < occ_thresh < 1, sigma > 0, d_c > 0")
         if self.learn_method not in ("em", "count"):
             raise OptionError(f"learn_method must be em or count, got {self.learn_method!r}")
         if self.history not in HISTORIES:
@@ -224,12 +221,14 @@ class ExperimentSpec:
                               f"(got history {self.history})")
         if not (isinstance(self.prior_clip, (int, float)) and not isinstance(self.prior_clip, bool)):
             raise OptionError(f"prior_clip must be a number, got {self.prior_clip!r}")
-        self.rbpf_config()  # RBPF-HMM's options, checked where its filter checks them
+        # the methods' options (the beam model's sigma, d_c and no-return policy; RBPF-HMM's, the occupancy
+        # threshold too), checked where the options are built
+        from dyngrid.options import beam_options
+
+        beam_options(self.to_dict())
+        self.rbpf_config()
         if not (isinstance(self.likelihood_scale, (int, float)) and 0.0 < self.likelihood_scale <= 1.0):
             raise OptionError(f"likelihood_scale must lie in (0, 1], got {self.likelihood_scale!r}")
-        if self.max_range_policy not in MAX_RANGE_POLICIES:
-            raise OptionError(f"max_range_policy must be one of {', '.join(MAX_RANGE_POLICIES)}, "
-                              f"got {self.max_range_policy!r}")
         if self.sessions is not None and not self.sessions:
             raise OptionError("sessions must be None (all) or a non-empty list")
 
