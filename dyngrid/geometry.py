@@ -7,7 +7,12 @@ Kümmerle et al. (2009): ``a ⊕ b`` expresses ``b`` (given in the frame of ``a`
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
+
+from dyngrid.config import NJIT
 
 
 def wrap_angle(theta):
@@ -15,6 +20,12 @@ def wrap_angle(theta):
     t = np.asarray(theta, dtype=float)
     w = np.pi - np.mod(np.pi - t, 2.0 * np.pi)
     return w if w.ndim else float(w)
+
+
+@njit(**NJIT)
+def wrap_angle_scalar(theta: float) -> float:
+    """:func:`wrap_angle` of one angle [rad], callable from numba kernels (the same formula)."""
+    return math.pi - ((math.pi - theta) % (2.0 * math.pi))
 
 
 def oplus(a, b):

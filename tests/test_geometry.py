@@ -41,3 +41,14 @@ def test_wrap_angle_boundary():
 @given(st.floats(-3.1, 3.1))
 def test_quaternion_yaw_round_trip(t):
     assert abs(yaw_from_quat(quat_from_yaw(t)) - t) < 1e-9
+
+
+def test_the_kernels_wrap_equals_wrap_angle():
+    """``wrap_angle_scalar`` (numba kernels) and ``wrap_angle`` give the same bits, the edges included."""
+    from dyngrid.geometry import wrap_angle, wrap_angle_scalar
+
+    rng = np.random.default_rng(0)
+    vals = np.concatenate([rng.uniform(-50.0, 50.0, 2000), [0.0, np.pi, -np.pi, 3 * np.pi, -3 * np.pi, 1e-300]])
+    got = np.array([wrap_angle_scalar(v) for v in vals])
+    np.testing.assert_array_equal(got, wrap_angle(vals))
+    assert np.all((got > -np.pi) & (got <= np.pi))

@@ -34,6 +34,7 @@ from numba import njit
 
 from dyngrid.config import NJIT
 from dyngrid.errors import InputError, OptionError
+from dyngrid.geometry import wrap_angle_scalar as _wrap
 
 
 @dataclass(frozen=True)
@@ -89,12 +90,6 @@ class OdometryMotionConfig:
 
 
 # --------------------------------------------------------------------------------------------- kernels
-@njit(**NJIT)
-def _wrap(a: float) -> float:
-    """Wrap to (−π, π] (same convention as :func:`dyngrid.geometry.wrap_angle`)."""
-    return math.pi - ((math.pi - a) % (2.0 * math.pi))
-
-
 @njit(**NJIT)
 def _decompose(x0: float, y0: float, t0: float, x1: float, y1: float, t1: float,
                min_trans: float) -> tuple:

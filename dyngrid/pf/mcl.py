@@ -29,7 +29,7 @@ from numba import njit
 
 from dyngrid.config import NJIT
 from dyngrid.errors import InputError, OptionError
-from dyngrid.geometry import wrap_angle
+from dyngrid.geometry import wrap_angle, wrap_angle_scalar
 from dyngrid.motion.odometry import OdometryMotionConfig, sample_motion_model_odometry
 from dyngrid.pf.kld import KLDConfig, heaviest_cluster, kld_resample_indexes
 from dyngrid.pf.odomcheck import DirectionCheck, DirectionCheckConfig
@@ -167,7 +167,7 @@ def _laser_poses_kernel(poses: np.ndarray, off: np.ndarray, out: np.ndarray) -> 
         out[i, 0] = poses[i, 0] + c * c0 - s * c1
         out[i, 1] = poses[i, 1] + s * c0 + c * c1
         t = poses[i, 2] + off[2]
-        out[i, 2] = math.pi - ((math.pi - t) % (2.0 * math.pi))
+        out[i, 2] = wrap_angle_scalar(t)
 
 
 @njit(**NJIT)

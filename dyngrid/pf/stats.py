@@ -24,7 +24,7 @@ from numba import njit
 
 from dyngrid.config import NJIT
 from dyngrid.errors import InputError
-from dyngrid.geometry import wrap_angle
+from dyngrid.geometry import wrap_angle, wrap_angle_scalar
 
 
 @njit(**NJIT)
@@ -50,7 +50,7 @@ def _mean_cov_kernel(poses: np.ndarray, w: np.ndarray, mean: np.ndarray, cov: np
         r0 = poses[i, 0] - sx
         r1 = poses[i, 1] - sy
         d = poses[i, 2] - th
-        r2 = math.pi - ((math.pi - d) % (2.0 * math.pi))
+        r2 = wrap_angle_scalar(d)
         wi = w[i]
         cov[0, 0] += wi * r0 * r0
         cov[0, 1] += wi * r0 * r1

@@ -30,6 +30,7 @@ from numba import njit
 
 from dyngrid.config import NJIT
 from dyngrid.errors import InputError
+from dyngrid.geometry import wrap_angle_scalar as _wrap
 
 
 @njit(**NJIT)
@@ -84,11 +85,6 @@ def _relative(xi, xj):
     out[1] = -s * dx + c * dy
     out[2] = xj[2] - xi[2]
     return out
-
-
-@njit(**NJIT)
-def _wrap(t):
-    return np.pi - np.mod(np.pi - t, 2.0 * np.pi)
 
 
 @njit(**NJIT)
