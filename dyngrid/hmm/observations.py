@@ -107,9 +107,7 @@ class CellObservations:
             return self
         keep_scan = ~np.isin(self.scan_session, np.fromiter(drop, dtype=np.int32))
         keep = keep_scan[self.scan]
-        cs = np.zeros(keep.size + 1, dtype=np.int64)
-        np.cumsum(keep, out=cs[1:])
-        offsets = cs[self.cell_offsets]  # kept records before each cell's start
+        offsets = _kept_offsets(self.cell_offsets, keep)  # kept records before each cell's start
         infos = [s for k, s in enumerate(self.sessions) if k not in drop]
         return CellObservations(self.geometry, offsets, self.scan[keep], self.hit[keep], self.scan_times,
                                 self.scan_session, infos)
@@ -140,6 +138,21 @@ class CellObservations:
                 infos.append(Session(f"session{k}", int(idx[0]), int(idx.size), float(scan_times[idx[0]]),
                                      float(scan_times[idx[-1]]), "given"))
         return cls(geometry, offsets, scan, hit, scan_times, scan_session, infos)
+
+
+@njit(**NJIT)
+def _kept_offsets(offsets, keep):
+    """Cell offsets of the records with ``keep`` set (``offsets`` of all records), without a cumulative sum
+    over every record."""
+    out = np.zeros(offsets.shape[0], dtype=np.int64)
+    total = 0
+    for c in range(offsets.shape[0] - 1):
+        out[c] = total
+        for k in range(offsets[c], offsets[c + 1]):
+            if keep[k]:
+                total += 1
+    out[offsets.shape[0] - 1] = total
+    return out
 
 
 @njit(**NJIT)
