@@ -12,10 +12,12 @@ memory-bound anyway.
 Environment:
     DYNGRID_THREADS   number of numba threads for the parallel kernels (default: all cores).
 
-Small calls run on one thread (:func:`threads_for`): waking a second thread costs more than a few tens of
-thousands of rays, and on a busy machine (a robot's computer runs more than the localizer) a parallel region
-waits for a thread the scheduler has not run yet — 500 particles × 60 beams took 16 ms per update on two
-threads and 1.6 ms on one on this project's loaded 2-core machine.
+The sensor kernels choose their thread count per call (:func:`threads_for`): calls below
+:data:`PARALLEL_MIN_WORK` run on one thread, and above it each size class of calls is timed on one thread and
+on all of them, and runs on the faster.  Both are needed: on a quiet 2-core machine 500 particles × 60 beams
+take 1.0 ms per call on two threads and 1.6 ms on one, while on a loaded one (a robot's computer runs more than
+the localizer) a parallel region waits for a thread the scheduler has not run yet and the same call took 16 ms
+on two threads.  The kernels' results do not depend on the thread count.
 """
 
 from __future__ import annotations
@@ -39,29 +41,68 @@ TEST_ATOL = 1e-9
 
 
 #: work items (e.g. particles × beams) below which a parallel kernel runs on one thread
-PARALLEL_MIN_WORK = 200_000
+PARALLEL_MIN_WORK = 5_000
+#: calls of a size class between two timed trials of the setting not in use
+RETRY_EVERY = 50
+
+
+class _ThreadChoice:
+    """One size class's choice between one thread and all of them: the mean seconds per work item of the
+    last trial of each (``None`` until tried); the untried setting is tried first, then the one not in use
+    every :data:`RETRY_EVERY` calls, so a machine that becomes busy or quiet is followed."""
+
+    __slots__ = ("per_item", "calls")
+
+    def __init__(self):
+        self.per_item = {1: None, 0: None}  # 1: one thread, 0: all threads
+        self.calls = 0
+
+    def pick(self) -> int:
+        self.calls += 1
+        for k in (0, 1):
+            if self.per_item[k] is None:
+                return k
+        best = 1 if self.per_item[1] <= self.per_item[0] else 0
+        return 1 - best if self.calls % RETRY_EVERY == 0 else best
+
+
+_CHOICES: dict = {}
 
 
 class threads_for:
-    """Context manager: the numba thread count for a call of ``work`` items (1 below
-    :data:`PARALLEL_MIN_WORK`, else unchanged), restored on exit."""
+    """Context manager: the numba thread count for a call of ``work`` items — one below
+    :data:`PARALLEL_MIN_WORK`; above it, one or all as the timing of earlier calls of the same size class
+    (work within a factor of two) says is faster (module docstring) — restored on exit.  ``clock``: the
+    timer (seconds), for tests."""
 
-    def __init__(self, work: int):
-        self.work = int(work)
+    def __init__(self, work: int, clock=None):
+        self.work = max(int(work), 1)
         self.prev = None
+        self.choice = None
+        self.setting = None
+        self.clock = clock
 
     def __enter__(self):
-        if self.work < PARALLEL_MIN_WORK:
-            import numba
+        import time
 
+        import numba
+
+        if self.work >= PARALLEL_MIN_WORK:
+            self.choice = _CHOICES.setdefault(self.work.bit_length(), _ThreadChoice())
+            self.setting = self.choice.pick()
+        one = self.choice is None or self.setting == 1
+        if one and numba.get_num_threads() != 1:
             self.prev = numba.get_num_threads()
-            if self.prev != 1:
-                numba.set_num_threads(1)
-            else:
-                self.prev = None
+            numba.set_num_threads(1)
+        self._t0 = (self.clock or time.perf_counter)()
         return self
 
     def __exit__(self, *exc):
+        import time
+
+        if self.choice is not None and exc[0] is None:
+            dt = (self.clock or time.perf_counter)() - self._t0
+            self.choice.per_item[self.setting] = dt / self.work
         if self.prev is not None:
             import numba
 

@@ -144,8 +144,41 @@ def test_small_calls_run_on_one_thread_and_restore_the_count():
     with threads_for(PARALLEL_MIN_WORK - 1):
         assert numba.get_num_threads() == 1
     assert numba.get_num_threads() == before
-    with threads_for(PARALLEL_MIN_WORK):
-        assert numba.get_num_threads() == before
+
+
+def test_larger_calls_run_on_the_setting_their_size_class_timed_faster():
+    """A size class tries all threads, then one, then keeps the faster, retrying the other every
+    RETRY_EVERY calls; a machine that turns busy (the parallel call slows down) is followed."""
+    import numba
+
+    import dyngrid.config as C
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one core: nothing to choose")
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    all_threads = numba.get_num_threads()
+    work = 3 * C.PARALLEL_MIN_WORK + 17
+    C._CHOICES.pop(work.bit_length(), None)
+    cost = {1: 2.0, all_threads: 1.0}  # seconds per call of each thread count: parallel is faster
+    now = [0.0]
+
+    def run():
+        with C.threads_for(work, clock=lambda: now[0]):
+            n = numba.get_num_threads()
+            now[0] += cost[n]
+        assert numba.get_num_threads() == all_threads
+        return n
+
+    seen = [run() for _ in range(2 * C.RETRY_EVERY)]
+    assert seen[:2] == [all_threads, 1]  # the two trials
+    assert seen[2:].count(all_threads) == len(seen) - 2 - seen[2:].count(1)
+    assert seen[2:].count(1) == 2  # the retries of the slower setting
+    cost[all_threads] = 10.0  # the machine turns busy: the parallel region waits for its thread
+    later = [run() for _ in range(2 * C.RETRY_EVERY)]
+    first_one = later.index(1)  # parallel until its next timed trial shows it slower, then one thread...
+    assert first_one < C.RETRY_EVERY
+    tail = later[first_one:]
+    assert tail.count(all_threads) == len(tail) - tail.count(1) <= len(tail) // C.RETRY_EVERY + 1  # ...bar retries
 
 
 def test_localize_records_its_ray_casting_of_unknown_cells(tmp_path):
