@@ -302,6 +302,23 @@ def _em_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, q_e0, q_x0, p00,
 
 
 # ----------------------------------------------------------------------------------------- count kernel
+@njit(inline="always", **NJIT)
+def session_run(k, hi, rec_scan, rec_hit, scan_times, scan_session, llr_hit, llr_miss):
+    """From record ``k`` of a cell's records (in time order, ending before ``hi``): the end of the run of
+    records of ``k``'s session, the log-likelihood ratio occupied : free of their hits and misses, and their
+    mean time [s]."""
+    sess = scan_session[rec_scan[k]]
+    llr = 0.0
+    tsum = 0.0
+    n = 0
+    while k < hi and scan_session[rec_scan[k]] == sess:
+        llr += llr_hit if rec_hit[k] else llr_miss
+        tsum += scan_times[rec_scan[k]]
+        n += 1
+        k += 1
+    return k, llr, tsum / n
+
+
 @njit(**NJIT_PARALLEL)
 def _count_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, scan_session, llr_hit, llr_miss,
                  alpha, beta, out_qe, out_qx, out_first):
@@ -318,17 +335,8 @@ def _count_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, scan_session,
         first = -1
         k = lo
         while k < hi:
-            sess = scan_session[rec_scan[k]]
-            llr = 0.0
-            tsum = 0.0
-            n = 0
-            while k < hi and scan_session[rec_scan[k]] == sess:
-                llr += llr_hit if rec_hit[k] else llr_miss
-                tsum += scan_times[rec_scan[k]]
-                n += 1
-                k += 1
+            k, llr, tm = session_run(k, hi, rec_scan, rec_hit, scan_times, scan_session, llr_hit, llr_miss)
             state = 1 if llr > 0.0 else 0
-            tm = tsum / n
             if prev_state < 0:
                 first = state
             else:

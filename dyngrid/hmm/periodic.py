@@ -50,6 +50,7 @@ from numba import njit, prange
 
 from dyngrid.config import NJIT, NJIT_PARALLEL
 from dyngrid.errors import OptionError
+from dyngrid.hmm.learn import session_run
 
 DAY = 86400.0
 WEEK = 7.0 * DAY
@@ -206,16 +207,8 @@ def _session_samples(cell_ids, offsets, rec_scan, rec_hit, scan_times, scan_sess
         hi = offsets[c + 1]
         m = starts[j]
         while k < hi:
-            sess = scan_session[rec_scan[k]]
-            llr = 0.0
-            tsum = 0.0
-            n = 0
-            while k < hi and scan_session[rec_scan[k]] == sess:
-                llr += llr_hit if rec_hit[k] else llr_miss
-                tsum += scan_times[rec_scan[k]]
-                n += 1
-                k += 1
-            out_t[m] = tsum / n
+            k, llr, tm = session_run(k, hi, rec_scan, rec_hit, scan_times, scan_session, llr_hit, llr_miss)
+            out_t[m] = tm
             if llr >= 0.0:
                 out_y[m] = 1.0 / (1.0 + math.exp(-llr))
             else:
