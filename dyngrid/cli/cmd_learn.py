@@ -50,62 +50,16 @@ def add_parser(subparsers):
     return p
 
 
-def _expand_logs(items):
-    """Paths of the session logs; a directory with manifest.json stands for its sessions."""
-    import json
-    from pathlib import Path
-
-    from dyngrid.errors import InputError
-    from dyngrid.io.rosbag import is_rosbag
-
-    out = []
-    for it in items:
-        p = Path(it)
-        if p.is_dir() and not is_rosbag(p):
-            man = p / "manifest.json"
-            if not man.exists():
-                raise InputError("a directory argument needs a manifest.json (or list the logs)", p)
-            try:
-                sessions = json.loads(man.read_text())["sessions"]
-                out.extend(p / s["log"] for s in sessions)
-            except (ValueError, KeyError, TypeError) as err:
-                raise InputError(f"cannot read the session list: {err}", man, field="sessions") from None
-        else:
-            out.append(p)
-    return out
-
-
-def _manifest_resolution(path):
-    """The grid resolution a simulated session's manifest.json (next to the log) asks for, or None."""
-    import json
-
-    man = path.parent / "manifest.json"
-    if not man.exists():
-        return None, None
-    try:
-        data = json.loads(man.read_text())
-        names = {s.get("log") for s in data.get("sessions", [])}
-        if path.name not in names:
-            return None, None
-        return float(data["resolution"]), man
-    except (ValueError, KeyError, TypeError):
-        return None, None
-
-
 def run(args) -> int:
-    import time
-    from pathlib import Path
-
-    import numpy as np
-
-    from dyngrid.errors import InputError, OptionError
-    from dyngrid.grid.traversal import GridGeometry
-    from dyngrid.hmm.dynamic_grid import from_learn_result
-    from dyngrid.hmm.learn import LearnOptions, learn_rates
-    from dyngrid.hmm.observations import collect_observations
+    """Check the options, build the learner's typed options and the :class:`~dyngrid.hmm.learn_job.LearnJob`,
+    check the outputs, run :func:`dyngrid.hmm.learn_job.learn_logs` and print its summary."""
     from dyngrid.cli.bagopts import bag_topics
-    from dyngrid.io.logs import read_log
-    from dyngrid.io.mapserver import load_map
+    from dyngrid.cli.options import real
+    from dyngrid.errors import OptionError
+    from dyngrid.hmm.learn import LearnOptions
+    from dyngrid.hmm.learn_job import LearnJob, expand_logs, learn_logs
+    from dyngrid.io.mapserver import map_inputs
+    from dyngrid.io.outputs import NPZ, PNG, Output, check_outputs
 
     opt = LearnOptions(method=args.method, h_o=args.h_o, h_f=args.h_f, prior_rate=args.prior_rate,
                        prior_time=args.prior_time, unobserved_occupancy=args.unobserved,
@@ -119,89 +73,27 @@ def run(args) -> int:
                                h_f=args.h_f)
     elif args.components is not None or args.min_cycles is not None:
         raise OptionError("--components and --min-cycles belong to the periodic model: add --model periodic")
-    from dyngrid.cli.options import real
-    from dyngrid.io.mapserver import map_inputs
-    from dyngrid.io.outputs import NPZ, PNG, Output, check_outputs
-
     real(args.max_range, "--max-range", 0.0, open_lo=True)
     real(args.miss_range, "--miss-range", 0.0)
-    paths = _expand_logs(args.logs)
+    paths = expand_logs(args.logs)
     check_outputs([Output("--out", args.out, NPZ), Output("--png", args.png, PNG)],
                   [*map_inputs("--map", args.map), *((f"LOG {p}", p) for p in paths),
                    *((f"LOG {a}", a) for a in args.logs)])
-    static = load_map(args.map)
-    geom = GridGeometry.of(static)
-    if popt is not None:
-        from dyngrid.limits import MAX_ARRAY_BYTES
-
-        if geom.num_cells * popt.components * 4 > MAX_ARRAY_BYTES:
-            raise OptionError(f"--components {popt.components} on {geom.num_cells:,} cells makes arrays of "
-                              f"{geom.num_cells * popt.components * 4:,} bytes, more than dyngrid reads back "
-                              f"({MAX_ARRAY_BYTES:,}, dyngrid.limits.MAX_ARRAY_BYTES); use fewer components")
-    keep, used_excl = [], set()
-    for p in paths:
-        hit = [e for e in args.exclude
-               if Path(e).resolve() == p.resolve() or e in (p.name, p.stem, p.stem.split(".")[0])]
-        if hit:
-            used_excl.update(hit)
-        else:
-            keep.append(p)
-    unused = [e for e in args.exclude if e not in used_excl]
-    if unused:
-        raise OptionError(f"--exclude {unused[0]} matches none of the logs")
-    if not keep:
-        raise OptionError("every log was excluded; nothing to learn from")
-    for p in keep:
-        res, man = _manifest_resolution(p)
-        if res is not None and abs(res - static.resolution) > 1e-9:
-            raise InputError(f"the map's resolution is {static.resolution:g} m but the sessions' grid ({man}) "
-                             f"is {res:g} m; learn on a map of that resolution", args.map, field="resolution")
-    t0 = time.perf_counter()
-    topics = bag_topics(args, keep)
-    logs = [read_log(p, topics=topics) for p in keep]
-    t1 = time.perf_counter()
-    # every pose must lie on the map: a map of another place or frame would learn garbage
-    from dyngrid.hmm.observations import corrected_poses
-
-    for log in logs:
-        lp, _ = corrected_poses(log, args.poses)
-        ok = np.isfinite(lp).all(axis=1)
-        ix, iy = static.world_to_cell(lp[ok, :2])
-        inside = static.in_bounds(ix, iy)
-        if ok.any() and inside.mean() < 0.99:
-            raise InputError(f"{100 * (1 - inside.mean()):.0f} % of the poses lie outside the map "
-                             f"{args.map} (another place, or another frame?)", log.source, field="pose")
-    obs = collect_observations(logs, geom, poses=args.poses, max_range=args.max_range, miss_range=args.miss_range)
-    t2 = time.perf_counter()
-    result = learn_rates(obs, opt, prior_occupancy=static.prob)
-    t3 = time.perf_counter()
-    periodic = None
-    if popt is not None:
-        from dyngrid.hmm.periodic import learn_periodic
-
-        prior = static.prob if args.unobserved is None else np.full(static.shape, float(args.unobserved))
-        periodic = learn_periodic(obs, popt, prior_occupancy=prior)
-    t4 = time.perf_counter()
-    dg = from_learn_result(result, geom, opt, origin=static.origin, periodic=periodic)
-    dg.save(args.out)
-    if args.png:
-        from dyngrid.hmm.plot import show_dynamic
-
-        show_dynamic(args.out, args.png)
-    seen = result.observed > 0
-    dyn = int(dg.dynamic_mask().sum())
-    iters = result.iterations[seen]
-    it_txt = f", EM iterations median {int(np.median(iters))} max {int(iters.max())}" if args.method == "em" else ""
-    print(f"{args.out}: {len(logs)} sessions, {sum(len(g) for g in logs)} scans, {obs.num_records} records, "
-          f"{int(seen.sum())} of {geom.num_cells} cells observed, {dyn} dynamic{it_txt}; read {t1 - t0:.1f} s, "
-          f"traced {t2 - t1:.1f} s, learned ({args.method}) {t3 - t2:.1f} s")
-    bpc = dg.bytes_per_cell()
-    if periodic is None:
+    job = LearnJob(logs=tuple(args.logs), map=args.map, out=args.out, options=opt, periodic=popt, png=args.png,
+                   exclude=tuple(args.exclude), poses=args.poses, max_range=args.max_range,
+                   miss_range=args.miss_range)
+    s = learn_logs(job, topics_for=lambda keep: bag_topics(args, keep))
+    it_txt = (f", EM iterations median {s['iterations_median']} max {s['iterations_max']}"
+              if args.method == "em" else "")
+    print(f"{args.out}: {s['sessions']} sessions, {s['scans']} scans, {s['records']} records, "
+          f"{s['observed']} of {s['cells']} cells observed, {s['dynamic']} dynamic{it_txt}; read {s['read_s']:.1f} s, "
+          f"traced {s['trace_s']:.1f} s, learned ({args.method}) {s['learn_s']:.1f} s")
+    bpc = s["bytes_per_cell"]
+    if popt is None:
         print(f"model hmm: {bpc['hmm']:.0f} bytes/cell (entry rate, exit rate, belief at the end: float64)")
     else:
-        used = periodic.used_components()[seen.reshape(periodic.shape)]
-        hist = ", ".join(f"{k}: {int((used == k).sum())}" for k in range(periodic.components + 1))
-        print(f"model periodic: {bpc['periodic']:.0f} bytes/cell (p0 and {periodic.components} components of "
+        hist = ", ".join(f"{k}: {n}" for k, n in enumerate(s["components_used"]))
+        print(f"model periodic: {bpc['periodic']:.0f} bytes/cell (p0 and {s['components']} components of "
               f"amplitude, phase, period), with the HMM rates {bpc['periodic'] + bpc['hmm']:.0f} bytes/cell; "
-              f"observed cells by components used: {hist}; fitted {t4 - t3:.1f} s")
+              f"observed cells by components used: {hist}; fitted {s['fit_s']:.1f} s")
     return 0
