@@ -38,21 +38,15 @@ def add_parser(subparsers):
 
 
 def run(args) -> int:
+    """Check the options and the outputs, run :func:`dyngrid.slam.job.run_slam` and print its summary."""
     import sys
-    import time
-    from dataclasses import replace
 
-    import numpy as np
-
-    from dyngrid.errors import OptionError
     from dyngrid.cli.bagopts import bag_topics
-    from dyngrid.io.carmen import write_scanlog
-    from dyngrid.io.logs import read_log
-    from dyngrid.io.tum import write_tum
-
     from dyngrid.cli.options import integer, real, seed
-    from dyngrid.io.outputs import CARMEN, JSON, PNG, TUM, Output, check_outputs, map_outputs, write_json
+    from dyngrid.errors import OptionError
+    from dyngrid.io.outputs import CARMEN, JSON, PNG, TUM, Output, check_outputs, map_outputs
     from dyngrid.limits import MAX_PARTICLES
+    from dyngrid.slam.job import SlamJob, run_slam
 
     if args.max_scans is not None and args.max_scans < 2:
         raise OptionError("--max-scans must be at least 2")
@@ -67,56 +61,16 @@ def run(args) -> int:
                   [("LOG", args.log)])
     if args.report and args.method != "graph":
         raise OptionError("--report is for --method graph")
-    t0 = time.perf_counter()
-    log = read_log(args.log, lenient=args.lenient, topics=bag_topics(args))
-    if args.max_scans is not None:
-        log = log.subset(slice(0, args.max_scans))
-    print(f"dyngrid slam: {len(log)} scans, method {args.method}", file=sys.stderr)
-    from dyngrid.slam.fan import resolve_fan, states_angles
-
-    log, fan = resolve_fan(log, args.fov, stated=args.fov is None and states_angles(args.log, args.lenient))
-    if fan.get("note"):
-        print(f"dyngrid slam: {fan['note']}", file=sys.stderr)
+    job = SlamJob(log=args.log, out=args.out, method=args.method, corrected_log=args.corrected_log,
+                  map_out=args.map_out, map_resolution=args.map_resolution, png=args.png, stats=args.stats,
+                  report=args.report, max_scans=args.max_scans, particles=args.particles, seed=args.seed,
+                  refine=not args.no_refine, fov=args.fov, lenient=args.lenient, topics=bag_topics(args))
+    record = run_slam(job)
+    stats = record["stats"]
     if args.method == "graph":
-        from dyngrid.slam.graph import GraphSlamOptions, consistency_report, graph_slam, odometry_warning
-
-        opt = GraphSlamOptions(final_refine=not args.no_refine)
-        res = graph_slam(log, opt)
-        poses, stats, options = res.poses, res.stats, opt.as_dict()
         stats_line = (f"nodes {stats['nodes']}, hypotheses {stats['hypotheses']}, accepted {stats['accepted']}, "
                       f"rejected {stats['rejected']}, switched off after optimisation {stats['switched_off']}")
-        warn = odometry_warning(res)
-        if warn:
-            print(f"dyngrid slam: {warn}", file=sys.stderr)
-        if args.report:
-            write_json(args.report, dict(consistency_report(res, log, opt), log=args.log, fan=fan), indent=1)
     else:
-        from dyngrid.slam.rbpf import RBPFOptions, rbpf_slam
-
-        opt = RBPFOptions(particles=args.particles)
-        res = rbpf_slam(log, opt, seed=args.seed)
-        poses, stats, options = res.poses, res.stats, opt.as_dict()
         stats_line = f"updates {stats['updates']}, resamplings {stats['resamplings']}"
-    write_tum(args.out, log.timestamps, poses, header=f"dyngrid slam --method {args.method} {args.log}")
-    corrected = replace(log, pose=np.asarray(poses, dtype=float))
-    if args.corrected_log:
-        write_scanlog(args.corrected_log, corrected)
-    gm = None
-    if args.map_out or args.png:
-        from dyngrid.mapping.occupancy import MappingOptions, build_occupancy_map
-
-        gm = build_occupancy_map(corrected, "pose", MappingOptions(resolution=args.map_resolution))
-        if args.map_out:
-            from dyngrid.io.mapserver import save_map
-
-            save_map(gm, args.map_out)
-    if args.png:
-        from dyngrid.slam.plot import plot_slam
-
-        plot_slam(args.png, gm, poses, log.odom, title=f"{args.method} SLAM: {args.log}")
-    stats = dict(stats, t_wall=time.perf_counter() - t0)
-    if args.stats:
-        write_json(args.stats, {"method": args.method, "log": args.log, "scans": len(log), "stats": stats,
-                                "options": options, "fan": fan}, indent=2, default=float)
     print(f"dyngrid slam: {stats_line}; {stats['t_wall']:.1f} s; wrote {args.out}", file=sys.stderr)
     return 0
