@@ -53,6 +53,7 @@ def test_learn_logs_writes_what_the_command_writes(tmp_path, capsys, method, mod
         assert 1 <= s["iterations_median"] <= s["iterations_max"] <= LearnOptions().max_iter
     else:
         assert "iterations_median" not in s
+    assert s["fit_s"] > 0 if model == "periodic" else s["fit_s"] == 0.0
     if model == "periodic":
         assert len(s["components_used"]) == 4 and sum(s["components_used"]) == s["observed"]
     # the box face (x = 3.52 -> ix 40, iy 21..28) is dynamic, the floor is not

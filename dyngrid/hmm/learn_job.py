@@ -180,7 +180,7 @@ def learn_logs(job: LearnJob, *, topics_for: Callable | None = None) -> dict:
     summary = {"out": job.out, "sessions": len(logs), "scans": sum(len(g) for g in logs),
                "records": obs.num_records, "cells": geom.num_cells, "observed": int(seen.sum()),
                "dynamic": int(dg.dynamic_mask().sum()), "method": opt.method,
-               "read_s": t1 - t0, "trace_s": t2 - t1, "learn_s": t3 - t2, "fit_s": t4 - t3,
+               "read_s": t1 - t0, "trace_s": t2 - t1, "learn_s": t3 - t2, "fit_s": 0.0 if periodic is None else t4 - t3,
                "model": "hmm" if periodic is None else "periodic", "bytes_per_cell": dg.bytes_per_cell()}
     if opt.method == "em":
         iters = result.iterations[seen]
