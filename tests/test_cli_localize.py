@@ -75,7 +75,7 @@ def test_same_seed_same_output(files):
 
 def test_global_mode_reports_convergence(files):
     d, _, _ = files
-    # plain MCL (--ess-target 0): 80 updates are too few for tempering at 0.9, which keeps 90 % of the
+    # plain MCL (--ess-target 0): 80 updates are too few for the default tempering, which keeps 60 % of the
     # effective particle set per scan; the default's global runs on real logs are in benchmarks/real_logs.py
     plain = ("--ess-target", "0")
     rc, out, stats = _run(d, "--mode", "global", "--particles", "3000", "--beams", "30", *plain, "--alphas",

@@ -202,4 +202,6 @@ def test_localize_records_its_ray_casting_of_unknown_cells(tmp_path):
                  "--out", str(tmp_path / "t.tum"), "--stats", str(tmp_path / "s.json")]) == 0
     cfg = json.loads((tmp_path / "s.json").read_text())["config"]
     assert cfg["sensor"]["raycast_unknown_occupied"] is True and cfg["beams"] <= 60
-    assert cfg["ess_target"] in (0.0, 0.9) and cfg["estimate"] == "cluster"
+    from dyngrid.pf.defaults import ESS_TARGET
+
+    assert cfg["ess_target"] in (0.0, ESS_TARGET) and cfg["estimate"] == "cluster"

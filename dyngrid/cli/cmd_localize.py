@@ -90,7 +90,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--ess-target", type=float, default=None,
                    help="adaptive tempering: each scan's likelihood enters as p(z|x)^beta, the largest beta <= 1 "
                         "that keeps the conditional ESS >= this share of the particles (default for mcl and "
-                        "static-*: 0.9 when the log moves at most 0.3 m between scans, else 0; 0 = off, plain MCL, "
+                        "static-*: 0.6 when the log moves at most 0.3 m between scans, else 0; 0 = off, plain MCL, "
                         "the default of the others)")
     p.add_argument("--motion-outliers", default=None, metavar="FRACTION,SCALE",
                    help="contaminated odometry noise: this fraction of the particles draw each step with SCALE "

@@ -5,9 +5,9 @@ covariance), which the paper's experiments use.  A robot's own log needs more th
 
 ``beams = 60``
     Evenly spread beams per scan (Nav2's ``max_beams``): a 1440-beam scanner costs as much as a 180-beam one.
-``ess_target = 0.9`` (0 on a log that moves more than 0.3 m between scans: :func:`ess_target_for`)
-    Adaptive tempering of the scan likelihood (:class:`~dyngrid.pf.mcl.MCLConfig`): one scan removes at most a
-    tenth of the effective particle set, so a few scans that fit a wrong place best (a person beside the
+``ess_target = 0.6`` (0 on a log that moves more than 0.3 m between scans: :func:`ess_target_for`)
+    Adaptive tempering of the scan likelihood (:class:`~dyngrid.pf.mcl.MCLConfig`): one scan removes at most
+    40 % of the effective particle set, so a few scans that fit a wrong place best (a person beside the
     robot in a doorway, a door that moved) cannot take the set off the robot.
 ``outlier_fraction = 0.2``, ``outlier_scale = 10``
     Contaminated-Gaussian odometry noise (:class:`~dyngrid.motion.odometry.OdometryMotionConfig`): a fifth
@@ -42,7 +42,7 @@ BEAMS = 60
 ALPHAS = (0.2, 0.2, 0.2, 0.2)
 OUTLIER_FRACTION = 0.2
 OUTLIER_SCALE = 10.0
-ESS_TARGET = 0.9
+ESS_TARGET = 0.6
 ESTIMATE = "cluster"
 DIRECTION_CHECK = True
 INIT_COV = (0.25, 0.25, (math.pi / 12.0) ** 2)
