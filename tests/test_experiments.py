@@ -804,7 +804,7 @@ def test_history_earlier_uses_only_the_sessions_before(tiny_day, tmp_path):
     np.testing.assert_array_equal(got.occupancy, direct.occupancy)
     # the earlier map of s03 is not the all-session MCL-S map (the test session's own scans are not in it)
     assert not np.array_equal(load_map(day.earlier_map("s03_0900")).prob, load_map(day.mcl_s_map).prob)
-    with pytest.raises(OptionError, match="first session has none"):
+    with pytest.raises(OptionError, match="opening session has no sessions before it"):
         day.earlier_map("s01_0700")
     # the paper's setting first: its MCL-GT rows are reused, MCL-S and RBPF-HMM rows computed anew
     allh = plan_experiment("tracking", tiny_day, tmp_path / "all", dict(ov, history="all", prior="stationary"))

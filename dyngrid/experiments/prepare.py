@@ -67,7 +67,7 @@ class PreparedDay:
     resolution: float
     mapped_maps: tuple = ()  # ((session, yaml), ...): each session mapped from its own log
     smoothed: tuple = ()  # ((session, npz), ...): the dynamic grid's smoothed belief at the session's start
-    earlier_maps: tuple = ()  # ((session, yaml), ...): the sessions before it joined and mapped (history earlier)
+    earlier_maps: tuple = ()  # ((session, yaml), ...): the sessions before it joined and mapped (--history earlier)
     earlier_dynamic: tuple = ()  # ((session, npz), ...): the dynamic grid learned on the sessions before it
 
 
@@ -112,11 +112,11 @@ class PreparedDay:
 
     def earlier_map(self, name: str) -> str:
         return self._lookup(self.earlier_maps, name, f"no map of the sessions before {name!r} was prepared "
-                            "(history earlier; the first session has none)")
+                            "(--history earlier: the day's opening session has no sessions before it)")
 
     def earlier_grid(self, name: str) -> str:
         return self._lookup(self.earlier_dynamic, name, f"no dynamic grid of the sessions before {name!r} was "
-                            "prepared (history earlier; the first session has none)")
+                            "prepared (--history earlier: the day's opening session has no sessions before it)")
 
     def to_dict(self) -> dict:
         return {"data_dir": self.data_dir, "manifest_sha256": self.manifest_sha256,
