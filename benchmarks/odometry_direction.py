@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import sys
@@ -30,6 +29,7 @@ def check_log(raw: Path, corrected: Path, beams: int = 60, min_d: float = 0.1, m
     from dyngrid.geometry import ominus
     from dyngrid.io.carmen import read_scanlog
     from dyngrid.io.reference import load_reference
+    from dyngrid.pf.mcl import moved_enough
     from dyngrid.pf.odomcheck import DirectionCheck
     from dyngrid.sensors.beam import subsample_beams
 
@@ -41,10 +41,8 @@ def check_log(raw: Path, corrected: Path, beams: int = 60, min_d: float = 0.1, m
     times = []
     last = None
     for k in range(len(log)):
-        if last is not None:  # the filter's update rule (MCLConfig.update_min_d, update_min_a)
-            d = log.odom[k] - log.odom[last]
-            if math.hypot(d[0], d[1]) < min_d and abs(math.remainder(d[2], 2.0 * math.pi)) < min_a:
-                continue
+        if not moved_enough(None if last is None else log.odom[last], log.odom[k], min_d, min_a):
+            continue
         if last is None:
             last = k
             continue

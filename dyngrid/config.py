@@ -23,6 +23,7 @@ on two threads.  The kernels' results do not depend on the thread count.
 from __future__ import annotations
 
 import os
+import time
 
 NJIT = dict(cache=True, nogil=True, fastmath=False)
 NJIT_PARALLEL = dict(cache=True, nogil=True, fastmath=False, parallel=True)
@@ -83,8 +84,6 @@ class threads_for:
         self.clock = clock
 
     def __enter__(self):
-        import time
-
         import numba
 
         if self.work >= PARALLEL_MIN_WORK:
@@ -98,8 +97,6 @@ class threads_for:
         return self
 
     def __exit__(self, *exc):
-        import time
-
         if self.choice is not None and exc[0] is None:
             dt = (self.clock or time.perf_counter)() - self._t0
             self.choice.per_item[self.setting] = dt / self.work

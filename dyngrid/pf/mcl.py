@@ -485,10 +485,9 @@ class MCL:
         odom = np.asarray(odom, dtype=np.float64).reshape(3)
         if not self.moved_enough(odom):
             return UpdateInfo(False)
+        target = self._checked_odometry(odom, ranges)  # also keeps the scan for the next step's check
         if self._odom_last is not None:
-            self.predict(self._odom_last, self._checked_odometry(odom, ranges))
-        else:
-            self._checked_odometry(odom, ranges)  # keeps the scan for the next step's check
+            self.predict(self._odom_last, target)
         self._odom_last = odom.copy()
         lm = self.weight(ranges)
         resampled, ne = self.resample_if_needed()

@@ -143,7 +143,10 @@ class DirectionCheck:
 
     def scores(self, odom_prev, odom_curr, ranges_prev, ranges_curr) -> tuple[float, float]:
         """``(forward, reversed)`` placement scores of the current scan in the previous one's frame."""
-        u = ominus(np.asarray(odom_prev, float), np.asarray(odom_curr, float))
+        u = ominus(np.asarray(odom_prev, dtype=np.float64), np.asarray(odom_curr, dtype=np.float64))
+        return self._scores(u, ranges_prev, ranges_curr)
+
+    def _scores(self, u, ranges_prev, ranges_curr) -> tuple[float, float]:
         ref = self._points(ranges_prev)
         query = self._points(ranges_curr)
         if ref.shape[0] < 3 or query.shape[0] < 3:
@@ -162,7 +165,7 @@ class DirectionCheck:
         if math.hypot(u[0], u[1]) < self.config.min_trans:
             return o1
         self.checked += 1
-        f, b = self.scores(o0, o1, ranges_prev, ranges_curr)
+        f, b = self._scores(u, ranges_prev, ranges_curr)
         if b > f + self.config.margin:
             self.reversed += 1
             return oplus(o0, np.array([-u[0], -u[1], u[2]]))

@@ -939,22 +939,32 @@ def _grid_pose(grid, poses, i):
 
 
 @njit(**NJIT)
+def _cast_particle(grid, bel, maps, scan, i, cut_t, stops, belief):
+    """The first pass of :func:`weigh_marginal` and :func:`weigh_joint` for particle ``i``: every beam's
+    candidates (:func:`cast_fan_stops`) and its beliefs scattered into ``belief``.  Returns ``(on_map, gx, gy,
+    cos θ, sin θ)``; off the map nothing is cast (:func:`_off_map_ll` is its weight)."""
+    gx, gy, ct, st = _grid_pose(grid, scan.poses, i)
+    if not (gx >= 0.0 and gx < grid.W and gy >= 0.0 and gy < grid.H):
+        return False, gx, gy, ct, st
+    cast_fan_stops(grid, gx, gy, ct, st, scan.cos_a, scan.sin_a, cut_t, stops)
+    _scatter_beliefs(maps, bel, i, belief)
+    return True, gx, gy, ct, st
+
+
+@njit(**NJIT)
 def _marginal_chunk(grid, bel, maps, scan, par, lo, hi, objects, out):
     """:func:`weigh_marginal` / :func:`weigh_objects` for particles ``lo … hi − 1``."""
-    H, W = grid.H, grid.W
     cos_a, sin_a, ranges = scan.cos_a, scan.sin_a, scan.ranges_m
     cut_t = _cut_cells(grid, par, ranges)
     B = cos_a.size
     stops = _stop_records(B)
     belief = bel.shared.copy()
     for i in range(lo, hi):
-        gx, gy, ct, st = _grid_pose(grid, scan.poses, i)
-        if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
+        on_map, gx, gy, ct, st = _cast_particle(grid, bel, maps, scan, i, cut_t, stops, belief)
+        if not on_map:
             out[i] = _off_map_ll(grid, par, ranges)
             continue
         acc = 0.0
-        cast_fan_stops(grid, gx, gy, ct, st, cos_a, sin_a, cut_t, stops)
-        _scatter_beliefs(maps, bel, i, belief)
         for b in range(B):
             z = ranges[b]
             if stops.n[b] >= STOPS_MAX:  # more candidates than the record holds: cell by cell
@@ -1037,7 +1047,6 @@ def _joint_beam(grid, par, stops, j, z, belief, mids, lbuf):
 @njit(**NJIT)
 def _joint_chunk(grid, bel, maps, scan, par, lo, hi, out):
     """:func:`weigh_joint` for particles ``lo … hi − 1``."""
-    H, W = grid.H, grid.W
     cos_a, sin_a, ranges = scan.cos_a, scan.sin_a, scan.ranges_m
     cut_t = _cut_cells(grid, par, ranges)
     B = cos_a.size
@@ -1056,13 +1065,11 @@ def _joint_chunk(grid, bel, maps, scan, par, lo, hi, out):
     olist = np.empty(B, np.int64)
     lbuf = np.empty(M)
     for i in range(lo, hi):
-        gx, gy, ct, st = _grid_pose(grid, scan.poses, i)
-        if not (gx >= 0.0 and gx < W and gy >= 0.0 and gy < H):
+        on_map, gx, gy, ct, st = _cast_particle(grid, bel, maps, scan, i, cut_t, stops, belief)
+        if not on_map:
             out[i] = _off_map_ll(grid, par, ranges)
             continue
         tot = 0.0
-        cast_fan_stops(grid, gx, gy, ct, st, cos_a, sin_a, cut_t, stops)
-        _scatter_beliefs(maps, bel, i, belief)
         n_o = 0
         for b in range(B):
             z = ranges[b]
