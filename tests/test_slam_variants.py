@@ -174,7 +174,7 @@ def _real_variant(shared_data, stem, name, tmp_path):
 @pytest.mark.parametrize("stem", sorted(LOGS))
 def test_graph_slam_holds_on_the_variant(stem, name, shared_data, tmp_path):
     """Relations error ≤ 0.05 m and no relation more than 0.5 m off, on each variant of Intel and fr079;
-    on the originals the mean within 0.5 mm of the measured 0.0227 m (Intel) and 0.0313 m (fr079)."""
+    on the originals the mean within 0.5 mm of the measured 0.0170 m (Intel) and 0.0314 m (fr079)."""
     from dyngrid.metrics.relations import relation_errors
     from dyngrid.slam.graph import graph_slam
 
@@ -183,6 +183,6 @@ def test_graph_slam_holds_on_the_variant(stem, name, shared_data, tmp_path):
     err, ok = relation_errors(log.timestamps, res.poses, rel)
     assert ok.all()
     tr = np.hypot(err[:, 0], err[:, 1])
-    limit = {"intel": 0.0232, "fr079": 0.0318}[stem] if name == "original" else 0.05
+    limit = {"intel": 0.0175, "fr079": 0.0319}[stem] if name == "original" else 0.05
     assert tr.mean() <= limit, (tr.mean(), limit)
     assert tr.max() <= 0.5, (tr.max(), int((tr > 0.5).sum()))

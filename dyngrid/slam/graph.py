@@ -66,6 +66,8 @@ class GraphSlamOptions:
     inc_window_max: tuple = (1.5, 1.5, 0.8)
     inc_min_score: float = 0.25       # below: keep the odometry guess
     inc_widen: float = 1.0            # > 1: best match on the window's edge: search again this much wider
+    degenerate_prior: bool = True     # along directions the match leaves open (a hall), the odometry decides
+    degenerate_refine: bool = True    # ... and the graph's pose in the final re-matching
     loop_radius: float = 3.0
     loop_radius_growth: float = 0.02  # extra radius per metre travelled between the two nodes
     loop_min_travel: float = 8.0      # only nodes at least this far back along the path
@@ -232,6 +234,49 @@ def _local_table(nodes, pts_list, last, opt: GraphSlamOptions) -> LookupTable:
     return local_map_table(nodes[lo:last + 1], pts_list[lo:last + 1], opt.resolution, opt.sigma)
 
 
+def _match_spread(cov, resolution: float) -> np.ndarray:
+    """(2, 2) spread of a match's translation beyond the grid's discretisation floor (res²/12 per axis):
+    near 0 where the scan pins the pose down, large along a featureless hall."""
+    extra = np.asarray(cov, dtype=float)[:2, :2] - np.eye(2) * (resolution ** 2 / 12.0)
+    w, V = np.linalg.eigh(0.5 * (extra + extra.T))
+    return (V * np.maximum(w, 0.0)) @ V.T
+
+
+def fuse_degenerate(pose, cov, prior, sigma_xy: float, resolution: float) -> np.ndarray:
+    """The matched ``pose`` with its translation fused with the ``prior``'s (σ ``sigma_xy`` per axis) as
+    two Gaussian estimates: the match counts with its response's spread beyond the grid floor
+    (:func:`_match_spread`), so where the scan pins the pose down (spread 0) the match is kept as it is, and
+    along a direction the response leaves flat (a featureless hall) the prior decides.  The heading is the
+    match's."""
+    E = _match_spread(cov, resolution)
+    s2 = float(sigma_xy) ** 2
+    out = np.array(pose, dtype=float)
+    if s2 <= 0.0 or not np.any(E):
+        return out
+    K = s2 * np.linalg.inv(s2 * np.eye(2) + E)  # weight of the match: I where E = 0
+    out[:2] = prior[:2] + K @ (out[:2] - prior[:2])
+    return out
+
+
+def odometry_prior(m, guess, model: OdometryModel | None, u_odo, win, opt: "GraphSlamOptions"):
+    """The incremental match ``m`` fused with the odometry's prediction ``guess`` (:func:`fuse_degenerate`), or
+    ``None`` when the two disagree where the match is determined (χ² of their difference above
+    ``opt.odo_window_sigmas²``: a reversal or a jump, which the match, not the odometry, gets right).  The
+    prediction's σ: the odometry's error for the step ``u_odo`` (the fitted model's, else the σ the window
+    ``win`` was sized for) plus the previous pose's, known to a grid cell (res²/12)."""
+    k = opt.odo_window_sigmas
+    if model is not None:
+        sxy, sth = model.sigma(np.hypot(u_odo[0], u_odo[1]), u_odo[2])
+    else:
+        sxy, sth = win[0] / k, win[2] / k
+    d = np.array([m.pose[0] - guess[0], m.pose[1] - guess[1], wrap_angle(m.pose[2] - guess[2])])
+    chi2 = float(d @ np.linalg.solve(m.covariance + np.diag([sxy ** 2, sxy ** 2, sth ** 2]), d))
+    if chi2 > k ** 2:
+        return None
+    return fuse_degenerate(m.pose, m.covariance, guess, np.sqrt(sxy ** 2 + opt.resolution ** 2 / 12.0),
+                           opt.resolution)
+
+
 def _rotate_cov(cov, theta):
     c, s = np.cos(theta), np.sin(theta)
     R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -284,7 +329,7 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
     anchor_len = 0.0  # path length at the newest node of an accepted loop closure
     idle = 0
     st = dict(hypotheses=0, attempted=0, accepted=0, rejected=0, ambiguous_sets=0, scgp_runs=0,
-              inc_failures=0, optimizations=0, widened=0, inc_widened=0)
+              inc_failures=0, optimizations=0, widened=0, inc_widened=0, inc_fused=0)
     t_match = t_loop = t_opt = 0.0
     seq_cov = np.diag(np.square(opt.seq_sigma))
     floor_cov = np.diag(np.square(opt.loop_sigma_floor))
@@ -357,6 +402,7 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
                     if m2.score > m.score + opt.fallback_margin:
                         m = m2
                         odo_check["fallback"] += 1
+            from_odometry = m2 is None or m is not m2  # the kept match was searched around the odometry
             if opt.inc_widen > 1.0:
                 # the best pose on the window's edge: the step is off by more than the window allowed (an
                 # odometry jump); search again wider around the better guess
@@ -370,6 +416,11 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
                         m = m4
             if m.score >= opt.inc_min_score:
                 P = m.pose
+                if opt.degenerate_prior and from_odometry:
+                    fused = odometry_prior(m, guess, model, u_odo, win, opt)
+                    if fused is not None:
+                        P = fused
+                        st["inc_fused"] += 1
                 matched = True
                 match_cov = m.covariance
             else:
@@ -486,11 +537,15 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
         t0 = time.perf_counter()
         world = np.vstack([transform_points(X[q], node_pts[q]) for q in range(len(nodes)) if len(node_pts[q])])
         big = LookupTable.from_points(world, resolution=opt.resolution, sigma=opt.sigma, margin=1.0)
+        refine_sigma = min(opt.final_window[0], opt.final_window[1]) / opt.odo_window_sigmas
         for k in range(n):
             if len(pts_scan[k]) >= 10:
                 m = match(big, pts_scan[k], laser[k], window=opt.final_window)
                 if m.score >= opt.inc_min_score:
-                    laser[k] = m.pose
+                    # the graph's pose is the prior (the window is odo_window_sigmas of its σ): along a hall
+                    # the re-match leaves open it stays
+                    laser[k] = (fuse_degenerate(m.pose, m.covariance, laser[k], refine_sigma, opt.resolution)
+                                if opt.degenerate_refine else m.pose)
         t_refine = time.perf_counter() - t0
     robot = oplus(laser, inverse(offset)[None, :])
     i, j, z, _, loop = graph.arrays()
@@ -571,6 +626,7 @@ def consistency_report(res: GraphSlamResult, log, opt: GraphSlamOptions) -> dict
         odometry=dict(res.odometry, warning=odometry_warning(res)),
         odometry_model=asdict(res.odometry_model) if res.odometry_model is not None else None,
         incremental_window=dict(mean=st.get("inc_window_mean"), max=st.get("inc_window_max"),
+                                fused=int(st.get("inc_fused", 0)),
                                 sigmas=opt.odo_window_sigmas, floor=list(opt.inc_window),
                                 cap=list(opt.inc_window_max)),
         closures=closures, edges_columns=["node_i", "node_j", "loop", "chi2", "scale"], edges=edges)
