@@ -122,3 +122,40 @@ def test_intel_hall_where_the_robot_turns_on_the_spot(shared_data):
     assert tr[hall].max() <= 0.1, tr[hall]
     assert tr[hall].mean() <= 0.05, tr[hall]
     assert tr.mean() <= 0.0175, tr.mean()
+
+
+# ------------------------------------------------------------------ the odometry check, from the error model
+def test_expected_disagreement_is_the_gaussian_box_tail():
+    """Closed form against scipy's normal tail and against sampled Gaussian steps (200,000 of them, σ per
+    axis as the model says: the fraction outside ±3σ on some axis within 0.1 %)."""
+    from scipy.stats import norm
+
+    from dyngrid.slam.graph import expected_disagreement
+
+    for k in (2.0, 3.0, 4.0):
+        assert expected_disagreement(k) == pytest.approx(1 - (1 - 2 * norm.sf(k)) ** 3, rel=1e-12)
+    rng = np.random.default_rng(0)
+    e = rng.normal(0.0, 1.0, (200_000, 3)) * np.array([0.01, 0.01, 0.004])
+    out = np.any(np.abs(e) > 3 * np.array([0.01, 0.01, 0.004]), axis=1).mean()
+    assert abs(out - expected_disagreement(3.0)) < 0.001
+    assert expected_disagreement(3.0) == pytest.approx(0.0081, abs=0.0001)
+
+
+def test_a_reversal_needs_steps_longer_than_the_models_k_sigma():
+    from dyngrid.slam.graph import odometry_disagrees
+
+    model = OdometryModel(xy_per_m=0.1, xy_per_rad=0.0, xy0=0.005, th_per_rad=0.1, th_per_m=0.0, th0=0.005)
+    win = (0.25, 0.25, 0.2)
+    # 0.1 m forward by the odometry, 0.1 m back by the match: σ = √(0.01² + 0.005²) = 11 mm, 3σ = 34 mm
+    assert odometry_disagrees(np.array([-0.1, 0.0, 0.0]), np.array([0.1, 0.0, 0.0]), model, win, 3.0, False) \
+        == (True, False)
+    # 12 mm steps: σ = √(1.2² + 5²) mm, 3σ = 15 mm: no direction to compare
+    assert odometry_disagrees(np.array([-0.012, 0.0, 0.0]), np.array([0.012, 0.0, 0.0]), model, win, 3.0, False) \
+        == (False, False)
+    # the same steps with a quieter odometry (σ 3 mm: 3σ 9 mm) are a reversal
+    quiet = OdometryModel(xy_per_m=0.0, xy_per_rad=0.0, xy0=0.003, th_per_rad=0.0, th_per_m=0.0, th0=0.005)
+    assert odometry_disagrees(np.array([-0.012, 0.0, 0.0]), np.array([0.012, 0.0, 0.0]), quiet, win, 3.0, False) \
+        == (True, False)
+    # a match on its window's edge is a jump
+    assert odometry_disagrees(np.array([0.1, 0.0, 0.0]), np.array([0.1, 0.0, 0.0]), model, win, 3.0, True) \
+        == (False, True)

@@ -117,9 +117,13 @@ def test_graph_slam_holds_on_reversed_and_jumping_odometry(sim):
     assert np.mean(_rel_err(res.poses, truth)) < 0.02
     o = res.odometry
     assert o["reversals"] >= 6 * 5 and o["unreliable"]
+    # the warning's level is the error model's: more disagreements than a Gaussian with its σ explains
+    assert o["reversals"] + o["jumps"] > o["expected_fraction"] * o["matched"]
     assert "odometry looks unreliable" in odometry_warning(res)
     # the clean log does not warn
-    assert odometry_warning(graph_slam(log, GraphSlamOptions(loop_closing=False, final_refine=False))) is None
+    clean = graph_slam(log, GraphSlamOptions(loop_closing=False, final_refine=False))
+    assert odometry_warning(clean) is None
+    assert clean.odometry["reversals"] + clean.odometry["jumps"] <= clean.odometry["expected_fraction"] * len(log)
 
 
 def test_consistency_report_matches_the_graph(sim):

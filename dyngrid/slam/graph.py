@@ -93,9 +93,6 @@ class GraphSlamOptions:
     motion_fallback: bool = True      # also try the constant-velocity guess when it disagrees with odometry
     fallback_margin: float = 0.05     # ... and keep its match when it scores more than this higher
     seq_phi: float = 0.0              # > 0: the sequential edges are robust too (DCS with this Φ)
-    odo_jump: float = 0.2             # [m] odometry step this far from the matched step: a jump
-    odo_turn_jump: float = 0.2        # [rad] the same for the heading
-    odo_warn_fraction: float = 0.005  # warn when reversals + jumps exceed this fraction of the matched scans
     final_refine: bool = True
     final_window: tuple = (0.1, 0.1, 0.05)
 
@@ -277,6 +274,28 @@ def odometry_prior(m, guess, model: OdometryModel | None, u_odo, win, opt: "Grap
                            opt.resolution)
 
 
+def expected_disagreement(k: float) -> float:
+    """Fraction of steps whose error, Gaussian with the odometry model's σ, falls outside ±k σ on at least one
+    of its three axes: ``1 − (1 − erfc(k/√2))³`` (0.81 % for k = 3).  More reversals and jumps than this
+    are more than the model explains: the odometry is unreliable."""
+    from math import erfc, sqrt
+
+    return 1.0 - (1.0 - erfc(k / sqrt(2.0))) ** 3
+
+
+def odometry_disagrees(u_m, u_odo, model: OdometryModel | None, win, k: float, off_window: bool) -> tuple:
+    """``(reversal, jump)`` of one matched step ``u_m`` against the odometry's step ``u_odo``.  A reversal:
+    both steps longer than k σ of the step's error (the odometry model's, else ``win``/k: shorter ones have
+    no direction above their noise) and pointing apart.  A jump (``off_window``): the match lies on the edge
+    of the window ``win`` the model set around the odometry's prediction (k σ, between the floor and the
+    cap), or outside it (found by the constant-velocity fallback): the step is off by more than the model's
+    k σ allow."""
+    dm, do = float(np.hypot(u_m[0], u_m[1])), float(np.hypot(u_odo[0], u_odo[1]))
+    sxy = model.sigma(do, u_odo[2])[0] if model is not None else win[0] / k
+    rev = dm > k * sxy and do > k * sxy and u_m[0] * u_odo[0] + u_m[1] * u_odo[1] < 0
+    return bool(rev), bool(off_window)
+
+
 def _rotate_cov(cov, theta):
     c, s = np.cos(theta), np.sin(theta)
     R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -324,7 +343,8 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
     hyps = []  # (a, b, score, accepted by SCGP)
     dt = np.diff(log.timestamps)
     # odometry check: matched laser step against the odometry step
-    odo_check = dict(matched=0, reversals=0, jumps=0, fallback=0, worst_jump=0.0)
+    odo_check = dict(matched=0, reversals=0, jumps=0, fallback=0, worst_jump=0.0,
+                     expected_fraction=expected_disagreement(opt.odo_window_sigmas))
     vel = None  # last matched laser step (scan k-1 in the frame of k-2) and its time step
     anchor_len = 0.0  # path length at the newest node of an accepted loop closure
     idle = 0
@@ -415,6 +435,9 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
                     if m4.score > m.score:
                         m = m4
             if m.score >= opt.inc_min_score:
+                sh = np.abs(np.array([m.pose[0] - guess[0], m.pose[1] - guess[1], wrap_angle(m.pose[2] - guess[2])]))
+                off_window = not from_odometry or bool(np.any(
+                    sh >= np.array(win) - np.array([2 * opt.resolution, 2 * opt.resolution, 0.02])))
                 P = m.pose
                 if opt.degenerate_prior and from_odometry:
                     fused = odometry_prior(m, guess, model, u_odo, win, opt)
@@ -433,12 +456,11 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
             u_m = ominus(P_prev, P)
             vel = (u_m, float(dt[k - 1]))
             odo_check["matched"] += 1
-            dm, do = np.hypot(u_m[0], u_m[1]), np.hypot(u_odo[0], u_odo[1])
-            if dm > 0.03 and do > 0.03 and u_m[0] * u_odo[0] + u_m[1] * u_odo[1] < 0:
-                odo_check["reversals"] += 1
-            gap = float(np.hypot(u_m[0] - u_odo[0], u_m[1] - u_odo[1]))
-            if gap > opt.odo_jump or abs(wrap_angle(u_m[2] - u_odo[2])) > opt.odo_turn_jump:
+            rev, jump = odometry_disagrees(u_m, u_odo, model, win, opt.odo_window_sigmas, off_window)
+            odo_check["reversals"] += rev
+            if jump:
                 odo_check["jumps"] += 1
+                gap = float(np.hypot(u_m[0] - u_odo[0], u_m[1] - u_odo[1]))
                 odo_check["worst_jump"] = max(odo_check["worst_jump"], gap)
         else:
             vel = None
@@ -555,7 +577,8 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
     else:
         chi2, scale, err = np.zeros(0), np.zeros(0), np.zeros((0, 3))
     bad = odo_check["reversals"] + odo_check["jumps"]
-    odo_check["unreliable"] = bool(odo_check["matched"] and bad > opt.odo_warn_fraction * odo_check["matched"])
+    odo_check["unreliable"] = bool(odo_check["matched"]
+                                   and bad > odo_check["expected_fraction"] * odo_check["matched"])
     st.update(switched_off=int(np.sum(loop & (scale < opt.switch_off_scale))) if len(loop) else 0,
               odom_reversals=odo_check["reversals"], odom_jumps=odo_check["jumps"],
               motion_fallbacks=odo_check["fallback"])
@@ -586,7 +609,8 @@ def odometry_warning(res: GraphSlamResult) -> str | None:
     if not o.get("unreliable"):
         return None
     return (f"warning: the odometry looks unreliable: {o['reversals']} reversals and {o['jumps']} jumps against "
-            f"scan matching in {o['matched']} matched scans (worst step {o['worst_jump']:.2f} m off); "
+            f"scan matching in {o['matched']} matched scans ({100.0 * (o['reversals'] + o['jumps']) / o['matched']:.1f} %, "
+            f"its error model explains {100.0 * o['expected_fraction']:.1f} %; worst step {o['worst_jump']:.2f} m off); "
             f"the trajectory follows scan matching there")
 
 
