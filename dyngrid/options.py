@@ -198,7 +198,9 @@ class ExperienceOptions(_Options):
 class RBPFHMMOptions(_Options):
     """``rbpf-hmm``: the filter's :class:`~dyngrid.rbpf.filter.RBPFConfig`, its dynamic grid (a
     DynamicGrid or the path of its ``.npz``), the map of the empty place (``static_source="place"``), and the
-    dynamic cells' initial belief (H, W) at time ``t_initial`` [s] (None: by ``rbpf.prior``)."""
+    dynamic cells' initial belief (H, W) at time ``t_initial`` [s] (None: by ``rbpf.prior``); ``stationary``
+    (H, W): the belief unobserved dynamic cells relax to (None: the grid's stationary occupancy; the time-aware
+    model's ``start_belief(grid, t)``, :mod:`dyngrid.hmm.periodic`)."""
 
     rbpf: Any  # RBPFConfig
     dynamic: Any
@@ -206,10 +208,13 @@ class RBPFHMMOptions(_Options):
     initial: Any = None
     t_initial: float | None = None
     max_range: float | None = None
+    stationary: Any = None
 
     def factory_options(self) -> dict:
         out = {"dynamic": self.dynamic, "rbpf": asdict(self.rbpf), "static_map": self.static_map,
                "initial": self.initial, "t_initial": self.t_initial}
+        if self.stationary is not None:
+            out["stationary"] = self.stationary
         if self.max_range is not None:
             out["sensor"] = {"max_range": self.max_range}
         return out
@@ -242,7 +247,7 @@ def method_options(method: str, values: Mapping[str, Any]):
         if (rb.static_source == "place") != (values.get("static_map") is not None):
             raise OptionError("--static-cells place and --static-map PLACE.yaml go together")
         return RBPFHMMOptions(rb, values["dynamic"], values.get("static_map"), values.get("initial"),
-                           values.get("t_initial"), values.get("max_range"))
+                           values.get("t_initial"), values.get("max_range"), values.get("stationary"))
     if method in FIELD_METHODS:
         return MCLOptions(field_options(values) if sensor == "likelihood-field" else beam_options(values))
     beam = beam_options(values)

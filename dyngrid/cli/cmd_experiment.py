@@ -42,11 +42,21 @@ def add_parser(subparsers) -> None:
     p.add_argument("--out", required=True, metavar="RESULTS", help="results directory")
     p.add_argument("--runs", type=int, default=None, help="runs per session (default 100; memory 3)")
     p.add_argument("--methods", type=_list, default=None, metavar="M1,M2",
-                   help="methods (mcl-gt, mcl-s, mcl-tm, rbpf-hmm, static-rejection, static-robust, experience); "
-                        "default: the paper's for the experiment")
+                   help="methods (mcl-gt, mcl-s, mcl-tm, rbpf-hmm, rbpf-periodic, static-rejection, static-robust, "
+                        "experience); rbpf-periodic (with --history earlier) is RBPF-HMM on the time-aware model "
+                        "of the earlier sessions, started from its p(t) at the run's time; default: the paper's "
+                        "for the experiment")
     p.add_argument("--particles", type=int, default=None,
                    help="particles in every mode (default 10,000 global, 500 tracking)")
-    p.add_argument("--sessions", type=_list, default=None, metavar="S1,S2", help="only these sessions")
+    p.add_argument("--sessions", type=_list, default=None, metavar="S1,S2",
+                   help="only these sessions (with --days a name may leave out the day: s03_0900 is dDD_s03_0900 "
+                        "on each day)")
+    p.add_argument("--days", default=None, metavar="D1-D2",
+                   help="only the sessions of these days of a multi-day directory (dyngrid simulate --days N), "
+                        "e.g. 3-7")
+    p.add_argument("--experiences", dest="experience_sessions", choices=("all", "same-hour"), default=None,
+                   help="with --history earlier: experience maps of every earlier session (default) or of the "
+                        "earlier ones at the same time of day and the one right before")
     p.add_argument("--steps", type=int, default=None, help="filter updates per tracking run (default 100)")
     p.add_argument("--global-steps", type=int, default=None,
                    help="at most this many filter updates per global run (default 150)")
@@ -139,7 +149,7 @@ def _run(args) -> int:
                  "weight": args.weight, "dynamic_rule": args.dynamic_rule,
                  "static_source": args.static_source, "prior_clip": args.prior_clip,
                  "likelihood_scale": args.likelihood_scale, "max_range_policy": args.max_range_policy,
-                 "history": args.history}
+                 "history": args.history, "experience_sessions": args.experience_sessions, "days": args.days}
     if args.which == "slam":  # --methods / --particles there are the SLAM comparison's
         overrides.update(slam_methods=args.methods, slam_particles=args.particles)
     command = ["dyngrid", *getattr(args, "argv", ["experiment", args.which])]

@@ -29,9 +29,11 @@ EXTENSIBLE = ("runs", "methods", "sessions")
 NOT_IN_ROW = ("name", "modes", "methods", "runs", "sessions")
 #: Fields only some methods read (RBPF-HMM's options and the estimator of its dynamic grids; the sessions the
 #: history-using methods draw on): a row of any other method does not depend on them.
-FIELD_METHODS = {"learn_method": ("rbpf-hmm",), "prior": ("rbpf-hmm",), "weight": ("rbpf-hmm",),
-                 "dynamic_rule": ("rbpf-hmm",), "static_source": ("rbpf-hmm",), "prior_clip": ("rbpf-hmm",),
-                 "history": ("mcl-s", "mcl-tm", "rbpf-hmm", "experience", "experience-gt")}
+_RBPF = ("rbpf-hmm", "rbpf-periodic")
+FIELD_METHODS = {"learn_method": _RBPF, "prior": ("rbpf-hmm",), "weight": _RBPF, "dynamic_rule": _RBPF,
+                 "static_source": _RBPF, "prior_clip": _RBPF,
+                 "history": ("mcl-s", "mcl-tm", "rbpf-hmm", "rbpf-periodic", "experience", "experience-gt"),
+                 "experience_sessions": ("experience", "experience-gt")}
 
 
 def row_settings(spec: dict, method: str) -> dict:
@@ -61,7 +63,7 @@ def needs(spec: ExperimentSpec) -> set:
     m = set(spec.methods)
     earlier = spec.history == "earlier"
     out = set()
-    if m & {"mcl-s", "mcl-tm", "rbpf-hmm"}:
+    if m & {"mcl-s", "mcl-tm", "rbpf-hmm", "rbpf-periodic"}:
         out.add("mcl_s")  # the day's grid (and, with every session, the MCL-S map)
         if earlier:
             out.add("mcl_s_earlier")
@@ -73,7 +75,47 @@ def needs(spec: ExperimentSpec) -> set:
         out.add("dynamic_earlier" if earlier else "dynamic")
         if spec.prior == "smoothed":
             out.add("smoothed")
+    if "rbpf-periodic" in m:
+        out.add("periodic_earlier")
     return out
+
+
+def parse_days(text: str) -> tuple[int, int]:
+    """``"3-7"`` or ``"4"`` -> the first and last day (1-based, inclusive)."""
+    parts = str(text).replace(" ", "").split("-")
+    try:
+        lo, hi = (int(parts[0]), int(parts[-1])) if len(parts) in (1, 2) else (None, None)
+    except ValueError:
+        lo = hi = None
+    if lo is None or not 1 <= lo <= hi:
+        raise OptionError(f"--days must be a day D or a range D1-D2 with 1 <= D1 <= D2, got {text!r}")
+    return lo, hi
+
+
+def select_sessions(data_dir, days: str | None, sessions) -> tuple | None:
+    """The sessions of the manifest of ``data_dir`` on the days ``days`` (``"3-7"``; None: every day) among
+    ``sessions`` (names; on several days a name may leave out the day prefix: ``s03_0900`` selects
+    ``dDD_s03_0900`` on each day), in the manifest's order; None when neither is given."""
+    from dyngrid.experiments.prepare import read_day
+
+    if days is None:
+        return None if sessions is None else tuple(sessions)
+    lo, hi = parse_days(days)
+    _doc, day, _sha = read_day(data_dir)
+    last = max(s.day for s in day)
+    if hi > last:
+        raise OptionError(f"--days {days}: {data_dir} holds days 1 to {last}")
+    keep = [s for s in day if lo <= s.day <= hi]
+    if sessions is not None:
+        want = set(sessions)
+        known = {s.name for s in day} | {s.name.split("_", 1)[-1] for s in day}
+        bad = sorted(want - known)
+        if bad:
+            raise OptionError(f"no session {bad[0]!r} in {data_dir}")
+        keep = [s for s in keep if s.name in want or s.name.split("_", 1)[-1] in want]
+    if not keep:
+        raise OptionError(f"no session of {data_dir} on days {days} matches --sessions")
+    return tuple(s.name for s in keep)
 
 
 def resolve_spec(name: str, overrides: dict | None = None) -> ExperimentSpec:
@@ -89,14 +131,18 @@ def resolve_spec(name: str, overrides: dict | None = None) -> ExperimentSpec:
 
 def plan_experiment(name: str, data_dir, results_dir, overrides: dict | None = None, progress=None) -> Plan:
     """Resolve, check and prepare experiment ``name`` on the day ``data_dir``."""
-    spec = resolve_spec(name, overrides)
+    ov = dict(overrides or {})
+    days = ov.pop("days", None)
+    if days is not None:
+        ov["sessions"] = select_sessions(data_dir, days, ov.get("sessions"))
+    spec = resolve_spec(name, ov)
     for m in spec.methods:
         check_method(m)
     results_dir = Path(results_dir)
     d = results_dir / spec.name
     _check_config(d / "config.json", spec)
     need = needs(spec)
-    sessions = spec.sessions if not {"experience", "experience-gt"} & set(spec.methods) else None
+    sessions = spec.sessions if "experience-gt" not in spec.methods else None
     day = prepare_day(data_dir, results_dir, need=need, learn_method=spec.learn_method, sessions=sessions,
                       progress=progress)
     tasks = make_tasks(spec, day)
@@ -241,7 +287,6 @@ def run_experiments(which: str, data_dir, results_dir, overrides: dict | None = 
     ``slam_particles`` and ``base_seed``), and rewrite the report (:func:`dyngrid.experiments.report.write_report`)
     unless ``report`` is False (``"report"``: only that).  ``say`` gets one line per experiment done."""
     from dyngrid.experiments.protocol import EXPERIMENTS
-    from dyngrid.experiments.report import write_report
 
     ov = dict(overrides or {})
     slam = {k: ov.pop(k, None) for k in ("slam_methods", "slam_particles")}
@@ -249,7 +294,7 @@ def run_experiments(which: str, data_dir, results_dir, overrides: dict | None = 
     if which == "report":
         if not out.is_dir():
             raise OptionError(f"{out}: no such results directory")
-        say(f"{write_report(out)}")
+        say(f"{_write_reports(out)}")
         return
     if which == "slam":
         _slam(data_dir, out, slam["slam_methods"], slam["slam_particles"], ov.get("base_seed"), say)
@@ -266,7 +311,17 @@ def run_experiments(which: str, data_dir, results_dir, overrides: dict | None = 
     if which == "all":  # the methods and particles of the localization experiments are not SLAM's
         _slam(data_dir, out, None, None, ov.get("base_seed"), say)
     if report:
-        say(f"{write_report(out)}")
+        say(f"{_write_reports(out)}")
+
+
+def _write_reports(out: Path) -> Path:
+    """The lifelong report (:func:`dyngrid.experiments.lifelong.write_lifelong_report`, when there is one to
+    write), then the paper's (:func:`dyngrid.experiments.report.write_report`, which links it); report.md."""
+    from dyngrid.experiments.lifelong import write_lifelong_report
+    from dyngrid.experiments.report import write_report
+
+    write_lifelong_report(out)
+    return write_report(out)
 
 
 def _slam(data_dir, out, methods, particles, seed, say) -> None:
@@ -278,5 +333,6 @@ def _slam(data_dir, out, methods, particles, seed, say) -> None:
         say(f"slam {m}: ATE rmse {info['ate']['rmse']:.3f} m, relations {info['relations']['trans_mean']:.3f} m")
 
 
-__all__ = ["Plan", "run_experiments", "Task", "needs", "resolve_spec", "plan_experiment", "FIELD_METHODS",
-           "check_sources", "reuse_rows", "row_settings", "run_experiment", "write_config"]
+__all__ = ["Plan", "run_experiments", "Task", "needs", "parse_days", "select_sessions", "resolve_spec",
+           "plan_experiment", "FIELD_METHODS", "check_sources", "reuse_rows", "row_settings", "run_experiment",
+           "write_config"]

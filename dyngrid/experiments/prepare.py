@@ -51,6 +51,7 @@ class DaySession:
     log: str
     gt_map: str | None
     start_s: float = 0.0
+    day: int = 1  # the manifest's day (1-based) on several days
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,7 @@ class PreparedDay:
     smoothed: tuple = ()  # ((session, npz), ...): the dynamic grid's smoothed belief at the session's start
     earlier_maps: tuple = ()  # ((session, yaml), ...): the sessions before it joined and mapped (--history earlier)
     earlier_dynamic: tuple = ()  # ((session, npz), ...): the dynamic grid learned on the sessions before it
+    earlier_periodic: tuple = ()  # ((session, npz), ...): the same with the time-aware model
 
 
     def session(self, name: str) -> DaySession:
@@ -118,6 +120,10 @@ class PreparedDay:
         return self._lookup(self.earlier_dynamic, name, f"no dynamic grid of the sessions before {name!r} was "
                             "prepared (--history earlier: the day's opening session has no sessions before it)")
 
+    def earlier_periodic_grid(self, name: str) -> str:
+        return self._lookup(self.earlier_periodic, name, f"no time-aware grid of the sessions before {name!r} "
+                            "was prepared (--history earlier: the day's opening session has no sessions before it)")
+
     def to_dict(self) -> dict:
         return {"data_dir": self.data_dir, "manifest_sha256": self.manifest_sha256,
                 "sessions": [vars(s) for s in self.sessions], "static_map": self.static_map,
@@ -125,7 +131,8 @@ class PreparedDay:
                 "resolution": self.resolution, "mapped_maps": dict(self.mapped_maps),
                 **({"smoothed": dict(self.smoothed)} if self.smoothed else {}),
                 **({"earlier_maps": dict(self.earlier_maps)} if self.earlier_maps else {}),
-                **({"earlier_dynamic": dict(self.earlier_dynamic)} if self.earlier_dynamic else {})}
+                **({"earlier_dynamic": dict(self.earlier_dynamic)} if self.earlier_dynamic else {}),
+                **({"earlier_periodic": dict(self.earlier_periodic)} if self.earlier_periodic else {})}
 
 
 def read_day(data_dir) -> tuple[dict, tuple, str]:
@@ -168,7 +175,10 @@ def read_day(data_dir) -> tuple[dict, tuple, str]:
         if isinstance(start_s, bool) or not isinstance(start_s, (int, float)) or not math.isfinite(start_s):
             raise InputError(f"expected a finite number of seconds, got {start_s!r}", man,
                              field=f"sessions[{i}].start_s")
-        sessions.append(DaySession(name, str(log), gt, float(start_s)))
+        dnum = s.get("day", 1)
+        if isinstance(dnum, bool) or not isinstance(dnum, int) or dnum < 1:
+            raise InputError(f"expected a day number >= 1, got {dnum!r}", man, field=f"sessions[{i}].day")
+        sessions.append(DaySession(name, str(log), gt, float(start_s), dnum))
     if "static_map" in doc and doc["static_map"] is not None and not (d / doc["static_map"]).exists():
         raise InputError(f"the static map {d / doc['static_map']} does not exist", man, field="static_map")
     return doc, tuple(sessions), hashlib.sha256(raw).hexdigest()
@@ -208,6 +218,46 @@ def _mapping_options(resolution: float, max_range: float):
     return MappingOptions(resolution=resolution, max_range=max_range)
 
 
+def _forward_maps(day, wanted, geom, resolution):
+    """For each session of ``wanted`` (names of ``day``, in any order), ``(name, earlier names, scans, map)``:
+    the sessions before it mapped as one run like MCL-S (log-odds from TRUEPOS, else the corrected poses, on
+    ``geom``), from one pass over the sessions in order (the joined run's log-odds after the sessions before
+    ``s`` are the state at the start of ``s``)."""
+    import numpy as np
+
+    from dyngrid.grid.gridmap import GridMap
+    from dyngrid.grid.traversal import scan_observations
+    from dyngrid.io.carmen import read_scanlog
+    from dyngrid.mapping.occupancy import _apply_logodds, logodds_to_prob, select_poses
+
+    names = [s.name for s in day]
+    last = max(names.index(n) for n in wanted)
+    logodds = seen = None
+    scans = 0
+    for i, s in enumerate(day[:last + 1]):
+        if s.name in wanted and i > 0:
+            prob = logodds_to_prob(logodds, seen).reshape(geom.height, geom.width)
+            yield s.name, names[:i], scans, GridMap(prob, geom.resolution, (geom.origin_x, geom.origin_y, 0.0))
+        if i == last:
+            break
+        log = read_scanlog(s.log)
+        res = float(resolution if resolution is not None else geom.resolution)
+        opt = _mapping_options(res, log.laser.max_range)
+        if logodds is None:
+            logodds = np.full(geom.num_cells, opt.l_0, dtype=np.float64)
+            seen = np.zeros(geom.num_cells, dtype=np.bool_)
+        poses = select_poses(log, "true_pose" if log.true_pose is not None else "pose")
+        ranges = np.asarray(log.ranges, dtype=np.float64)
+        max_range = float(opt.max_range)
+        miss_range = min(float(opt.miss_range), max_range)
+        for lo in range(0, len(log), opt.batch):
+            hi = min(len(log), lo + opt.batch)
+            obs = scan_observations(poses[lo:hi], log.laser.angles, ranges[lo:hi], geom, max_range, miss_range)
+            _apply_logodds(logodds, seen, obs.cells, obs.hit, opt.l_occ, opt.l_free, opt.l_0, opt.l_min,
+                           opt.l_max)
+        scans += len(log)
+
+
 def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn_method: str = "em",
                 sessions=None, progress=None) -> PreparedDay:
     """Build (or find in the cache) what the experiments of a day need.
@@ -227,12 +277,14 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         with ``belief`` (H, W) and ``time`` [s]); for the lifelong setting (``history="earlier"``), for each
         session after the first, the sessions before it joined and mapped like MCL-S (``"mcl_s_earlier"``,
         ``cache/earlier/<session>.yaml``) and the dynamic grid learned on them (``"dynamic_earlier"``,
-        ``cache/earlier/<session>.npz``).
+        ``cache/earlier/<session>.npz``; ``"periodic_earlier"``: the same grid with the time-aware model,
+        ``cache/earlier/<session>.periodic.npz``), the maps from one forward pass over the sessions and the
+        grids from one ray tracing of them.
     learn_method : {"em", "count"}
         Estimator of the dynamic grids.
     sessions : iterable of str, optional
         Build per-session artifacts (GT maps, dynamic grids) only for these (the learning always uses all
-        other sessions of the day).
+        other sessions of the day; the experience maps are built for every session).
     progress : callable, optional
         Called with one line of text per artifact built.
 
@@ -243,7 +295,8 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
     need = set(need)
     if "smoothed" in need:
         need.add("dynamic")
-    bad = need - {"mcl_s", "gt", "mapped", "dynamic", "smoothed", "mcl_s_earlier", "dynamic_earlier"}
+    bad = need - {"mcl_s", "gt", "mapped", "dynamic", "smoothed", "mcl_s_earlier", "dynamic_earlier",
+                  "periodic_earlier"}
     if bad:
         raise OptionError(f"unknown artifacts {sorted(bad)}")
     if learn_method not in ("em", "count"):
@@ -312,7 +365,7 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
     # ---------------------------------------------------------------- MCL-S: all sessions as one run
     mcl_s = None
     mcl_s_path = cache / "mcl_s.yaml"
-    if need & {"mcl_s", "dynamic", "mcl_s_earlier", "dynamic_earlier"}:
+    if need & {"mcl_s", "dynamic", "mcl_s_earlier", "dynamic_earlier", "periodic_earlier"}:
         if not rec.has("mcl_s", mcl_s_path):
             n = joined_map(day, cache / "all_sessions.log", mcl_s_path)
             rec.add("mcl_s", mcl_s_path, sessions=names, scans=n)
@@ -323,7 +376,8 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         """``cache/<kind>/<session>.yaml``: the session's log mapped from its poses (built once when ``kind``
         is needed for a wanted session); its path when it exists."""
         p = cache / kind / f"{s.name}.yaml"
-        if kind in need and s.name in wanted and not rec.has(f"{kind}/{s.name}", p):
+        # every session's own map is an experience of the others: built for all of them
+        if kind in need and (s.name in wanted or kind == "mapped") and not rec.has(f"{kind}/{s.name}", p):
             from dyngrid.io.mapserver import save_map
 
             p.parent.mkdir(exist_ok=True)
@@ -346,9 +400,16 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         if p is not None:
             mapped.append((s.name, p))
 
-    def learn_to(sessions, p: Path) -> None:
-        """The dynamic grid learned (``learn_method``) on ``sessions``, written to ``p``: on the day's grid,
-        the prior for unobserved cells from the empty-place map (else the MCL-S map)."""
+    def learn_to(sessions, p: Path | None, obs=None, periodic: bool = False):
+        """The dynamic grid learned (``learn_method``) on ``sessions`` (or on the records ``obs`` of them),
+        written to ``p``: on the day's grid, the prior for unobserved cells from the empty-place map (else the
+        MCL-S map).  ``p`` None: return ``(grid, grid with the time-aware model)`` instead (the second None
+        unless ``periodic``: :func:`dyngrid.hmm.periodic.learn_periodic` with its default options on the same
+        records, the rates the same)."""
+        import dataclasses
+
+        import numpy as np
+
         from dyngrid.grid.traversal import GridGeometry
         from dyngrid.hmm.dynamic_grid import from_learn_result
         from dyngrid.hmm.learn import LearnOptions, learn_rates
@@ -360,9 +421,19 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         if GridGeometry.of(base) != geom:  # the prior must lie on the learning grid
             base = load_map(mcl_s)
         opt = LearnOptions(method=learn_method)
-        obs = collect_observations([log_of(o) for o in sessions], geom, poses="auto")
+        if obs is None:
+            obs = collect_observations([log_of(o) for o in sessions], geom, poses="auto")
         result = learn_rates(obs, opt, prior_occupancy=base.prob)
         dg = from_learn_result(result, geom, opt, origin=base.origin)
+        if p is None:
+            timed = None
+            if periodic:
+                from dyngrid.hmm.periodic import learn_periodic
+
+                unseen = opt.unobserved_occupancy  # as 'dyngrid learn --model periodic'
+                prior = base.prob if unseen is None else np.full(base.shape, float(unseen))
+                timed = dataclasses.replace(dg, periodic=learn_periodic(obs, prior_occupancy=prior))
+            return dg, timed
         tmp = p.with_name(p.stem + ".tmp.npz")
         dg.save(tmp)
         os.replace(tmp, p)
@@ -420,35 +491,86 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
             smoothed.append((s.name, str(p)))
 
     # ---------------------------------------------------------------- the lifelong setting: earlier sessions
-    earlier_maps, earlier_dynamic = [], []
-    for i, s in enumerate(day):
-        before = day[:i]
-        if not before:
-            continue
-        pm = cache / "earlier" / f"{s.name}.yaml"
-        pd = cache / "earlier" / f"{s.name}.npz"
-        if "mcl_s_earlier" in need and s.name in wanted and not rec.has(f"earlier_map/{s.name}", pm):
-            pm.parent.mkdir(exist_ok=True)
-            joined = cache / "earlier" / f"{s.name}.joined.log"
-            n = joined_map(before, joined, pm)
-            joined.unlink()
-            rec.add(f"earlier_map/{s.name}", pm, sessions=[o.name for o in before], scans=n)
-            say(f"map of the {len(before)} sessions before {s.name} as one run ({n} scans) -> {pm}")
+    # One forward pass over the sessions in time order gives every map of "the sessions before": the log-odds
+    # of the joined run after the sessions before s are the state before s (the same updates in the same
+    # order).  The grids come from one ray tracing of the sessions up to the last one wanted, each learned on
+    # the records of the sessions before it (CellObservations.without: equal to tracing them afresh).
+    earlier_maps, earlier_dynamic, earlier_periodic = [], [], []
+    paths = {s.name: (cache / "earlier" / f"{s.name}.yaml", cache / "earlier" / f"{s.name}.npz",
+                      cache / "earlier" / f"{s.name}.periodic.npz") for s in day}
+    evaluable = [s for i, s in enumerate(day) if i > 0 and s.name in wanted]
+    map_todo = [s.name for s in evaluable if "mcl_s_earlier" in need
+                and not rec.has(f"earlier_map/{s.name}", paths[s.name][0])]
+    if map_todo:
+        import time
+
+        (cache / "earlier").mkdir(exist_ok=True)
+        tic = time.perf_counter()
+        for name, before, scans, prob_map in _forward_maps(day, map_todo, geometry()[0], doc.get("resolution")):
+            from dyngrid.io.mapserver import save_map
+
+            pm = paths[name][0]
+            save_map(prob_map, pm, mode="scale")
+            rec.add(f"earlier_map/{name}", pm, sessions=before, scans=scans)
+            say(f"map of the {len(before)} sessions before {name} ({scans} scans, forward pass "
+                f"{time.perf_counter() - tic:.1f} s so far) -> {pm}")
+    grid_todo = [s.name for s in evaluable
+                 if ("dynamic_earlier" in need and not rec.has(f"earlier_dynamic/{s.name}", paths[s.name][1]))
+                 or ("periodic_earlier" in need and not rec.has(f"earlier_periodic/{s.name}", paths[s.name][2]))]
+    if grid_todo:
+        import time
+
+        from dyngrid.grid.traversal import GridGeometry
+        from dyngrid.hmm.observations import collect_observations
+        from dyngrid.io.mapserver import load_map
+
+        (cache / "earlier").mkdir(exist_ok=True)
+        tic = time.perf_counter()
+        last = max(names.index(n) for n in grid_todo)
+        upto = day[:last]  # the records of the sessions before the last one wanted
+        starts = [float(log_of(o).timestamps[0]) for o in upto]
+        if any(b < a for a, b in zip(starts, starts[1:])):
+            raise InputError("--history earlier needs the sessions of the manifest in time order",
+                             Path(data_dir) / "manifest.json", field="sessions")
+        obs = collect_observations([log_of(o) for o in upto], GridGeometry.of(load_map(mcl_s)), poses="auto")
+        logs.clear()
+        say(f"records of the {len(upto)} sessions before {day[last].name} traced in "
+            f"{time.perf_counter() - tic:.1f} s")
+        for name in grid_todo:
+            i = names.index(name)
+            sub = obs.without(list(range(i, len(upto))))
+            before = names[:i]
+            todo = [(key, kind, pth) for key, kind, pth in
+                    (("dynamic_earlier", "earlier_dynamic", paths[name][1]),
+                     ("periodic_earlier", "earlier_periodic", paths[name][2]))
+                    if key in need and not rec.has(f"{kind}/{name}", pth)]
+            tic = time.perf_counter()
+            timed = any(k == "periodic_earlier" for k, _, _ in todo)
+            grids = learn_to(None, None, obs=sub, periodic=timed)
+            learn_s = round(time.perf_counter() - tic, 2)  # the rates and (timed) the time-aware model
+            for key, kind, pth in todo:  # the homogeneous grid and the same rates with the time-aware model
+                dg = grids[key == "periodic_earlier"]
+                tmp = pth.with_name(pth.stem + ".tmp.npz")
+                dg.save(tmp)
+                os.replace(tmp, pth)
+                rec.add(f"{kind}/{name}", pth, learned_on=before, method=learn_method, model=dg.model,
+                        learn_s=learn_s)
+            say(f"grids of the {len(before)} sessions before {name}: rates ({learn_method})"
+                f"{' and the time-aware model' if timed else ''} learned in {learn_s:.1f} s -> "
+                f"{', '.join(str(p) for _, _, p in todo)}")
+            del sub
+        del obs
+    for s in evaluable:
+        pm, pd, pp = paths[s.name]
         if rec.has(f"earlier_map/{s.name}", pm):
             earlier_maps.append((s.name, str(pm)))
-        if "dynamic_earlier" in need and s.name in wanted and not rec.has(f"earlier_dynamic/{s.name}", pd):
-            import time
-
-            tic = time.perf_counter()
-            pd.parent.mkdir(exist_ok=True)
-            learn_to(before, pd)
-            rec.add(f"earlier_dynamic/{s.name}", pd, learned_on=[o.name for o in before], method=learn_method)
-            say(f"dynamic grid of the {len(before)} sessions before {s.name}: learned ({learn_method}) in "
-                f"{time.perf_counter() - tic:.1f} s -> {pd}")
         if rec.has(f"earlier_dynamic/{s.name}", pd):
             learned_with(f"earlier_dynamic/{s.name}", pd, "dynamic_earlier" in need)
             earlier_dynamic.append((s.name, str(pd)))
+        if rec.has(f"earlier_periodic/{s.name}", pp):
+            learned_with(f"earlier_periodic/{s.name}", pp, "periodic_earlier" in need)
+            earlier_periodic.append((s.name, str(pp)))
 
     return PreparedDay(str(Path(data_dir)), sha, day, static_map, mcl_s, tuple(gt_maps), tuple(dynamic),
                        float(doc.get("resolution", 0.1)), tuple(mapped), tuple(smoothed), tuple(earlier_maps),
-                       tuple(earlier_dynamic))
+                       tuple(earlier_dynamic), tuple(earlier_periodic))

@@ -34,7 +34,11 @@ Choices the paper leaves open (stated here, written next to every result in ``co
   setting, beyond the paper: only the sessions that started before the test session, as a robot running
   forward in time has them: MCL-S and MCL-TM on the map of the earlier sessions joined, RBPF-HMM on that map
   with the grid learned on them (``prior="learned"`` starts from the grid's belief at the end of its
-  data, moved forward), experiences of the earlier sessions; sessions with no earlier one are not run;
+  data, moved forward), experiences of the earlier sessions; sessions with no earlier one are not run.  On
+  several days (``dyngrid simulate … --days N``) the earlier sessions are those of the earlier days and the
+  earlier ones of the same day; ``rbpf-periodic`` is RBPF-HMM with the time-aware model
+  (:mod:`dyngrid.hmm.periodic`) learned on them, its shared belief started from and relaxing to the model's
+  ``p(t)`` at the run's first scan, on the homogeneous model's dynamic cells;
 * ``likelihood_scale`` (default 1, the paper's untempered product over beams): the exponent s of
   :attr:`dyngrid.pf.mcl.MCLConfig.likelihood_scale`, the same for every method;
 * Error² is the squared position error [m²] over the scans after convergence (global) or over the run
@@ -63,8 +67,10 @@ HISTORIES = ("all", "earlier")
 RBPF_PRIORS = {"stationary": HISTORIES, "map": HISTORIES, "smoothed": ("all",), "learned": ("earlier",)}
 
 #: Methods the harness knows: what each means is in :mod:`dyngrid.experiments.runs`.
-METHODS = ("mcl-gt", "mcl-s", "mcl-tm", "rbpf-hmm", "static-rejection", "static-robust", "experience",
-           "experience-gt")
+METHODS = ("mcl-gt", "mcl-s", "mcl-tm", "rbpf-hmm", "rbpf-periodic", "static-rejection", "static-robust",
+           "experience", "experience-gt")
+#: ``ExperimentSpec.experience_sessions``: which sessions the experience maps hold (see the module docstring).
+EXPERIENCE_SESSIONS = ("all", "same-hour")
 
 
 @dataclass(frozen=True)
@@ -150,6 +156,10 @@ class ExperimentSpec:
     history : {"all", "earlier"}
         The other sessions the methods may use: all of them (the paper's) or only the earlier ones (the
         lifelong setting; see the module docstring).
+    experience_sessions : {"all", "same-hour"}
+        With ``history="earlier"``: the experience maps hold every earlier session (``"all"``) or only the
+        earlier sessions at the test session's time of day (the same ``start_s`` on earlier days) and the one
+        right before it (``"same-hour"``: a bounded set over many days).
     """
 
     name: str
@@ -185,6 +195,7 @@ class ExperimentSpec:
     likelihood_scale: float = 1.0
     max_range_policy: str = "compare"
     history: str = "all"
+    experience_sessions: str = "all"
     extra: dict = field(default_factory=dict, hash=False, compare=False)
 
     def __post_init__(self):
@@ -214,6 +225,13 @@ class ExperimentSpec:
             raise OptionError(f"learn_method must be em or count, got {self.learn_method!r}")
         if self.history not in HISTORIES:
             raise OptionError(f"history must be all or earlier, got {self.history!r}")
+        if self.experience_sessions not in EXPERIENCE_SESSIONS:
+            raise OptionError(f"experience_sessions must be all or same-hour, got {self.experience_sessions!r}")
+        if self.experience_sessions == "same-hour" and self.history != "earlier":
+            raise OptionError("experience_sessions same-hour needs history earlier")
+        if "rbpf-periodic" in self.methods and self.history != "earlier":
+            raise OptionError("method rbpf-periodic needs history earlier (its model is learned on the sessions "
+                              "before each run)")
         if self.prior not in RBPF_PRIORS:
             raise OptionError(f"prior must be one of {', '.join(RBPF_PRIORS)}, got {self.prior!r}")
         if self.history not in RBPF_PRIORS[self.prior]:

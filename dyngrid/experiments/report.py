@@ -15,6 +15,9 @@ Written under ``RESULTS/`` (each as Markdown + CSV, figures as PNG), for whichev
 ``memory.md/.csv``                     RBPF-HMM local maps against an RBPF with one full grid per particle
 ``slam/slam.md``, ``slam/fig6.png``    SLAM over the whole day and the maps at 9 am / 6 pm (Sec. 6.1; written by
                                        :mod:`dyngrid.experiments.slam`, included when present)
+``lifelong*.md/.csv``, ``lifelong.png``  forward in time over several days, when an experiment ran with
+                                       ``history="earlier"`` on more than one day (written by
+                                       :mod:`.lifelong` before this report, which links it)
 ``report.md``                          all of the above with the paper's numbers (:mod:`.paper`) beside ours
 
 Aggregation (per session and method): success / failure rate over the runs; Error² and σ² pool the squared
@@ -37,6 +40,7 @@ from dyngrid.experiments.execute import read_rows
 from dyngrid.io.outputs import atomic_open, save_figure, write_text
 
 LABEL = {"mcl-gt": "MCL-GT", "mcl-s": "MCL-S", "mcl-tm": "MCL-TM", "rbpf-hmm": "RBPF-HMM",
+         "rbpf-periodic": "RBPF-HMM (time-aware)",
          "static-rejection": "Static + Rejection", "static-robust": "Static + Robust", "experience": "Experience",
          "experience-gt": "Experience (GT maps)"}
 
@@ -438,6 +442,9 @@ def write_report(results) -> Path:
     if slam_md.exists():
         text = slam_md.read_text().replace("# SLAM over the whole day", "## SLAM over the whole day", 1)
         parts.append(text + "\n![Fig. 6](slam/fig6.png)\n")
+    if (results / "lifelong.md").exists():  # dyngrid.experiments.lifelong, written before this report
+        parts.append("## Forward in time over several days\n\nPer day, per time of day and the time-aware "
+                     "RBPF-HMM's targets: [lifelong.md](lifelong.md).\n")
     out = results / "report.md"
     write_text(out, "\n".join(parts))
     return out

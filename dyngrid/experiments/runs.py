@@ -10,10 +10,17 @@ Blake–Zisserman beam model (occupancy threshold 0.6, crossover 1 m), the same 
 ``rbpf-hmm``           registry ``rbpf-hmm`` with the leave-one-out dynamic grid, initial map the spec's ``prior``
                        (``history="earlier"``: the map and the grid of the earlier sessions only, as for
                        ``mcl-s``, ``mcl-tm`` and the experiences)
+``rbpf-periodic``      registry ``rbpf-hmm`` with the time-aware grid of the earlier sessions
+                       (``history="earlier"``; :mod:`dyngrid.hmm.periodic`): its shared belief starts from and
+                       relaxes to ``b = start_belief(grid, t)`` at the time ``t`` of the run's first scan,
+                       on the dynamic cells of the homogeneous model (the same rates), on the map of the
+                       earlier sessions
 ``static-rejection``   registry ``static-rejection`` on the empty-place map
 ``static-robust``      registry ``static-robust`` on the empty-place map
 ``experience``         experience maps (Churchill & Newman 2012) as the paper ran them (Sec. 6.4): one
-                       registry-``mcl`` localizer per *other* session on that session's map as the robot
+                       registry-``mcl`` localizer per *other* session (:func:`experience_sources`: with
+                       ``history="earlier"`` per earlier session, or per earlier session at the same time
+                       of day and the one right before) on that session's map as the robot
                        mapped it (its log from its TRUEPOS, log-odds: ``cache/mapped/``), all started like
                        the tracking run; the row counts how many succeed at both threshold pairs — "lost for
                        N" means fewer than N succeed, so Fig. 13's curve over N comes from these counts.
@@ -52,8 +59,8 @@ from dyngrid.experiments.prepare import PreparedDay
 
 #: The registry name (dyngrid.methods) each harness method needs.
 REGISTRY_NAME = {"mcl-gt": "mcl", "mcl-s": "mcl", "mcl-tm": "mcl-tm", "rbpf-hmm": "rbpf-hmm",
-                 "static-rejection": "static-rejection", "static-robust": "static-robust", "experience": "mcl",
-                 "experience-gt": "mcl"}
+                 "rbpf-periodic": "rbpf-hmm", "static-rejection": "static-rejection", "static-robust": "static-robust",
+                 "experience": "mcl", "experience-gt": "mcl"}
 
 #: Row columns, in CSV order, with their types (for reading the CSV back).
 COLUMNS = {
@@ -207,7 +214,10 @@ def _smoothed(path: str):
 
 
 def _grid_path(task: Task) -> str:
-    """RBPF-HMM's dynamic grid: learned on the other sessions, or (``history="earlier"``) on the earlier ones."""
+    """RBPF-HMM's dynamic grid: learned on the other sessions, or (``history="earlier"``) on the earlier ones
+    (``rbpf-periodic``: with the time-aware model)."""
+    if task.method == "rbpf-periodic":
+        return task.day.earlier_periodic_grid(task.session)
     if task.spec.history == "earlier":
         return task.day.earlier_grid(task.session)
     return task.day.dynamic_grid(task.session)
@@ -223,16 +233,30 @@ def _place_map(task: Task):
     return _map(task.day.static_map)
 
 
-def _rbpf_options(task: Task):
+def _rbpf_options(task: Task, t_run: float | None = None):
     """RBPF-HMM's :class:`~dyngrid.options.RBPFHMMOptions` from the spec: its dynamic grid, the empty place's map
     (``static_source="place"``) and the initial belief with that belief's time (None unless ``prior`` is
     ``"smoothed"``: the belief at the session's first scan, which RBPFConfig's stationary start takes, or
-    ``"learned"``: the grid's belief at the end of its data; either moved forward from then)."""
+    ``"learned"``: the grid's belief at the end of its data; either moved forward from then).
+    ``rbpf-periodic``: ``b = start_belief(grid, t_run)`` (``t_run`` [s]: the run's first scan) is the initial
+    belief at ``t_run`` and the belief unobserved cells relax to."""
+    from dyngrid.hmm.periodic import start_belief
     from dyngrid.options import method_options
 
     spec = task.spec
     dg = _dynamic(_grid_path(task))
-    initial = t_initial = None
+    initial = t_initial = stationary = None
+    if task.method == "rbpf-periodic":
+        if dg.periodic is None:
+            raise InputError("rbpf-periodic needs a grid with the time-aware model (dyngrid learn --model "
+                             "periodic)", _grid_path(task))
+        if t_run is None:
+            raise OptionError("rbpf-periodic needs the time of the run's first scan")
+        stationary = start_belief(dg, float(t_run))
+        initial, t_initial = stationary, float(t_run)
+        values = dict(_values(task), prior="stationary", dynamic=dg, static_map=_place_map(task),
+                      initial=initial, t_initial=t_initial, stationary=stationary)
+        return method_options("rbpf-hmm", values)
     if spec.prior == "learned":
         initial, t_initial = dg.occupancy, float(dg.last_time)
     elif spec.prior == "smoothed":
@@ -393,7 +417,7 @@ def _localizer(task: Task, method: str, map_path: str, log, idx, config, motion,
     check_method(method)
     reg = REGISTRY_NAME[method]
     if reg == "rbpf-hmm":
-        options, sensor = _rbpf_options(task), None
+        options, sensor = _rbpf_options(task, float(log.timestamps[start])), None
     else:
         options = method_options(reg, _values(task))
         sensor = _sensor(map_path, options.sensor, log.laser)  # the static map's model, built once per worker
@@ -410,7 +434,7 @@ def _map_of(task: Task, method: str) -> str:
     day = task.day
     if method == "mcl-gt":
         return day.gt_map(task.session)
-    if method in ("mcl-s", "mcl-tm", "rbpf-hmm"):
+    if method in ("mcl-s", "mcl-tm", "rbpf-hmm", "rbpf-periodic"):
         if task.spec.history == "earlier":
             return day.earlier_map(task.session)
         if day.mcl_s_map is None:
@@ -422,6 +446,23 @@ def _map_of(task: Task, method: str) -> str:
                               "no static_map")
         return day.static_map
     raise OptionError(f"no map rule for method {method!r}")
+
+
+def experience_sources(task: Task) -> list:
+    """The sessions whose maps the experience maps of ``task`` hold: every other session (``history="all"``),
+    every earlier one (``"earlier"``), or (``experience_sessions="same-hour"``) the earlier ones that started
+    at the test session's time of day (``start_s``) and the session right before it."""
+    day, spec = task.day, task.spec
+    if spec.history != "earlier":
+        return [s for s in day.session_names if s != task.session]
+    before = list(day.earlier_sessions(task.session))
+    if spec.experience_sessions == "all":
+        return before
+    me = day.session(task.session)
+    keep = {o for o in before if abs(day.session(o).start_s - me.start_s) < 1.0}
+    if before:
+        keep.add(before[-1])
+    return [o for o in before if o in keep]
 
 
 def run_one(task: Task) -> dict:
@@ -455,10 +496,7 @@ def run_one(task: Task) -> dict:
     if task.method in ("experience", "experience-gt"):
         from dyngrid.baselines.experience import ExperienceLocalizer
 
-        if spec.history == "earlier":
-            others = list(task.day.earlier_sessions(task.session))
-        else:
-            others = [s for s in task.day.session_names if s != task.session]
+        others = experience_sources(task)
         if not others:
             raise OptionError("experience maps need at least one other session")
         # one MCL per experience (every other session's map), every one with the run's seed

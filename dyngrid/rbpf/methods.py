@@ -6,14 +6,17 @@
     grid must be the map's), ``rbpf``: :class:`~dyngrid.rbpf.filter.RBPFConfig` fields, ``sensor``: ``sigma_hit``
     and ``d_c`` of the Blake–Zisserman function, ``initial`` / ``t_initial``: the dynamic cells' belief (H, W)
     at a time [s] (:class:`~dyngrid.rbpf.filter.SharedBelief`; with ``rbpf={"prior": "learned"}`` and no
-    ``initial``, the grid's ``occupancy`` at its ``last_time``), ``static_map``: the map of the empty place
-    (GridMap or YAML path; needed by ``rbpf={"static_source": "place"}``, on the map's grid).  The map is the
-    prior m0 (the paper: the MCL-S map).
+    ``initial``, the grid's ``occupancy`` at its ``last_time``), ``stationary``: the belief (H, W) unobserved
+    dynamic cells relax to (default the grid's stationary occupancy; the dynamic cells stay the grid's),
+    ``static_map``: the map of the empty place (GridMap or YAML path; needed by
+    ``rbpf={"static_source": "place"}``, on the map's grid).  The map is the prior m0 (the paper: the MCL-S map).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+
+import numpy as np
 
 from dyngrid.errors import InputError, OptionError
 
@@ -63,8 +66,11 @@ def rbpf_factory(gridmap, laser, *, angles, config, motion, rng, sensor=None, op
         place = load_map(place)
     if place is not None:
         _check_grid(place, gridmap, place.source, "map of the empty place")
-    shared = SharedBelief(gridmap, dg.entry_rate, dg.exit_rate, dg.stationary, config=cfg, source=source,
-                          dynamic=cfg.dynamic_cells(dg, place), initial=initial, t_initial=t_initial,
-                          static_prob=cfg.static_prob(dg, place))
+    stationary = options.get("stationary")  # the belief cells relax to, default the grid's stationary one
+    if stationary is not None and np.shape(stationary) != tuple(gridmap.shape):
+        raise OptionError(f"stationary belief has shape {np.shape(stationary)}, the map {gridmap.shape}")
+    shared = SharedBelief(gridmap, dg.entry_rate, dg.exit_rate, dg.stationary if stationary is None else stationary,
+                          config=cfg, source=source, dynamic=cfg.dynamic_cells(dg, place), initial=initial,
+                          t_initial=t_initial, static_prob=cfg.static_prob(dg, place))
     max_range = float(s.get("max_range", laser.max_range))
     return RBPFHMM(shared, angles, max_range, laser.offset, motion=motion, config=config, rbpf=cfg, rng=rng)
