@@ -131,6 +131,8 @@ def test_no_row_reads_a_later_session(week, other, tmp_path):
         rows[tag] = {(r["session"], r["method"]): {k: v for k, v in r.items() if k not in R.TIMING_COLUMNS}
                      for r in ex.read_rows(plan.csv)}
     assert set(rows["a"]) == {(TEST, m) for m in METHODS}
+    # a later part of the same experiment (more runs) is accepted by the recorded configuration
+    assert len(plan_experiment("tracking", week, tmp_path / "a", dict(ov, runs=2)).tasks) == 2 * len(METHODS)
     for m in METHODS:
         assert rows["a"][(TEST, m)] == rows["b"][(TEST, m)], m
     # experience maps of the same-hour kind: the earlier 08:00 session and the one right before

@@ -232,7 +232,9 @@ def _figure(path, counts, days, methods) -> None:
         if xs:
             ax.plot(xs, ys, marker="o", label=LABEL.get(m, m))
     ax.set_xlabel("days of history before the session")
-    ax.set_ylabel("tracking failure [%]")
+    ns = sorted({counts[(d, m)][1] for d in days for m in methods if (d, m) in counts})
+    runs = f"{ns[0]} runs" if len(ns) == 1 else f"{ns[0]}–{ns[-1]} runs"
+    ax.set_ylabel(f"tracking failure [%] ({runs} per point)")
     ax.set_xticks([d - 1 for d in days])
     ax.set_ylim(bottom=0)
     ax.set_title("Position tracking forward in time: failure against days of history", fontsize=10)

@@ -161,7 +161,7 @@ def _check_config(path: Path, spec: ExperimentSpec) -> None:
         raise OptionError(f"{path} is unreadable; move the directory away or use another --out") from None
     new = spec.to_dict()
     # a field added to the spec after the results were written reads as its default there
-    defaults = type(spec)(name=spec.name, methods=spec.methods).to_dict()
+    defaults = type(spec)(name=spec.name, methods=("mcl-s",)).to_dict()
     diff = [k for k in new if k not in EXTENSIBLE and old.get(k, defaults[k]) != new[k]]
     if diff:
         k = diff[0]
