@@ -12,8 +12,8 @@ Writes JSON (``--out``, default ``benchmarks/results/bench_rbpf.json``) and prin
                                     [--dynamic-rule flip|changed] [--max-range-policy compare|skip]
 
 ``--weight``/``--dynamic-rule`` time the RBPF-HMM option sets of the ablation (``experiments/ablation.py``:
-its smoothed row uses ``--weight marginal --dynamic-rule changed``, its objects row ``--weight objects
---dynamic-rule changed --static-source learned``); the default is the paper's BZ weight.
+its objects row uses ``--weight objects --static-source learned``, its paper row ``--weight bz --dynamic-rule
+flip``); the defaults are RBPF-HMM's (the marginal weight, the changed cells).
 ``--max-range-policy skip`` leaves the no-return readings out of both filters' weights (the skip row,
 ``--max-range skip``).
 """
@@ -65,11 +65,13 @@ def main(argv=None) -> int:
     ap.add_argument("--dynamic", help="learned dynamic grid .npz (default: synthetic spot rates)")
     ap.add_argument("--session", type=int, default=5, help="session index whose scans are used")
     ap.add_argument("--updates", type=int, default=15, help="timed updates per setting")
-    ap.add_argument("--weight", choices=RBPF_WEIGHTS, default="bz", help="RBPF-HMM scan likelihood")
+    ap.add_argument("--weight", choices=RBPF_WEIGHTS, default="marginal",
+                    help="RBPF-HMM scan likelihood (default marginal, RBPF-HMM's)")
     ap.add_argument("--static-source", choices=RBPF_STATIC_SOURCES, default="map",
                     help="RBPF-HMM's static obstacles: the map's, the dynamic grid's where it has observations, "
                          "or the empty place's (the day's static_map)")
-    ap.add_argument("--dynamic-rule", choices=("flip", "changed"), default="flip", help="which cells are dynamic")
+    ap.add_argument("--dynamic-rule", choices=("flip", "changed"), default="changed",
+                    help="which cells are dynamic (default changed, RBPF-HMM's)")
     ap.add_argument("--max-range-policy", choices=MAX_RANGE_POLICIES, default="compare",
                     help="no-return readings in both filters' weights: compared (default) or left out")
     ap.add_argument("--out", default="benchmarks/results/bench_rbpf.json")

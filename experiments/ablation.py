@@ -54,7 +54,7 @@ class Row:
     label: str
     options: tuple = ()
     runs: dict = field(default_factory=lambda: {"tracking": 50, "global": 10})
-    baseline: str = "protocol"
+    baseline: str = "paper"
     reuse: tuple | None = None
     sessions: tuple = ()
     methods: tuple = ()
@@ -81,16 +81,21 @@ class Row:
 
 
 SMOOTHED = ("--rbpf-prior", "smoothed", "--rbpf-dynamic", "changed")
+#: the paper's weight and dynamic cells, from the learned stationary occupancy
+PAPER = ("--rbpf-weight", "bz", "--rbpf-dynamic", "flip")
 FOUR = ("s01_0700", "s04_1000", "s08_1400", "s11_1700")
 ROWS = [
-    Row("protocol", "BZ, stationary start (the protocol's default)", reuse=()),
-    Row("weight-marginal", "marginal weight, stationary start", ("--rbpf-weight", "marginal"), {"tracking": 15},
+    Row("protocol", "the default: smoothed start, changed cells, marginal weight", reuse=("paper",)),
+    Row("paper", "BZ weight, flipping cells, stationary start (the paper's weight and cells)",
+        PAPER + ("--rbpf-prior", "stationary"), reuse=()),
+    Row("weight-marginal", "marginal weight, flipping cells, stationary start",
+        ("--rbpf-weight", "marginal", "--rbpf-dynamic", "flip", "--rbpf-prior", "stationary"), {"tracking": 15},
         sessions=FOUR, methods=("rbpf-hmm",)),
-    Row("weight-exact", "exact weight, stationary start", ("--rbpf-weight", "exact"), {"tracking": 15},
+    Row("weight-exact", "exact weight, flipping cells, stationary start",
+        ("--rbpf-weight", "exact", "--rbpf-dynamic", "flip", "--rbpf-prior", "stationary"), {"tracking": 15},
         sessions=FOUR, methods=("rbpf-hmm",)),
-    Row("prior-map", "BZ, start m0 = the MCL-S map (the paper's)", ("--rbpf-prior", "map"), {"tracking": 15},
-        sessions=FOUR, methods=("rbpf-hmm",)),
-    Row("smoothed", "smoothed start, changed cells, marginal weight", SMOOTHED + ("--rbpf-weight", "marginal")),
+    Row("prior-map", "BZ, flipping cells, start m0 = the MCL-S map (the paper's)", PAPER + ("--rbpf-prior", "map"),
+        {"tracking": 15}, sessions=FOUR, methods=("rbpf-hmm",)),
     Row("objects", "smoothed, objects weight, learned static cells",
         SMOOTHED + ("--rbpf-weight", "objects", "--rbpf-static", "learned"), {"tracking": 50, "global": 7}),
     Row("place", "smoothed, objects weight, static cells of the empty place",
@@ -109,13 +114,13 @@ ROWS = [
     Row("bz-skip", "the place set with the BZ weight, no-return readings skipped",
         SMOOTHED + ("--rbpf-weight", "bz", "--rbpf-static", "place", "--max-range", "skip"), {"tracking": 50},
         baseline="skip"),
-    Row("lifelong", "earlier sessions only, BZ, learned start", ("--history", "earlier", "--rbpf-prior", "learned"),
-        {"tracking": 50}, baseline="lifelong", reuse=("protocol",),
+    Row("lifelong", "earlier sessions only, BZ, flipping cells, learned start",
+        ("--history", "earlier", "--rbpf-prior", "learned") + PAPER,
+        {"tracking": 50}, baseline="lifelong", reuse=("paper",),
         methods=("mcl-gt", "mcl-s", "rbpf-hmm", "mcl-tm")),
-    Row("lifelong-marginal", "earlier sessions only, marginal weight, changed cells, learned start",
-        ("--history", "earlier", "--rbpf-prior", "learned", "--rbpf-weight", "marginal", "--rbpf-dynamic", "changed"),
-        {"tracking": 50}, baseline="lifelong", reuse=("lifelong", "protocol"),
-        methods=("mcl-gt", "mcl-s", "rbpf-hmm", "mcl-tm")),
+    Row("lifelong-marginal", "earlier sessions only, marginal weight, changed cells, learned start (the default "
+        "with --history earlier)", ("--history", "earlier"), {"tracking": 50}, baseline="lifelong",
+        reuse=("lifelong", "paper"), methods=("mcl-gt", "mcl-s", "rbpf-hmm", "mcl-tm")),
 ]
 ROWS_BY_NAME = {r.name: r for r in ROWS}
 #: The bench options that decide an update's cost (benchmarks/bench_rbpf.py records them).

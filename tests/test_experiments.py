@@ -73,7 +73,13 @@ def test_spec_validation():
         resolve_spec("tracking", {"rbpf_prior": "m0"})
     with pytest.raises(OptionError, match="unknown weight 'robust'"):
         resolve_spec("tracking", {"rbpf_weight": "robust"})
-    assert resolve_spec("tracking", {}).prior == "stationary"
+    # the default RBPF-HMM set: marginal weight, changed cells, the start each history knows
+    spec = resolve_spec("tracking", {})
+    assert (spec.prior, spec.weight, spec.dynamic_rule) == ("smoothed", "marginal", "changed")
+    assert resolve_spec("tracking", {"history": "earlier"}).prior == "learned"
+    assert resolve_spec("tracking", {"history": "earlier", "prior": "stationary"}).prior == "stationary"
+    with pytest.raises(OptionError, match="prior smoothed needs history all"):
+        resolve_spec("tracking", {"history": "earlier", "prior": "smoothed"})
     assert resolve_spec("tracking", {"rbpf_weight": "joint", "rbpf_static": "place"}).static_source == "place"
 
 
@@ -653,7 +659,7 @@ def test_rows_are_reused_from_another_results_directory_per_method(tiny_day, tmp
     run_experiment(old, workers=1, progress=False)
     (tmp_path / "new").mkdir()
     (tmp_path / "new" / "cache").symlink_to(tmp_path / "old" / "cache")
-    b = dict(a, weight="marginal", dynamic_rule="changed")
+    b = dict(a, weight="bz", dynamic_rule="flip")
     new = plan_experiment("tracking", tiny_day, tmp_path / "new", b)
     s = run_experiment(new, workers=1, progress=False, reuse_from=[tmp_path / "old"])
     assert s["reused"] == 2 and s["done"] == 2

@@ -687,8 +687,9 @@ def test_dynamic_rule_option():
     qe = np.array([[1.0 / 14400.0, 1e-3, 1e-7]])
     qx = np.array([[1e-7, 1e-3, 1e-5]])
     dg = DynamicGrid(qe, qx, qe / (qe + qx), 0.1, (0.0, 0.0, 0.0), 0.0, 0.9, 0.1, np.ones((1, 3), int), "em")
-    assert RBPFConfig().dynamic_cells(dg).tolist() == [[False, True, False]]
+    assert RBPFConfig(dynamic_rule="flip").dynamic_cells(dg).tolist() == [[False, True, False]]
     assert RBPFConfig(dynamic_rule="changed").dynamic_cells(dg).tolist() == [[True, True, False]]
+    assert RBPFConfig().dynamic_rule == "changed"
     with pytest.raises(OptionError, match="dynamic_rule"):
         RBPFConfig(dynamic_rule="both")
 
@@ -737,7 +738,7 @@ def test_likelihood_scale_and_recovery_averages_as_in_mcl():
     """RBPF-HMM tempers its scan likelihood by MCLConfig.likelihood_scale and feeds the augmented-MCL
     averages (Table 8.3) from its log-marginals, as MCL does (both were once ignored by RBPF-HMM)."""
     g, qe, qx = _world()
-    cfg = RBPFConfig(prior="map")
+    cfg = RBPFConfig(prior="map", weight="bz")
     ang = np.linspace(-math.pi / 2, math.pi / 2, 37)
     pose = np.array([7.0, 8.0, 0.3])
     z = np.clip(_scan(g, pose, ang), 0, 12.0)
@@ -903,15 +904,15 @@ def test_skip_policy_in_the_fused_bz_pass():
     """BZ weight with ``skip``: the one-traversal weigh + update gives the weights of the filter on the
     returning beams only and the local maps of an update-only pass over every beam (no-return ones included)."""
     angles = np.linspace(-math.pi / 2, math.pi / 2, 61)
-    fused = _filter_on(angles, 30, max_range_policy="skip", map_beams=None)
+    fused = _filter_on(angles, 30, max_range_policy="skip", map_beams=None, weight="bz")
     lp = fused.laser_poses()
     rng = np.random.default_rng(6)
     z = np.clip(fused.expected_ranges()[2] + rng.normal(0, 0.3, angles.size), 0.05, 11.9)
     z[1::3] = 12.0
     keep = z < 12.0
-    only = _filter_on(angles[keep], 30)
+    only = _filter_on(angles[keep], 30, weight="bz")
     ref_w = only._weigh(only.laser_poses(), z[keep], only.angles, only.weights)
-    upd = _filter_on(angles, 30, max_range_policy="skip", map_beams=None)
+    upd = _filter_on(angles, 30, max_range_policy="skip", map_beams=None, weight="bz")
     upd._step(lp, z, False, True)
     got_w = fused._step(lp, z, True, True)
     np.testing.assert_allclose(got_w, ref_w, rtol=1e-12, atol=1e-9)

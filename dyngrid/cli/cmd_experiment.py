@@ -63,22 +63,24 @@ def add_parser(subparsers) -> None:
     p.add_argument("--beams", type=int, default=None, help="beams per scan, evenly spread (default all)")
     p.add_argument("--seed", type=int, default=None, help="base seed mixed into every run seed (default 0)")
     p.add_argument("--rbpf-prior", dest="prior", choices=("stationary", "map", "smoothed", "learned"), default=None,
-                   help="RBPF-HMM's initial map: the learned stationary occupancy (default), the MCL-S map "
-                        "(the paper's m0), the grid's smoothed belief at the session start given the other "
-                        "sessions, or (--history earlier) the grid's belief at the end of the earlier sessions")
+                   help="RBPF-HMM's initial map: the learned stationary occupancy, the MCL-S map (the paper's "
+                        "m0), the grid's smoothed belief at the session start given the other sessions (default), "
+                        "or the grid's belief at the end of the earlier sessions (the default with --history "
+                        "earlier)")
     p.add_argument("--history", choices=("all", "earlier"), default=None,
                    help="the other sessions MCL-S, MCL-TM, RBPF-HMM and experience maps may use: all of them "
                         "(default, the paper's leave-one-out) or only the earlier ones (the lifelong setting; "
                         "the session that opens the day has none and is not run)")
     p.add_argument("--rbpf-dynamic", dest="dynamic_rule", choices=("flip", "changed"), default=None,
-                   help="RBPF-HMM's dynamic cells: those that flip back and forth (default) or every cell "
-                        "that changed in the data")
+                   help="RBPF-HMM's dynamic cells: those that flip back and forth (the paper's) or every cell "
+                        "that changed in the data (default)")
     p.add_argument("--rbpf-static", dest="static_source", choices=RBPF_STATIC_SOURCES, default=None,
                    help="RBPF-HMM's static obstacles: from the MCL-S map (default, the paper's m0), from the "
                         "leave-one-out dynamic grid where it has observations, or from the map of the empty "
                         "place (the manifest's static_map; every other cell the grid saw occupied is dynamic)")
     p.add_argument("--rbpf-weight", dest="weight", choices=RBPF_WEIGHTS, default=None,
-                   help="RBPF-HMM's scan likelihood (default bz, the paper's; see dyngrid localize --help)")
+                   help="RBPF-HMM's scan likelihood (default marginal; bz is the paper's; see dyngrid localize "
+                        "--help)")
     p.add_argument("--rbpf-prior-clip", dest="prior_clip", type=float, default=None, metavar="C",
                    help="bound RBPF-HMM's initial beliefs of the dynamic cells to [C, 1 - C], 0 <= C < 0.5 "
                         "(default 0.02): how far the start trusts its prior")

@@ -38,10 +38,10 @@ def add_parser(subparsers) -> None:
                    help="mcl, static-rejection, static-robust, rbpf-hmm, mcl-tm or experience (default mcl)")
     p.add_argument("--dynamic", default=None, metavar="DYN.npz",
                    help="rbpf-hmm: the dynamic grid learned with 'dyngrid learn' on MAP's grid")
-    p.add_argument("--rbpf-weight", "--weight", dest="weight", choices=RBPF_WEIGHTS, default="bz",
-                   help="rbpf-hmm: Blake-Zisserman on ray-cast ranges (default, the paper's), the exact "
+    p.add_argument("--rbpf-weight", "--weight", dest="weight", choices=RBPF_WEIGHTS, default="marginal",
+                   help="rbpf-hmm: Blake-Zisserman on ray-cast ranges (bz, the paper's), the exact "
                         "hit/miss marginal likelihood, Blake-Zisserman marginalised over the cells' beliefs "
-                        "(marginal), that with each run of dynamic cells on a beam one object, there or "
+                        "(marginal, the default), that with each run of dynamic cells on a beam one object, there or "
                         "not (objects), or with each patch of dynamic cells one object for all the beams "
                         "that meet it (joint)")
     p.add_argument("--rbpf-prior", "--prior", dest="prior", choices=("stationary", "map", "learned"), default="stationary",
@@ -51,9 +51,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--rbpf-prior-clip", "--prior-clip", dest="prior_clip", type=float, default=0.02, metavar="C",
                    help="rbpf-hmm: bound the initial beliefs of the dynamic cells to [C, 1 - C], 0 <= C < 0.5 "
                         "(default 0.02): how far the start trusts its prior")
-    p.add_argument("--rbpf-dynamic", "--dynamic-rule", dest="dynamic_rule", choices=("flip", "changed"), default="flip",
-                   help="rbpf-hmm: dynamic cells are those that flip back and forth (default) or every cell "
-                        "that changed in the learning data (also a car that came and stayed)")
+    p.add_argument("--rbpf-dynamic", "--dynamic-rule", dest="dynamic_rule", choices=("flip", "changed"), default="changed",
+                   help="rbpf-hmm: dynamic cells are those that flip back and forth (the paper's) or every "
+                        "cell that changed in the learning data (default: also a car that came and stayed)")
     p.add_argument("--rbpf-static", "--static-cells", dest="static_source", choices=RBPF_STATIC_SOURCES, default="map",
                    help="rbpf-hmm: static obstacles from MAP (default, the paper's m0), from the dynamic grid's "
                         "stationary occupancy where it has observations (learned; MAP only where it has none), "

@@ -21,13 +21,15 @@ Choices the paper leaves open (stated here, written next to every result in ``co
   ... we then compare the estimated pose with the ground truth"); the error at the scan where convergence
   was confirmed is kept in the row too (with 180 beams the particle set often collapses within the first
   updates, so that moment alone says little);
-* RBPF-HMM's prior (``prior``): the paper starts the particles' maps from the MCL-S map m0 ("for a fair
-  comparison"); we start them from the learned stationary occupancy of the leave-one-out dynamic grid
-  (``"stationary"``, docs/algorithms.md §3 and §7: a log-odds map of all sessions as one run keeps a car
-  only where its hits outnumber the misses of the whole day); ``"map"`` reproduces the paper's choice; ``"smoothed"`` starts
-  them from the grid's smoothed belief at the session's first scan given the other sessions before and
-  after it (the information experience maps hold; prepared as ``cache/dynamic/<session>.smoothed.npz``).  ``weight``: the paper's thresholded BZ
-  (``"bz"``) or one of the alternatives of :class:`dyngrid.rbpf.filter.RBPFConfig`;
+* RBPF-HMM's options default to the set that leads the ablation (``experiments/results/ablation.md``): the
+  marginal weight (``weight="marginal"``), every cell that changed in the learning data dynamic
+  (``dynamic_rule="changed"``), and the start (``prior``) from the grid's smoothed belief at the session's
+  first scan given the other sessions before and after it (``"smoothed"``: the information experience maps
+  hold; prepared as ``cache/dynamic/<session>.smoothed.npz``), or with ``history="earlier"`` from the grid's
+  belief at the end of its data moved forward (``"learned"``).  The paper's set is ``weight="bz"``,
+  ``dynamic_rule="flip"`` and the MCL-S map m0 as start (``"map"``, "for a fair comparison");
+  ``"stationary"`` starts from the learned stationary occupancy of the leave-one-out dynamic grid
+  (docs/algorithms.md §3 and §7);
 * ``history`` (default ``"all"``, the paper's): which other sessions the methods may draw on.  ``"all"``: the
   MCL-S map of every session joined (the test session included, as in the paper), the dynamic grid learned
   on every other session (leave one out), experiences of every other session.  ``"earlier"`` — the lifelong
@@ -65,6 +67,8 @@ MODES = ("global", "tracking")
 HISTORIES = ("all", "earlier")
 #: RBPF-HMM's initial beliefs (``prior``) and the histories they need.
 RBPF_PRIORS = {"stationary": HISTORIES, "map": HISTORIES, "smoothed": ("all",), "learned": ("earlier",)}
+#: RBPF-HMM's initial belief by history when none is given: what each history knows at the session's start.
+DEFAULT_PRIORS = {"all": "smoothed", "earlier": "learned"}
 
 #: Methods the harness knows: what each means is in :mod:`dyngrid.experiments.runs`.
 METHODS = ("mcl-gt", "mcl-s", "mcl-tm", "rbpf-hmm", "rbpf-periodic", "static-rejection", "static-robust",
@@ -132,9 +136,10 @@ class ExperimentSpec:
         Mixed into every run seed (:func:`run_seed`).
     learn_method : {"em", "count"}
         Estimator of the leave-one-out dynamic grids.
-    prior : {"stationary", "map", "smoothed", "learned"}
+    prior : {"stationary", "map", "smoothed", "learned"} or None
         RBPF-HMM's initial shared belief of the dynamic cells (see the module docstring; ``"smoothed"`` needs
-        ``history="all"``, ``"learned"`` needs ``history="earlier"``).
+        ``history="all"``, ``"learned"`` needs ``history="earlier"``); None: the default of the history,
+        ``"smoothed"`` for ``"all"`` and ``"learned"`` for ``"earlier"`` (:data:`DEFAULT_PRIORS`).
     dynamic_rule : {"flip", "changed"}
         Which cells RBPF-HMM treats as dynamic (:func:`dyngrid.hmm.dynamic_grid.dynamic_cells`).
     weight : {"bz", "exact", "marginal", "objects", "joint"}
@@ -187,9 +192,9 @@ class ExperimentSpec:
     resample_ratio: float = 0.5
     base_seed: int = 0
     learn_method: str = "em"
-    prior: str = "stationary"
-    weight: str = "bz"
-    dynamic_rule: str = "flip"
+    prior: str | None = None
+    weight: str = "marginal"
+    dynamic_rule: str = "changed"
     static_source: str = "map"
     prior_clip: float = 0.02
     likelihood_scale: float = 1.0
@@ -232,6 +237,8 @@ class ExperimentSpec:
         if "rbpf-periodic" in self.methods and self.history != "earlier":
             raise OptionError("method rbpf-periodic needs history earlier (its model is learned on the sessions "
                               "before each run)")
+        if self.prior is None and self.history in DEFAULT_PRIORS:
+            object.__setattr__(self, "prior", DEFAULT_PRIORS[self.history])
         if self.prior not in RBPF_PRIORS:
             raise OptionError(f"prior must be one of {', '.join(RBPF_PRIORS)}, got {self.prior!r}")
         if self.history not in RBPF_PRIORS[self.prior]:
@@ -269,8 +276,12 @@ class ExperimentSpec:
         return json.loads(json.dumps(d))
 
     def with_options(self, **kw) -> "ExperimentSpec":
-        """A copy with the given fields replaced (``None`` values are ignored)."""
-        return replace(self, **{k: v for k, v in kw.items() if v is not None})
+        """A copy with the given fields replaced (``None`` values are ignored); a new ``history`` without a
+        ``prior`` moves a default prior to that history's default (:data:`DEFAULT_PRIORS`)."""
+        kw = {k: v for k, v in kw.items() if v is not None}
+        if "history" in kw and "prior" not in kw and self.prior == DEFAULT_PRIORS.get(self.history):
+            kw["prior"] = None
+        return replace(self, **kw)
 
 
 def default_spec(name: str) -> ExperimentSpec:

@@ -9,10 +9,10 @@ particles sample the pose trajectory with the odometry motion model; given a par
 is an independent two-state HMM filter.  One update:
 
 1. predict poses (Table 5.6);
-2. weight each particle by the scan likelihood under its *predicted* map — cells with predicted
-   P(occupied) > ``occ_thresh`` (0.6) are occupied for ray casting and the range residual goes through the
-   Blake–Zisserman function (``weight="bz"``, as every baseline), or the marginal hit/miss likelihood
-   (``weight="exact"``);
+2. weight each particle by the scan likelihood under its *predicted* map: by default the Blake–Zisserman
+   range likelihood marginalised over the beliefs of the cells on each beam (``weight="marginal"``); the
+   paper's ``weight="bz"`` ray casts where the predicted P(occupied) exceeds ``occ_thresh`` (0.6), as every
+   baseline does (the other weights: :class:`RBPFConfig`);
 3. resample on N_eff (local maps copied with their particles);
 4. HMM correction of each particle's dynamic cells with the scan, from its own pose.
 
@@ -54,10 +54,11 @@ class RBPFConfig:
     sigma, d_c : float
         Blake–Zisserman σ and crossover d_c [m] (paper: d_c = 1 m): a beam costs at most −log ε, ε = exp(−d_c²/σ²).
     weight : {"bz", "exact", "marginal", "objects", "joint"}
-        The scan likelihood (:data:`dyngrid.rbpf.kernels.WEIGHT_KERNELS`): ``"bz"`` ray casts in the thresholded
-        predicted map (the paper; the fastest, weighing and map update in one pass); ``"exact"`` the hit/miss
-        likelihood of the cells' beliefs; ``"marginal"`` BZ marginalised over the beliefs of the cells on each
-        beam (equal to "bz" on beliefs 0 / 1), for maps whose beliefs are uncertain; ``"objects"`` the same with
+        The scan likelihood (:data:`dyngrid.rbpf.kernels.WEIGHT_KERNELS`): ``"marginal"`` (default) BZ
+        marginalised over the beliefs of the cells on each beam (equal to "bz" on beliefs 0 / 1), for maps
+        whose beliefs are uncertain; ``"bz"`` ray casts in the thresholded predicted map (the paper; the
+        fastest, weighing and map update in one pass); ``"exact"`` the hit/miss likelihood of the cells'
+        beliefs; ``"objects"`` the same with
         each run of dynamic cells along a beam one object that is there or not (a parked car); ``"joint"``
         objects across the scan: each patch (``object_size``) is there or not for every beam that meets it
         first, so an object that left costs one factor, not one per beam.
@@ -80,8 +81,9 @@ class RBPFConfig:
         this [1/s] and its stationary occupancy lies in [0.01, 0.99] (default: one cycle per ~28 h).
     dynamic_rule : {"flip", "changed"}
         Which cells carry per-particle state (:func:`dyngrid.hmm.dynamic_grid.dynamic_cells`): ``"flip"`` by
-        ``rate_threshold``; ``"changed"`` every cell whose larger rate exceeds ``change_rate`` and whose
-        occupancy is at least 0.01 — also the spots whose car came and stayed, which "flip" makes walls.
+        ``rate_threshold`` (the paper's); ``"changed"`` (default) every cell whose larger rate exceeds
+        ``change_rate`` and whose occupancy is at least 0.01 — also the spots whose car came and stayed, which
+        "flip" makes walls.
     change_rate : float
         [1/s] the ``"changed"`` rule's threshold (default twice the learner's prior rate, 2/day).
     max_rate : float
@@ -128,7 +130,7 @@ class RBPFConfig:
     occ_thresh: float = 0.6
     sigma: float = 0.2
     d_c: float = 1.0
-    weight: str = "bz"
+    weight: str = "marginal"
     h_o: float = 0.9
     h_f: float = 0.1
     store_eps: float = 0.05
@@ -136,7 +138,7 @@ class RBPFConfig:
     capacity: int | None = None
     memory_budget: float = 24e6
     rate_threshold: float = 1e-5
-    dynamic_rule: str = "flip"
+    dynamic_rule: str = "changed"
     change_rate: float = DEFAULT_CHANGE_RATE
     max_rate: float = 1.0 / 600.0
     prior: str = "stationary"
