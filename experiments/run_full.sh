@@ -7,8 +7,8 @@
 # On a Dask cluster: SCHEDULER=tcp://host:8786 experiments/run_full.sh (day and OUT/cache on shared paths).
 # The whole report of another RBPF-HMM option set, its MCL rows copied from the protocol's results instead of
 # recomputed (the ablation table's rows: python experiments/ablation.py --run ROW):
-#   OUT=/tmp/smoothed REUSE_FROM=experiments/results \
-#   RBPF="--rbpf-prior smoothed --rbpf-dynamic changed --rbpf-weight marginal" experiments/run_full.sh
+#   OUT=/tmp/paper REUSE_FROM=experiments/results \
+#   RBPF="--rbpf-weight bz --rbpf-dynamic flip --rbpf-prior stationary" experiments/run_full.sh
 # (OUT/cache must then be a symbolic link to experiments/results/cache.)
 set -eu
 PY=${PY:-python}
