@@ -57,3 +57,17 @@ def test_figures_against_direct_counts(ablation):
     assert exact["tracking_points"] == pytest.approx((sum(r["failure"] for r in s) - sum(r["failure"] for r in ex)) / 60,
                                                      abs=1e-12)
     assert joint["bench"].endswith("bench_rbpf_joint.json") and exact["bench"] is None
+
+
+def test_the_committed_protocol_is_the_default():
+    """experiments/results/{tracking,global} (the report's tables) were made with RBPF-HMM's defaults: every
+    setting their config.json records equals the spec `dyngrid experiment` resolves with no option."""
+    import json
+
+    from dyngrid.experiments.plan import resolve_spec, row_settings
+
+    for exp in ("tracking", "global"):
+        committed = json.loads((REPO / "experiments/results" / exp / "config.json").read_text())["experiment"]
+        default = resolve_spec(exp, {"runs": committed["runs"]}).to_dict()
+        for method in committed["methods"]:
+            assert row_settings(committed, method) == row_settings(default, method), (exp, method)
