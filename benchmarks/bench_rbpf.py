@@ -16,6 +16,13 @@ its objects row uses ``--weight objects --static-source learned``, its paper row
 flip``); the defaults are RBPF-HMM's (the marginal weight, the changed cells).
 ``--max-range-policy skip`` leaves the no-return readings out of both filters' weights (the skip row,
 ``--max-range skip``).
+
+``--breakdown`` (the marginal and objects weights) times, after the 10,000-particle updates, on one thread and
+on those particles and the last scan: the weight kernel; its candidate pass alone (every beam traced through
+static obstacles and every dynamic cell to its cut, :func:`dyngrid.rbpf.kernels.cast_fan_stops`); the same
+pass with the static obstacles alone as stop cells — the lower bound of any scheme that skips the dynamic
+cells a beam crosses — and MCL's whole sensor model on the same poses.  Medians of 5 (``"breakdown"`` in the
+JSON).
 """
 
 from __future__ import annotations
@@ -58,6 +65,72 @@ def _spot_rates(manifest: dict, gridmap, rate: float):
     return qe, qe.copy()
 
 
+def _pass_kernel():
+    """A numba function that runs the candidate pass of the marginal weights over all particles (built on
+    first use, so ``--help`` does not compile)."""
+    from numba import njit
+
+    from dyngrid.rbpf import kernels as K
+
+    @njit(cache=False)
+    def candidate_pass(grid, bel, maps, scan, par):
+        cut_t = K._cut_cells(grid, par, scan.ranges_m)
+        stops = K._stop_records(scan.cos_a.size)
+        belief = bel.shared.copy()
+        n = 0
+        for i in range(scan.poses.shape[0]):
+            on_map, gx, gy, ct, st = K._cast_particle(grid, bel, maps, scan, i, cut_t, stops, belief)
+            if on_map:
+                n += stops.n.sum()
+                K._unscatter_beliefs(maps, bel, i, belief)
+        return n
+
+    return candidate_pass
+
+
+def _breakdown(rb, sensor, ranges) -> dict:
+    """Single-thread times [ms] of the weight, its candidate pass, the pass on static stop cells only, and MCL's
+    sensor model, on ``rb``'s particles and the scan ``ranges`` (medians of 5)."""
+    import numba
+
+    from dyngrid.rbpf import kernels as K
+
+    candidate_pass = _pass_kernel()
+    lp = rb.laser_poses()
+    r, cos_a, sin_a = rb._weighed_beams(ranges)
+    scan = rb._scan(lp, r, cos_a, sin_a)
+    full = rb._candidate_grid()
+    sh = rb.shared
+    code = np.empty_like(rb._code_marginal())
+    K.free_radius_code(sh.static_occ.copy(), rb._g, rb._d2, code)
+    static_only = rb._make_grid(code)
+    out = np.empty(lp.shape[0])
+
+    def median_ms(f):
+        f()
+        t = []
+        for _ in range(5):
+            tic = time.perf_counter()
+            f()
+            t.append((time.perf_counter() - tic) * 1e3)
+        return float(np.median(t))
+
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        res = {"particles": int(lp.shape[0]), "beams": int(r.size), "threads": 1,
+               "weight_ms": median_ms(lambda: rb.weight_kernel.weigh(full, rb._belief(), rb._maps(), scan,
+                                                                     rb.params, out)),
+               "candidate_pass_ms": median_ms(lambda: candidate_pass(full, rb._belief(), rb._maps(), scan,
+                                                                     rb.params)),
+               "static_stops_pass_ms": median_ms(lambda: candidate_pass(static_only, rb._belief(), rb._maps(),
+                                                                        scan, rb.params)),
+               "mcl_sensor_ms": median_ms(lambda: sensor.log_likelihood(lp, ranges, rb.angles))}
+    finally:
+        numba.set_num_threads(threads)
+    return res
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", help="day directory of 'dyngrid simulate parking-lot' (default: simulate one)")
@@ -74,6 +147,8 @@ def main(argv=None) -> int:
                     help="which cells are dynamic (default changed, RBPF-HMM's)")
     ap.add_argument("--max-range-policy", choices=MAX_RANGE_POLICIES, default="compare",
                     help="no-return readings in both filters' weights: compared (default) or left out")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="also time the marginal weight's parts on one thread at 10,000 particles (see above)")
     ap.add_argument("--out", default="benchmarks/results/bench_rbpf.json")
     a = ap.parse_args(argv)
 
@@ -160,6 +235,13 @@ def main(argv=None) -> int:
               f"x{row['ratio_cpu']:.2f})  local maps "
               f"{st['local_map_bytes_max'] / 1e6:.1f} MB allocated, {st['local_map_live_bytes_max'] / 1e6:.2f} MB "
               f"live, {st['local_map_cells_mean']:.0f} cells mean / {st['local_map_cells_max']} max per particle")
+        if a.breakdown and mode == "global":
+            if not rb.weight_kernel.candidates:
+                ap.error("--breakdown needs a weight with a candidate pass (marginal, objects or joint)")
+            results["breakdown"] = bd = _breakdown(rb, sensor, log.ranges[(a.updates + 1) * step])
+            print(f"breakdown, one thread, N={bd['particles']}: weight {bd['weight_ms']:.1f} ms, candidate pass "
+                  f"{bd['candidate_pass_ms']:.1f} ms, the pass on static stop cells only "
+                  f"{bd['static_stops_pass_ms']:.1f} ms; MCL's sensor model {bd['mcl_sensor_ms']:.1f} ms")
     results["load_average"] = os.getloadavg()
     results["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     out = Path(a.out)
