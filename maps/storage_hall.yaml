@@ -1,0 +1,234 @@
+# A storage hall (python experiments/storage_hall.py --seed 3); 60 m x 40 m, crate stacks that
+# come and go over the day.  Units: metres; times: seconds since midnight.
+name: storage-hall
+bounds: [-0.5, -0.5, 60.5, 40.5]
+resolution: 0.1
+static:
+  - {name: wall-s, polygon: [[-0.3, -0.3], [60.3, -0.3], [60.3, 0.0], [-0.3, 0.0]]}
+  - {name: wall-n, polygon: [[-0.3, 40.0], [60.3, 40.0], [60.3, 40.3], [-0.3, 40.3]]}
+  - {name: wall-w, polygon: [[-0.3, 0.0], [0.0, 0.0], [0.0, 40.0], [-0.3, 40.0]]}
+  - {name: wall-e1, polygon: [[60.0, 0.0], [60.3, 0.0], [60.3, 18.0], [60.0, 18.0]]}
+  - {name: wall-e2, polygon: [[60.0, 22.0], [60.3, 22.0], [60.3, 40.0], [60.0, 40.0]]}
+  - {name: pillar-0a, circle: {center: [15.0, 13.0], radius: 0.3}}
+  - {name: pillar-0b, circle: {center: [15.0, 27.0], radius: 0.3}}
+  - {name: pillar-1a, circle: {center: [30.0, 13.0], radius: 0.3}}
+  - {name: pillar-1b, circle: {center: [30.0, 27.0], radius: 0.3}}
+  - {name: pillar-2a, circle: {center: [45.0, 13.0], radius: 0.3}}
+  - {name: pillar-2b, circle: {center: [45.0, 27.0], radius: 0.3}}
+semi_static:
+  - {name: crate-0, rectangle: {center: [6.20, 5.00], size: [1.2, 1.2]}, present: [[22066, 33463]]}
+  - {name: crate-1, rectangle: {center: [7.80, 5.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-2, rectangle: {center: [9.40, 5.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-3, rectangle: {center: [11.00, 5.00], size: [1.2, 1.2]}, present: [[36603, 50766]]}
+  - {name: crate-4, rectangle: {center: [12.60, 5.00], size: [1.2, 1.2]}, present: [[30277, 45551]]}
+  - {name: crate-5, rectangle: {center: [14.20, 5.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-6, rectangle: {center: [17.40, 5.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-7, rectangle: {center: [19.00, 5.00], size: [1.2, 1.2]}, present: [[43279, 55363]]}
+  - {name: crate-8, rectangle: {center: [20.60, 5.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-9, rectangle: {center: [22.20, 5.00], size: [1.2, 1.2]}, present: [[21925, 37414]]}
+  - {name: crate-10, rectangle: {center: [23.80, 5.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-11, rectangle: {center: [25.40, 5.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-12, rectangle: {center: [27.00, 5.00], size: [1.2, 1.2]}, present: [[27449, 45986]]}
+  - {name: crate-13, rectangle: {center: [28.60, 5.00], size: [1.2, 1.2]}, present: [[53427, 64742]]}
+  - {name: crate-14, rectangle: {center: [30.20, 5.00], size: [1.2, 1.2]}, present: [[22420, 41316]]}
+  - {name: crate-15, rectangle: {center: [31.80, 5.00], size: [1.2, 1.2]}, present: [[24322, 40493]]}
+  - {name: crate-16, rectangle: {center: [35.00, 5.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-17, rectangle: {center: [36.60, 5.00], size: [1.2, 1.2]}, present: [[44478, 51617]]}
+  - {name: crate-18, rectangle: {center: [39.80, 5.00], size: [1.2, 1.2]}, present: [[42493, 62673]]}
+  - {name: crate-19, rectangle: {center: [43.00, 5.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-20, rectangle: {center: [44.60, 5.00], size: [1.2, 1.2]}, present: [[44217, 65287]]}
+  - {name: crate-21, rectangle: {center: [46.20, 5.00], size: [1.2, 1.2]}, present: [[20337, 30584]]}
+  - {name: crate-22, rectangle: {center: [52.60, 5.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-23, rectangle: {center: [55.80, 5.00], size: [1.2, 1.2]}, present: [[59698, 76045]]}
+  - {name: crate-24, rectangle: {center: [4.60, 6.40], size: [1.2, 1.2]}, present: [[20241, 36079]]}
+  - {name: crate-25, rectangle: {center: [6.20, 6.40], size: [1.2, 1.2]}, present: [[46924, 62568]]}
+  - {name: crate-26, rectangle: {center: [7.80, 6.40], size: [1.2, 1.2]}, present: [[26560, 39073]]}
+  - {name: crate-27, rectangle: {center: [11.00, 6.40], size: [1.2, 1.2]}, present: [[51441, 62127]]}
+  - {name: crate-28, rectangle: {center: [14.20, 6.40], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-29, rectangle: {center: [15.80, 6.40], size: [1.2, 1.2]}, present: [[34436, 54407]]}
+  - {name: crate-30, rectangle: {center: [17.40, 6.40], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-31, rectangle: {center: [19.00, 6.40], size: [1.2, 1.2]}, present: [[22030, 35472]]}
+  - {name: crate-32, rectangle: {center: [20.60, 6.40], size: [1.2, 1.2]}, present: [[50137, 70785]]}
+  - {name: crate-33, rectangle: {center: [22.20, 6.40], size: [1.2, 1.2]}, present: [[53129, 71491]]}
+  - {name: crate-34, rectangle: {center: [25.40, 6.40], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-35, rectangle: {center: [28.60, 6.40], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-36, rectangle: {center: [30.20, 6.40], size: [1.2, 1.2]}, present: [[22510, 34074]]}
+  - {name: crate-37, rectangle: {center: [31.80, 6.40], size: [1.2, 1.2]}, present: [[21807, 28449]]}
+  - {name: crate-38, rectangle: {center: [33.40, 6.40], size: [1.2, 1.2]}, present: [[46743, 56334]]}
+  - {name: crate-39, rectangle: {center: [36.60, 6.40], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-40, rectangle: {center: [41.40, 6.40], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-41, rectangle: {center: [43.00, 6.40], size: [1.2, 1.2]}, present: [[23444, 34517]]}
+  - {name: crate-42, rectangle: {center: [44.60, 6.40], size: [1.2, 1.2]}, present: [[61191, 67377]]}
+  - {name: crate-43, rectangle: {center: [46.20, 6.40], size: [1.2, 1.2]}, present: [[20291, 34480]]}
+  - {name: crate-44, rectangle: {center: [49.40, 6.40], size: [1.2, 1.2]}, present: [[41254, 45015]]}
+  - {name: crate-45, rectangle: {center: [52.60, 6.40], size: [1.2, 1.2]}, present: [[28228, 43873]]}
+  - {name: crate-46, rectangle: {center: [54.20, 6.40], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-47, rectangle: {center: [55.80, 6.40], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-48, rectangle: {center: [3.00, 13.60], size: [1.2, 1.2]}, present: [[39393, 57103]]}
+  - {name: crate-49, rectangle: {center: [4.60, 13.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-50, rectangle: {center: [6.20, 13.60], size: [1.2, 1.2]}, present: [[42404, 63371]]}
+  - {name: crate-51, rectangle: {center: [9.40, 13.60], size: [1.2, 1.2]}, present: [[47642, 61339]]}
+  - {name: crate-52, rectangle: {center: [11.00, 13.60], size: [1.2, 1.2]}, present: [[47529, 60980]]}
+  - {name: crate-53, rectangle: {center: [12.60, 13.60], size: [1.2, 1.2]}, present: [[31993, 47643]]}
+  - {name: crate-54, rectangle: {center: [14.20, 13.60], size: [1.2, 1.2]}, present: [[38746, 42832]]}
+  - {name: crate-55, rectangle: {center: [15.80, 13.60], size: [1.2, 1.2]}, present: [[45649, 60831]]}
+  - {name: crate-56, rectangle: {center: [17.40, 13.60], size: [1.2, 1.2]}, present: [[49057, 54057]]}
+  - {name: crate-57, rectangle: {center: [19.00, 13.60], size: [1.2, 1.2]}, present: [[59578, 65620]]}
+  - {name: crate-58, rectangle: {center: [22.20, 13.60], size: [1.2, 1.2]}, present: [[29680, 40159]]}
+  - {name: crate-59, rectangle: {center: [23.80, 13.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-60, rectangle: {center: [25.40, 13.60], size: [1.2, 1.2]}, present: [[49137, 52958]]}
+  - {name: crate-61, rectangle: {center: [27.00, 13.60], size: [1.2, 1.2]}, present: [[36827, 50549]]}
+  - {name: crate-62, rectangle: {center: [30.20, 13.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-63, rectangle: {center: [31.80, 13.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-64, rectangle: {center: [33.40, 13.60], size: [1.2, 1.2]}, present: [[56130, 62154]]}
+  - {name: crate-65, rectangle: {center: [35.00, 13.60], size: [1.2, 1.2]}, present: [[26652, 37717]]}
+  - {name: crate-66, rectangle: {center: [36.60, 13.60], size: [1.2, 1.2]}, present: [[37491, 52586]]}
+  - {name: crate-67, rectangle: {center: [38.20, 13.60], size: [1.2, 1.2]}, present: [[46170, 60163]]}
+  - {name: crate-68, rectangle: {center: [39.80, 13.60], size: [1.2, 1.2]}, present: [[32534, 43953]]}
+  - {name: crate-69, rectangle: {center: [41.40, 13.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-70, rectangle: {center: [46.20, 13.60], size: [1.2, 1.2]}, present: [[28215, 36605]]}
+  - {name: crate-71, rectangle: {center: [49.40, 13.60], size: [1.2, 1.2]}, present: [[53449, 60824]]}
+  - {name: crate-72, rectangle: {center: [51.00, 13.60], size: [1.2, 1.2]}, present: [[52900, 70937]]}
+  - {name: crate-73, rectangle: {center: [52.60, 13.60], size: [1.2, 1.2]}, present: [[44335, 58033]]}
+  - {name: crate-74, rectangle: {center: [55.80, 13.60], size: [1.2, 1.2]}, present: [[57264, 61251]]}
+  - {name: crate-75, rectangle: {center: [3.00, 15.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-76, rectangle: {center: [7.80, 15.00], size: [1.2, 1.2]}, present: [[40474, 50978]]}
+  - {name: crate-77, rectangle: {center: [9.40, 15.00], size: [1.2, 1.2]}, present: [[50259, 55013]]}
+  - {name: crate-78, rectangle: {center: [12.60, 15.00], size: [1.2, 1.2]}, present: [[46414, 64009]]}
+  - {name: crate-79, rectangle: {center: [14.20, 15.00], size: [1.2, 1.2]}, present: [[41572, 49300]]}
+  - {name: crate-80, rectangle: {center: [17.40, 15.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-81, rectangle: {center: [19.00, 15.00], size: [1.2, 1.2]}, present: [[27997, 32471]]}
+  - {name: crate-82, rectangle: {center: [20.60, 15.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-83, rectangle: {center: [22.20, 15.00], size: [1.2, 1.2]}, present: [[58695, 64443]]}
+  - {name: crate-84, rectangle: {center: [23.80, 15.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-85, rectangle: {center: [25.40, 15.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-86, rectangle: {center: [27.00, 15.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-87, rectangle: {center: [28.60, 15.00], size: [1.2, 1.2]}, present: [[45144, 63258]]}
+  - {name: crate-88, rectangle: {center: [31.80, 15.00], size: [1.2, 1.2]}, present: [[19241, 37883]]}
+  - {name: crate-89, rectangle: {center: [33.40, 15.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-90, rectangle: {center: [36.60, 15.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-91, rectangle: {center: [39.80, 15.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-92, rectangle: {center: [41.40, 15.00], size: [1.2, 1.2]}, present: [[57051, 73269]]}
+  - {name: crate-93, rectangle: {center: [44.60, 15.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-94, rectangle: {center: [47.80, 15.00], size: [1.2, 1.2]}, present: [[30783, 40579]]}
+  - {name: crate-95, rectangle: {center: [49.40, 15.00], size: [1.2, 1.2]}, present: [[21660, 26543]]}
+  - {name: crate-96, rectangle: {center: [51.00, 15.00], size: [1.2, 1.2]}, present: [[36361, 51365]]}
+  - {name: crate-97, rectangle: {center: [52.60, 15.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-98, rectangle: {center: [54.20, 15.00], size: [1.2, 1.2]}, present: [[35999, 48052]]}
+  - {name: crate-99, rectangle: {center: [3.00, 21.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-100, rectangle: {center: [4.60, 21.60], size: [1.2, 1.2]}, present: [[39867, 58355]]}
+  - {name: crate-101, rectangle: {center: [7.80, 21.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-102, rectangle: {center: [11.00, 21.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-103, rectangle: {center: [15.80, 21.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-104, rectangle: {center: [19.00, 21.60], size: [1.2, 1.2]}, present: [[34003, 41066]]}
+  - {name: crate-105, rectangle: {center: [20.60, 21.60], size: [1.2, 1.2]}, present: [[46880, 60027]]}
+  - {name: crate-106, rectangle: {center: [22.20, 21.60], size: [1.2, 1.2]}, present: [[40563, 45676]]}
+  - {name: crate-107, rectangle: {center: [25.40, 21.60], size: [1.2, 1.2]}, present: [[45140, 62111]]}
+  - {name: crate-108, rectangle: {center: [28.60, 21.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-109, rectangle: {center: [30.20, 21.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-110, rectangle: {center: [31.80, 21.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-111, rectangle: {center: [35.00, 21.60], size: [1.2, 1.2]}, present: [[32743, 53883]]}
+  - {name: crate-112, rectangle: {center: [36.60, 21.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-113, rectangle: {center: [39.80, 21.60], size: [1.2, 1.2]}, present: [[32979, 47224]]}
+  - {name: crate-114, rectangle: {center: [41.40, 21.60], size: [1.2, 1.2]}, present: [[28462, 43674]]}
+  - {name: crate-115, rectangle: {center: [49.40, 21.60], size: [1.2, 1.2]}, present: [[39290, 51006]]}
+  - {name: crate-116, rectangle: {center: [55.80, 21.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-117, rectangle: {center: [3.00, 23.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-118, rectangle: {center: [4.60, 23.00], size: [1.2, 1.2]}, present: [[34581, 47296]]}
+  - {name: crate-119, rectangle: {center: [6.20, 23.00], size: [1.2, 1.2]}, present: [[43643, 57637]]}
+  - {name: crate-120, rectangle: {center: [7.80, 23.00], size: [1.2, 1.2]}, present: [[20220, 30656]]}
+  - {name: crate-121, rectangle: {center: [11.00, 23.00], size: [1.2, 1.2]}, present: [[47354, 61166]]}
+  - {name: crate-122, rectangle: {center: [14.20, 23.00], size: [1.2, 1.2]}, present: [[31074, 48810]]}
+  - {name: crate-123, rectangle: {center: [19.00, 23.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-124, rectangle: {center: [22.20, 23.00], size: [1.2, 1.2]}, present: [[43456, 47721]]}
+  - {name: crate-125, rectangle: {center: [25.40, 23.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-126, rectangle: {center: [31.80, 23.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-127, rectangle: {center: [33.40, 23.00], size: [1.2, 1.2]}, present: [[48266, 56924]]}
+  - {name: crate-128, rectangle: {center: [35.00, 23.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-129, rectangle: {center: [36.60, 23.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-130, rectangle: {center: [38.20, 23.00], size: [1.2, 1.2]}, present: [[50911, 61271]]}
+  - {name: crate-131, rectangle: {center: [39.80, 23.00], size: [1.2, 1.2]}, present: [[33960, 47013]]}
+  - {name: crate-132, rectangle: {center: [44.60, 23.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-133, rectangle: {center: [46.20, 23.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-134, rectangle: {center: [47.80, 23.00], size: [1.2, 1.2]}, present: [[58647, 69265]]}
+  - {name: crate-135, rectangle: {center: [49.40, 23.00], size: [1.2, 1.2]}, present: [[48491, 66270]]}
+  - {name: crate-136, rectangle: {center: [52.60, 23.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-137, rectangle: {center: [55.80, 23.00], size: [1.2, 1.2]}, present: [[60350, 65177]]}
+  - {name: crate-138, rectangle: {center: [3.00, 29.60], size: [1.2, 1.2]}, present: [[39807, 49698]]}
+  - {name: crate-139, rectangle: {center: [4.60, 29.60], size: [1.2, 1.2]}, present: [[24304, 37213]]}
+  - {name: crate-140, rectangle: {center: [9.40, 29.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-141, rectangle: {center: [11.00, 29.60], size: [1.2, 1.2]}, present: [[25832, 40758]]}
+  - {name: crate-142, rectangle: {center: [15.80, 29.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-143, rectangle: {center: [19.00, 29.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-144, rectangle: {center: [20.60, 29.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-145, rectangle: {center: [23.80, 29.60], size: [1.2, 1.2]}, present: [[58122, 77870]]}
+  - {name: crate-146, rectangle: {center: [25.40, 29.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-147, rectangle: {center: [27.00, 29.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-148, rectangle: {center: [30.20, 29.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-149, rectangle: {center: [31.80, 29.60], size: [1.2, 1.2]}, present: [[51874, 66990]]}
+  - {name: crate-150, rectangle: {center: [33.40, 29.60], size: [1.2, 1.2]}, present: [[54858, 73251]]}
+  - {name: crate-151, rectangle: {center: [35.00, 29.60], size: [1.2, 1.2]}, present: [[36583, 51812]]}
+  - {name: crate-152, rectangle: {center: [38.20, 29.60], size: [1.2, 1.2]}, present: [[31278, 38779]]}
+  - {name: crate-153, rectangle: {center: [41.40, 29.60], size: [1.2, 1.2]}, present: [[54028, 70346]]}
+  - {name: crate-154, rectangle: {center: [43.00, 29.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-155, rectangle: {center: [44.60, 29.60], size: [1.2, 1.2]}, present: [[47660, 53439]]}
+  - {name: crate-156, rectangle: {center: [46.20, 29.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-157, rectangle: {center: [47.80, 29.60], size: [1.2, 1.2]}, present: [[40923, 56282]]}
+  - {name: crate-158, rectangle: {center: [51.00, 29.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-159, rectangle: {center: [3.00, 31.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-160, rectangle: {center: [6.20, 31.00], size: [1.2, 1.2]}, present: [[49409, 60708]]}
+  - {name: crate-161, rectangle: {center: [11.00, 31.00], size: [1.2, 1.2]}, present: [[53688, 65613]]}
+  - {name: crate-162, rectangle: {center: [12.60, 31.00], size: [1.2, 1.2]}, present: [[54704, 64279]]}
+  - {name: crate-163, rectangle: {center: [14.20, 31.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-164, rectangle: {center: [15.80, 31.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-165, rectangle: {center: [17.40, 31.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-166, rectangle: {center: [19.00, 31.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-167, rectangle: {center: [22.20, 31.00], size: [1.2, 1.2]}, present: [[41376, 47219]]}
+  - {name: crate-168, rectangle: {center: [23.80, 31.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-169, rectangle: {center: [27.00, 31.00], size: [1.2, 1.2]}, present: [[31082, 47524]]}
+  - {name: crate-170, rectangle: {center: [28.60, 31.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-171, rectangle: {center: [33.40, 31.00], size: [1.2, 1.2]}, present: [[42541, 47469]]}
+  - {name: crate-172, rectangle: {center: [38.20, 31.00], size: [1.2, 1.2]}, present: [[31171, 50542]]}
+  - {name: crate-173, rectangle: {center: [43.00, 31.00], size: [1.2, 1.2]}, present: [[58875, 71630]]}
+  - {name: crate-174, rectangle: {center: [46.20, 31.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-175, rectangle: {center: [47.80, 31.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-176, rectangle: {center: [52.60, 31.00], size: [1.2, 1.2]}, present: [[25972, 47538]]}
+  - {name: crate-177, rectangle: {center: [54.20, 31.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-178, rectangle: {center: [4.60, 37.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-179, rectangle: {center: [9.40, 37.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-180, rectangle: {center: [11.00, 37.60], size: [1.2, 1.2]}, present: [[49881, 62696]]}
+  - {name: crate-181, rectangle: {center: [12.60, 37.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-182, rectangle: {center: [15.80, 37.60], size: [1.2, 1.2]}, present: [[32300, 41396]]}
+  - {name: crate-183, rectangle: {center: [19.00, 37.60], size: [1.2, 1.2]}, present: [[55447, 66511]]}
+  - {name: crate-184, rectangle: {center: [20.60, 37.60], size: [1.2, 1.2]}, present: [[31803, 37501]]}
+  - {name: crate-185, rectangle: {center: [22.20, 37.60], size: [1.2, 1.2]}, present: [[46044, 67003]]}
+  - {name: crate-186, rectangle: {center: [23.80, 37.60], size: [1.2, 1.2]}, present: [[21201, 31460]]}
+  - {name: crate-187, rectangle: {center: [25.40, 37.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-188, rectangle: {center: [30.20, 37.60], size: [1.2, 1.2]}, present: [[41004, 60426]]}
+  - {name: crate-189, rectangle: {center: [31.80, 37.60], size: [1.2, 1.2]}, present: [[44037, 56744]]}
+  - {name: crate-190, rectangle: {center: [36.60, 37.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-191, rectangle: {center: [38.20, 37.60], size: [1.2, 1.2]}, present: [[43908, 51906]]}
+  - {name: crate-192, rectangle: {center: [43.00, 37.60], size: [1.2, 1.2]}, present: [[23700, 32173]]}
+  - {name: crate-193, rectangle: {center: [46.20, 37.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-194, rectangle: {center: [47.80, 37.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-195, rectangle: {center: [49.40, 37.60], size: [1.2, 1.2]}, present: [[58688, 75300]]}
+  - {name: crate-196, rectangle: {center: [51.00, 37.60], size: [1.2, 1.2]}, present: [[18149, 27624]]}
+  - {name: crate-197, rectangle: {center: [52.60, 37.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-198, rectangle: {center: [54.20, 37.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-199, rectangle: {center: [55.80, 37.60], size: [1.2, 1.2]}, present: [[58871, 63755]]}
+dynamic: []
+robot:
+  speed: 0.8
+  turn_rate: 0.8
+  route: [[2.0, 2.0], [58.0, 2.0], [58.0, 10.0], [2.0, 10.0], [2.0, 18.0], [58.0, 18.0], [58.0, 26.0], [2.0, 26.0], [2.0, 34.0], [58.0, 34.0]]
+laser: {beams: 180, fov_deg: 180, max_range: 12.0, sigma: 0.02, p_dropout: 0.005, p_spurious: 0.002, rate_hz: 5.0}
+odometry: {trans_scale_error: 0.01, rot_scale_error: 0.005, drift_per_m: 0.0005}
+sessions:
+  - {name: s0700, start: "07:00"}
+  - {name: s0800, start: "08:00"}
+  - {name: s0900, start: "09:00"}
+  - {name: s1000, start: "10:00"}
+  - {name: s1200, start: "12:00"}
+  - {name: s1400, start: "14:00"}
+  - {name: s1600, start: "16:00"}
+  - {name: s1800, start: "18:00"}
