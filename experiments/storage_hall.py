@@ -4,9 +4,10 @@ Writes a world file for ``dyngrid simulate world`` (default ``maps/storage_hall.
 door, six pillars, nine rows of 1.2 m crate stacks along five robot lanes (a slot holds a stack with
 probability 0.7; a stack stays all day with probability 0.35, else it is there for 1–6 h from a time drawn in
 5:00–17:00), a 12 m laser, and eight sessions from 7:00 to 18:00.  The committed file is the one of the
-default seed::
+default seed, and ``maps/storage_hall_busy.yaml`` the one with ``--fill 0.9 --permanent 0.1`` (269 stacks, 29
+of them there all day)::
 
-    python experiments/storage_hall.py [--seed 3] [--out maps/storage_hall.yaml]
+    python experiments/storage_hall.py [--seed 3] [--fill 0.7] [--permanent 0.35] [--out maps/storage_hall.yaml]
     dyngrid simulate world maps/storage_hall.yaml --out /tmp/dyngrid-hall --seed 0
     dyngrid experiment tracking --data /tmp/dyngrid-hall --out experiments/results/hall --runs 5
 
@@ -25,10 +26,12 @@ ROWS_Y = (5.0, 6.4, 13.6, 15.0, 21.6, 23.0, 29.6, 31.0, 37.6)  # centres of the 
 SESSIONS = (7, 8, 9, 10, 12, 14, 16, 18)  # hours
 
 
-def world(seed: int) -> str:
-    """The world YAML text for ``seed``."""
+def world(seed: int, fill: float = 0.7, permanent: float = 0.35) -> str:
+    """The world YAML text for ``seed``: a slot holds a stack with probability ``fill``, a stack stays all day
+    with probability ``permanent``."""
     rng = np.random.default_rng(seed)
-    out = [f"# A storage hall (python experiments/storage_hall.py --seed {seed}); 60 m x 40 m, crate stacks that",
+    opts = f"--seed {seed}" + (f" --fill {fill} --permanent {permanent}" if (fill, permanent) != (0.7, 0.35) else "")
+    out = [f"# A storage hall (python experiments/storage_hall.py {opts}); 60 m x 40 m, crate stacks that",
            "# come and go over the day.  Units: metres; times: seconds since midnight.",
            "name: storage-hall", "bounds: [-0.5, -0.5, 60.5, 40.5]", "resolution: 0.1", "static:",
            "  - {name: wall-s, polygon: [[-0.3, -0.3], [60.3, -0.3], [60.3, 0.0], [-0.3, 0.0]]}",
@@ -43,9 +46,9 @@ def world(seed: int) -> str:
     n = 0
     for row_y in ROWS_Y:
         for x in np.arange(3.0, 57.1, 1.6):
-            if rng.random() < 0.3:
+            if rng.random() < 1.0 - fill:
                 continue
-            if rng.random() < 0.35:
+            if rng.random() < permanent:
                 present = [[0, 86400]]
             else:
                 a = rng.uniform(5.0, 17.0) * 3600.0
@@ -68,10 +71,13 @@ def world(seed: int) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--fill", type=float, default=0.7, help="probability that a slot holds a stack (default 0.7)")
+    ap.add_argument("--permanent", type=float, default=0.35,
+                    help="probability that a stack stays all day (default 0.35)")
     ap.add_argument("--out", default="maps/storage_hall.yaml")
     a = ap.parse_args(argv)
     with open(a.out, "w") as f:
-        f.write(world(a.seed))
+        f.write(world(a.seed, a.fill, a.permanent))
     print(f"wrote {a.out}")
     return 0
 

@@ -21,6 +21,8 @@ def test_the_committed_hall_is_the_generator_s_default(tmp_path):
     out = tmp_path / "hall.yaml"
     assert mod.main(["--out", str(out)]) == 0
     assert out.read_text() == (ROOT / "maps" / "storage_hall.yaml").read_text()
+    assert mod.main(["--fill", "0.9", "--permanent", "0.1", "--out", str(out)]) == 0
+    assert out.read_text() == (ROOT / "maps" / "storage_hall_busy.yaml").read_text()
     assert mod.world(4) != mod.world(3)
 
 

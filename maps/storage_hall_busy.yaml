@@ -1,0 +1,303 @@
+# A storage hall (python experiments/storage_hall.py --seed 3 --fill 0.9 --permanent 0.1); 60 m x 40 m, crate stacks that
+# come and go over the day.  Units: metres; times: seconds since midnight.
+name: storage-hall
+bounds: [-0.5, -0.5, 60.5, 40.5]
+resolution: 0.1
+static:
+  - {name: wall-s, polygon: [[-0.3, -0.3], [60.3, -0.3], [60.3, 0.0], [-0.3, 0.0]]}
+  - {name: wall-n, polygon: [[-0.3, 40.0], [60.3, 40.0], [60.3, 40.3], [-0.3, 40.3]]}
+  - {name: wall-w, polygon: [[-0.3, 0.0], [0.0, 0.0], [0.0, 40.0], [-0.3, 40.0]]}
+  - {name: wall-e1, polygon: [[60.0, 0.0], [60.3, 0.0], [60.3, 18.0], [60.0, 18.0]]}
+  - {name: wall-e2, polygon: [[60.0, 22.0], [60.3, 22.0], [60.3, 40.0], [60.0, 40.0]]}
+  - {name: pillar-0a, circle: {center: [15.0, 13.0], radius: 0.3}}
+  - {name: pillar-0b, circle: {center: [15.0, 27.0], radius: 0.3}}
+  - {name: pillar-1a, circle: {center: [30.0, 13.0], radius: 0.3}}
+  - {name: pillar-1b, circle: {center: [30.0, 27.0], radius: 0.3}}
+  - {name: pillar-2a, circle: {center: [45.0, 13.0], radius: 0.3}}
+  - {name: pillar-2b, circle: {center: [45.0, 27.0], radius: 0.3}}
+semi_static:
+  - {name: crate-0, rectangle: {center: [4.60, 5.00], size: [1.2, 1.2]}, present: [[43149, 48444]]}
+  - {name: crate-1, rectangle: {center: [6.20, 5.00], size: [1.2, 1.2]}, present: [[24901, 41723]]}
+  - {name: crate-2, rectangle: {center: [7.80, 5.00], size: [1.2, 1.2]}, present: [[40323, 51674]]}
+  - {name: crate-3, rectangle: {center: [9.40, 5.00], size: [1.2, 1.2]}, present: [[59311, 68026]]}
+  - {name: crate-4, rectangle: {center: [11.00, 5.00], size: [1.2, 1.2]}, present: [[30646, 34272]]}
+  - {name: crate-5, rectangle: {center: [12.60, 5.00], size: [1.2, 1.2]}, present: [[31564, 51215]]}
+  - {name: crate-6, rectangle: {center: [14.20, 5.00], size: [1.2, 1.2]}, present: [[51406, 55552]]}
+  - {name: crate-7, rectangle: {center: [15.80, 5.00], size: [1.2, 1.2]}, present: [[21925, 37414]]}
+  - {name: crate-8, rectangle: {center: [17.40, 5.00], size: [1.2, 1.2]}, present: [[45220, 54187]]}
+  - {name: crate-9, rectangle: {center: [19.00, 5.00], size: [1.2, 1.2]}, present: [[27449, 45986]]}
+  - {name: crate-10, rectangle: {center: [20.60, 5.00], size: [1.2, 1.2]}, present: [[53427, 64742]]}
+  - {name: crate-11, rectangle: {center: [22.20, 5.00], size: [1.2, 1.2]}, present: [[22420, 41316]]}
+  - {name: crate-12, rectangle: {center: [23.80, 5.00], size: [1.2, 1.2]}, present: [[24322, 40493]]}
+  - {name: crate-13, rectangle: {center: [25.40, 5.00], size: [1.2, 1.2]}, present: [[29896, 43609]]}
+  - {name: crate-14, rectangle: {center: [27.00, 5.00], size: [1.2, 1.2]}, present: [[26495, 33340]]}
+  - {name: crate-15, rectangle: {center: [28.60, 5.00], size: [1.2, 1.2]}, present: [[42493, 62673]]}
+  - {name: crate-16, rectangle: {center: [30.20, 5.00], size: [1.2, 1.2]}, present: [[25300, 46259]]}
+  - {name: crate-17, rectangle: {center: [31.80, 5.00], size: [1.2, 1.2]}, present: [[59928, 77695]]}
+  - {name: crate-18, rectangle: {center: [33.40, 5.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-19, rectangle: {center: [35.00, 5.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-20, rectangle: {center: [36.60, 5.00], size: [1.2, 1.2]}, present: [[55093, 60975]]}
+  - {name: crate-21, rectangle: {center: [38.20, 5.00], size: [1.2, 1.2]}, present: [[54697, 75671]]}
+  - {name: crate-22, rectangle: {center: [39.80, 5.00], size: [1.2, 1.2]}, present: [[41543, 57851]]}
+  - {name: crate-23, rectangle: {center: [43.00, 5.00], size: [1.2, 1.2]}, present: [[43475, 59127]]}
+  - {name: crate-24, rectangle: {center: [44.60, 5.00], size: [1.2, 1.2]}, present: [[41965, 49131]]}
+  - {name: crate-25, rectangle: {center: [46.20, 5.00], size: [1.2, 1.2]}, present: [[38768, 52021]]}
+  - {name: crate-26, rectangle: {center: [47.80, 5.00], size: [1.2, 1.2]}, present: [[18847, 31946]]}
+  - {name: crate-27, rectangle: {center: [49.40, 5.00], size: [1.2, 1.2]}, present: [[34792, 45240]]}
+  - {name: crate-28, rectangle: {center: [51.00, 5.00], size: [1.2, 1.2]}, present: [[33070, 42935]]}
+  - {name: crate-29, rectangle: {center: [52.60, 5.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-30, rectangle: {center: [54.20, 5.00], size: [1.2, 1.2]}, present: [[42318, 59309]]}
+  - {name: crate-31, rectangle: {center: [55.80, 5.00], size: [1.2, 1.2]}, present: [[50141, 68378]]}
+  - {name: crate-32, rectangle: {center: [3.00, 6.40], size: [1.2, 1.2]}, present: [[38821, 48590]]}
+  - {name: crate-33, rectangle: {center: [4.60, 6.40], size: [1.2, 1.2]}, present: [[31733, 46468]]}
+  - {name: crate-34, rectangle: {center: [6.20, 6.40], size: [1.2, 1.2]}, present: [[37112, 47730]]}
+  - {name: crate-35, rectangle: {center: [7.80, 6.40], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-36, rectangle: {center: [9.40, 6.40], size: [1.2, 1.2]}, present: [[35478, 51055]]}
+  - {name: crate-37, rectangle: {center: [11.00, 6.40], size: [1.2, 1.2]}, present: [[58256, 66246]]}
+  - {name: crate-38, rectangle: {center: [12.60, 6.40], size: [1.2, 1.2]}, present: [[32676, 40328]]}
+  - {name: crate-39, rectangle: {center: [14.20, 6.40], size: [1.2, 1.2]}, present: [[23444, 34517]]}
+  - {name: crate-40, rectangle: {center: [15.80, 6.40], size: [1.2, 1.2]}, present: [[61191, 67377]]}
+  - {name: crate-41, rectangle: {center: [17.40, 6.40], size: [1.2, 1.2]}, present: [[20291, 34480]]}
+  - {name: crate-42, rectangle: {center: [19.00, 6.40], size: [1.2, 1.2]}, present: [[58506, 71795]]}
+  - {name: crate-43, rectangle: {center: [23.80, 6.40], size: [1.2, 1.2]}, present: [[28228, 43873]]}
+  - {name: crate-44, rectangle: {center: [25.40, 6.40], size: [1.2, 1.2]}, present: [[48408, 57557]]}
+  - {name: crate-45, rectangle: {center: [27.00, 6.40], size: [1.2, 1.2]}, present: [[39393, 57103]]}
+  - {name: crate-46, rectangle: {center: [28.60, 6.40], size: [1.2, 1.2]}, present: [[37168, 56478]]}
+  - {name: crate-47, rectangle: {center: [30.20, 6.40], size: [1.2, 1.2]}, present: [[18050, 27776]]}
+  - {name: crate-48, rectangle: {center: [31.80, 6.40], size: [1.2, 1.2]}, present: [[42234, 57782]]}
+  - {name: crate-49, rectangle: {center: [33.40, 6.40], size: [1.2, 1.2]}, present: [[41640, 55365]]}
+  - {name: crate-50, rectangle: {center: [35.00, 6.40], size: [1.2, 1.2]}, present: [[46920, 61590]]}
+  - {name: crate-51, rectangle: {center: [36.60, 6.40], size: [1.2, 1.2]}, present: [[19167, 32431]]}
+  - {name: crate-52, rectangle: {center: [38.20, 6.40], size: [1.2, 1.2]}, present: [[45798, 56435]]}
+  - {name: crate-53, rectangle: {center: [39.80, 6.40], size: [1.2, 1.2]}, present: [[21360, 40556]]}
+  - {name: crate-54, rectangle: {center: [41.40, 6.40], size: [1.2, 1.2]}, present: [[23861, 29538]]}
+  - {name: crate-55, rectangle: {center: [43.00, 6.40], size: [1.2, 1.2]}, present: [[29680, 40159]]}
+  - {name: crate-56, rectangle: {center: [44.60, 6.40], size: [1.2, 1.2]}, present: [[39045, 54526]]}
+  - {name: crate-57, rectangle: {center: [46.20, 6.40], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-58, rectangle: {center: [47.80, 6.40], size: [1.2, 1.2]}, present: [[36827, 50549]]}
+  - {name: crate-59, rectangle: {center: [49.40, 6.40], size: [1.2, 1.2]}, present: [[27164, 40533]]}
+  - {name: crate-60, rectangle: {center: [51.00, 6.40], size: [1.2, 1.2]}, present: [[56962, 76450]]}
+  - {name: crate-61, rectangle: {center: [52.60, 6.40], size: [1.2, 1.2]}, present: [[56558, 63763]]}
+  - {name: crate-62, rectangle: {center: [54.20, 6.40], size: [1.2, 1.2]}, present: [[49886, 61607]]}
+  - {name: crate-63, rectangle: {center: [55.80, 6.40], size: [1.2, 1.2]}, present: [[33255, 48592]]}
+  - {name: crate-64, rectangle: {center: [3.00, 13.60], size: [1.2, 1.2]}, present: [[40103, 49759]]}
+  - {name: crate-65, rectangle: {center: [4.60, 13.60], size: [1.2, 1.2]}, present: [[26102, 32372]]}
+  - {name: crate-66, rectangle: {center: [7.80, 13.60], size: [1.2, 1.2]}, present: [[28215, 36605]]}
+  - {name: crate-67, rectangle: {center: [9.40, 13.60], size: [1.2, 1.2]}, present: [[38957, 57327]]}
+  - {name: crate-68, rectangle: {center: [11.00, 13.60], size: [1.2, 1.2]}, present: [[38043, 56184]]}
+  - {name: crate-69, rectangle: {center: [12.60, 13.60], size: [1.2, 1.2]}, present: [[39549, 54122]]}
+  - {name: crate-70, rectangle: {center: [14.20, 13.60], size: [1.2, 1.2]}, present: [[39666, 59945]]}
+  - {name: crate-71, rectangle: {center: [15.80, 13.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-72, rectangle: {center: [17.40, 13.60], size: [1.2, 1.2]}, present: [[23873, 29982]]}
+  - {name: crate-73, rectangle: {center: [19.00, 13.60], size: [1.2, 1.2]}, present: [[40474, 50978]]}
+  - {name: crate-74, rectangle: {center: [20.60, 13.60], size: [1.2, 1.2]}, present: [[50259, 55013]]}
+  - {name: crate-75, rectangle: {center: [22.20, 13.60], size: [1.2, 1.2]}, present: [[39301, 54740]]}
+  - {name: crate-76, rectangle: {center: [23.80, 13.60], size: [1.2, 1.2]}, present: [[49704, 63126]]}
+  - {name: crate-77, rectangle: {center: [25.40, 13.60], size: [1.2, 1.2]}, present: [[60921, 64710]]}
+  - {name: crate-78, rectangle: {center: [27.00, 13.60], size: [1.2, 1.2]}, present: [[27997, 32471]]}
+  - {name: crate-79, rectangle: {center: [28.60, 13.60], size: [1.2, 1.2]}, present: [[37941, 49234]]}
+  - {name: crate-80, rectangle: {center: [30.20, 13.60], size: [1.2, 1.2]}, present: [[58782, 63205]]}
+  - {name: crate-81, rectangle: {center: [31.80, 13.60], size: [1.2, 1.2]}, present: [[49410, 53066]]}
+  - {name: crate-82, rectangle: {center: [33.40, 13.60], size: [1.2, 1.2]}, present: [[45144, 63258]]}
+  - {name: crate-83, rectangle: {center: [35.00, 13.60], size: [1.2, 1.2]}, present: [[44511, 48629]]}
+  - {name: crate-84, rectangle: {center: [36.60, 13.60], size: [1.2, 1.2]}, present: [[28631, 36235]]}
+  - {name: crate-85, rectangle: {center: [38.20, 13.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-86, rectangle: {center: [39.80, 13.60], size: [1.2, 1.2]}, present: [[29167, 45918]]}
+  - {name: crate-87, rectangle: {center: [41.40, 13.60], size: [1.2, 1.2]}, present: [[48282, 57182]]}
+  - {name: crate-88, rectangle: {center: [43.00, 13.60], size: [1.2, 1.2]}, present: [[28478, 42961]]}
+  - {name: crate-89, rectangle: {center: [44.60, 13.60], size: [1.2, 1.2]}, present: [[32871, 50923]]}
+  - {name: crate-90, rectangle: {center: [46.20, 13.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-91, rectangle: {center: [49.40, 13.60], size: [1.2, 1.2]}, present: [[36361, 51365]]}
+  - {name: crate-92, rectangle: {center: [51.00, 13.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-93, rectangle: {center: [52.60, 13.60], size: [1.2, 1.2]}, present: [[35999, 48052]]}
+  - {name: crate-94, rectangle: {center: [54.20, 13.60], size: [1.2, 1.2]}, present: [[26862, 40085]]}
+  - {name: crate-95, rectangle: {center: [55.80, 13.60], size: [1.2, 1.2]}, present: [[53730, 60556]]}
+  - {name: crate-96, rectangle: {center: [3.00, 15.00], size: [1.2, 1.2]}, present: [[27196, 43760]]}
+  - {name: crate-97, rectangle: {center: [4.60, 15.00], size: [1.2, 1.2]}, present: [[21750, 39629]]}
+  - {name: crate-98, rectangle: {center: [9.40, 15.00], size: [1.2, 1.2]}, present: [[34003, 41066]]}
+  - {name: crate-99, rectangle: {center: [11.00, 15.00], size: [1.2, 1.2]}, present: [[46880, 60027]]}
+  - {name: crate-100, rectangle: {center: [12.60, 15.00], size: [1.2, 1.2]}, present: [[40563, 45676]]}
+  - {name: crate-101, rectangle: {center: [15.80, 15.00], size: [1.2, 1.2]}, present: [[45140, 62111]]}
+  - {name: crate-102, rectangle: {center: [17.40, 15.00], size: [1.2, 1.2]}, present: [[29463, 39769]]}
+  - {name: crate-103, rectangle: {center: [19.00, 15.00], size: [1.2, 1.2]}, present: [[24386, 31728]]}
+  - {name: crate-104, rectangle: {center: [20.60, 15.00], size: [1.2, 1.2]}, present: [[32743, 53883]]}
+  - {name: crate-105, rectangle: {center: [22.20, 15.00], size: [1.2, 1.2]}, present: [[24711, 37173]]}
+  - {name: crate-106, rectangle: {center: [23.80, 15.00], size: [1.2, 1.2]}, present: [[43550, 59357]]}
+  - {name: crate-107, rectangle: {center: [25.40, 15.00], size: [1.2, 1.2]}, present: [[45869, 50515]]}
+  - {name: crate-108, rectangle: {center: [30.20, 15.00], size: [1.2, 1.2]}, present: [[34022, 46492]]}
+  - {name: crate-109, rectangle: {center: [31.80, 15.00], size: [1.2, 1.2]}, present: [[19978, 26851]]}
+  - {name: crate-110, rectangle: {center: [33.40, 15.00], size: [1.2, 1.2]}, present: [[36167, 44526]]}
+  - {name: crate-111, rectangle: {center: [35.00, 15.00], size: [1.2, 1.2]}, present: [[34581, 47296]]}
+  - {name: crate-112, rectangle: {center: [36.60, 15.00], size: [1.2, 1.2]}, present: [[43643, 57637]]}
+  - {name: crate-113, rectangle: {center: [38.20, 15.00], size: [1.2, 1.2]}, present: [[20220, 30656]]}
+  - {name: crate-114, rectangle: {center: [41.40, 15.00], size: [1.2, 1.2]}, present: [[47354, 61166]]}
+  - {name: crate-115, rectangle: {center: [44.60, 15.00], size: [1.2, 1.2]}, present: [[31074, 48810]]}
+  - {name: crate-116, rectangle: {center: [47.80, 15.00], size: [1.2, 1.2]}, present: [[19983, 25962]]}
+  - {name: crate-117, rectangle: {center: [49.40, 15.00], size: [1.2, 1.2]}, present: [[43456, 47721]]}
+  - {name: crate-118, rectangle: {center: [51.00, 15.00], size: [1.2, 1.2]}, present: [[33051, 40146]]}
+  - {name: crate-119, rectangle: {center: [54.20, 15.00], size: [1.2, 1.2]}, present: [[20140, 33697]]}
+  - {name: crate-120, rectangle: {center: [55.80, 15.00], size: [1.2, 1.2]}, present: [[30138, 45413]]}
+  - {name: crate-121, rectangle: {center: [3.00, 21.60], size: [1.2, 1.2]}, present: [[29371, 48733]]}
+  - {name: crate-122, rectangle: {center: [4.60, 21.60], size: [1.2, 1.2]}, present: [[34224, 52169]]}
+  - {name: crate-123, rectangle: {center: [6.20, 21.60], size: [1.2, 1.2]}, present: [[40688, 47212]]}
+  - {name: crate-124, rectangle: {center: [7.80, 21.60], size: [1.2, 1.2]}, present: [[20604, 35028]]}
+  - {name: crate-125, rectangle: {center: [9.40, 21.60], size: [1.2, 1.2]}, present: [[50549, 71085]]}
+  - {name: crate-126, rectangle: {center: [11.00, 21.60], size: [1.2, 1.2]}, present: [[35265, 51569]]}
+  - {name: crate-127, rectangle: {center: [12.60, 21.60], size: [1.2, 1.2]}, present: [[32030, 36624]]}
+  - {name: crate-128, rectangle: {center: [14.20, 21.60], size: [1.2, 1.2]}, present: [[58470, 79716]]}
+  - {name: crate-129, rectangle: {center: [17.40, 21.60], size: [1.2, 1.2]}, present: [[39807, 49698]]}
+  - {name: crate-130, rectangle: {center: [19.00, 21.60], size: [1.2, 1.2]}, present: [[24304, 37213]]}
+  - {name: crate-131, rectangle: {center: [20.60, 21.60], size: [1.2, 1.2]}, present: [[40924, 49074]]}
+  - {name: crate-132, rectangle: {center: [22.20, 21.60], size: [1.2, 1.2]}, present: [[25832, 40758]]}
+  - {name: crate-133, rectangle: {center: [23.80, 21.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-134, rectangle: {center: [25.40, 21.60], size: [1.2, 1.2]}, present: [[23672, 35923]]}
+  - {name: crate-135, rectangle: {center: [28.60, 21.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-136, rectangle: {center: [31.80, 21.60], size: [1.2, 1.2]}, present: [[58122, 77870]]}
+  - {name: crate-137, rectangle: {center: [33.40, 21.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-138, rectangle: {center: [35.00, 21.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-139, rectangle: {center: [38.20, 21.60], size: [1.2, 1.2]}, present: [[50277, 63414]]}
+  - {name: crate-140, rectangle: {center: [39.80, 21.60], size: [1.2, 1.2]}, present: [[60023, 72169]]}
+  - {name: crate-141, rectangle: {center: [41.40, 21.60], size: [1.2, 1.2]}, present: [[43346, 56060]]}
+  - {name: crate-142, rectangle: {center: [43.00, 21.60], size: [1.2, 1.2]}, present: [[26460, 37966]]}
+  - {name: crate-143, rectangle: {center: [44.60, 21.60], size: [1.2, 1.2]}, present: [[27362, 32876]]}
+  - {name: crate-144, rectangle: {center: [46.20, 21.60], size: [1.2, 1.2]}, present: [[54028, 70346]]}
+  - {name: crate-145, rectangle: {center: [47.80, 21.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-146, rectangle: {center: [49.40, 21.60], size: [1.2, 1.2]}, present: [[47660, 53439]]}
+  - {name: crate-147, rectangle: {center: [51.00, 21.60], size: [1.2, 1.2]}, present: [[59403, 75794]]}
+  - {name: crate-148, rectangle: {center: [52.60, 21.60], size: [1.2, 1.2]}, present: [[27928, 40511]]}
+  - {name: crate-149, rectangle: {center: [55.80, 21.60], size: [1.2, 1.2]}, present: [[25134, 36224]]}
+  - {name: crate-150, rectangle: {center: [6.20, 23.00], size: [1.2, 1.2]}, present: [[49409, 60708]]}
+  - {name: crate-151, rectangle: {center: [7.80, 23.00], size: [1.2, 1.2]}, present: [[35993, 51354]]}
+  - {name: crate-152, rectangle: {center: [9.40, 23.00], size: [1.2, 1.2]}, present: [[54800, 73004]]}
+  - {name: crate-153, rectangle: {center: [11.00, 23.00], size: [1.2, 1.2]}, present: [[38174, 44659]]}
+  - {name: crate-154, rectangle: {center: [12.60, 23.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-155, rectangle: {center: [14.20, 23.00], size: [1.2, 1.2]}, present: [[38637, 45500]]}
+  - {name: crate-156, rectangle: {center: [17.40, 23.00], size: [1.2, 1.2]}, present: [[41376, 47219]]}
+  - {name: crate-157, rectangle: {center: [19.00, 23.00], size: [1.2, 1.2]}, present: [[21516, 32500]]}
+  - {name: crate-158, rectangle: {center: [20.60, 23.00], size: [1.2, 1.2]}, present: [[48820, 66618]]}
+  - {name: crate-159, rectangle: {center: [23.80, 23.00], size: [1.2, 1.2]}, present: [[43587, 55953]]}
+  - {name: crate-160, rectangle: {center: [25.40, 23.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-161, rectangle: {center: [27.00, 23.00], size: [1.2, 1.2]}, present: [[50227, 66130]]}
+  - {name: crate-162, rectangle: {center: [28.60, 23.00], size: [1.2, 1.2]}, present: [[23859, 27780]]}
+  - {name: crate-163, rectangle: {center: [30.20, 23.00], size: [1.2, 1.2]}, present: [[58875, 71630]]}
+  - {name: crate-164, rectangle: {center: [31.80, 23.00], size: [1.2, 1.2]}, present: [[18726, 37051]]}
+  - {name: crate-165, rectangle: {center: [33.40, 23.00], size: [1.2, 1.2]}, present: [[24449, 42965]]}
+  - {name: crate-166, rectangle: {center: [35.00, 23.00], size: [1.2, 1.2]}, present: [[61117, 80203]]}
+  - {name: crate-167, rectangle: {center: [36.60, 23.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-168, rectangle: {center: [38.20, 23.00], size: [1.2, 1.2]}, present: [[26878, 33753]]}
+  - {name: crate-169, rectangle: {center: [39.80, 23.00], size: [1.2, 1.2]}, present: [[19575, 39779]]}
+  - {name: crate-170, rectangle: {center: [41.40, 23.00], size: [1.2, 1.2]}, present: [[40116, 60733]]}
+  - {name: crate-171, rectangle: {center: [43.00, 23.00], size: [1.2, 1.2]}, present: [[39953, 52690]]}
+  - {name: crate-172, rectangle: {center: [44.60, 23.00], size: [1.2, 1.2]}, present: [[21851, 34490]]}
+  - {name: crate-173, rectangle: {center: [46.20, 23.00], size: [1.2, 1.2]}, present: [[35915, 57147]]}
+  - {name: crate-174, rectangle: {center: [47.80, 23.00], size: [1.2, 1.2]}, present: [[23035, 41678]]}
+  - {name: crate-175, rectangle: {center: [49.40, 23.00], size: [1.2, 1.2]}, present: [[59662, 71857]]}
+  - {name: crate-176, rectangle: {center: [51.00, 23.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-177, rectangle: {center: [52.60, 23.00], size: [1.2, 1.2]}, present: [[22462, 28537]]}
+  - {name: crate-178, rectangle: {center: [55.80, 23.00], size: [1.2, 1.2]}, present: [[41004, 60426]]}
+  - {name: crate-179, rectangle: {center: [3.00, 29.60], size: [1.2, 1.2]}, present: [[44037, 56744]]}
+  - {name: crate-180, rectangle: {center: [7.80, 29.60], size: [1.2, 1.2]}, present: [[35945, 51197]]}
+  - {name: crate-181, rectangle: {center: [9.40, 29.60], size: [1.2, 1.2]}, present: [[29548, 35678]]}
+  - {name: crate-182, rectangle: {center: [11.00, 29.60], size: [1.2, 1.2]}, present: [[23700, 32173]]}
+  - {name: crate-183, rectangle: {center: [12.60, 29.60], size: [1.2, 1.2]}, present: [[30792, 50049]]}
+  - {name: crate-184, rectangle: {center: [14.20, 29.60], size: [1.2, 1.2]}, present: [[45477, 66030]]}
+  - {name: crate-185, rectangle: {center: [15.80, 29.60], size: [1.2, 1.2]}, present: [[43242, 46904]]}
+  - {name: crate-186, rectangle: {center: [17.40, 29.60], size: [1.2, 1.2]}, present: [[32805, 48248]]}
+  - {name: crate-187, rectangle: {center: [19.00, 29.60], size: [1.2, 1.2]}, present: [[34639, 55268]]}
+  - {name: crate-188, rectangle: {center: [22.20, 29.60], size: [1.2, 1.2]}, present: [[34944, 46869]]}
+  - {name: crate-189, rectangle: {center: [23.80, 29.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-190, rectangle: {center: [25.40, 29.60], size: [1.2, 1.2]}, present: [[51148, 60323]]}
+  - {name: crate-191, rectangle: {center: [27.00, 29.60], size: [1.2, 1.2]}, present: [[52429, 57024]]}
+  - {name: crate-192, rectangle: {center: [28.60, 29.60], size: [1.2, 1.2]}, present: [[30091, 47705]]}
+  - {name: crate-193, rectangle: {center: [30.20, 29.60], size: [1.2, 1.2]}, present: [[21377, 41789]]}
+  - {name: crate-194, rectangle: {center: [31.80, 29.60], size: [1.2, 1.2]}, present: [[48712, 52421]]}
+  - {name: crate-195, rectangle: {center: [33.40, 29.60], size: [1.2, 1.2]}, present: [[49989, 67900]]}
+  - {name: crate-196, rectangle: {center: [36.60, 29.60], size: [1.2, 1.2]}, present: [[24692, 36506]]}
+  - {name: crate-197, rectangle: {center: [38.20, 29.60], size: [1.2, 1.2]}, present: [[26232, 41046]]}
+  - {name: crate-198, rectangle: {center: [39.80, 29.60], size: [1.2, 1.2]}, present: [[35253, 44001]]}
+  - {name: crate-199, rectangle: {center: [41.40, 29.60], size: [1.2, 1.2]}, present: [[57875, 72017]]}
+  - {name: crate-200, rectangle: {center: [43.00, 29.60], size: [1.2, 1.2]}, present: [[49329, 64406]]}
+  - {name: crate-201, rectangle: {center: [46.20, 29.60], size: [1.2, 1.2]}, present: [[39403, 49863]]}
+  - {name: crate-202, rectangle: {center: [47.80, 29.60], size: [1.2, 1.2]}, present: [[46482, 56222]]}
+  - {name: crate-203, rectangle: {center: [49.40, 29.60], size: [1.2, 1.2]}, present: [[20482, 36814]]}
+  - {name: crate-204, rectangle: {center: [51.00, 29.60], size: [1.2, 1.2]}, present: [[58381, 71178]]}
+  - {name: crate-205, rectangle: {center: [52.60, 29.60], size: [1.2, 1.2]}, present: [[40214, 52873]]}
+  - {name: crate-206, rectangle: {center: [54.20, 29.60], size: [1.2, 1.2]}, present: [[36345, 48486]]}
+  - {name: crate-207, rectangle: {center: [55.80, 29.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-208, rectangle: {center: [3.00, 31.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-209, rectangle: {center: [4.60, 31.00], size: [1.2, 1.2]}, present: [[42450, 56338]]}
+  - {name: crate-210, rectangle: {center: [6.20, 31.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-211, rectangle: {center: [7.80, 31.00], size: [1.2, 1.2]}, present: [[36024, 54497]]}
+  - {name: crate-212, rectangle: {center: [9.40, 31.00], size: [1.2, 1.2]}, present: [[47227, 68519]]}
+  - {name: crate-213, rectangle: {center: [12.60, 31.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-214, rectangle: {center: [14.20, 31.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-215, rectangle: {center: [15.80, 31.00], size: [1.2, 1.2]}, present: [[38487, 57960]]}
+  - {name: crate-216, rectangle: {center: [17.40, 31.00], size: [1.2, 1.2]}, present: [[30619, 41813]]}
+  - {name: crate-217, rectangle: {center: [19.00, 31.00], size: [1.2, 1.2]}, present: [[35849, 40914]]}
+  - {name: crate-218, rectangle: {center: [20.60, 31.00], size: [1.2, 1.2]}, present: [[42300, 47600]]}
+  - {name: crate-219, rectangle: {center: [22.20, 31.00], size: [1.2, 1.2]}, present: [[34485, 42681]]}
+  - {name: crate-220, rectangle: {center: [23.80, 31.00], size: [1.2, 1.2]}, present: [[30999, 41248]]}
+  - {name: crate-221, rectangle: {center: [25.40, 31.00], size: [1.2, 1.2]}, present: [[47045, 67736]]}
+  - {name: crate-222, rectangle: {center: [28.60, 31.00], size: [1.2, 1.2]}, present: [[27464, 48671]]}
+  - {name: crate-223, rectangle: {center: [30.20, 31.00], size: [1.2, 1.2]}, present: [[22620, 34271]]}
+  - {name: crate-224, rectangle: {center: [31.80, 31.00], size: [1.2, 1.2]}, present: [[20539, 37889]]}
+  - {name: crate-225, rectangle: {center: [33.40, 31.00], size: [1.2, 1.2]}, present: [[33016, 38482]]}
+  - {name: crate-226, rectangle: {center: [35.00, 31.00], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-227, rectangle: {center: [36.60, 31.00], size: [1.2, 1.2]}, present: [[32645, 41661]]}
+  - {name: crate-228, rectangle: {center: [38.20, 31.00], size: [1.2, 1.2]}, present: [[56333, 63302]]}
+  - {name: crate-229, rectangle: {center: [39.80, 31.00], size: [1.2, 1.2]}, present: [[60456, 70081]]}
+  - {name: crate-230, rectangle: {center: [43.00, 31.00], size: [1.2, 1.2]}, present: [[50089, 69538]]}
+  - {name: crate-231, rectangle: {center: [44.60, 31.00], size: [1.2, 1.2]}, present: [[42371, 61614]]}
+  - {name: crate-232, rectangle: {center: [46.20, 31.00], size: [1.2, 1.2]}, present: [[42477, 60538]]}
+  - {name: crate-233, rectangle: {center: [47.80, 31.00], size: [1.2, 1.2]}, present: [[55315, 63124]]}
+  - {name: crate-234, rectangle: {center: [49.40, 31.00], size: [1.2, 1.2]}, present: [[45981, 50880]]}
+  - {name: crate-235, rectangle: {center: [52.60, 31.00], size: [1.2, 1.2]}, present: [[38940, 55812]]}
+  - {name: crate-236, rectangle: {center: [54.20, 31.00], size: [1.2, 1.2]}, present: [[39186, 50872]]}
+  - {name: crate-237, rectangle: {center: [55.80, 31.00], size: [1.2, 1.2]}, present: [[47053, 68300]]}
+  - {name: crate-238, rectangle: {center: [3.00, 37.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-239, rectangle: {center: [4.60, 37.60], size: [1.2, 1.2]}, present: [[50586, 54990]]}
+  - {name: crate-240, rectangle: {center: [6.20, 37.60], size: [1.2, 1.2]}, present: [[34126, 39987]]}
+  - {name: crate-241, rectangle: {center: [7.80, 37.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-242, rectangle: {center: [9.40, 37.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-243, rectangle: {center: [11.00, 37.60], size: [1.2, 1.2]}, present: [[44748, 60659]]}
+  - {name: crate-244, rectangle: {center: [12.60, 37.60], size: [1.2, 1.2]}, present: [[50584, 66072]]}
+  - {name: crate-245, rectangle: {center: [14.20, 37.60], size: [1.2, 1.2]}, present: [[59976, 72227]]}
+  - {name: crate-246, rectangle: {center: [15.80, 37.60], size: [1.2, 1.2]}, present: [[34714, 46893]]}
+  - {name: crate-247, rectangle: {center: [17.40, 37.60], size: [1.2, 1.2]}, present: [[57873, 68418]]}
+  - {name: crate-248, rectangle: {center: [19.00, 37.60], size: [1.2, 1.2]}, present: [[53837, 69558]]}
+  - {name: crate-249, rectangle: {center: [20.60, 37.60], size: [1.2, 1.2]}, present: [[43358, 54745]]}
+  - {name: crate-250, rectangle: {center: [22.20, 37.60], size: [1.2, 1.2]}, present: [[23559, 32786]]}
+  - {name: crate-251, rectangle: {center: [23.80, 37.60], size: [1.2, 1.2]}, present: [[40921, 60444]]}
+  - {name: crate-252, rectangle: {center: [25.40, 37.60], size: [1.2, 1.2]}, present: [[55800, 75275]]}
+  - {name: crate-253, rectangle: {center: [27.00, 37.60], size: [1.2, 1.2]}, present: [[42566, 49395]]}
+  - {name: crate-254, rectangle: {center: [28.60, 37.60], size: [1.2, 1.2]}, present: [[26077, 40608]]}
+  - {name: crate-255, rectangle: {center: [30.20, 37.60], size: [1.2, 1.2]}, present: [[25870, 44325]]}
+  - {name: crate-256, rectangle: {center: [31.80, 37.60], size: [1.2, 1.2]}, present: [[45108, 54469]]}
+  - {name: crate-257, rectangle: {center: [33.40, 37.60], size: [1.2, 1.2]}, present: [[57850, 69693]]}
+  - {name: crate-258, rectangle: {center: [35.00, 37.60], size: [1.2, 1.2]}, present: [[35017, 55743]]}
+  - {name: crate-259, rectangle: {center: [36.60, 37.60], size: [1.2, 1.2]}, present: [[19107, 25126]]}
+  - {name: crate-260, rectangle: {center: [38.20, 37.60], size: [1.2, 1.2]}, present: [[44007, 55101]]}
+  - {name: crate-261, rectangle: {center: [39.80, 37.60], size: [1.2, 1.2]}, present: [[27381, 45157]]}
+  - {name: crate-262, rectangle: {center: [41.40, 37.60], size: [1.2, 1.2]}, present: [[53279, 64610]]}
+  - {name: crate-263, rectangle: {center: [43.00, 37.60], size: [1.2, 1.2]}, present: [[28660, 33986]]}
+  - {name: crate-264, rectangle: {center: [44.60, 37.60], size: [1.2, 1.2]}, present: [[34721, 55541]]}
+  - {name: crate-265, rectangle: {center: [46.20, 37.60], size: [1.2, 1.2]}, present: [[52275, 61510]]}
+  - {name: crate-266, rectangle: {center: [47.80, 37.60], size: [1.2, 1.2]}, present: [[0, 86400]]}
+  - {name: crate-267, rectangle: {center: [52.60, 37.60], size: [1.2, 1.2]}, present: [[19354, 29854]]}
+  - {name: crate-268, rectangle: {center: [54.20, 37.60], size: [1.2, 1.2]}, present: [[42331, 50351]]}
+dynamic: []
+robot:
+  speed: 0.8
+  turn_rate: 0.8
+  route: [[2.0, 2.0], [58.0, 2.0], [58.0, 10.0], [2.0, 10.0], [2.0, 18.0], [58.0, 18.0], [58.0, 26.0], [2.0, 26.0], [2.0, 34.0], [58.0, 34.0]]
+laser: {beams: 180, fov_deg: 180, max_range: 12.0, sigma: 0.02, p_dropout: 0.005, p_spurious: 0.002, rate_hz: 5.0}
+odometry: {trans_scale_error: 0.01, rot_scale_error: 0.005, drift_per_m: 0.0005}
+sessions:
+  - {name: s0700, start: "07:00"}
+  - {name: s0800, start: "08:00"}
+  - {name: s0900, start: "09:00"}
+  - {name: s1000, start: "10:00"}
+  - {name: s1200, start: "12:00"}
+  - {name: s1400, start: "14:00"}
+  - {name: s1600, start: "16:00"}
+  - {name: s1800, start: "18:00"}
