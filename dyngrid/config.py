@@ -12,7 +12,7 @@ memory-bound anyway.
 Environment:
     DYNGRID_THREADS   number of numba threads for the parallel kernels (default: all cores).
 
-The sensor kernels and RBPF-HMM's choose their thread count per call (:func:`threads_for`): calls below
+The sensor kernels choose their thread count per call (:func:`threads_for`): calls below
 :data:`PARALLEL_MIN_WORK` run on one thread, and above it each size class of calls is timed on one thread and
 on all of them, and runs on the faster.  Both are needed: on a quiet 2-core machine 500 particles × 60 beams
 take 1.0 ms per call on two threads and 1.6 ms on one, while on a loaded one (a robot's computer runs more than
@@ -72,13 +72,12 @@ _CHOICES: dict = {}
 
 class threads_for:
     """Context manager: the numba thread count for a call of ``work`` items — one below
-    :data:`PARALLEL_MIN_WORK`; above it, one or all as the timing of earlier calls of the same ``kind`` (the
-    kernel, e.g. ``"rbpf-weigh"``; the sensor models leave it empty) and size class (work within a factor of
-    two) says is faster (module docstring) — restored on exit.  ``clock``: the timer (seconds), for tests."""
+    :data:`PARALLEL_MIN_WORK`; above it, one or all as the timing of earlier calls of the same size class
+    (work within a factor of two) says is faster (module docstring) — restored on exit.  ``clock``: the
+    timer (seconds), for tests."""
 
-    def __init__(self, work: int, clock=None, kind: str = ""):
+    def __init__(self, work: int, clock=None):
         self.work = max(int(work), 1)
-        self.kind = kind
         self.prev = None
         self.choice = None
         self.setting = None
@@ -88,8 +87,7 @@ class threads_for:
         import numba
 
         if self.work >= PARALLEL_MIN_WORK:
-            key = (self.kind, self.work.bit_length()) if self.kind else self.work.bit_length()
-            self.choice = _CHOICES.setdefault(key, _ThreadChoice())
+            self.choice = _CHOICES.setdefault(self.work.bit_length(), _ThreadChoice())
             self.setting = self.choice.pick()
         one = self.choice is None or self.setting == 1
         if one and numba.get_num_threads() != 1:

@@ -734,51 +734,6 @@ def test_map_update_of_the_survivors_only_equals_updating_all():
     assert lazy.maps.counts().sum() > 0  # the maps did change
 
 
-@pytest.mark.parametrize("weight", ["bz", "marginal", "joint"])
-def test_results_do_not_depend_on_the_thread_count(weight):
-    """The kernels run on one thread or on all as threads_for's timing picks (a loaded machine makes the
-    parallel region wait): particles, weights and local maps are the same bit for bit either way."""
-    import numba
-
-    import dyngrid.config as C
-
-    if numba.config.NUMBA_NUM_THREADS < 2:
-        pytest.skip("one core: nothing to choose")
-    g, qe, qx = _world()
-    truth = g.prob.copy()
-    truth[60:80, 70:110] = 1.0
-    true_map = g.with_prob(truth)
-    cfg = RBPFConfig(prior="map", weight=weight)
-    ang = np.linspace(-math.pi / 2, math.pi / 2, 91)
-    runs = []
-    for forced in (1, 0):  # 1: one thread for every call, 0: all threads
-        for key in [k for k in C._CHOICES if isinstance(k, tuple) and k[0].startswith("rbpf")]:
-            del C._CHOICES[key]
-        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-        sh = SharedBelief(g, qe, qx, config=cfg)
-        f = RBPFHMM(sh, ang, 12.0, config=MCLConfig(particles=300), rbpf=cfg, rng=np.random.default_rng(5))
-        f.init_gaussian([2.0, 6.5, 0.0], np.diag([0.3, 0.3, 0.05]))
-        rng = np.random.default_rng(2)
-        pose, odom = np.array([2.0, 6.5, 0.0]), np.zeros(3)
-        seen = set()
-        for k in range(12):
-            for choice in C._CHOICES.values():  # every timed choice says: the forced setting is faster
-                choice.per_item = {forced: 0.0, 1 - forced: 1.0}
-                choice.calls = 1
-            pose = pose + [0.15, 0.0, 0.02]
-            odom = odom + [0.15, 0.0, 0.02]
-            z = np.clip(_scan(true_map, pose, ang) + rng.normal(0, 0.02, ang.size), 0, 12.0)
-            f.update(odom, z, t=10.0 + k)
-            seen |= {k for k in C._CHOICES if isinstance(k, tuple) and k[0].startswith("rbpf")}
-        assert seen  # the RBPF kernels went through threads_for
-        runs.append(f)
-    one, all_ = runs
-    np.testing.assert_array_equal(one.particles, all_.particles)
-    np.testing.assert_array_equal(one.weights, all_.weights)
-    for a in ("keys", "pq", "tq"):
-        np.testing.assert_array_equal(getattr(one.maps, a), getattr(all_.maps, a))
-
-
 def test_likelihood_scale_and_recovery_averages_as_in_mcl():
     """RBPF-HMM tempers its scan likelihood by MCLConfig.likelihood_scale and feeds the augmented-MCL
     averages (Table 8.3) from its log-marginals, as MCL does (both were once ignored by RBPF-HMM)."""

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dyngrid.config import MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS, threads_for
+from dyngrid.config import MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
 from dyngrid.errors import InputError, OptionError
 from dyngrid.grid.gridmap import GridMap
 from dyngrid.hmm.dynamic_grid import DEFAULT_CHANGE_RATE, DYNAMIC_RULES, dynamic_cells
@@ -473,10 +473,8 @@ class RBPFHMM(MCL):
         out = np.zeros(laser_poses.shape[0])
         if sel is None:
             sel = self._all
-        sel = np.ascontiguousarray(sel, dtype=np.int64)
-        with threads_for(sel.size * r.size, kind="rbpf-weigh-update" if weigh else "rbpf-update"):
-            K.rbpf_step(self._grid, self._belief(), self._maps(), self._scan(laser_poses, r), self.params,
-                        bool(weigh), bool(update), sel, out, self._counts)
+        K.rbpf_step(self._grid, self._belief(), self._maps(), self._scan(laser_poses, r), self.params, bool(weigh),
+                    bool(update), np.ascontiguousarray(sel, dtype=np.int64), out, self._counts)
         return out
 
     def _record_counts(self, counts: np.ndarray) -> None:
@@ -505,9 +503,8 @@ class RBPFHMM(MCL):
             scan = self._scan(laser_poses, r)
         else:
             scan = self._scan(laser_poses, *self._weighed_beams(ranges))
-        grid = self._candidate_grid() if wk.candidates else self._grid
-        with threads_for(laser_poses.shape[0] * scan.cos_a.size, kind="rbpf-weigh"):
-            wk.weigh(grid, self._belief(), self._maps(), scan, self.params, out)
+        wk.weigh(self._candidate_grid() if wk.candidates else self._grid, self._belief(), self._maps(), scan,
+                 self.params, out)
         return out
 
     def expected_ranges(self, laser_poses=None) -> np.ndarray:
