@@ -226,9 +226,8 @@ def _forward_maps(day, wanted, geom, resolution):
     import numpy as np
 
     from dyngrid.grid.gridmap import GridMap
-    from dyngrid.grid.traversal import scan_observations
     from dyngrid.io.carmen import read_scanlog
-    from dyngrid.mapping.occupancy import _apply_logodds, logodds_to_prob, select_poses
+    from dyngrid.mapping.occupancy import integrate_scans, logodds_to_prob, select_poses
 
     names = [s.name for s in day]
     last = max(names.index(n) for n in wanted)
@@ -249,12 +248,8 @@ def _forward_maps(day, wanted, geom, resolution):
         poses = select_poses(log, "true_pose" if log.true_pose is not None else "pose")
         ranges = np.asarray(log.ranges, dtype=np.float64)
         max_range = float(opt.max_range)
-        miss_range = min(float(opt.miss_range), max_range)
-        for lo in range(0, len(log), opt.batch):
-            hi = min(len(log), lo + opt.batch)
-            obs = scan_observations(poses[lo:hi], log.laser.angles, ranges[lo:hi], geom, max_range, miss_range)
-            _apply_logodds(logodds, seen, obs.cells, obs.hit, opt.l_occ, opt.l_free, opt.l_0, opt.l_min,
-                           opt.l_max)
+        integrate_scans(logodds, seen, poses, log.laser.angles, ranges, geom, opt, max_range,
+                        min(float(opt.miss_range), max_range))
         scans += len(log)
 
 

@@ -186,13 +186,21 @@ def build_occupancy_map(log, poses: str = "pose", options: MappingOptions | None
     g = geometry
     logodds = np.full(g.num_cells, opt.l_0, dtype=np.float64)
     seen = np.zeros(g.num_cells, dtype=np.bool_)
-    n = len(log)
-    for lo in range(0, n, opt.batch):
-        hi = min(n, lo + opt.batch)
-        obs = scan_observations(laser_poses[lo:hi], angles, ranges[lo:hi], g, max_range, miss_range)
-        _apply_logodds(logodds, seen, obs.cells, obs.hit, opt.l_occ, opt.l_free, opt.l_0, opt.l_min,
-                       opt.l_max)
-        if progress is not None:
-            progress(hi)
+    integrate_scans(logodds, seen, laser_poses, angles, ranges, g, opt, max_range, miss_range, progress)
     prob = logodds_to_prob(logodds, seen).reshape(g.height, g.width)
     return GridMap(prob, g.resolution, (g.origin_x, g.origin_y, 0.0))
+
+
+def integrate_scans(logodds, seen, laser_poses, angles, ranges, geometry: GridGeometry, options: MappingOptions,
+                    max_range: float, miss_range: float, progress=None) -> None:
+    """Add scans to the flat log-odds ``logodds`` and ``seen`` flags of ``geometry``'s cells, in place (PR
+    Table 9.1, clamped as ``options`` says), ``options.batch`` scans at a time; ``progress`` gets the number of
+    scans done after each batch.  Scans whose pose has NaN are skipped."""
+    n = laser_poses.shape[0]
+    for lo in range(0, n, options.batch):
+        hi = min(n, lo + options.batch)
+        obs = scan_observations(laser_poses[lo:hi], angles, ranges[lo:hi], geometry, max_range, miss_range)
+        _apply_logodds(logodds, seen, obs.cells, obs.hit, options.l_occ, options.l_free, options.l_0,
+                       options.l_min, options.l_max)
+        if progress is not None:
+            progress(hi)
