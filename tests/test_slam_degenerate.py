@@ -159,3 +159,24 @@ def test_a_reversal_needs_steps_longer_than_the_models_k_sigma():
     # a match on its window's edge is a jump
     assert odometry_disagrees(np.array([0.1, 0.0, 0.0]), np.array([0.1, 0.0, 0.0]), model, win, 3.0, True) \
         == (False, True)
+
+
+def test_the_odometry_is_trusted_while_its_disagreements_are_within_the_models_3_sigma():
+    """μ = 0.81 % of the matched scans: at most μ + 3√μ reversals and jumps (Poisson), once μ ≥ 3.  Sampled
+    logs whose steps disagree at the model's rate keep the odometry in at least 99 % of 2,000 draws; at four
+    times the rate (fr079's 3.3 %) it is dropped in at least 99 %."""
+    from dyngrid.slam.graph import MIN_EXPECTED_DISAGREEMENTS, expected_disagreement, odometry_trusted
+
+    f = expected_disagreement(3.0)
+    assert MIN_EXPECTED_DISAGREEMENTS == 3.0
+    assert odometry_trusted(0, 0, f) and odometry_trusted(20, 300, f)  # μ = 2.4: a burst at the start
+    assert not odometry_trusted(20, 400, f)  # μ = 3.2: the bound is 8.6
+    mu = f * 1000  # 8.1: the bound is 8.1 + 3 * 2.85 = 16.6
+    assert odometry_trusted(16, 1000, f) and not odometry_trusted(17, 1000, f)
+    assert mu + 3 * np.sqrt(mu) == pytest.approx(16.6, abs=0.05)
+    rng = np.random.default_rng(0)
+    n = 2000
+    ok = rng.binomial(n, f, 2000)
+    assert np.mean([odometry_trusted(k, n, f) for k in ok]) >= 0.99
+    bad = rng.binomial(n, 4 * f, 2000)
+    assert np.mean([not odometry_trusted(k, n, f) for k in bad]) >= 0.99

@@ -283,6 +283,21 @@ def expected_disagreement(k: float) -> float:
     return 1.0 - (1.0 - erfc(k / sqrt(2.0))) ** 3
 
 
+MIN_EXPECTED_DISAGREEMENTS = 3.0  # μ below which the test does not distrust (a burst in the first scans)
+
+
+def odometry_trusted(disagreements: int, matched: int, expected_fraction: float) -> bool:
+    """Whether the odometry so far is as reliable as its error model says: the reversals and jumps among the
+    ``matched`` scans are within 3 standard deviations of the count the model explains (Poisson, mean
+    μ = ``expected_fraction`` × ``matched``: at most μ + 3√μ).  While it holds, the odometry decides along
+    the directions a scan match leaves open (:func:`odometry_prior`); once it fails (an odometry that counts
+    reversing as driving forward, jumps) the match alone is kept, as the odometry's direction there cannot be
+    checked against the scan.  Until μ reaches :data:`MIN_EXPECTED_DISAGREEMENTS` (370 matched scans at
+    0.81 %) the odometry is trusted: with μ near 0 a single burst would fail the test."""
+    mu = float(expected_fraction) * int(matched)
+    return mu < MIN_EXPECTED_DISAGREEMENTS or int(disagreements) <= mu + 3.0 * np.sqrt(mu)
+
+
 def odometry_disagrees(u_m, u_odo, model: OdometryModel | None, win, k: float, off_window: bool) -> tuple:
     """``(reversal, jump)`` of one matched step ``u_m`` against the odometry's step ``u_odo``.  A reversal:
     both steps longer than k σ of the step's error (the odometry model's, else ``win``/k: shorter ones have
@@ -349,7 +364,7 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
     anchor_len = 0.0  # path length at the newest node of an accepted loop closure
     idle = 0
     st = dict(hypotheses=0, attempted=0, accepted=0, rejected=0, ambiguous_sets=0, scgp_runs=0,
-              inc_failures=0, optimizations=0, widened=0, inc_widened=0, inc_fused=0)
+              inc_failures=0, optimizations=0, widened=0, inc_widened=0, inc_fused=0, inc_untrusted=0)
     t_match = t_loop = t_opt = 0.0
     seq_cov = np.diag(np.square(opt.seq_sigma))
     floor_cov = np.diag(np.square(opt.loop_sigma_floor))
@@ -440,10 +455,14 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
                     sh >= np.array(win) - np.array([2 * opt.resolution, 2 * opt.resolution, 0.02])))
                 P = m.pose
                 if opt.degenerate_prior and from_odometry:
-                    fused = odometry_prior(m, guess, model, u_odo, win, opt)
-                    if fused is not None:
-                        P = fused
-                        st["inc_fused"] += 1
+                    if odometry_trusted(odo_check["reversals"] + odo_check["jumps"], odo_check["matched"],
+                                        odo_check["expected_fraction"]):
+                        fused = odometry_prior(m, guess, model, u_odo, win, opt)
+                        if fused is not None:
+                            P = fused
+                            st["inc_fused"] += 1
+                    else:
+                        st["inc_untrusted"] += 1
                 matched = True
                 match_cov = m.covariance
             else:
@@ -651,6 +670,7 @@ def consistency_report(res: GraphSlamResult, log, opt: GraphSlamOptions) -> dict
         odometry_model=asdict(res.odometry_model) if res.odometry_model is not None else None,
         incremental_window=dict(mean=st.get("inc_window_mean"), max=st.get("inc_window_max"),
                                 fused=int(st.get("inc_fused", 0)),
+                                odometry_untrusted=int(st.get("inc_untrusted", 0)),
                                 sigmas=opt.odo_window_sigmas, floor=list(opt.inc_window),
                                 cap=list(opt.inc_window_max)),
         closures=closures, edges_columns=["node_i", "node_j", "loop", "chi2", "scale"], edges=edges)
