@@ -476,6 +476,10 @@ def test_cli_errors(tiny_day, tmp_path):
     assert main(["experiment", "tracking", "--data", str(tiny_day), "--out", str(tmp_path),
                  "--methods", "mcl-x"]) == 1
     assert main(["experiment", "tracking", "--out", str(tmp_path)]) == 1
+    for bad in ("-1", "nan", "inf"):
+        assert main(["experiment", "tracking", "--data", str(tiny_day), "--out", str(tmp_path / "m"),
+                     "--miss-range", bad]) == 1
+    assert not (tmp_path / "m" / "cache").exists()
     assert main(["experiment", "report", "--out", str(tmp_path / "none")]) == 1
     assert main(["experiment", "tracking", "--data", str(tmp_path / "none"), "--out", str(tmp_path)]) == 1
     (tmp_path / "tracking").mkdir()

@@ -118,6 +118,43 @@ def test_forward_maps_equal_the_joined_run(week, tmp_path):
                                   load_map(tmp_path / "joined.yaml").prob)
 
 
+def test_miss_range_reaches_the_prepared_maps_and_grids(week, tmp_path):
+    """``miss_range`` (``dyngrid experiment --miss-range``): the map of the earlier sessions is the joined run
+    mapped with that many metres of misses per no-return reading (the oracle: build_occupancy_map), the MCL-S
+    map has more free cells than without, the earlier grid's records differ, and the cache refuses another
+    value."""
+    from dyngrid.grid.traversal import GridGeometry
+    from dyngrid.io.carmen import read_scanlog
+    from dyngrid.io.mapserver import load_map, save_map
+    from dyngrid.mapping.occupancy import MappingOptions, build_occupancy_map
+    from dyngrid.sim.concat import concat_logs
+    from dyngrid.hmm.dynamic_grid import load_dynamic
+
+    name = "d03_s02_0800"
+    need = ("mcl_s", "mcl_s_earlier", "dynamic_earlier")
+    plain = prepare_day(week, tmp_path / "plain", need=need, learn_method="count", sessions=[name])
+    m = read_scanlog(plain.session(name).log).laser.max_range
+    day = prepare_day(week, tmp_path / "miss", need=need, learn_method="count", sessions=[name], miss_range=m)
+    concat_logs([day.session(n).log for n in _names(week)[:7]], tmp_path / "joined.log")
+    log = read_scanlog(tmp_path / "joined.log")
+    assert np.any(log.ranges >= log.laser.max_range)  # the lot has no-return readings to trace
+    geom = GridGeometry.of(load_map(day.static_map))
+    want = build_occupancy_map(log, poses="true_pose", geometry=geom,
+                               options=MappingOptions(resolution=0.1, max_range=log.laser.max_range, miss_range=m))
+    save_map(want, tmp_path / "joined.yaml", mode="scale")
+    np.testing.assert_array_equal(load_map(day.earlier_map(name)).prob, load_map(tmp_path / "joined.yaml").prob)
+    assert load_map(day.mcl_s_map).free_mask().sum() > load_map(plain.mcl_s_map).free_mask().sum()
+    assert not np.array_equal(load_dynamic(day.earlier_grid(name)).occupancy,
+                              load_dynamic(plain.earlier_grid(name)).occupancy)
+    assert json.loads((tmp_path / "miss" / "cache" / "prepare.json").read_text())["miss_range"] == m
+    with pytest.raises(OptionError, match="--miss-range"):
+        prepare_day(week, tmp_path / "miss", need=need, learn_method="count", sessions=[name])
+    with pytest.raises(OptionError, match="miss_range"):
+        ExperimentSpec(name="tracking", methods=("mcl-s",), miss_range=-1.0)
+    with pytest.raises(OptionError, match="miss_range"):
+        prepare_day(week, tmp_path / "bad", need=need, miss_range=float("nan"))
+
+
 def test_no_row_reads_a_later_session(week, other, tmp_path):
     """Every method's row of a session is the same when the sessions after it are other data (the artifacts
     test shows that other data change what a session learns from them)."""

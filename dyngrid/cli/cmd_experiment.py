@@ -89,6 +89,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--max-range", choices=MAX_RANGE_POLICIES, default=None, dest="max_range_policy",
                    help="every method's no-return readings: compare them with the expected range (default) "
                         "or leave them out of the scan likelihood (RBPF-HMM still clears its maps with them)")
+    p.add_argument("--miss-range", type=float, default=None, metavar="M",
+                   help="metres of free space a no-return reading gives in the prepared maps and the dynamic "
+                        "grids' records (default 0: none, as dyngrid map/learn; outdoors, where no-return beams "
+                        "cross open space, the laser's range)")
     p.add_argument("--learn", choices=("em", "count"), default=None,
                    help="estimator of the leave-one-out dynamic grids (default em)")
     g = p.add_mutually_exclusive_group()
@@ -126,7 +130,7 @@ def _run(args) -> int:
     from dyngrid.cli.options import integer, real, seed
     from dyngrid.errors import OptionError
     from dyngrid.experiments.plan import run_experiments
-    from dyngrid.limits import MAX_BEAMS, MAX_PARTICLES
+    from dyngrid.limits import MAX_BEAMS, MAX_COORDINATE_M, MAX_PARTICLES
 
     seed(args.seed)
     integer(args.particles, "--particles", 1, MAX_PARTICLES, " (dyngrid.limits.MAX_PARTICLES)")
@@ -135,6 +139,7 @@ def _run(args) -> int:
     integer(args.global_steps, "--global-steps", 1)
     real(args.likelihood_scale, "--likelihood-scale", 0.0, 1.0, open_lo=True)
     real(args.prior_clip, "--rbpf-prior-clip", 0.0)
+    real(args.miss_range, "--miss-range", 0.0, MAX_COORDINATE_M)
     if args.prior_clip is not None and not args.prior_clip < 0.5:
         raise OptionError(f"--rbpf-prior-clip must be < 0.5, got {args.prior_clip:g}")
     if args.which != "report":
@@ -151,6 +156,7 @@ def _run(args) -> int:
                  "weight": args.weight, "dynamic_rule": args.dynamic_rule,
                  "static_source": args.static_source, "prior_clip": args.prior_clip,
                  "likelihood_scale": args.likelihood_scale, "max_range_policy": args.max_range_policy,
+                 "miss_range": args.miss_range,
                  "history": args.history, "experience_sessions": args.experience_sessions, "days": args.days}
     if args.which == "slam":  # --methods / --particles there are the SLAM comparison's
         overrides.update(slam_methods=args.methods, slam_particles=args.particles)

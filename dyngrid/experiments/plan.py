@@ -144,7 +144,7 @@ def plan_experiment(name: str, data_dir, results_dir, overrides: dict | None = N
     need = needs(spec)
     sessions = spec.sessions if "experience-gt" not in spec.methods else None
     day = prepare_day(data_dir, results_dir, need=need, learn_method=spec.learn_method, sessions=sessions,
-                      progress=progress)
+                      miss_range=float(spec.miss_range), progress=progress)
     tasks = make_tasks(spec, day)
     if not tasks:  # only with history "earlier": every selected session is the day's first
         raise OptionError(f"no runs: with history earlier a session needs an earlier one, and "

@@ -187,7 +187,7 @@ def read_day(data_dir) -> tuple[dict, tuple, str]:
 class _Record:
     """``cache/prepare.json``: finished artifacts, written atomically after each one."""
 
-    def __init__(self, cache: Path, sha: str, data_dir: str):
+    def __init__(self, cache: Path, sha: str, data_dir: str, miss_range: float = 0.0):
         self.path = cache / "prepare.json"
         self.sha = sha
         if self.path.exists():
@@ -198,9 +198,14 @@ class _Record:
             if doc.get("manifest_sha256") != sha:
                 raise OptionError(f"{cache} was prepared from another day ({doc.get('data_dir')}); use another "
                                   "--out or delete that cache directory")
+            made = doc.get("miss_range", 0.0)  # caches written before the option: no misses
+            if made != miss_range:
+                raise OptionError(f"{cache} was prepared with no-return beams giving {made:g} m of misses, not "
+                                  f"{miss_range:g} m; use another --out (or --miss-range {made:g})")
             self.doc = doc
         else:
-            self.doc = {"format": CACHE_FORMAT, "manifest_sha256": sha, "data_dir": data_dir, "artifacts": {}}
+            self.doc = {"format": CACHE_FORMAT, "manifest_sha256": sha, "data_dir": data_dir,
+                        "miss_range": miss_range, "artifacts": {}}
 
     def has(self, key: str, path: Path) -> bool:
         return key in self.doc["artifacts"] and path.exists()
@@ -212,13 +217,13 @@ class _Record:
         os.replace(tmp, self.path)
 
 
-def _mapping_options(resolution: float, max_range: float):
+def _mapping_options(resolution: float, max_range: float, miss_range: float = 0.0):
     from dyngrid.mapping.occupancy import MappingOptions
 
-    return MappingOptions(resolution=resolution, max_range=max_range)
+    return MappingOptions(resolution=resolution, max_range=max_range, miss_range=miss_range)
 
 
-def _forward_maps(day, wanted, geom, resolution):
+def _forward_maps(day, wanted, geom, resolution, miss_range: float = 0.0):
     """For each session of ``wanted`` (names of ``day``, in any order), ``(name, earlier names, scans, map)``:
     the sessions before it mapped as one run like MCL-S (log-odds from TRUEPOS, else the corrected poses, on
     ``geom``), from one pass over the sessions in order (the joined run's log-odds after the sessions before
@@ -241,7 +246,7 @@ def _forward_maps(day, wanted, geom, resolution):
             break
         log = read_scanlog(s.log)
         res = float(resolution if resolution is not None else geom.resolution)
-        opt = _mapping_options(res, log.laser.max_range)
+        opt = _mapping_options(res, log.laser.max_range, miss_range)
         if logodds is None:
             logodds = np.full(geom.num_cells, opt.l_0, dtype=np.float64)
             seen = np.zeros(geom.num_cells, dtype=np.bool_)
@@ -254,7 +259,7 @@ def _forward_maps(day, wanted, geom, resolution):
 
 
 def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn_method: str = "em",
-                sessions=None, progress=None) -> PreparedDay:
+                sessions=None, miss_range: float = 0.0, progress=None) -> PreparedDay:
     """Build (or find in the cache) what the experiments of a day need.
 
     Parameters
@@ -280,6 +285,11 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
     sessions : iterable of str, optional
         Build per-session artifacts (GT maps, dynamic grids) only for these (the learning always uses all
         other sessions of the day; the experience maps are built for every session).
+    miss_range : float
+        Metres of misses a no-return reading gives in every map and every grid's records (default 0: none, as
+        ``dyngrid map`` and ``dyngrid learn``; where no-return beams really cross open space, e.g. outdoors
+        within the laser's range, the laser's maximum range).  Recorded in the cache, which refuses another
+        value.
     progress : callable, optional
         Called with one line of text per artifact built.
 
@@ -296,6 +306,9 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         raise OptionError(f"unknown artifacts {sorted(bad)}")
     if learn_method not in ("em", "count"):
         raise OptionError(f"learn_method must be em or count, got {learn_method!r}")
+    miss_range = float(miss_range)
+    if not (math.isfinite(miss_range) and miss_range >= 0.0):
+        raise OptionError(f"miss_range must be a finite number >= 0, got {miss_range!r}")
     say = progress or (lambda _msg: None)
     doc, day, sha = read_day(data_dir)
     names = [s.name for s in day]
@@ -307,7 +320,7 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         raise InputError("leave-one-out learning needs at least two sessions", Path(data_dir) / "manifest.json")
     cache = Path(results_dir) / "cache"
     cache.mkdir(parents=True, exist_ok=True)
-    rec = _Record(cache, sha, str(Path(data_dir).resolve()))
+    rec = _Record(cache, sha, str(Path(data_dir).resolve()), miss_range)
     data = Path(data_dir)
     static_map = str(data / doc["static_map"]) if doc.get("static_map") else None
 
@@ -337,7 +350,7 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         geom, _ = geometry()
         res = float(doc.get("resolution", geom.resolution if geom is not None else 0.1))
         return build_occupancy_map(log, poses="true_pose" if log.true_pose is not None else "pose",
-                                   options=_mapping_options(res, log.laser.max_range), geometry=geom)
+                                   options=_mapping_options(res, log.laser.max_range, miss_range), geometry=geom)
 
     def joined_map(sessions, joined: Path, path: Path) -> int:
         """``sessions`` joined into one run (the log ``joined``) and mapped like MCL-S to ``path``; the scans."""
@@ -417,7 +430,7 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
             base = load_map(mcl_s)
         opt = LearnOptions(method=learn_method)
         if obs is None:
-            obs = collect_observations([log_of(o) for o in sessions], geom, poses="auto")
+            obs = collect_observations([log_of(o) for o in sessions], geom, poses="auto", miss_range=miss_range)
         result = learn_rates(obs, opt, prior_occupancy=base.prob)
         dg = from_learn_result(result, geom, opt, origin=base.origin)
         if p is None:
@@ -472,7 +485,7 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
             tic = time.perf_counter()
             if all_obs is None:  # every session's records once; each session drops its own
                 all_obs = collect_observations([log_of(o) for o in day], GridGeometry.of(load_map(mcl_s)),
-                                               poses="auto")
+                                               poses="auto", miss_range=miss_range)
             dg = load_dynamic(grids[s.name])
             t0 = float(log_of(s).timestamps[0])
             belief = smoothed_belief_at(all_obs.without([names.index(s.name)]), dg, t0).reshape(dg.shape)
@@ -501,7 +514,8 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
 
         (cache / "earlier").mkdir(exist_ok=True)
         tic = time.perf_counter()
-        for name, before, scans, prob_map in _forward_maps(day, map_todo, geometry()[0], doc.get("resolution")):
+        for name, before, scans, prob_map in _forward_maps(day, map_todo, geometry()[0], doc.get("resolution"),
+                                                                 miss_range):
             from dyngrid.io.mapserver import save_map
 
             pm = paths[name][0]
@@ -527,7 +541,8 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
         if any(b < a for a, b in zip(starts, starts[1:])):
             raise InputError("--history earlier needs the sessions of the manifest in time order",
                              Path(data_dir) / "manifest.json", field="sessions")
-        obs = collect_observations([log_of(o) for o in upto], GridGeometry.of(load_map(mcl_s)), poses="auto")
+        obs = collect_observations([log_of(o) for o in upto], GridGeometry.of(load_map(mcl_s)), poses="auto",
+                                   miss_range=miss_range)
         logs.clear()
         say(f"records of the {len(upto)} sessions before {day[last].name} traced in "
             f"{time.perf_counter() - tic:.1f} s")

@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import asdict, dataclass, field, replace
 
 from dyngrid.errors import OptionError
@@ -158,6 +159,9 @@ class ExperimentSpec:
         Every method's max-range readings (no return): compared with the expected range (default), or left out
         of the scan likelihood (as the likelihood field and AMCL); RBPF-HMM still integrates them into its
         local maps (``BeamModelConfig`` / ``RBPFConfig.max_range_policy``).
+    miss_range : float
+        Metres of misses a no-return reading gives in the prepared maps (MCL-S, experience, the earlier
+        sessions') and in the dynamic grids' records [m] (default 0: none; ``dyngrid learn --miss-range``).
     history : {"all", "earlier"}
         The other sessions the methods may use: all of them (the paper's) or only the earlier ones (the
         lifelong setting; see the module docstring).
@@ -199,6 +203,7 @@ class ExperimentSpec:
     prior_clip: float = 0.02
     likelihood_scale: float = 1.0
     max_range_policy: str = "compare"
+    miss_range: float = 0.0
     history: str = "all"
     experience_sessions: str = "all"
     extra: dict = field(default_factory=dict, hash=False, compare=False)
@@ -228,6 +233,9 @@ class ExperimentSpec:
             raise OptionError(f"init_cov must be 3 positive variances, got {self.init_cov!r}")
         if self.learn_method not in ("em", "count"):
             raise OptionError(f"learn_method must be em or count, got {self.learn_method!r}")
+        if not (isinstance(self.miss_range, (int, float)) and not isinstance(self.miss_range, bool)
+                and math.isfinite(self.miss_range) and self.miss_range >= 0.0):
+            raise OptionError(f"miss_range must be a finite number >= 0 [m], got {self.miss_range!r}")
         if self.history not in HISTORIES:
             raise OptionError(f"history must be all or earlier, got {self.history!r}")
         if self.experience_sessions not in EXPERIENCE_SESSIONS:
