@@ -141,15 +141,13 @@ def targets(tracking_rows, global_rows) -> dict:
         both = [(r, pairs[(r["session"], int(r["run"]))]) for r in g["rbpf-periodic"]
                 if (r["session"], int(r["run"])) in pairs]
         if both:
+            from dyngrid.experiments.report import mcnemar
+
             a = sum(bool(x["success"]) for x, _ in both)
             b = sum(bool(y["success"]) for _, y in both)
-            wins = sum(bool(x["success"]) and not bool(y["success"]) for x, y in both)
-            losses = sum(bool(y["success"]) and not bool(x["success"]) for x, y in both)
-            from scipy.stats import binomtest
-
-            p = binomtest(min(wins, losses), wins + losses, 0.5).pvalue if wins + losses else 1.0
+            wins, losses, p = mcnemar([not x["success"] for x, _ in both], [not y["success"] for _, y in both])
             out["global"] = {"runs": len(both), "success": a, "baseline_success": b, "wins": wins,
-                             "losses": losses, "p_mcnemar": float(p)}
+                             "losses": losses, "p_mcnemar": p}
     return out
 
 

@@ -442,9 +442,7 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
                 prior = base.prob if unseen is None else np.full(base.shape, float(unseen))
                 timed = dataclasses.replace(dg, periodic=learn_periodic(obs, prior_occupancy=prior))
             return dg, timed
-        tmp = p.with_name(p.stem + ".tmp.npz")
-        dg.save(tmp)
-        os.replace(tmp, p)
+        dg.save(p)  # atomic
 
     # ---------------------------------------------------------------- leave-one-out dynamic grids
     dynamic = []
@@ -512,12 +510,12 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
     if map_todo:
         import time
 
+        from dyngrid.io.mapserver import save_map
+
         (cache / "earlier").mkdir(exist_ok=True)
         tic = time.perf_counter()
         for name, before, scans, prob_map in _forward_maps(day, map_todo, geometry()[0], doc.get("resolution"),
                                                                  miss_range):
-            from dyngrid.io.mapserver import save_map
-
             pm = paths[name][0]
             save_map(prob_map, pm, mode="scale")
             rec.add(f"earlier_map/{name}", pm, sessions=before, scans=scans)
@@ -560,9 +558,7 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
             learn_s = round(time.perf_counter() - tic, 2)  # the rates and (timed) the time-aware model
             for key, kind, pth in todo:  # the homogeneous grid and the same rates with the time-aware model
                 dg = grids[key == "periodic_earlier"]
-                tmp = pth.with_name(pth.stem + ".tmp.npz")
-                dg.save(tmp)
-                os.replace(tmp, pth)
+                dg.save(pth)  # atomic
                 rec.add(f"{kind}/{name}", pth, learned_on=before, method=learn_method, model=dg.model,
                         learn_s=learn_s)
             say(f"grids of the {len(before)} sessions before {name}: rates ({learn_method})"

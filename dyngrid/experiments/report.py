@@ -127,6 +127,19 @@ def _outcomes(rows, method, key):
     return {(r["session"], int(r["run"])): int(bool(r.get(key))) for r in rows if r["method"] == method}
 
 
+def mcnemar(lost_method, lost_baseline) -> tuple[int, int, float]:
+    """``(wins, losses, p)`` of paired runs given as 0/1 lost flags: ``wins`` the runs only the baseline lost,
+    ``losses`` those only the method lost, ``p`` the exact two-sided McNemar test of these discordant pairs (a
+    binomial test with p = 1/2; 1 when there are none)."""
+    from scipy.stats import binomtest
+
+    a, b = np.asarray(lost_method), np.asarray(lost_baseline)
+    wins = int(np.sum((a == 0) & (b == 1)))
+    losses = int(np.sum((a == 1) & (b == 0)))
+    p = binomtest(min(wins, losses), wins + losses, 0.5).pvalue if wins + losses else 1.0
+    return wins, losses, float(p)
+
+
 def paired_margin(rows, method: str, baseline: str, mode: str, n_boot: int = 2000, seed: int = 0) -> dict | None:
     """How far ``method`` is ahead of ``baseline`` on the runs both have, paired run by run (every method of a
     run has the same seed and start).
@@ -139,10 +152,8 @@ def paired_margin(rows, method: str, baseline: str, mode: str, n_boot: int = 200
     replacement, the same runs for every method (Efron & Tibshirani 1993, ch. 13; ``n_boot`` resamples, seeded
     so the report is reproducible).  ``wins`` / ``losses``: the runs where only the baseline / only the method
     failed; ``p_mcnemar``: the exact two-sided McNemar test of those discordant pairs (a binomial test with
-    p = 1/2).  None when no run has both methods; the intervals are ``(None, None)`` when a session has fewer
-    than two such runs."""
-    from scipy.stats import binomtest
-
+    p = 1/2, :func:`mcnemar`).  None when no run has both methods; the intervals are ``(None, None)`` when a
+    session has fewer than two such runs."""
     rows = [r for r in rows if r["mode"] == mode]
     key = "failure" if mode == "tracking" else "success"
     cols = [method, baseline] + ([] if key == "failure" else ["mcl-gt"])
@@ -172,9 +183,7 @@ def paired_margin(rows, method: str, baseline: str, mode: str, n_boot: int = 200
         ci_p, ci_r = ((float(np.percentile(v, 2.5, method="lower")), float(np.percentile(v, 97.5, method="higher")))
                       for v in boot.T)
     lost = x[:, :2] if key == "failure" else 1 - x[:, :2]  # the method's and the baseline's lost runs
-    wins = int(np.sum((lost[:, 0] == 0) & (lost[:, 1] == 1)))
-    losses = int(np.sum((lost[:, 0] == 1) & (lost[:, 1] == 0)))
-    p = binomtest(min(wins, losses), wins + losses, 0.5).pvalue if wins + losses else 1.0
+    wins, losses, p = mcnemar(lost[:, 0], lost[:, 1])
     return {"method": method, "baseline": baseline, "mode": mode, "runs": len(runs), "points": float(pts),
             "ci_points": ci_p, "ratio": float(ratio), "ci_ratio": ci_r, "wins": wins, "losses": losses,
             "p_mcnemar": float(p), "n_boot": n_boot}

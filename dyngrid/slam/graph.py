@@ -311,6 +311,13 @@ def odometry_disagrees(u_m, u_odo, model: OdometryModel | None, win, k: float, o
     return bool(rev), bool(off_window)
 
 
+def _on_window_edge(pose, center, window, resolution: float) -> np.ndarray:
+    """(3,) bool: the axes along which ``pose`` lies on the edge of the search ``window`` around ``center``
+    (within two grid cells of it, 0.02 rad in heading)."""
+    sh = np.abs(np.array([pose[0] - center[0], pose[1] - center[1], wrap_angle(pose[2] - center[2])]))
+    return sh >= np.asarray(window, dtype=float) - np.array([2 * resolution, 2 * resolution, 0.02])
+
+
 def _rotate_cov(cov, theta):
     c, s = np.cos(theta), np.sin(theta)
     R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -442,17 +449,14 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
                 # the best pose on the window's edge: the step is off by more than the window allowed (an
                 # odometry jump); search again wider around the better guess
                 base = guess if m2 is None or m is not m2 else m2_guess
-                sh = np.abs(np.array([m.pose[0] - base[0], m.pose[1] - base[1], wrap_angle(m.pose[2] - base[2])]))
                 w = np.array(opt.inc_window if m2 is not None and m is m2 else win)
-                if np.any(sh >= w - np.array([2 * opt.resolution, 2 * opt.resolution, 0.02])):
+                if np.any(_on_window_edge(m.pose, base, w, opt.resolution)):
                     m4 = match(table, pts, base, window=tuple(w * opt.inc_widen))
                     st["inc_widened"] += 1
                     if m4.score > m.score:
                         m = m4
             if m.score >= opt.inc_min_score:
-                sh = np.abs(np.array([m.pose[0] - guess[0], m.pose[1] - guess[1], wrap_angle(m.pose[2] - guess[2])]))
-                off_window = not from_odometry or bool(np.any(
-                    sh >= np.array(win) - np.array([2 * opt.resolution, 2 * opt.resolution, 0.02])))
+                off_window = not from_odometry or bool(np.any(_on_window_edge(m.pose, guess, win, opt.resolution)))
                 P = m.pose
                 if opt.degenerate_prior and from_odometry:
                     if odometry_trusted(odo_check["reversals"] + odo_check["jumps"], odo_check["matched"],
@@ -540,9 +544,7 @@ def graph_slam(log, options: GraphSlamOptions | None = None, progress=None) -> G
                 if opt.loop_widen > 1.0:
                     # the best pose on the window's edge: the drift is larger than the error model allowed;
                     # search again with a wider window (the SCGP test still has to pass)
-                    sh = np.abs(np.array([mm.pose[0] - X[q][0], mm.pose[1] - X[q][1],
-                                          wrap_angle(mm.pose[2] - X[q][2])]))
-                    edge = sh >= g - np.array([2 * opt.resolution, 2 * opt.resolution, 0.02])
+                    edge = _on_window_edge(mm.pose, X[q], g, opt.resolution)
                     wide = np.minimum(g * opt.loop_widen, opt.loop_window_max)
                     if np.any(edge & (wide > g)):
                         st["widened"] += 1
