@@ -10,6 +10,7 @@ Writes JSON (``--out``, default ``benchmarks/results/bench_rbpf.json``) and prin
 
     python benchmarks/bench_rbpf.py [--data DAY_DIR] [--updates 15] [--weight bz|marginal|exact|objects|joint] [--static-source map|learned|place]
                                     [--dynamic-rule flip|changed] [--max-range-policy compare|skip]
+                                    [--weight-beams N]
 
 ``--weight``/``--dynamic-rule`` time the RBPF-HMM option sets of the ablation (``experiments/ablation.py``:
 its objects row uses ``--weight objects --static-source learned``, its paper row ``--weight bz --dynamic-rule
@@ -147,6 +148,8 @@ def main(argv=None) -> int:
                     help="which cells are dynamic (default changed, RBPF-HMM's)")
     ap.add_argument("--max-range-policy", choices=MAX_RANGE_POLICIES, default="compare",
                     help="no-return readings in both filters' weights: compared (default) or left out")
+    ap.add_argument("--weight-beams", type=int, default=None,
+                    help="beams of RBPF-HMM's scan likelihood, evenly spread (default: all)")
     ap.add_argument("--breakdown", action="store_true",
                     help="also time the marginal weight's parts on one thread at 10,000 particles (see above)")
     ap.add_argument("--out", default="benchmarks/results/bench_rbpf.json")
@@ -183,9 +186,9 @@ def main(argv=None) -> int:
                "dynamic": dyn_src, "beams": int(angles.size), "settings": []}
 
     rbcfg = RBPFConfig(weight=a.weight, dynamic_rule=a.dynamic_rule, static_source=a.static_source,
-                       max_range_policy=a.max_range_policy)
+                       max_range_policy=a.max_range_policy, weight_beams=a.weight_beams)
     results["rbpf"] = {"weight": a.weight, "dynamic_rule": a.dynamic_rule, "static_source": a.static_source,
-                       "max_range_policy": a.max_range_policy}
+                       "max_range_policy": a.max_range_policy, "weight_beams": a.weight_beams}
     if a.static_source != "map" and not a.dynamic:
         ap.error(f"--static-source {a.static_source} needs --dynamic DYN.npz")
     place = load_map(day / man["static_map"]) if a.static_source == "place" else None  # the empty place

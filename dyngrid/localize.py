@@ -183,6 +183,7 @@ def localize(job: LocalizeJob, *, adapt_log: Callable | None = None, record: Cal
         rb = job.options.rbpf
         stats["config"]["rbpf"] = {"weight": rb.weight, "prior": rb.prior, "dynamic_rule": rb.dynamic_rule,
                                    "static_source": rb.static_source, "prior_clip": rb.prior_clip,
+                                   "weight_beams": rb.weight_beams,
                                    "dynamic": str(job.options.dynamic)}
         if gap is not None:
             stats["config"]["rbpf"]["start_after_grid_s"] = gap

@@ -11,7 +11,8 @@ the report's ``Average`` row does (the mean of the per-session rates), and its m
 run with the report's 95 % bootstrap intervals (:func:`dyngrid.experiments.report.paired_margin`), on the runs
 both methods have; and Fig. 13's comparison on the experience runs (:func:`fig13`).  The update time is that
 of the committed ``benchmarks/results/bench_rbpf*.json`` run with the row's weight, dynamic-cell rule, static
-cells and no-return policy (``python benchmarks/bench_rbpf.py`` with those options), where there is one.
+cells, no-return policy and weight beams (``python benchmarks/bench_rbpf.py`` with those options), where there
+is one.
 
 Usage::
 
@@ -96,6 +97,8 @@ ROWS = [
         sessions=FOUR, methods=("rbpf-hmm",)),
     Row("prior-map", "BZ, flipping cells, start m0 = the MCL-S map (the paper's)", PAPER + ("--rbpf-prior", "map"),
         {"tracking": 15}, sessions=FOUR, methods=("rbpf-hmm",)),
+    Row("weight-beams-90", "the default with 90 of the 180 beams in the weight", ("--rbpf-weight-beams", "90"),
+        reuse=("paper",)),
     Row("objects", "smoothed, objects weight, learned static cells",
         SMOOTHED + ("--rbpf-weight", "objects", "--rbpf-static", "learned"), {"tracking": 50, "global": 7}),
     Row("place", "smoothed, objects weight, static cells of the empty place",
@@ -124,7 +127,8 @@ ROWS = [
 ]
 ROWS_BY_NAME = {r.name: r for r in ROWS}
 #: The bench options that decide an update's cost (benchmarks/bench_rbpf.py records them).
-BENCH_KEYS = {"weight": "bz", "dynamic_rule": "flip", "static_source": "map", "max_range_policy": "compare"}
+BENCH_KEYS = {"weight": "bz", "dynamic_rule": "flip", "static_source": "map", "max_range_policy": "compare",
+              "weight_beams": None}
 
 
 def _config(d: Path) -> dict:
@@ -300,8 +304,8 @@ def markdown(recs) -> str:
              "`python experiments/ablation.py --run ROW --data DAY` runs a row's commands (listed below). "
              "Rates are the mean of the per-session rates; margins over MCL-S are paired run by run on the runs both "
              "have, with 95 % percentile bootstrap intervals over the runs within each session. Update times: "
-             "the committed `bench_rbpf` run with the row's weight, dynamic cells, static cells and no-return "
-             "policy (RBPF-HMM / MCL).", "", head, "|" + "---|" * (head.count("|") - 1)]
+             "the committed `bench_rbpf` run with the row's weight, dynamic cells, static cells, no-return "
+             "policy and weight beams (RBPF-HMM / MCL).", "", head, "|" + "---|" * (head.count("|") - 1)]
     for r in recs:
         upd = "–" if r["tracking_rbpf_ms"] is None else (
             f"{r['tracking_rbpf_ms']:.1f} / {r['global_rbpf_ms']:.1f} (MCL {r['tracking_mcl_ms']:.1f} / "

@@ -480,6 +480,10 @@ def test_cli_errors(tiny_day, tmp_path):
         assert main(["experiment", "tracking", "--data", str(tiny_day), "--out", str(tmp_path / "m"),
                      "--miss-range", bad]) == 1
     assert not (tmp_path / "m" / "cache").exists()
+    for bad in ("0", "-2"):
+        assert main(["experiment", "tracking", "--data", str(tiny_day), "--out", str(tmp_path / "w"),
+                     "--rbpf-weight-beams", bad]) == 1
+    assert not (tmp_path / "w" / "cache").exists()
     assert main(["experiment", "report", "--out", str(tmp_path / "none")]) == 1
     assert main(["experiment", "tracking", "--data", str(tmp_path / "none"), "--out", str(tmp_path)]) == 1
     (tmp_path / "tracking").mkdir()

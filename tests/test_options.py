@@ -31,17 +31,19 @@ def test_localize_and_experiment_build_the_same_rbpf_config():
 
     args = _localize_args("--method", "rbpf-hmm", "--dynamic", "d.npz", "--weight", "joint", "--static-cells", "place",
                           "--static-map", "p.yaml", "--dynamic-rule", "changed", "--prior-clip", "0.1",
-                          "--max-range-policy", "compare", "--sigma", "0.3", "--crossover", "0.8")
+                          "--max-range-policy", "compare", "--sigma", "0.3", "--crossover", "0.8",
+                          "--rbpf-weight-beams", "90")
     cli = method_options("rbpf-hmm", args).rbpf
     spec = default_spec("tracking").with_options(weight="joint", static_source="place", dynamic_rule="changed",
-                                                 prior_clip=0.1, sigma=0.3, d_c=0.8)
+                                                 prior_clip=0.1, sigma=0.3, d_c=0.8, weight_beams=90)
     assert cli == spec.rbpf_config()
-    assert (cli.weight, cli.static_source, cli.dynamic_rule, cli.prior_clip, cli.sigma, cli.d_c) == \
-        ("joint", "place", "changed", 0.1, 0.3, 0.8)
+    assert (cli.weight, cli.static_source, cli.dynamic_rule, cli.prior_clip, cli.sigma, cli.d_c, cli.weight_beams) == \
+        ("joint", "place", "changed", 0.1, 0.3, 0.8, 90)
     # the experiment's spelling of the flags is the same option on localize
     same = _localize_args("--method", "rbpf-hmm", "--dynamic", "d.npz", "--rbpf-weight", "joint", "--rbpf-static",
                           "place", "--static-map", "p.yaml", "--rbpf-dynamic", "changed", "--rbpf-prior-clip", "0.1",
-                          "--max-range-policy", "compare", "--sigma", "0.3", "--crossover", "0.8")
+                          "--max-range-policy", "compare", "--sigma", "0.3", "--crossover", "0.8",
+                          "--rbpf-weight-beams", "90")
     assert method_options("rbpf-hmm", same).rbpf == cli
 
 

@@ -919,3 +919,49 @@ def test_skip_policy_in_the_fused_bz_pass():
     for a in ("keys", "pq", "tq"):
         np.testing.assert_array_equal(getattr(fused.maps, a), getattr(upd.maps, a))
     assert not np.array_equal(fused.maps.keys, _filter_on(angles, 30).maps.keys)  # the scan did update them
+
+
+@pytest.mark.parametrize("policy", ["compare", "skip"])
+@pytest.mark.parametrize("weight", ["bz", "exact", "marginal", "objects", "joint"])
+def test_weight_beams_weigh_the_evenly_spread_subset(weight, policy):
+    """``weight_beams=k``: each particle's weight equals the weight of the same filter built on the ``k`` evenly
+    spread beams only (same particles, same local maps; under ``skip`` of these the ones that returned); with
+    every beam the weights differ."""
+    from dyngrid.rbpf.filter import _spread
+
+    angles = np.linspace(-math.pi / 2, math.pi / 2, 61)
+    sel = _spread(61, 21)
+    assert sel.size == 21 and sel[0] == 0 and sel[-1] == 60 and np.all(np.diff(sel) == 3)
+    few = _filter_on(angles, 30, weight=weight, max_range_policy=policy, weight_beams=21)
+    lp = few.laser_poses()
+    rng = np.random.default_rng(7)
+    z = np.clip(few.expected_ranges()[3] + rng.normal(0, 0.3, angles.size), 0.05, 11.9)
+    z[1::5] = 12.0
+    only = _filter_on(angles[sel], 30, weight=weight, max_range_policy=policy)
+    np.testing.assert_array_equal(only.particles, few.particles)
+    got = few._weigh(lp, z, few.angles, few.weights)
+    ref = only._weigh(only.laser_poses(), z[sel], only.angles, only.weights)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-9)
+    every = _filter_on(angles, 30, weight=weight, max_range_policy=policy)
+    assert np.abs(every._weigh(lp, z, every.angles, every.weights) - got).max() > 1.0
+
+
+@pytest.mark.parametrize("weight", ["bz", "marginal"])
+def test_weight_beams_leave_the_map_update_alone(weight):
+    """The map update takes its own beams (``map_beams``), whatever the weight's: one particle (kept by any
+    resampling) ends an update with the same local map as with every beam in the weight."""
+    maps = []
+    for wb in (None, 7):
+        f, k = _one_particle_with_a_car(weight=weight, weight_beams=wb)
+        z = np.full(f.angles.size, 12.0)
+        z[f.angles.size // 2] = 4.0
+        assert f.update(np.zeros(3), z, t=50.0).updated
+        maps.append((f.maps.keys.copy(), f.maps.pq.copy(), f.maps.tq.copy()))
+    for a, b in zip(*maps):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("bad", [0, -3, 2.5, True])
+def test_weight_beams_option(bad):
+    with pytest.raises(OptionError, match="weight_beams"):
+        RBPFConfig(weight_beams=bad)

@@ -31,7 +31,7 @@ NOT_IN_ROW = ("name", "modes", "methods", "runs", "sessions")
 #: history-using methods draw on): a row of any other method does not depend on them.
 _RBPF = ("rbpf-hmm", "rbpf-periodic")
 FIELD_METHODS = {"learn_method": _RBPF, "prior": ("rbpf-hmm",), "weight": _RBPF, "dynamic_rule": _RBPF,
-                 "static_source": _RBPF, "prior_clip": _RBPF,
+                 "static_source": _RBPF, "prior_clip": _RBPF, "weight_beams": _RBPF,
                  "history": ("mcl-s", "mcl-tm", "rbpf-hmm", "rbpf-periodic", "experience", "experience-gt"),
                  "experience_sessions": ("experience", "experience-gt")}
 

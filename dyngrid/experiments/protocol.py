@@ -153,6 +153,9 @@ class ExperimentSpec:
     prior_clip : float
         RBPF-HMM's initial beliefs of the dynamic cells are bounded to ``[c, 1 − c]`` (``RBPFConfig.prior_clip``,
         default 0.02): how far the start may trust the prior it was given.
+    weight_beams : int or None
+        Beams of RBPF-HMM's scan likelihood, evenly spread (``RBPFConfig.weight_beams``; None: all of
+        ``beams``).
     likelihood_scale : float
         Tempering exponent of every method's scan likelihood (:class:`dyngrid.pf.mcl.MCLConfig`; 1 = none).
     max_range_policy : {"compare", "skip"}
@@ -201,6 +204,7 @@ class ExperimentSpec:
     dynamic_rule: str = "changed"
     static_source: str = "map"
     prior_clip: float = 0.02
+    weight_beams: int | None = None
     likelihood_scale: float = 1.0
     max_range_policy: str = "compare"
     miss_range: float = 0.0

@@ -41,6 +41,11 @@ WEIGHTS = RBPF_WEIGHTS
 PRIORS = ("map", "stationary", "learned")
 
 
+def _spread(n: int, k: int) -> np.ndarray:
+    """``k`` of the beam indices ``0 .. n − 1``, evenly spread (both ends included)."""
+    return np.unique(np.round(np.linspace(0, n - 1, k)).astype(np.int64))
+
+
 @dataclass(frozen=True)
 class RBPFConfig:
     """RBPF-HMM options (Tipaldi et al. 2013; docs/algorithms.md §1 and §3); defaults are the paper's where it
@@ -104,6 +109,11 @@ class RBPFConfig:
         0 or 1 could never be corrected).
     map_beams : int or None
         Beams of the map update, evenly spread (default 60, like AMCL's max_beams); None: all.
+    weight_beams : int or None
+        Beams of the scan likelihood, evenly spread (None: all, the default); the map update takes
+        ``map_beams``.  The weight's cost is proportional to them: at 10,000 particles 90 of 180 beams bring the
+        update from 2.9 to 1.7 MCL updates (``benchmarks/bench_rbpf.py --weight-beams``), at some cost in
+        tracking (docs/experiments.md, "Fewer beams in the weight").
     max_misses : int
         Per beam, at most this many cells the particle believed occupied but the beam went through get a miss
         (the nearest ones; the beam's end cell gets the hit) ...
@@ -145,6 +155,7 @@ class RBPFConfig:
     prior_clip: float = 0.02
     static_source: str = "map"
     map_beams: int | None = 60
+    weight_beams: int | None = None
     max_misses: int = 3
     max_range_misses: bool = True
     max_range_policy: str = "compare"
@@ -176,6 +187,10 @@ class RBPFConfig:
             raise OptionError(f"object_size must be > 0 [m], got {self.object_size}")
         if not (0.0 <= self.prior_clip < 0.5):
             raise OptionError(f"prior_clip must lie in [0, 0.5), got {self.prior_clip}")
+        for name in ("map_beams", "weight_beams"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1):
+                raise OptionError(f"{name} must be an integer >= 1 or None (all beams), got {v!r}")
         if not (self.sigma > 0 and self.d_c > 0 and 0 < self.mix_eps < 1 and self.max_misses >= 0):
             raise OptionError("sigma, d_c must be > 0, mix_eps in (0, 1), max_misses >= 0")
 
@@ -370,8 +385,11 @@ class RBPFHMM(MCL):
         self.upd_beam = np.ones(self.angles.size, dtype=np.bool_)
         if rbpf.map_beams is not None and rbpf.map_beams < self.angles.size:
             self.upd_beam[:] = False
-            sel = np.unique(np.round(np.linspace(0, self.angles.size - 1, rbpf.map_beams)).astype(np.int64))
-            self.upd_beam[sel] = True
+            self.upd_beam[_spread(self.angles.size, rbpf.map_beams)] = True
+        #: the beams of the scan likelihood (None: all)
+        self.weight_sel = None
+        if rbpf.weight_beams is not None and rbpf.weight_beams < self.angles.size:
+            self.weight_sel = _spread(self.angles.size, rbpf.weight_beams)
         self.times = np.zeros(65536)
         self.step = 0
         self.now = 0.0
@@ -483,24 +501,27 @@ class RBPFHMM(MCL):
         self.cells_max = max(self.cells_max, int(counts.max()))
         self.live_bytes_max = max(self.live_bytes_max, int(counts.sum()) * 8)
 
-    def _weighed_beams(self, ranges):
-        """The readings the weight uses, clipped to max range, and their beams' (cos, sin): all of them, or
-        with ``max_range_policy="skip"`` those that returned."""
+    def _weighed_beams(self, ranges, skip: bool = True):
+        """The readings the weight uses, clipped to max range, and their beams' (cos, sin): those of
+        ``weight_beams`` (default all), and with ``max_range_policy="skip"`` (and ``skip``) of these the ones that
+        returned."""
         r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
-        if self.rbpf.max_range_policy == "skip":
+        c, s = self.cos_a, self.sin_a
+        if self.weight_sel is not None:
+            r, c, s = r[self.weight_sel], c[self.weight_sel], s[self.weight_sel]
+        if skip and self.rbpf.max_range_policy == "skip":
             keep = r < self.max_range
             if not keep.all():
-                return np.ascontiguousarray(r[keep]), self.cos_a[keep], self.sin_a[keep]
-        return r, self.cos_a, self.sin_a
+                r, c, s = r[keep], c[keep], s[keep]
+        return np.ascontiguousarray(r), np.ascontiguousarray(c), np.ascontiguousarray(s)
 
     def _weigh(self, laser_poses, ranges, angles, weights):
         """Scan log-likelihood of every particle under its predicted map (no map update), by the kernel of
         :data:`~dyngrid.rbpf.kernels.WEIGHT_KERNELS` the configuration names."""
         wk = self.weight_kernel
         out = np.empty(laser_poses.shape[0])
-        if wk.fused:  # every beam; the kernel leaves the no-return readings out itself when asked
-            r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
-            scan = self._scan(laser_poses, r)
+        if wk.fused:  # the kernel leaves the no-return readings out itself when asked
+            scan = self._scan(laser_poses, *self._weighed_beams(ranges, skip=False))
         else:
             scan = self._scan(laser_poses, *self._weighed_beams(ranges))
         wk.weigh(self._candidate_grid() if wk.candidates else self._grid, self._belief(), self._maps(), scan,
@@ -595,7 +616,7 @@ class RBPFHMM(MCL):
         # (a 10,000-particle set often collapses onto a handful of parents); the same maps either way
         lazy = upd and self._lazy_update
         self.lazy_updates += int(lazy)
-        if self.weight_kernel.fused:
+        if self.weight_kernel.fused and self.weight_sel is None:
             loglik = self._step(lp, ranges, True, upd and not lazy)  # weight from the map before this scan
         else:
             loglik = self._weigh(lp, ranges, self.angles, self.weights)
