@@ -149,7 +149,7 @@ def main(argv=None) -> int:
     ap.add_argument("--max-range-policy", choices=MAX_RANGE_POLICIES, default="compare",
                     help="no-return readings in both filters' weights: compared (default) or left out")
     ap.add_argument("--weight-beams", type=int, default=None,
-                    help="beams of RBPF-HMM's scan likelihood, evenly spread (default: all)")
+                    help="at most this many beams in RBPF-HMM's scan likelihood (default: RBPFConfig's, 180; 0: all)")
     ap.add_argument("--breakdown", action="store_true",
                     help="also time the marginal weight's parts on one thread at 10,000 particles (see above)")
     ap.add_argument("--out", default="benchmarks/results/bench_rbpf.json")
@@ -186,7 +186,8 @@ def main(argv=None) -> int:
                "dynamic": dyn_src, "beams": int(angles.size), "settings": []}
 
     rbcfg = RBPFConfig(weight=a.weight, dynamic_rule=a.dynamic_rule, static_source=a.static_source,
-                       max_range_policy=a.max_range_policy, weight_beams=a.weight_beams)
+                       max_range_policy=a.max_range_policy,
+                       **({} if a.weight_beams is None else {"weight_beams": a.weight_beams}))
     results["rbpf"] = {"weight": a.weight, "dynamic_rule": a.dynamic_rule, "static_source": a.static_source,
                        "max_range_policy": a.max_range_policy, "weight_beams": a.weight_beams}
     if a.static_source != "map" and not a.dynamic:

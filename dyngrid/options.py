@@ -5,8 +5,8 @@ configuration, :class:`~dyngrid.experiments.protocol.ExperimentSpec`) describe a
 mapping of names to values, and hand it to :func:`method_options` (the method's options: its sensor and
 what only it reads) and :func:`filter_options` (the particle filter and the motion model every method shares).
 The names are the library's own: RBPF-HMM's are the fields of :class:`~dyngrid.rbpf.filter.RBPFConfig`
-(``weight``, ``prior``, ``dynamic_rule``, ``static_source``, ``prior_clip``, ``weight_beams``, ``occ_thresh``, ``sigma``,
-``d_c``, ``max_range_policy``), the beam model's those of the experiment protocol (``sigma``, ``d_c``,
+(``weight``, ``prior``, ``dynamic_rule``, ``static_source``, ``prior_clip``, ``weight_beams``, ``occ_thresh``,
+``sigma``, ``d_c``, ``max_range_policy``), the beam model's those of the experiment protocol (``sigma``, ``d_c``,
 ``occ_thresh``, ``max_range_policy``).  Configurations that name RBPF-HMM's options ``rbpf_*`` read as the
 current names (:data:`LEGACY_NAMES`, :func:`canonical_names`).
 

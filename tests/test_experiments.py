@@ -480,7 +480,7 @@ def test_cli_errors(tiny_day, tmp_path):
         assert main(["experiment", "tracking", "--data", str(tiny_day), "--out", str(tmp_path / "m"),
                      "--miss-range", bad]) == 1
     assert not (tmp_path / "m" / "cache").exists()
-    for bad in ("0", "-2"):
+    for bad in ("-1", "-2"):
         assert main(["experiment", "tracking", "--data", str(tiny_day), "--out", str(tmp_path / "w"),
                      "--rbpf-weight-beams", bad]) == 1
     assert not (tmp_path / "w" / "cache").exists()

@@ -951,7 +951,7 @@ def test_weight_beams_leave_the_map_update_alone(weight):
     """The map update takes its own beams (``map_beams``), whatever the weight's: one particle (kept by any
     resampling) ends an update with the same local map as with every beam in the weight."""
     maps = []
-    for wb in (None, 7):
+    for wb in (0, 7):
         f, k = _one_particle_with_a_car(weight=weight, weight_beams=wb)
         z = np.full(f.angles.size, 12.0)
         z[f.angles.size // 2] = 4.0
@@ -961,7 +961,23 @@ def test_weight_beams_leave_the_map_update_alone(weight):
         np.testing.assert_array_equal(a, b)
 
 
-@pytest.mark.parametrize("bad", [0, -3, 2.5, True])
+@pytest.mark.parametrize("bad", [-3, 2.5, True, None])
 def test_weight_beams_option(bad):
     with pytest.raises(OptionError, match="weight_beams"):
         RBPFConfig(weight_beams=bad)
+
+
+def test_weight_beams_default_is_every_beam_of_a_180_beam_laser_and_180_of_a_denser_one():
+    """The default weighs a scan of up to 180 beams on all of them, a denser one on 180 evenly spread; 0 weighs
+    every beam."""
+    from dyngrid.rbpf.filter import _spread
+
+    assert RBPFConfig().weight_beams == 180
+    for n, want in ((37, None), (180, None), (361, _spread(361, 180)), (1081, _spread(1081, 180))):
+        f, _ = _filter(n=3, beams=n)
+        if want is None:
+            assert f.weight_sel is None
+        else:
+            np.testing.assert_array_equal(f.weight_sel, want)
+            assert f.weight_sel.size == 180 and f.weight_sel[0] == 0 and f.weight_sel[-1] == n - 1
+    assert _filter(n=3, beams=1081, weight_beams=0)[0].weight_sel is None

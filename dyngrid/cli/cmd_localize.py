@@ -52,8 +52,9 @@ def add_parser(subparsers) -> None:
                    help="rbpf-hmm: bound the initial beliefs of the dynamic cells to [C, 1 - C], 0 <= C < 0.5 "
                         "(default 0.02): how far the start trusts its prior")
     p.add_argument("--rbpf-weight-beams", dest="weight_beams", type=int, default=None, metavar="N",
-                   help="rbpf-hmm: beams of the scan likelihood, evenly spread (default: all); fewer make the "
-                        "update cheaper at some cost in accuracy (docs/experiments.md)")
+                   help="rbpf-hmm: at most N beams, evenly spread, in the scan likelihood (default 180, the "
+                        "paper's SICK LMS; 0: every beam); fewer make the update cheaper at some cost in "
+                        "accuracy (docs/experiments.md)")
     p.add_argument("--rbpf-dynamic", "--dynamic-rule", dest="dynamic_rule", choices=("flip", "changed"), default="changed",
                    help="rbpf-hmm: dynamic cells are those that flip back and forth (the paper's) or every "
                         "cell that changed in the learning data (default: also a car that came and stayed)")
@@ -184,7 +185,7 @@ def run(args) -> int:
         args.ess_target = ESS_TARGET if ess_auto else defaults["ess_target"]
     integer(args.particles, "--particles", 1, MAX_PARTICLES, " (dyngrid.limits.MAX_PARTICLES)")
     integer(args.beams, "--beams", 0, MAX_BEAMS, " (dyngrid.limits.MAX_BEAMS)")
-    integer(args.weight_beams, "--rbpf-weight-beams", 1, MAX_BEAMS, " (dyngrid.limits.MAX_BEAMS)")
+    integer(args.weight_beams, "--rbpf-weight-beams", 0, MAX_BEAMS, " (dyngrid.limits.MAX_BEAMS)")
     real(args.ess_target, "--ess-target", 0.0, 1.0)
     real(args.lf_max_dist, "--lf-max-dist", 0.0, MAX_COORDINATE_M, open_lo=True)
     if args.ess_target >= 1.0:

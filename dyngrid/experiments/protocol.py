@@ -154,8 +154,8 @@ class ExperimentSpec:
         RBPF-HMM's initial beliefs of the dynamic cells are bounded to ``[c, 1 − c]`` (``RBPFConfig.prior_clip``,
         default 0.02): how far the start may trust the prior it was given.
     weight_beams : int or None
-        Beams of RBPF-HMM's scan likelihood, evenly spread (``RBPFConfig.weight_beams``; None: all of
-        ``beams``).
+        At most this many beams, evenly spread, in RBPF-HMM's scan likelihood (``RBPFConfig.weight_beams``, 0:
+        every beam; None: its default, 180, every beam of the simulated laser).
     likelihood_scale : float
         Tempering exponent of every method's scan likelihood (:class:`dyngrid.pf.mcl.MCLConfig`; 1 = none).
     max_range_policy : {"compare", "skip"}

@@ -109,11 +109,13 @@ class RBPFConfig:
         0 or 1 could never be corrected).
     map_beams : int or None
         Beams of the map update, evenly spread (default 60, like AMCL's max_beams); None: all.
-    weight_beams : int or None
-        Beams of the scan likelihood, evenly spread (None: all, the default); the map update takes
-        ``map_beams``.  The weight's cost is proportional to them: at 10,000 particles 90 of 180 beams bring the
-        update from 2.9 to 1.7 MCL updates (``benchmarks/bench_rbpf.py --weight-beams``), at some cost in
-        tracking (docs/experiments.md, "Fewer beams in the weight").
+    weight_beams : int
+        At most this many beams, evenly spread, in the scan likelihood (0: every beam); the map update takes
+        ``map_beams``.  The default 180 is every beam of the paper's laser (a SICK LMS, 180 beams over 180°),
+        on which the documented results are measured, and bounds the cost on denser lasers (a 1,081-beam scan
+        is weighed on 180).  The weight's cost is proportional to its beams: at 10,000 particles 90 of 180
+        bring the update from 2.9 to 1.7 MCL updates (``benchmarks/bench_rbpf.py --weight-beams``), at some
+        cost in tracking (docs/experiments.md, "Fewer beams in the weight").
     max_misses : int
         Per beam, at most this many cells the particle believed occupied but the beam went through get a miss
         (the nearest ones; the beam's end cell gets the hit) ...
@@ -155,7 +157,7 @@ class RBPFConfig:
     prior_clip: float = 0.02
     static_source: str = "map"
     map_beams: int | None = 60
-    weight_beams: int | None = None
+    weight_beams: int = 180
     max_misses: int = 3
     max_range_misses: bool = True
     max_range_policy: str = "compare"
@@ -187,10 +189,12 @@ class RBPFConfig:
             raise OptionError(f"object_size must be > 0 [m], got {self.object_size}")
         if not (0.0 <= self.prior_clip < 0.5):
             raise OptionError(f"prior_clip must lie in [0, 0.5), got {self.prior_clip}")
-        for name in ("map_beams", "weight_beams"):
-            v = getattr(self, name)
-            if v is not None and not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1):
-                raise OptionError(f"{name} must be an integer >= 1 or None (all beams), got {v!r}")
+        v = self.map_beams
+        if v is not None and not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1):
+            raise OptionError(f"map_beams must be an integer >= 1 or None (every beam), got {v!r}")
+        v = self.weight_beams
+        if not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 0):
+            raise OptionError(f"weight_beams must be an integer >= 0 (0: every beam), got {v!r}")
         if not (self.sigma > 0 and self.d_c > 0 and 0 < self.mix_eps < 1 and self.max_misses >= 0):
             raise OptionError("sigma, d_c must be > 0, mix_eps in (0, 1), max_misses >= 0")
 
@@ -388,7 +392,7 @@ class RBPFHMM(MCL):
             self.upd_beam[_spread(self.angles.size, rbpf.map_beams)] = True
         #: the beams of the scan likelihood (None: all)
         self.weight_sel = None
-        if rbpf.weight_beams is not None and rbpf.weight_beams < self.angles.size:
+        if 0 < rbpf.weight_beams < self.angles.size:
             self.weight_sel = _spread(self.angles.size, rbpf.weight_beams)
         self.times = np.zeros(65536)
         self.step = 0
@@ -503,8 +507,8 @@ class RBPFHMM(MCL):
 
     def _weighed_beams(self, ranges, skip: bool = True):
         """The readings the weight uses, clipped to max range, and their beams' (cos, sin): those of
-        ``weight_beams`` (default all), and with ``max_range_policy="skip"`` (and ``skip``) of these the ones that
-        returned."""
+        ``weight_beams`` (every beam of a scan of up to 180), and with ``max_range_policy="skip"`` (and
+        ``skip``) of these the ones that returned."""
         r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
         c, s = self.cos_a, self.sin_a
         if self.weight_sel is not None:
