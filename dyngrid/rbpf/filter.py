@@ -390,10 +390,13 @@ class RBPFHMM(MCL):
         if rbpf.map_beams is not None and rbpf.map_beams < self.angles.size:
             self.upd_beam[:] = False
             self.upd_beam[_spread(self.angles.size, rbpf.map_beams)] = True
-        #: the beams of the scan likelihood (None: all)
+        #: the beams of the scan likelihood (None: all) and their (cos, sin)
         self.weight_sel = None
+        self._weight_cs = (self.cos_a, self.sin_a)
         if 0 < rbpf.weight_beams < self.angles.size:
             self.weight_sel = _spread(self.angles.size, rbpf.weight_beams)
+            self._weight_cs = (np.ascontiguousarray(self.cos_a[self.weight_sel]),
+                               np.ascontiguousarray(self.sin_a[self.weight_sel]))
         self.times = np.zeros(65536)
         self.step = 0
         self.now = 0.0
@@ -510,9 +513,9 @@ class RBPFHMM(MCL):
         ``weight_beams`` (every beam of a scan of up to 180), and with ``max_range_policy="skip"`` (and
         ``skip``) of these the ones that returned."""
         r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
-        c, s = self.cos_a, self.sin_a
+        c, s = self._weight_cs
         if self.weight_sel is not None:
-            r, c, s = r[self.weight_sel], c[self.weight_sel], s[self.weight_sel]
+            r = r[self.weight_sel]
         if skip and self.rbpf.max_range_policy == "skip":
             keep = r < self.max_range
             if not keep.all():
