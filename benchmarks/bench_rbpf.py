@@ -1,12 +1,15 @@
 """RBPF-HMM vs MCL update cost and local-map memory, side by side in one run.
 
-Setting: the simulated parking lot (``dyngrid simulate parking-lot``, 0.1 m grid), the MCL-S-like prior map
-(the ground-truth map of a midday session unless ``--map``), a dynamic grid (``--dynamic DYN.npz`` learned with
+Setting: the simulated parking lot (``dyngrid simulate parking-lot``, 0.1 m grid), the prior map the
+experiments give MCL-S and RBPF-HMM (every session of the day joined into one run and mapped from its poses,
+as ``dyngrid experiment`` prepares ``cache/mcl_s.yaml``; built in a temporary directory unless ``--map``), a
+dynamic grid (``--dynamic DYN.npz`` learned with
 ``dyngrid learn``; without it, every parking-spot cell gets entry/exit rates of 1/(3 h), which exercises
 the same code), and real scans of one session.  Both filters get the same particles, scans and odometry;
 each timed update is the full ``update()`` (motion, weighting, resampling, and for RBPF-HMM the map update).
 
-Writes JSON (``--out``, default ``benchmarks/results/bench_rbpf.json``) and prints medians.
+Writes JSON (``--out``, default ``benchmarks/results/bench_rbpf.json``; ``map.prior`` is ``"mcl-s"`` or the
+``--map`` given) and prints medians.
 
     python benchmarks/bench_rbpf.py [--data DAY_DIR] [--updates 15] [--weight bz|marginal|exact|objects|joint] [--static-source map|learned|place]
                                     [--dynamic-rule flip|changed] [--max-range-policy compare|skip]
@@ -132,10 +135,19 @@ def _breakdown(rb, sensor, ranges) -> dict:
     return res
 
 
+def _mcl_s_map(day: Path) -> Path:
+    """The map ``dyngrid experiment`` gives MCL-S and RBPF-HMM on ``day``: every session joined into one run
+    and mapped from its poses (:func:`dyngrid.experiments.prepare.prepare_day`), in a temporary directory."""
+    from dyngrid.experiments.prepare import prepare_day
+
+    return Path(prepare_day(day, tempfile.mkdtemp(prefix="bench_rbpf_map_"), need=("mcl_s",)).mcl_s_map)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", help="day directory of 'dyngrid simulate parking-lot' (default: simulate one)")
-    ap.add_argument("--map", help="prior map YAML (default: the midday session's ground-truth map)")
+    ap.add_argument("--map", help="prior map YAML (default: the day's sessions joined and mapped, the experiments' "
+                                  "MCL-S map)")
     ap.add_argument("--dynamic", help="learned dynamic grid .npz (default: synthetic spot rates)")
     ap.add_argument("--session", type=int, default=5, help="session index whose scans are used")
     ap.add_argument("--updates", type=int, default=15, help="timed updates per setting")
@@ -167,7 +179,7 @@ def main(argv=None) -> int:
     day = _day(a.data)
     man = json.loads((day / "manifest.json").read_text())
     sess = man["sessions"][a.session]
-    prior = load_map(a.map or day / man["sessions"][len(man["sessions"]) // 2]["map"])
+    prior = load_map(a.map or _mcl_s_map(day))
     log = read_scanlog(day / sess["log"])
     if a.dynamic:
         from dyngrid.hmm.dynamic_grid import load_dynamic
@@ -182,7 +194,7 @@ def main(argv=None) -> int:
     maxr = log.laser.max_range
     results = {"machine": {"cpus": os.cpu_count(), "numba_threads": threads, "platform": platform.platform(),
                            "python": platform.python_version()},
-               "map": {"shape": list(prior.shape), "resolution": prior.resolution},
+               "map": {"prior": a.map or "mcl-s", "shape": list(prior.shape), "resolution": prior.resolution},
                "dynamic": dyn_src, "beams": int(angles.size), "settings": []}
 
     rbcfg = RBPFConfig(weight=a.weight, dynamic_rule=a.dynamic_rule, static_source=a.static_source,

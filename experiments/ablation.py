@@ -11,8 +11,8 @@ the report's ``Average`` row does (the mean of the per-session rates), and its m
 run with the report's 95 % bootstrap intervals (:func:`dyngrid.experiments.report.paired_margin`), on the runs
 both methods have; and Fig. 13's comparison on the experience runs (:func:`fig13`).  The update time is that
 of the committed ``benchmarks/results/bench_rbpf*.json`` run with the row's weight, dynamic-cell rule, static
-cells, no-return policy and weight beams (``python benchmarks/bench_rbpf.py`` with those options), where there
-is one.
+cells, no-return policy and weight beams on the experiments' MCL-S map (``python benchmarks/bench_rbpf.py`` with
+those options), where there is one.
 
 Usage::
 
@@ -176,10 +176,13 @@ def _rate(rows, method, key) -> float | None:
 
 def bench_times(cfg: dict, bench: Path = BENCH) -> dict | None:
     """RBPF-HMM's and MCL's median update [ms] at 500 (tracking) and 10,000 (global) particles in the committed
-    bench run with ``cfg``'s :data:`BENCH_KEYS`, and the file; None when no bench run has them."""
+    bench run with ``cfg``'s :data:`BENCH_KEYS` on the experiments' prior map (the MCL-S map, the bench's
+    default), and the file; None when no bench run has them."""
     want = {k: cfg.get(k, v) for k, v in BENCH_KEYS.items()}
     for f in sorted(bench.glob("bench_rbpf*.json")):
         doc = json.loads(f.read_text())
+        if (doc.get("map") or {}).get("prior") != "mcl-s":
+            continue
         if {k: (doc.get("rbpf") or {}).get(k, v) for k, v in BENCH_KEYS.items()} == want:
             by = {s["mode"]: s for s in doc["settings"]}
             return {"file": str(f), **{f"{m}_{w}_ms": by[m][f"{w}_update_ms_median"]
@@ -305,7 +308,7 @@ def markdown(recs) -> str:
              "Rates are the mean of the per-session rates; margins over MCL-S are paired run by run on the runs both "
              "have, with 95 % percentile bootstrap intervals over the runs within each session. Update times: "
              "the committed `bench_rbpf` run with the row's weight, dynamic cells, static cells, no-return "
-             "policy and weight beams (RBPF-HMM / MCL).", "", head, "|" + "---|" * (head.count("|") - 1)]
+             "policy and weight beams, on the experiments' MCL-S map (RBPF-HMM / MCL).", "", head, "|" + "---|" * (head.count("|") - 1)]
     for r in recs:
         upd = "–" if r["tracking_rbpf_ms"] is None else (
             f"{r['tracking_rbpf_ms']:.1f} / {r['global_rbpf_ms']:.1f} (MCL {r['tracking_mcl_ms']:.1f} / "

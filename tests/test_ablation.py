@@ -71,3 +71,21 @@ def test_the_committed_protocol_is_the_default():
         default = resolve_spec(exp, {"runs": committed["runs"]}).to_dict()
         for method in committed["methods"]:
             assert row_settings(committed, method) == row_settings(default, method), (exp, method)
+
+
+def test_update_times_come_from_the_experiments_map(ablation, tmp_path):
+    """A bench run on another prior map (``--map``) has the same options as the default's but does not time the
+    experiments' setting: the table takes the run on the MCL-S map, whatever the files' order."""
+    import json
+
+    def bench(name, prior, ms):
+        doc = {"map": {"prior": prior}, "rbpf": {"weight": "marginal", "dynamic_rule": "changed"},
+               "settings": [{"mode": "tracking", "rbpf_update_ms_median": ms, "mcl_update_ms_median": 1.0}]}
+        (tmp_path / name).write_text(json.dumps(doc))
+
+    bench("bench_rbpf_a_gtmap.json", "/tmp/day/s06_1200.yaml", 5.0)
+    bench("bench_rbpf_b.json", "mcl-s", 20.0)
+    got = ablation.bench_times({"weight": "marginal", "dynamic_rule": "changed"}, bench=tmp_path)
+    assert got["file"].endswith("bench_rbpf_b.json") and got["tracking_rbpf_ms"] == 20.0
+    (tmp_path / "bench_rbpf_b.json").unlink()
+    assert ablation.bench_times({"weight": "marginal", "dynamic_rule": "changed"}, bench=tmp_path) is None

@@ -113,8 +113,8 @@ class RBPFConfig:
         At most this many beams, evenly spread, in the scan likelihood (0: every beam); the map update takes
         ``map_beams``.  The default 180 is every beam of the paper's laser (a SICK LMS, 180 beams over 180°),
         on which the documented results are measured, and bounds the cost on denser lasers (a 1,081-beam scan
-        is weighed on 180).  The weight's cost is proportional to its beams: at 10,000 particles 90 of 180
-        bring the update from 2.9 to 1.7 MCL updates (``benchmarks/bench_rbpf.py --weight-beams``), at some
+        is weighed on 180).  The weight's cost grows with its beams: at 10,000 particles 90 of 180
+        bring the update from 5.2 to 3.0 MCL updates (``benchmarks/bench_rbpf.py --weight-beams``), at some
         cost in tracking (docs/experiments.md, "Fewer beams in the weight").
     max_misses : int
         Per beam, at most this many cells the particle believed occupied but the beam went through get a miss
