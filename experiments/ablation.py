@@ -117,6 +117,8 @@ ROWS = [
     Row("bz-skip", "the place set with the BZ weight, no-return readings skipped",
         SMOOTHED + ("--rbpf-weight", "bz", "--rbpf-static", "place", "--max-range", "skip"), {"tracking": 50},
         baseline="skip"),
+    Row("marginal-skip", "the default, no-return readings skipped by every method", ("--max-range", "skip"),
+        {"tracking": 50}, baseline="skip"),
     Row("lifelong", "earlier sessions only, BZ, flipping cells, learned start",
         ("--history", "earlier", "--rbpf-prior", "learned") + PAPER,
         {"tracking": 50}, baseline="lifelong", reuse=("paper",),
