@@ -310,7 +310,8 @@ def markdown(recs) -> str:
              "Rates are the mean of the per-session rates; margins over MCL-S are paired run by run on the runs both "
              "have, with 95 % percentile bootstrap intervals over the runs within each session. Update times: "
              "the committed `bench_rbpf` run with the row's weight, dynamic cells, static cells, no-return "
-             "policy and weight beams, on the experiments' MCL-S map (RBPF-HMM / MCL).", "", head, "|" + "---|" * (head.count("|") - 1)]
+             "policy and weight beams, on the experiments' MCL-S map (RBPF-HMM / MCL).", "", head,
+             "|" + "---|" * (head.count("|") - 1)]
     for r in recs:
         upd = "–" if r["tracking_rbpf_ms"] is None else (
             f"{r['tracking_rbpf_ms']:.1f} / {r['global_rbpf_ms']:.1f} (MCL {r['tracking_mcl_ms']:.1f} / "

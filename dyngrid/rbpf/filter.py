@@ -46,6 +46,11 @@ def _spread(n: int, k: int) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, n - 1, k)).astype(np.int64))
 
 
+def _is_count(v, lo: int) -> bool:
+    """``v`` is an integer (not a bool) of at least ``lo``."""
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= lo
+
+
 @dataclass(frozen=True)
 class RBPFConfig:
     """RBPF-HMM options (Tipaldi et al. 2013; docs/algorithms.md §1 and §3); defaults are the paper's where it
@@ -189,12 +194,10 @@ class RBPFConfig:
             raise OptionError(f"object_size must be > 0 [m], got {self.object_size}")
         if not (0.0 <= self.prior_clip < 0.5):
             raise OptionError(f"prior_clip must lie in [0, 0.5), got {self.prior_clip}")
-        v = self.map_beams
-        if v is not None and not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1):
-            raise OptionError(f"map_beams must be an integer >= 1 or None (every beam), got {v!r}")
-        v = self.weight_beams
-        if not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 0):
-            raise OptionError(f"weight_beams must be an integer >= 0 (0: every beam), got {v!r}")
+        if self.map_beams is not None and not _is_count(self.map_beams, 1):
+            raise OptionError(f"map_beams must be an integer >= 1 or None (every beam), got {self.map_beams!r}")
+        if not _is_count(self.weight_beams, 0):
+            raise OptionError(f"weight_beams must be an integer >= 0 (0: every beam), got {self.weight_beams!r}")
         if not (self.sigma > 0 and self.d_c > 0 and 0 < self.mix_eps < 1 and self.max_misses >= 0):
             raise OptionError("sigma, d_c must be > 0, mix_eps in (0, 1), max_misses >= 0")
 
