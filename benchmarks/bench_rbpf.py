@@ -12,14 +12,17 @@ Writes JSON (``--out``, default ``benchmarks/results/bench_rbpf.json``; ``map.pr
 ``--map`` given) and prints medians.
 
     python benchmarks/bench_rbpf.py [--data DAY_DIR] [--updates 15] [--weight bz|marginal|exact|objects|joint] [--static-source map|learned|place]
-                                    [--dynamic-rule flip|changed] [--max-range-policy compare|skip]
+                                    [--dynamic-rule flip|changed] [--max-range-policy compare|skip|floor]
                                     [--weight-beams N]
 
 ``--weight``/``--dynamic-rule`` time the RBPF-HMM option sets of the ablation (``experiments/ablation.py``:
 its objects row uses ``--weight objects --static-source learned``, its paper row ``--weight bz --dynamic-rule
 flip``); the defaults are RBPF-HMM's (the marginal weight, the changed cells).
-``--max-range-policy skip`` leaves the no-return readings out of both filters' weights (the skip row,
-``--max-range skip``).
+``--max-range-policy`` is RBPF-HMM's no-return policy and MCL's (``skip``: MCL then casts no ray for those
+beams; ``compare``; ``floor``, RBPF-HMM's alone: MCL compares); by default RBPF-HMM's in each mode
+(:data:`dyngrid.config.RBPF_MAX_RANGE_DEFAULTS`): floored in the tracking setting (500 particles), compared in
+the global one (10,000).  The JSON's ``rbpf.max_range_policy`` is the option (null: by mode), each setting's
+``max_range_policy`` RBPF-HMM's policy in it and ``mcl_max_range_policy`` MCL's.
 
 ``--breakdown`` (the marginal and objects weights) times, after the 10,000-particle updates, on one thread and
 on those particles and the last scan: the weight kernel; its candidate pass alone (every beam traced through
@@ -32,6 +35,7 @@ JSON).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -44,7 +48,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dyngrid.config import MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
+from dyngrid.config import (MAX_RANGE_POLICIES, RBPF_MAX_RANGE_DEFAULTS, RBPF_MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES,
+                            RBPF_WEIGHTS)
 
 
 def _day(data: str | None) -> Path:
@@ -158,8 +163,10 @@ def main(argv=None) -> int:
                          "or the empty place's (the day's static_map)")
     ap.add_argument("--dynamic-rule", choices=("flip", "changed"), default="changed",
                     help="which cells are dynamic (default changed, RBPF-HMM's)")
-    ap.add_argument("--max-range-policy", choices=MAX_RANGE_POLICIES, default="compare",
-                    help="no-return readings in both filters' weights: compared (default) or left out")
+    ap.add_argument("--max-range-policy", choices=RBPF_MAX_RANGE_POLICIES, default=None,
+                    help="RBPF-HMM's no-return readings, and MCL's (compared where RBPF-HMM floors them): "
+                         "left out, compared or floored (default: RBPF-HMM's in each mode, floored at 500 "
+                         "particles (tracking) and compared at 10,000 (global))")
     ap.add_argument("--weight-beams", type=int, default=None,
                     help="at most this many beams in RBPF-HMM's scan likelihood (default: RBPFConfig's, 180; 0: all)")
     ap.add_argument("--breakdown", action="store_true",
@@ -198,7 +205,6 @@ def main(argv=None) -> int:
                "dynamic": dyn_src, "beams": int(angles.size), "settings": []}
 
     rbcfg = RBPFConfig(weight=a.weight, dynamic_rule=a.dynamic_rule, static_source=a.static_source,
-                       max_range_policy=a.max_range_policy,
                        **({} if a.weight_beams is None else {"weight_beams": a.weight_beams}))
     results["rbpf"] = {"weight": a.weight, "dynamic_rule": a.dynamic_rule, "static_source": a.static_source,
                        "max_range_policy": a.max_range_policy, "weight_beams": a.weight_beams}
@@ -211,14 +217,16 @@ def main(argv=None) -> int:
     else:
         shared = SharedBelief(prior, qe, qx, config=rbcfg)
     results["dynamic_cells"] = shared.num_dynamic
-    sensor = BeamModel(BeamModelConfig(max_range_policy=a.max_range_policy),
-                       RayCaster(prior, threshold=0.6, max_range=maxr))
+    caster = RayCaster(prior, threshold=0.6, max_range=maxr)
     step = max(1, len(log) // (a.updates + 3))
     for mode, n in (("tracking", 500), ("global", 10_000)):
+        policy = a.max_range_policy or RBPF_MAX_RANGE_DEFAULTS[mode]
+        mcl_policy = policy if policy in MAX_RANGE_POLICIES else "compare"
+        sensor = BeamModel(BeamModelConfig(max_range_policy=mcl_policy), caster)
         cfg = MCLConfig(particles=n, update_min_d=0.0, update_min_a=0.0)
         mcl = MCL(prior, sensor, angles, log.laser.offset, config=cfg, rng=np.random.default_rng(7))
-        rb = RBPFHMM(shared, angles, maxr, log.laser.offset, config=cfg, rbpf=rbcfg,
-                     rng=np.random.default_rng(7))
+        rb = RBPFHMM(shared, angles, maxr, log.laser.offset, config=cfg,
+                     rbpf=dataclasses.replace(rbcfg, max_range_policy=policy), rng=np.random.default_rng(7))
         for f in (mcl, rb):
             if mode == "tracking":
                 f.init_gaussian(log.true_pose[0], np.diag([1.0, 1.0, 0.5]))
@@ -238,7 +246,8 @@ def main(argv=None) -> int:
                     acc.append((time.perf_counter() - tic) * 1e3)
                     cacc.append((time.process_time() - cic) * 1e3)
         st = rb.local_map_stats()
-        row = {"mode": mode, "particles": n, "mcl_update_ms_median": float(np.median(t_m)),
+        row = {"mode": mode, "particles": n, "max_range_policy": policy, "mcl_max_range_policy": mcl_policy,
+               "mcl_update_ms_median": float(np.median(t_m)),
                "rbpf_update_ms_median": float(np.median(t_r)),
                "ratio_rbpf_over_mcl": float(np.median(t_r) / np.median(t_m)),
                "mcl_update_cpu_ms_median": float(np.median(c_m)), "rbpf_update_cpu_ms_median": float(np.median(c_r)),

@@ -36,6 +36,15 @@ RBPF_STATIC_SOURCES = ("map", "learned", "place")
 #: What a beam model does with max-range readings (no return): compare them with the expected range, or skip
 #: them (``BeamModelConfig``, ``LikelihoodFieldConfig``, ``RBPFConfig`` ``max_range_policy``).
 MAX_RANGE_POLICIES = ("compare", "skip")
+#: RBPF-HMM's (``RBPFConfig.max_range_policy``): those, and ``floor``: compared, each scoring at least
+#: ``RBPFConfig.max_range_floor`` (the laser's chance of returning nothing where it should have hit).
+RBPF_MAX_RANGE_POLICIES = ("compare", "skip", "floor")
+#: RBPF-HMM's no-return policy by mode when none is given (``dyngrid localize`` and ``dyngrid experiment``):
+#: near the truth (tracking) a no-return reading through an obstacle the start belief or the map holds but the
+#: place has not (a car that left) must not outweigh the readings that returned, so its score is floored; with
+#: the particles everywhere (global) it is the evidence against the poses that face a wall, and is compared
+#: (docs/experiments.md, "No-return readings").
+RBPF_MAX_RANGE_DEFAULTS = {"tracking": "floor", "global": "compare"}
 
 #: Absolute tolerance used by tests comparing float64 kernels with their oracles.
 TEST_ATOL = 1e-9

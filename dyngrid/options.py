@@ -221,13 +221,18 @@ class RBPFHMMOptions(_Options):
 
 
 def rbpf_config(values: Mapping[str, Any]):
-    """:class:`~dyngrid.rbpf.filter.RBPFConfig` of ``values``: its fields that ``values`` gives (not None)."""
+    """:class:`~dyngrid.rbpf.filter.RBPFConfig` of ``values``: its fields that ``values`` gives (not None);
+    ``rbpf_max_range_policy`` (an experiment's: RBPF-HMM's own, where ``max_range_policy`` is the MCL
+    methods') is its ``max_range_policy`` when given."""
     import dataclasses
 
     from dyngrid.rbpf.filter import RBPFConfig
 
+    values = canonical_names(values)
+    if values.get("rbpf_max_range_policy") is not None:
+        values["max_range_policy"] = values["rbpf_max_range_policy"]
     names = {f.name for f in dataclasses.fields(RBPFConfig)}
-    return RBPFConfig(**{k: v for k, v in canonical_names(values).items() if k in names and v is not None})
+    return RBPFConfig(**{k: v for k, v in values.items() if k in names and v is not None})
 
 
 def method_options(method: str, values: Mapping[str, Any]):

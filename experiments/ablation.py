@@ -84,47 +84,54 @@ class Row:
 SMOOTHED = ("--rbpf-prior", "smoothed", "--rbpf-dynamic", "changed")
 #: the paper's weight and dynamic cells, from the learned stationary occupancy
 PAPER = ("--rbpf-weight", "bz", "--rbpf-dynamic", "flip")
+#: RBPF-HMM's no-return readings compared in every run (the rows measured so) or skipped in every run
+COMPARE = ("--rbpf-max-range", "compare")
+SKIP = ("--max-range", "skip", "--rbpf-max-range", "skip")
 FOUR = ("s01_0700", "s04_1000", "s08_1400", "s11_1700")
 ROWS = [
-    Row("protocol", "the default: smoothed start, changed cells, marginal weight", reuse=("paper",)),
+    Row("protocol", "the default: smoothed start, changed cells, marginal weight, no-return readings floored in "
+        "tracking and compared in global runs", reuse=("paper", "floor", "compare")),
+    Row("compare", "the default with no-return readings compared in tracking too", COMPARE, reuse=("paper",)),
+    Row("floor", "the default with no-return readings floored in global runs too (its tracking runs are the "
+        "default's)", ("--rbpf-max-range", "floor"), {"tracking": 50}, reuse=("paper",)),
     Row("paper", "BZ weight, flipping cells, stationary start (the paper's weight and cells)",
-        PAPER + ("--rbpf-prior", "stationary"), reuse=()),
+        PAPER + ("--rbpf-prior", "stationary") + COMPARE, reuse=()),
     Row("weight-marginal", "marginal weight, flipping cells, stationary start",
-        ("--rbpf-weight", "marginal", "--rbpf-dynamic", "flip", "--rbpf-prior", "stationary"), {"tracking": 15},
-        sessions=FOUR, methods=("rbpf-hmm",)),
-    Row("weight-exact", "exact weight, flipping cells, stationary start",
-        ("--rbpf-weight", "exact", "--rbpf-dynamic", "flip", "--rbpf-prior", "stationary"), {"tracking": 15},
-        sessions=FOUR, methods=("rbpf-hmm",)),
-    Row("prior-map", "BZ, flipping cells, start m0 = the MCL-S map (the paper's)", PAPER + ("--rbpf-prior", "map"),
+        ("--rbpf-weight", "marginal", "--rbpf-dynamic", "flip", "--rbpf-prior", "stationary") + COMPARE,
         {"tracking": 15}, sessions=FOUR, methods=("rbpf-hmm",)),
-    Row("weight-beams-90", "the default with 90 of the 180 beams in the weight", ("--rbpf-weight-beams", "90"),
-        reuse=("paper",)),
+    Row("weight-exact", "exact weight, flipping cells, stationary start",
+        ("--rbpf-weight", "exact", "--rbpf-dynamic", "flip", "--rbpf-prior", "stationary") + COMPARE,
+        {"tracking": 15}, sessions=FOUR, methods=("rbpf-hmm",)),
+    Row("prior-map", "BZ, flipping cells, start m0 = the MCL-S map (the paper's)",
+        PAPER + ("--rbpf-prior", "map") + COMPARE, {"tracking": 15}, sessions=FOUR, methods=("rbpf-hmm",)),
+    Row("weight-beams-90", "the compare row with 90 of the 180 beams in the weight",
+        ("--rbpf-weight-beams", "90") + COMPARE, reuse=("paper",)),
     Row("objects", "smoothed, objects weight, learned static cells",
-        SMOOTHED + ("--rbpf-weight", "objects", "--rbpf-static", "learned"), {"tracking": 50, "global": 7}),
+        SMOOTHED + ("--rbpf-weight", "objects", "--rbpf-static", "learned") + COMPARE, {"tracking": 50, "global": 7}),
     Row("place", "smoothed, objects weight, static cells of the empty place",
-        SMOOTHED + ("--rbpf-weight", "objects", "--rbpf-static", "place")),
+        SMOOTHED + ("--rbpf-weight", "objects", "--rbpf-static", "place") + COMPARE),
     Row("joint", "the place set with the joint weight",
-        SMOOTHED + ("--rbpf-weight", "joint", "--rbpf-static", "place")),
+        SMOOTHED + ("--rbpf-weight", "joint", "--rbpf-static", "place") + COMPARE),
     Row("joint-clip", "the joint set, start beliefs in [0.25, 0.75]",
-        SMOOTHED + ("--rbpf-weight", "joint", "--rbpf-static", "place", "--rbpf-prior-clip", "0.25"),
+        SMOOTHED + ("--rbpf-weight", "joint", "--rbpf-static", "place", "--rbpf-prior-clip", "0.25") + COMPARE,
         {"tracking": 50}),
-    Row("skip", "the place set, no-return readings skipped by every method",
-        SMOOTHED + ("--rbpf-weight", "objects", "--rbpf-static", "place", "--max-range", "skip"),
+    Row("skip", "the place set, no-return readings skipped by every method in every run",
+        SMOOTHED + ("--rbpf-weight", "objects", "--rbpf-static", "place") + SKIP,
         {"tracking": 50, "global": 1}, baseline="skip", reuse=()),
-    Row("joint-skip", "the joint set, no-return readings skipped",
-        SMOOTHED + ("--rbpf-weight", "joint", "--rbpf-static", "place", "--max-range", "skip"), {"tracking": 50},
+    Row("joint-skip", "the joint set, no-return readings skipped by every method",
+        SMOOTHED + ("--rbpf-weight", "joint", "--rbpf-static", "place") + SKIP, {"tracking": 50},
         baseline="skip"),
-    Row("bz-skip", "the place set with the BZ weight, no-return readings skipped",
-        SMOOTHED + ("--rbpf-weight", "bz", "--rbpf-static", "place", "--max-range", "skip"), {"tracking": 50},
+    Row("bz-skip", "the place set with the BZ weight, no-return readings skipped by every method",
+        SMOOTHED + ("--rbpf-weight", "bz", "--rbpf-static", "place") + SKIP, {"tracking": 50},
         baseline="skip"),
-    Row("marginal-skip", "the default, no-return readings skipped by every method", ("--max-range", "skip"),
+    Row("marginal-skip", "the default, no-return readings skipped by every method in every run", SKIP,
         {"tracking": 50}, baseline="skip"),
     Row("lifelong", "earlier sessions only, BZ, flipping cells, learned start",
-        ("--history", "earlier", "--rbpf-prior", "learned") + PAPER,
+        ("--history", "earlier", "--rbpf-prior", "learned") + PAPER + COMPARE,
         {"tracking": 50}, baseline="lifelong", reuse=("paper",),
         methods=("mcl-gt", "mcl-s", "rbpf-hmm", "mcl-tm")),
-    Row("lifelong-marginal", "earlier sessions only, marginal weight, changed cells, learned start (the default "
-        "with --history earlier)", ("--history", "earlier"), {"tracking": 50}, baseline="lifelong",
+    Row("lifelong-marginal", "earlier sessions only, marginal weight, changed cells, learned start (the compare "
+        "row with --history earlier)", ("--history", "earlier") + COMPARE, {"tracking": 50}, baseline="lifelong",
         reuse=("lifelong", "paper"), methods=("mcl-gt", "mcl-s", "rbpf-hmm", "mcl-tm")),
 ]
 ROWS_BY_NAME = {r.name: r for r in ROWS}
@@ -134,9 +141,9 @@ BENCH_KEYS = {"weight": "bz", "dynamic_rule": "flip", "static_source": "map", "m
 
 
 def _config(d: Path) -> dict:
-    from dyngrid.options import canonical_names
+    from dyngrid.experiments.protocol import recorded_spec
 
-    return canonical_names(json.loads((d / "config.json").read_text())["experiment"])
+    return recorded_spec(json.loads((d / "config.json").read_text())["experiment"])
 
 
 def row_runs(row: Row, exp: str, results: Path = RESULTS):
@@ -178,18 +185,34 @@ def _rate(rows, method, key) -> float | None:
 
 def bench_times(cfg: dict, bench: Path = BENCH) -> dict | None:
     """RBPF-HMM's and MCL's median update [ms] at 500 (tracking) and 10,000 (global) particles in the committed
-    bench run with ``cfg``'s :data:`BENCH_KEYS` on the experiments' prior map (the MCL-S map, the bench's
-    default), and the file; None when no bench run has them."""
-    want = {k: cfg.get(k, v) for k, v in BENCH_KEYS.items()}
+    bench runs with ``cfg``'s :data:`BENCH_KEYS` on the experiments' prior map (the MCL-S map, the bench's
+    default), each from a run whose no-return policy (the bench's, for both filters) is RBPF-HMM's in that
+    mode (:data:`dyngrid.config.RBPF_MAX_RANGE_DEFAULTS` when ``cfg`` gives none), and the files; None when
+    no bench run has them."""
+    from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS
+
+    docs = []
     for f in sorted(bench.glob("bench_rbpf*.json")):
         doc = json.loads(f.read_text())
-        if (doc.get("map") or {}).get("prior") != "mcl-s":
-            continue
-        if {k: (doc.get("rbpf") or {}).get(k, v) for k, v in BENCH_KEYS.items()} == want:
+        if (doc.get("map") or {}).get("prior") == "mcl-s":
+            docs.append((f, doc))
+    out, files = {}, []
+    for mode in ("tracking", "global"):
+        want = {k: cfg.get(k, v) for k, v in BENCH_KEYS.items()}
+        want["max_range_policy"] = cfg.get("rbpf_max_range_policy") or RBPF_MAX_RANGE_DEFAULTS[mode]
+        for f, doc in docs:
             by = {s["mode"]: s for s in doc["settings"]}
-            return {"file": str(f), **{f"{m}_{w}_ms": by[m][f"{w}_update_ms_median"]
-                                       for m in ("tracking", "global") if m in by for w in ("rbpf", "mcl")}}
-    return None
+            have = {k: (doc.get("rbpf") or {}).get(k, v) for k, v in BENCH_KEYS.items()}
+            if mode in by and by[mode].get("max_range_policy"):  # the policy the setting ran (null option: by mode)
+                have["max_range_policy"] = by[mode]["max_range_policy"]
+            if have == want:
+                if mode in by:
+                    out.update({f"{mode}_{w}_ms": by[mode][f"{w}_update_ms_median"] for w in ("rbpf", "mcl")})
+                    files.append(str(f))
+                    break
+        else:
+            return None
+    return {"file": ", ".join(dict.fromkeys(files)), **out}
 
 
 def fig13(row: Row, results: Path = RESULTS) -> dict:

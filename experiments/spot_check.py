@@ -66,7 +66,7 @@ def main(argv=None) -> int:
 
     from dyngrid.experiments.execute import execute, read_rows, row_key
     from dyngrid.experiments.plan import plan_experiment
-    from dyngrid.options import canonical_names
+    from dyngrid.experiments.protocol import recorded_spec
 
     results = Path(a.results) / a.experiment
     config = json.loads((results / "config.json").read_text())
@@ -83,7 +83,7 @@ def main(argv=None) -> int:
 
     wanted = parse_rows(a.rows)
     committed = {row_key(r): r for r in read_rows(results / "runs.csv")}
-    recorded = canonical_names(config["experiment"])  # the settings under their current names
+    recorded = recorded_spec(config["experiment"])  # the settings under their current names and meanings
     # the recorded scalar settings as overrides; the nested ones (thresholds) are compared after planning
     spec = {k: v for k, v in recorded.items() if k not in ("name", "modes") and not isinstance(v, dict)}
     spec.update(sessions=tuple(sorted({s for s, _, _ in wanted})), methods=tuple(sorted({m for _, m, _ in wanted})),

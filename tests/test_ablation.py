@@ -70,22 +70,31 @@ def test_the_committed_protocol_is_the_default():
         committed = json.loads((REPO / "experiments/results" / exp / "config.json").read_text())["experiment"]
         default = resolve_spec(exp, {"runs": committed["runs"]}).to_dict()
         for method in committed["methods"]:
-            assert row_settings(committed, method) == row_settings(default, method), (exp, method)
+            assert row_settings(committed, method, exp) == row_settings(default, method, exp), (exp, method)
 
 
 def test_update_times_come_from_the_experiments_map(ablation, tmp_path):
     """A bench run on another prior map (``--map``) has the same options as the default's but does not time the
-    experiments' setting: the table takes the run on the MCL-S map, whatever the files' order."""
+    experiments' setting: the table takes the run on the MCL-S map, whatever the files' order; and each mode's
+    time from a run with RBPF-HMM's no-return policy in that mode (the default: floor in tracking, compare in
+    global runs)."""
     import json
 
-    def bench(name, prior, ms):
-        doc = {"map": {"prior": prior}, "rbpf": {"weight": "marginal", "dynamic_rule": "changed"},
-               "settings": [{"mode": "tracking", "rbpf_update_ms_median": ms, "mcl_update_ms_median": 1.0}]}
+    def bench(name, prior, policy, ms):
+        doc = {"map": {"prior": prior}, "rbpf": {"weight": "marginal", "dynamic_rule": "changed",
+                                                 "max_range_policy": policy},
+               "settings": [{"mode": m, "rbpf_update_ms_median": ms * k, "mcl_update_ms_median": 1.0}
+                            for m, k in (("tracking", 1), ("global", 10))]}
         (tmp_path / name).write_text(json.dumps(doc))
 
-    bench("bench_rbpf_a_gtmap.json", "/tmp/day/s06_1200.yaml", 5.0)
-    bench("bench_rbpf_b.json", "mcl-s", 20.0)
-    got = ablation.bench_times({"weight": "marginal", "dynamic_rule": "changed"}, bench=tmp_path)
-    assert got["file"].endswith("bench_rbpf_b.json") and got["tracking_rbpf_ms"] == 20.0
+    default = {"weight": "marginal", "dynamic_rule": "changed"}
+    bench("bench_rbpf_a_gtmap.json", "/tmp/day/s06_1200.yaml", "floor", 5.0)
+    bench("bench_rbpf_b.json", "mcl-s", "floor", 20.0)
+    bench("bench_rbpf_c.json", "mcl-s", "compare", 30.0)
+    got = ablation.bench_times(default, bench=tmp_path)
+    assert (got["tracking_rbpf_ms"], got["global_rbpf_ms"]) == (20.0, 300.0)
+    assert got["file"].endswith("bench_rbpf_b.json, " + str(tmp_path / "bench_rbpf_c.json"))
+    got = ablation.bench_times(dict(default, rbpf_max_range_policy="compare"), bench=tmp_path)
+    assert (got["tracking_rbpf_ms"], got["global_rbpf_ms"]) == (30.0, 300.0)
     (tmp_path / "bench_rbpf_b.json").unlink()
-    assert ablation.bench_times({"weight": "marginal", "dynamic_rule": "changed"}, bench=tmp_path) is None
+    assert ablation.bench_times(default, bench=tmp_path) is None

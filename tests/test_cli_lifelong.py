@@ -74,6 +74,21 @@ def test_rbpf_hmm_tracks_and_writes_its_map(files, weight, prior, static, clip):
     assert (files / f"cur_{weight}.png").exists()
 
 
+@pytest.mark.parametrize("extra,policy", [((), "floor"), (("--mode", "global"), "compare"),
+                                          (("--max-range-policy", "compare"), "compare"),
+                                          (("--mode", "global", "--max-range-policy", "skip"), "skip")])
+def test_rbpf_hmm_no_return_policy_follows_the_mode(files, extra, policy):
+    """Without --max-range-policy RBPF-HMM floors the score of no-return readings in tracking and compares them
+    in global localization (as dyngrid experiment); the option overrides both, and STATS.json records the
+    policy the run used."""
+    rc, _, stats = _run(files, "--method", "rbpf-hmm", "--dynamic", str(files / "dyn.npz"), *extra,
+                        name=f"policy_{len(extra)}_{policy}")
+    assert rc == 0
+    s = json.loads(stats.read_text())
+    assert s["config"]["rbpf"]["max_range_policy"] == policy
+    assert s["config"]["resolved"]["--max-range-policy"]["value"] == policy
+
+
 def test_learned_prior_notes_a_grid_learned_after_the_log(files, capsys):
     """``--prior learned`` on a grid whose data end after the log starts (today's log among the learning data)
     runs, but says so in one line; STATS.json records the gap (negative here)."""

@@ -564,31 +564,60 @@ def test_likelihood_scale_option_and_older_configs(tiny_day, tmp_path):
         resolve_spec("tracking", dict(SMALL, likelihood_scale=1.5))
 
 
-def test_max_range_policy_option_and_older_configs(tiny_day, tmp_path):
-    """--max-range skip reaches every method's scan likelihood (MCL-S and RBPF-HMM rows differ from compare),
-    enters every method's row settings (so no row is reused across policies), and a config.json written
-    before the field existed reads it as compare, so those results resume."""
-    from dyngrid.experiments.plan import row_settings
+def test_max_range_policies_reach_their_methods_and_older_configs(tiny_day, tmp_path):
+    """--max-range skip reaches the MCL methods' scan likelihood and --rbpf-max-range compare RBPF-HMM's (each
+    changes only its methods' rows, and enters only their row settings, so rows are reused across the other
+    one); RBPF-HMM's default is floor in tracking and compare in global runs; a config.json written before
+    RBPF-HMM had its own policy gave it the experiment's, and one written before either field compared both,
+    so those results resume only with the policies they ran."""
+    from dyngrid.experiments.plan import reuse_rows, row_settings
+    from dyngrid.experiments.protocol import recorded_spec
 
     ov = dict(SMALL, runs=2, methods=("mcl-s", "rbpf-hmm"), sessions=("s01_0700",))
     base = plan_experiment("tracking", tiny_day, tmp_path / "a", ov)
     run_experiment(base, workers=1, progress=False)
     cfg = json.loads((base.dir / "config.json").read_text())
-    assert cfg["experiment"]["max_range_policy"] == "compare"
-    del cfg["experiment"]["max_range_policy"]  # as written by the code before the option
-    (base.dir / "config.json").write_text(json.dumps(cfg))
-    plan_experiment("tracking", tiny_day, tmp_path / "a", ov)  # resumes: no error
-    with pytest.raises(OptionError, match="max_range_policy"):
-        plan_experiment("tracking", tiny_day, tmp_path / "a", dict(ov, max_range_policy="skip"))
-    skip = plan_experiment("tracking", tiny_day, tmp_path / "b", dict(ov, max_range_policy="skip"))
-    run_experiment(skip, workers=1, progress=False)
-    a, b = ex.read_rows(base.csv), ex.read_rows(skip.csv)
-    assert len(a) == len(b) == 4
-    for m in ("mcl-s", "rbpf-hmm"):
-        assert [r["err2_mean"] for r in a if r["method"] == m] != [r["err2_mean"] for r in b if r["method"] == m]
-        assert row_settings(base.spec.to_dict(), m) != row_settings(skip.spec.to_dict(), m)
-    with pytest.raises(OptionError, match="max_range_policy"):
-        resolve_spec("tracking", dict(SMALL, max_range_policy="drop"))
+    assert (cfg["experiment"]["max_range_policy"], cfg["experiment"]["rbpf_max_range_policy"]) == ("compare", None)
+    assert base.spec.rbpf_config("tracking").max_range_policy == "floor"
+    assert base.spec.rbpf_config("global").max_range_policy == "compare"
+    for mode, policy in (("tracking", "floor"), ("global", "compare")):  # the default is the mode's policy
+        explicit = dict(cfg["experiment"], rbpf_max_range_policy=policy)
+        assert row_settings(cfg["experiment"], "rbpf-hmm", mode) == row_settings(explicit, "rbpf-hmm", mode)
+        other = dict(explicit, rbpf_max_range_policy={"floor": "compare", "compare": "floor"}[policy])
+        assert row_settings(cfg["experiment"], "rbpf-hmm", mode) != row_settings(other, "rbpf-hmm", mode)
+    for name in ("mcl", "rbpf", "c"):  # one prepared cache
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "cache").symlink_to(tmp_path / "a" / "cache")
+    runs = {}
+    for name, extra in (("mcl", {"max_range_policy": "skip"}), ("rbpf", {"rbpf_max_range_policy": "compare"})):
+        p = plan_experiment("tracking", tiny_day, tmp_path / name, dict(ov, **extra))
+        run_experiment(p, workers=1, progress=False, reuse=False)
+        runs[name] = p
+    err = {n: {m: [r["err2_mean"] for r in ex.read_rows(p.csv) if r["method"] == m] for m in ("mcl-s", "rbpf-hmm")}
+           for n, p in (("base", base), *runs.items())}
+    assert err["mcl"]["mcl-s"] != err["base"]["mcl-s"] and err["mcl"]["rbpf-hmm"] == err["base"]["rbpf-hmm"]
+    assert err["rbpf"]["rbpf-hmm"] != err["base"]["rbpf-hmm"] and err["rbpf"]["mcl-s"] == err["base"]["mcl-s"]
+    for name, differs in (("mcl", "mcl-s"), ("rbpf", "rbpf-hmm")):
+        for m in ("mcl-s", "rbpf-hmm"):
+            same = (row_settings(base.spec.to_dict(), m, "tracking")
+                    == row_settings(runs[name].spec.to_dict(), m, "tracking"))
+            assert same == (m != differs), (name, m)
+    # rows cross over where only the other methods' policy differs
+    fresh = plan_experiment("tracking", tiny_day, tmp_path / "c", dict(ov, max_range_policy="skip"))
+    assert reuse_rows(fresh, [tmp_path / "a"]) == 2  # RBPF-HMM's two runs, not MCL-S's
+    # configurations of earlier versions: one policy for every method, or none (compare)
+    old = dict(cfg["experiment"])
+    del old["rbpf_max_range_policy"]
+    assert recorded_spec(dict(old, max_range_policy="skip"))["rbpf_max_range_policy"] == "skip"
+    del old["max_range_policy"]
+    assert recorded_spec(old)["rbpf_max_range_policy"] == recorded_spec(old)["max_range_policy"] == "compare"
+    (runs["rbpf"].dir / "config.json").write_text(json.dumps(dict(cfg, experiment=old)))
+    plan_experiment("tracking", tiny_day, tmp_path / "rbpf", dict(ov, rbpf_max_range_policy="compare"))  # resumes
+    with pytest.raises(OptionError, match="rbpf_max_range_policy"):
+        plan_experiment("tracking", tiny_day, tmp_path / "rbpf", ov)
+    for bad in ({"max_range_policy": "drop"}, {"rbpf_max_range_policy": "drop"}):
+        with pytest.raises(OptionError, match="max_range_policy"):
+            resolve_spec("tracking", dict(SMALL, **bad))
 
 
 def test_paper_tables_are_the_seed_numbers():

@@ -36,7 +36,8 @@ def test_localize_and_experiment_build_the_same_rbpf_config():
     cli = method_options("rbpf-hmm", args).rbpf
     spec = default_spec("tracking").with_options(weight="joint", static_source="place", dynamic_rule="changed",
                                                  prior_clip=0.1, sigma=0.3, d_c=0.8, weight_beams=90)
-    assert cli == spec.rbpf_config()
+    assert cli == spec.rbpf_config("global")  # compare: the experiments' default in global runs
+    assert cli != spec.rbpf_config("tracking")
     assert (cli.weight, cli.static_source, cli.dynamic_rule, cli.prior_clip, cli.sigma, cli.d_c, cli.weight_beams) == \
         ("joint", "place", "changed", 0.1, 0.3, 0.8, 90)
     # the experiment's spelling of the flags is the same option on localize
@@ -55,11 +56,15 @@ def test_legacy_names_of_committed_configurations():
 
     cfg = json.loads((REPO / "experiments/results/ablation/joint/tracking/config.json").read_text())["experiment"]
     assert "rbpf_weight" in cfg  # written with the earlier names
-    spec = resolve_spec("tracking", {k: v for k, v in cfg.items() if k not in ("name", "modes", "loose", "tight")})
+    from dyngrid.experiments.protocol import recorded_spec
+
+    recorded = recorded_spec(cfg)  # the current names, and RBPF-HMM's no-return policy the one it ran
+    assert recorded["rbpf_max_range_policy"] == "compare"
+    spec = resolve_spec("tracking", {k: v for k, v in recorded.items() if k not in ("name", "modes", "loose", "tight")})
     rb = spec.rbpf_config()
     assert (rb.weight, rb.static_source, rb.dynamic_rule, spec.prior) == ("joint", "place", "changed", "smoothed")
     assert rb.prior == "stationary"  # the smoothed belief is the initial belief of a stationary start
-    assert row_settings(cfg, "rbpf-hmm") == row_settings(spec.to_dict(), "rbpf-hmm")
+    assert row_settings(cfg, "rbpf-hmm", "tracking") == row_settings(spec.to_dict(), "rbpf-hmm", "tracking")
 
 
 def test_beam_and_baseline_options():

@@ -3,6 +3,7 @@ materialised per-particle map, the HMM correction of the map update, and a plant
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -877,7 +878,58 @@ def test_skip_policy_still_clears_a_car_with_no_return_readings(weight):
     assert beliefs[1] == pytest.approx(0.9 * (1 - h_o) / (0.9 * (1 - h_o) + 0.1 * (1 - h_f)), abs=5e-5)
 
 
+@pytest.mark.parametrize("weight", ["bz", "exact", "marginal", "objects", "joint"])
+def test_floor_policy_floors_each_no_return_reading(weight):
+    """``max_range_policy="floor"``: each particle's weight is the skip weight (the readings that returned) plus,
+    per no-return reading b, ``log(l_b + f)`` with ``l_b`` that reading's likelihood under the same weight,
+    recovered from the compare-policy weight of the filter built on beam b alone (``exp(ll) − ε``); in the
+    update the no-return readings cost at most −log f each."""
+    angles = np.linspace(-math.pi / 2, math.pi / 2, 61)
+    f = 0.05
+    floor = _filter_on(angles, 30, weight=weight, max_range_policy="floor", max_range_floor=f)
+    lp = floor.laser_poses()
+    rng = np.random.default_rng(5)
+    z = np.clip(floor.expected_ranges()[4] + rng.normal(0, 0.3, angles.size), 0.05, 11.9)
+    z[::4] = 12.0  # 16 no-return readings
+    skip = _filter_on(angles, 30, weight=weight, max_range_policy="skip")
+    ref = skip._weigh(lp, z, skip.angles, skip.weights)
+    eps = math.exp(-RBPFConfig().d_c ** 2 / RBPFConfig().sigma ** 2)
+    for b in np.flatnonzero(z >= 12.0):
+        one = _filter_on(angles[b:b + 1], 30, weight=weight)
+        ll = one._weigh(one.laser_poses(), z[b:b + 1], one.angles, one.weights)
+        ref = ref + np.log(np.maximum(np.exp(ll) - eps, 0.0) + f)
+    got = floor._weigh(lp, z, floor.angles, floor.weights) + floor._no_return_floor_ll(lp, z)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-8)
+    nr = floor._no_return_floor_ll(lp, z)
+    assert np.all(nr >= 16 * math.log(f) - 1e-9) and np.all(nr <= 16 * math.log(1 + f) + 1e-9)
+    assert nr.min() < 16 * math.log(1 + f) - 1.0  # some particles' beams cross cells they believe occupied
+
+
+def test_floor_policy_in_the_update():
+    """The update adds the floored no-return term to the weight, on the fused BZ pass and on a marginal weight:
+    the particles' new weights are those of the skip filter's scan likelihood plus that term."""
+    angles = np.linspace(-math.pi / 2, math.pi / 2, 61)
+    for weight in ("bz", "marginal"):
+        f = _filter_on(angles, 30, weight=weight, max_range_policy="floor", map_beams=None)
+        rng = np.random.default_rng(6)
+        z = np.clip(f.expected_ranges()[2] + rng.normal(0, 0.3, angles.size), 0.05, 11.9)
+        z[1::3] = 12.0
+        f.config = dataclasses.replace(f.config, resample_ratio=0.0)  # keep the particles to compare weights
+        lp = f.laser_poses()
+        s = _filter_on(angles, 30, weight=weight, max_range_policy="skip", map_beams=None)
+        expect = s._weigh(lp, z, s.angles, s.weights) + f._no_return_floor_ll(lp, z)
+        w0 = f.weights.copy()
+        f._odom_last = None
+        f.moved_enough = lambda odom: True
+        f.update(np.zeros(3), z, t=100.0)
+        w = np.log(w0) + expect
+        w = np.exp(w - w.max())
+        np.testing.assert_allclose(f.weights, w / w.sum(), rtol=1e-9, atol=1e-12)
+
+
 def test_max_range_policy_option():
+    with pytest.raises(OptionError, match="max_range_floor"):
+        RBPFConfig(max_range_policy="floor", max_range_floor=0.0)
     with pytest.raises(OptionError, match="max_range_policy"):
         RBPFConfig(max_range_policy="drop")
 

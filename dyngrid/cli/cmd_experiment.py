@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from dyngrid.config import MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
+from dyngrid.config import MAX_RANGE_POLICIES, RBPF_MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
 
 HELP = "run the paper's experiments (global, tracking, rejection, experience, memory) on a day of sessions"
 
@@ -91,8 +91,13 @@ def add_parser(subparsers) -> None:
     p.add_argument("--likelihood-scale", type=float, default=None, metavar="S",
                    help="temper every method's scan likelihood to p^S, 0 < S <= 1 (default 1: the paper's)")
     p.add_argument("--max-range", choices=MAX_RANGE_POLICIES, default=None, dest="max_range_policy",
-                   help="every method's no-return readings: compare them with the expected range (default) "
-                        "or leave them out of the scan likelihood (RBPF-HMM still clears its maps with them)")
+                   help="the MCL methods' no-return readings: compare them with the expected range (default, "
+                        "the beam model of the paper's baselines) or leave them out of the scan likelihood")
+    p.add_argument("--rbpf-max-range", choices=RBPF_MAX_RANGE_POLICIES, default=None, dest="rbpf_max_range_policy",
+                   help="RBPF-HMM's no-return readings in every run: leave them out of its weight, compare them "
+                        "with the expected range, or compare them with their score floored at 0.05 (default: "
+                        "floor in tracking, compare in global runs); it clears its local maps with them either "
+                        "way")
     p.add_argument("--miss-range", type=float, default=None, metavar="M",
                    help="metres of free space a no-return reading gives in the prepared maps and the dynamic "
                         "grids' records (default 0: none, as dyngrid map/learn; outdoors, where no-return beams "
@@ -161,7 +166,7 @@ def _run(args) -> int:
                  "weight": args.weight, "dynamic_rule": args.dynamic_rule,
                  "static_source": args.static_source, "prior_clip": args.prior_clip,
                  "weight_beams": args.weight_beams, "likelihood_scale": args.likelihood_scale,
-                 "max_range_policy": args.max_range_policy,
+                 "max_range_policy": args.max_range_policy, "rbpf_max_range_policy": args.rbpf_max_range_policy,
                  "miss_range": args.miss_range,
                  "history": args.history, "experience_sessions": args.experience_sessions, "days": args.days}
     if args.which == "slam":  # --methods / --particles there are the SLAM comparison's

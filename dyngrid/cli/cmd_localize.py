@@ -7,7 +7,7 @@ import argparse
 from dyngrid.cli.bagopts import add_bag_arguments
 from dyngrid.cli.nav2opts import add_params_argument
 from dyngrid.cli.options import numbers
-from dyngrid.config import MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
+from dyngrid.config import RBPF_MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
 
 HELP = "localize a CARMEN log on a map (RBPF-HMM, MCL and the baselines)"
 
@@ -133,9 +133,11 @@ def add_parser(subparsers) -> None:
                    help="Blake-Zisserman crossover d_c [m] (the paper's 1 m)")
     p.add_argument("--max-range", type=float, default=None,
                    help="readings at or beyond this [m] are no-return (default: the log's)")
-    p.add_argument("--max-range-policy", choices=MAX_RANGE_POLICIES, default="skip",
-                   help="no-return readings in every method's scan likelihood: skip them (default) or compare "
-                        "them with the expected range (rbpf-hmm clears its local maps with them either way)")
+    p.add_argument("--max-range-policy", choices=RBPF_MAX_RANGE_POLICIES, default=None,
+                   help="no-return readings in the method's scan likelihood: skip them, compare them with the "
+                        "expected range, or (rbpf-hmm) compare them with their score floored at 0.05 (default "
+                        "skip; rbpf-hmm: floor in tracking, compare in global localization; it clears its local "
+                        "maps with them either way)")
     p.add_argument("--reject-prob", type=float, default=0.5,
                    help="static-rejection: reject beams short with probability above this (0.5)")
     p.add_argument("--reject-delta", type=float, default=None,
@@ -172,7 +174,7 @@ def run(args) -> int:
     defaults = localize_defaults(args.method, args.mode)
     ess_auto = args.ess_target is None and defaults["ess_target"] is None  # set from the log once it is read
     beams_defaulted = args.beams is None and defaults["beams"] is not None
-    for name in ("particles", "estimate", "beams"):
+    for name in ("particles", "estimate", "beams", "max_range_policy"):
         if getattr(args, name) is None:
             setattr(args, name, defaults[name])
     if args.init_cov is None:

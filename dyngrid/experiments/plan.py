@@ -16,9 +16,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS
 from dyngrid.errors import OptionError
 from dyngrid.experiments.prepare import PreparedDay, prepare_day
-from dyngrid.experiments.protocol import ExperimentSpec, default_spec
+from dyngrid.experiments.protocol import METHODS, ExperimentSpec, default_spec, recorded_spec
 from dyngrid.experiments.runs import Task, check_method, make_tasks
 from dyngrid.options import canonical_names
 
@@ -32,15 +33,21 @@ NOT_IN_ROW = ("name", "modes", "methods", "runs", "sessions")
 _RBPF = ("rbpf-hmm", "rbpf-periodic")
 FIELD_METHODS = {"learn_method": _RBPF, "prior": ("rbpf-hmm",), "weight": _RBPF, "dynamic_rule": _RBPF,
                  "static_source": _RBPF, "prior_clip": _RBPF, "weight_beams": _RBPF,
+                 "rbpf_max_range_policy": _RBPF,
+                 "max_range_policy": tuple(m for m in METHODS if m not in _RBPF),
                  "history": ("mcl-s", "mcl-tm", "rbpf-hmm", "rbpf-periodic", "experience", "experience-gt"),
                  "experience_sessions": ("experience", "experience-gt")}
 
 
-def row_settings(spec: dict, method: str) -> dict:
+def row_settings(spec: dict, method: str, mode: str | None = None) -> dict:
     """The fields of a resolved spec (:meth:`ExperimentSpec.to_dict`; fields it lacks read as their defaults,
-    earlier names as the current ones: :func:`dyngrid.options.canonical_names`) that decide a row of
-    ``method``: all but :data:`NOT_IN_ROW` and the fields :data:`FIELD_METHODS` gives to other methods only."""
-    spec = canonical_names(spec)
+    earlier names and meanings as the current ones: :func:`~dyngrid.experiments.protocol.recorded_spec`) that
+    decide a row of ``method`` (in ``mode``: RBPF-HMM's default no-return policy is that of the mode,
+    :data:`~dyngrid.config.RBPF_MAX_RANGE_DEFAULTS`): all but :data:`NOT_IN_ROW` and the fields
+    :data:`FIELD_METHODS` gives to other methods only."""
+    spec = recorded_spec(spec)
+    if mode is not None and spec.get("rbpf_max_range_policy") is None:
+        spec["rbpf_max_range_policy"] = RBPF_MAX_RANGE_DEFAULTS[mode]
     defaults = ExperimentSpec(name="tracking", methods=("mcl-s",)).to_dict()
     return {k: spec.get(k, v) for k, v in defaults.items()
             if k not in NOT_IN_ROW and method in FIELD_METHODS.get(k, (method,))}
@@ -156,7 +163,7 @@ def _check_config(path: Path, spec: ExperimentSpec) -> None:
     if not path.exists():
         return
     try:
-        old = canonical_names(json.loads(path.read_text())["experiment"])
+        old = recorded_spec(json.loads(path.read_text())["experiment"])
     except (ValueError, KeyError, TypeError, AttributeError):
         raise OptionError(f"{path} is unreadable; move the directory away or use another --out") from None
     new = spec.to_dict()
@@ -247,11 +254,13 @@ def reuse_rows(plan: Plan, sources=()) -> int:
         if cfg.get("day", {}).get("manifest_sha256") != plan.day.manifest_sha256:
             continue
         theirs = cfg.get("experiment", {})
-        same = {m: row_settings(theirs, m) == row_settings(mine, m) for m in plan.spec.methods}
+        same = {(m, mode): row_settings(theirs, m, mode) == row_settings(mine, m, mode)
+                for m in plan.spec.methods for mode in plan.spec.modes}
         label = os.path.relpath(other, root)
         for row in read_rows(other / "runs.csv"):
             k = row_key(row)
-            if k in wanted and same.get(row["method"]) and not str(row.get("host") or "").startswith("reused:"):
+            copy = not str(row.get("host") or "").startswith("reused:")
+            if k in wanted and same.get((row["method"], row["mode"])) and copy:
                 row = dict(row, experiment=plan.spec.name, host=f"reused:{label}")
                 log.append(row)
                 wanted.discard(k)

@@ -58,6 +58,7 @@ import json
 import math
 from dataclasses import asdict, dataclass, field, replace
 
+from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS
 from dyngrid.errors import OptionError
 
 #: Experiments of Sec. 6 (``all`` on the command line runs them in this order).
@@ -159,9 +160,15 @@ class ExperimentSpec:
     likelihood_scale : float
         Tempering exponent of every method's scan likelihood (:class:`dyngrid.pf.mcl.MCLConfig`; 1 = none).
     max_range_policy : {"compare", "skip"}
-        Every method's max-range readings (no return): compared with the expected range (default), or left out
-        of the scan likelihood (as the likelihood field and AMCL); RBPF-HMM still integrates them into its
-        local maps (``BeamModelConfig`` / ``RBPFConfig.max_range_policy``).
+        The MCL methods' max-range readings (no return): compared with the expected range (default, the beam
+        model of the paper's baselines), or left out of the scan likelihood (as the likelihood field and AMCL;
+        ``BeamModelConfig.max_range_policy``).
+    rbpf_max_range_policy : {"compare", "skip", "floor"} or None
+        RBPF-HMM's no-return readings in its weight, compared, left out, or compared with their score floored
+        (``RBPFConfig.max_range_policy``, ``max_range_floor``); it integrates them into its local maps either
+        way.  None (default): floored in tracking, compared in global localization (:meth:`rbpf_policy`;
+        docs/experiments.md, "No-return readings").  A configuration written before this field gave RBPF-HMM
+        the experiment's ``max_range_policy`` (:func:`recorded_spec`).
     miss_range : float
         Metres of misses a no-return reading gives in the prepared maps (MCL-S, experience, the earlier
         sessions') and in the dynamic grids' records [m] (default 0: none; ``dyngrid learn --miss-range``).
@@ -207,6 +214,7 @@ class ExperimentSpec:
     weight_beams: int | None = None
     likelihood_scale: float = 1.0
     max_range_policy: str = "compare"
+    rbpf_max_range_policy: str | None = None
     miss_range: float = 0.0
     history: str = "all"
     experience_sessions: str = "all"
@@ -263,19 +271,27 @@ class ExperimentSpec:
         from dyngrid.options import beam_options
 
         beam_options(self.to_dict())
-        self.rbpf_config()
+        for mode in MODES:
+            self.rbpf_config(mode)
         if not (isinstance(self.likelihood_scale, (int, float)) and 0.0 < self.likelihood_scale <= 1.0):
             raise OptionError(f"likelihood_scale must lie in (0, 1], got {self.likelihood_scale!r}")
         if self.sessions is not None and not self.sessions:
             raise OptionError("sessions must be None (all) or a non-empty list")
 
-    def rbpf_config(self):
-        """RBPF-HMM's :class:`~dyngrid.rbpf.filter.RBPFConfig` in this experiment (the prior ``smoothed`` is
-        the stationary one with the smoothed belief as the initial one: :mod:`dyngrid.experiments.runs`)."""
+    def rbpf_config(self, mode: str = "tracking"):
+        """RBPF-HMM's :class:`~dyngrid.rbpf.filter.RBPFConfig` in this experiment's ``mode`` runs (the prior
+        ``smoothed`` is the stationary one with the smoothed belief as the initial one:
+        :mod:`dyngrid.experiments.runs`)."""
         from dyngrid.options import rbpf_config
 
-        values = dict(self.to_dict(), prior={"smoothed": "stationary"}.get(self.prior, self.prior))
+        values = dict(self.to_dict(), prior={"smoothed": "stationary"}.get(self.prior, self.prior),
+                      rbpf_max_range_policy=self.rbpf_policy(mode))
         return rbpf_config(values)
+
+    def rbpf_policy(self, mode: str) -> str:
+        """RBPF-HMM's no-return policy in ``mode`` runs: ``rbpf_max_range_policy``, or when None the default
+        of the mode (:data:`dyngrid.config.RBPF_MAX_RANGE_DEFAULTS`)."""
+        return self.rbpf_max_range_policy or RBPF_MAX_RANGE_DEFAULTS[mode]
 
     def particles(self, mode: str) -> int:
         """Particle count of ``mode``."""
@@ -317,6 +333,19 @@ def default_spec(name: str) -> ExperimentSpec:
     if name == "memory":
         return ExperimentSpec("memory", ("global", "tracking"), ("rbpf-hmm",), runs=3)
     raise OptionError(f"unknown experiment {name!r}; valid: {', '.join(EXPERIMENTS)}")
+
+
+def recorded_spec(values: dict) -> dict:
+    """A spec as a ``config.json`` records it (:meth:`ExperimentSpec.to_dict`), under the current names
+    (:func:`dyngrid.options.canonical_names`) and meanings: a spec written before RBPF-HMM had a no-return
+    policy of its own (``rbpf_max_range_policy``) gave it the experiment's ``max_range_policy`` in every mode,
+    and one written before that field compared them."""
+    from dyngrid.options import canonical_names
+
+    out = canonical_names(values)
+    out.setdefault("max_range_policy", "compare")
+    out.setdefault("rbpf_max_range_policy", out["max_range_policy"])
+    return out
 
 
 def run_seed(base_seed: int, session: str, run: int) -> int:

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dyngrid.config import MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
+from dyngrid.config import RBPF_MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
 from dyngrid.errors import InputError, OptionError
 from dyngrid.grid.gridmap import GridMap
 from dyngrid.hmm.dynamic_grid import DEFAULT_CHANGE_RATE, DYNAMIC_RULES, dynamic_cells
@@ -118,9 +118,9 @@ class RBPFConfig:
         At most this many beams, evenly spread, in the scan likelihood (0: every beam); the map update takes
         ``map_beams``.  The default 180 is every beam of the paper's laser (a SICK LMS, 180 beams over 180°),
         on which the documented results are measured, and bounds the cost on denser lasers (a 1,081-beam scan
-        is weighed on 180).  The weight's cost grows with its beams: at 10,000 particles 90 of 180
-        bring the update from 5.2 to 3.0 MCL updates (``benchmarks/bench_rbpf.py --weight-beams``), at some
-        cost in tracking (docs/experiments.md, "Fewer beams in the weight").
+        is weighed on 180).  The weight's cost grows with its beams: at 10,000 particles 90 of 180 bring
+        the update to 3.0 MCL updates with the readings compared (``benchmarks/bench_rbpf.py
+        --weight-beams``), at some cost in tracking (docs/experiments.md, "Fewer beams in the weight").
     max_misses : int
         Per beam, at most this many cells the particle believed occupied but the beam went through get a miss
         (the nearest ones; the beam's end cell gets the hit) ...
@@ -130,11 +130,18 @@ class RBPFConfig:
     max_range_misses : bool
         A max-range reading (no return) gives misses to the cells believed occupied along its whole length —
         the evidence that clears a parked car that left when nothing stands behind it; False: it updates nothing.
-    max_range_policy : {"compare", "skip"}
+    max_range_policy : {"compare", "skip", "floor"}
         No-return readings in the weight: compared with the expected range like any reading (as
-        :class:`~dyngrid.sensors.beam.BeamModelConfig`), or left out (``"skip"``, as the likelihood field of
-        *Probabilistic Robotics*, Table 6.3, and AMCL) when the start belief holds objects the place does not
-        have; they update the local maps either way.
+        :class:`~dyngrid.sensors.beam.BeamModelConfig`; a reading the map says should have hit an obstacle
+        scores the Blake–Zisserman floor exp(−d_c²/σ²), e⁻²⁵ at the paper's σ and d_c), left out (``"skip"``,
+        as the likelihood field of *Probabilistic Robotics*, Table 6.3), or compared with the score floored at
+        ``max_range_floor`` (``"floor"``: the max-range component of the beam model of *Probabilistic
+        Robotics*, Table 6.1, and of AMCL).  They update the local maps either way.
+    max_range_floor : float
+        With ``max_range_policy="floor"``, the least likelihood of a no-return reading, 0 < f < 1: the chance
+        that the laser returns nothing where the map holds an obstacle (a car it does not see, a dark or
+        glancing surface, or one that is not there), AMCL's ``laser_z_max`` 0.05.  A believed obstacle on a
+        no-return beam then costs a pose at most −log f (3.0 at 0.05) instead of d_c²/σ² (25).
     map_update : {"always", "concentrated"}
         Integrate scans into the local maps at every update (the paper), or only once the particle set has
         concentrated (the paper's thresholds det Σ_xy < 0.5, σ²_θ < 0.3), so that a wide set does not paint
@@ -166,6 +173,7 @@ class RBPFConfig:
     max_misses: int = 3
     max_range_misses: bool = True
     max_range_policy: str = "compare"
+    max_range_floor: float = 0.05
     miss_margin: float = 0.3
     map_update: str = "always"
     map_every: int = 5
@@ -174,9 +182,12 @@ class RBPFConfig:
     def __post_init__(self):
         if self.weight not in WEIGHTS:
             raise OptionError(f"unknown weight {self.weight!r}; valid: {', '.join(WEIGHTS)}")
-        if self.max_range_policy not in MAX_RANGE_POLICIES:
-            raise OptionError(f"max_range_policy must be one of {', '.join(MAX_RANGE_POLICIES)}, "
+        if self.max_range_policy not in RBPF_MAX_RANGE_POLICIES:
+            raise OptionError(f"max_range_policy must be one of {', '.join(RBPF_MAX_RANGE_POLICIES)}, "
                               f"got {self.max_range_policy!r}")
+        f = self.max_range_floor
+        if not (isinstance(f, (int, float)) and not isinstance(f, bool) and 0.0 < f < 1.0):
+            raise OptionError(f"max_range_floor must lie in (0, 1), got {f!r}")
         if self.map_update not in ("always", "concentrated"):
             raise OptionError(f"map_update must be always or concentrated, got {self.map_update!r}")
         if self.prior not in PRIORS:
@@ -423,6 +434,12 @@ class RBPFHMM(MCL):
         self._n_chunks = max(1, numba.get_num_threads())
         #: the options in kernel units, and the scan likelihood's kernels (chosen once, by name)
         self.params = fronts.params(rbpf, shared.geom[2], self._n_chunks)
+        #: max_range_policy "floor": the kernels' parameters for the no-return readings, their floor ε raised
+        self._params_floor = None
+        if rbpf.max_range_policy == "floor":
+            f = float(rbpf.max_range_floor)
+            self._params_floor = self.params._replace(eps=f, log_eps=math.log(f), c_bz=-math.log(f),
+                                                      skip_max_range=False)
         self.weight_kernel = K.WEIGHT_KERNELS[rbpf.weight]
         self._grid = self._make_grid(self.code)
         self._grid_m = None
@@ -513,17 +530,35 @@ class RBPFHMM(MCL):
 
     def _weighed_beams(self, ranges, skip: bool = True):
         """The readings the weight uses, clipped to max range, and their beams' (cos, sin): those of
-        ``weight_beams`` (every beam of a scan of up to 180), and with ``max_range_policy="skip"`` (and
-        ``skip``) of these the ones that returned."""
+        ``weight_beams`` (every beam of a scan of up to 180), and with ``max_range_policy`` ``"skip"`` or
+        ``"floor"`` (and ``skip``) of these the ones that returned."""
         r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
         c, s = self._weight_cs
         if self.weight_sel is not None:
             r = r[self.weight_sel]
-        if skip and self.rbpf.max_range_policy == "skip":
+        if skip and self.rbpf.max_range_policy != "compare":
             keep = r < self.max_range
             if not keep.all():
                 r, c, s = r[keep], c[keep], s[keep]
         return np.ascontiguousarray(r), np.ascontiguousarray(c), np.ascontiguousarray(s)
+
+    def _no_return_floor_ll(self, laser_poses, ranges) -> np.ndarray:
+        """``max_range_policy="floor"``: the log-likelihood (N,) of the weight's no-return readings, each
+        ``log(l + max_range_floor)`` with ``l`` its likelihood under the configured weight (the weight's kernel
+        on those beams alone, its floor ε replaced)."""
+        r = np.minimum(np.asarray(ranges, dtype=np.float64), self.max_range)
+        c, s = self._weight_cs
+        if self.weight_sel is not None:
+            r = r[self.weight_sel]
+        nr = r >= self.max_range
+        out = np.zeros(laser_poses.shape[0])
+        if nr.any():
+            wk = self.weight_kernel
+            scan = self._scan(laser_poses, np.ascontiguousarray(r[nr]), np.ascontiguousarray(c[nr]),
+                              np.ascontiguousarray(s[nr]))
+            wk.weigh(self._candidate_grid() if wk.candidates else self._grid, self._belief(), self._maps(), scan,
+                     self._params_floor, out)
+        return out
 
     def _weigh(self, laser_poses, ranges, angles, weights):
         """Scan log-likelihood of every particle under its predicted map (no map update), by the kernel of
@@ -632,6 +667,8 @@ class RBPFHMM(MCL):
             loglik = self._weigh(lp, ranges, self.angles, self.weights)
             if upd and not lazy:
                 self._step(lp, ranges, False, True)
+        if self._params_floor is not None:
+            loglik = loglik + self._no_return_floor_ll(lp, ranges)
         # tempering, map prior, normalisation and the recovery averages exactly as MCL (MCL._incorporate)
         lm = self._incorporate(loglik)
         resampled, ne = self.resample_if_needed((lp, ranges) if lazy else None)
