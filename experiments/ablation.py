@@ -201,15 +201,16 @@ def bench_times(cfg: dict, bench: Path = BENCH) -> dict | None:
         want = {k: cfg.get(k, v) for k, v in BENCH_KEYS.items()}
         want["max_range_policy"] = cfg.get("rbpf_max_range_policy") or RBPF_MAX_RANGE_DEFAULTS[mode]
         for f, doc in docs:
-            by = {s["mode"]: s for s in doc["settings"]}
+            setting = {s["mode"]: s for s in doc["settings"]}.get(mode)
+            if setting is None:
+                continue
             have = {k: (doc.get("rbpf") or {}).get(k, v) for k, v in BENCH_KEYS.items()}
-            if mode in by and by[mode].get("max_range_policy"):  # the policy the setting ran (null option: by mode)
-                have["max_range_policy"] = by[mode]["max_range_policy"]
+            # the policy the setting ran (the option's is null when it went by mode)
+            have["max_range_policy"] = setting.get("max_range_policy") or have["max_range_policy"]
             if have == want:
-                if mode in by:
-                    out.update({f"{mode}_{w}_ms": by[mode][f"{w}_update_ms_median"] for w in ("rbpf", "mcl")})
-                    files.append(str(f))
-                    break
+                out.update({f"{mode}_{w}_ms": setting[f"{w}_update_ms_median"] for w in ("rbpf", "mcl")})
+                files.append(str(f))
+                break
         else:
             return None
     return {"file": ", ".join(dict.fromkeys(files)), **out}

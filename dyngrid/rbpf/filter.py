@@ -546,10 +546,7 @@ class RBPFHMM(MCL):
         """``max_range_policy="floor"``: the log-likelihood (N,) of the weight's no-return readings, each
         ``log(l + max_range_floor)`` with ``l`` its likelihood under the configured weight (the weight's kernel
         on those beams alone, its floor ε replaced)."""
-        r = np.minimum(np.asarray(ranges, dtype=np.float64), self.max_range)
-        c, s = self._weight_cs
-        if self.weight_sel is not None:
-            r = r[self.weight_sel]
+        r, c, s = self._weighed_beams(ranges, skip=False)
         nr = r >= self.max_range
         out = np.zeros(laser_poses.shape[0])
         if nr.any():
