@@ -168,7 +168,7 @@ def main(argv=None) -> int:
                          "left out, compared or floored (default: RBPF-HMM's in each mode, floored at 500 "
                          "particles (tracking) and compared at 10,000 (global))")
     ap.add_argument("--weight-beams", type=int, default=None,
-                    help="at most this many beams in RBPF-HMM's scan likelihood (default: RBPFConfig's, 180; 0: all)")
+                    help="at most this many beams in RBPF-HMM's scan likelihood (default: RBPFConfig's, 60; 0: all)")
     ap.add_argument("--breakdown", action="store_true",
                     help="also time the marginal weight's parts on one thread at 10,000 particles (see above)")
     ap.add_argument("--out", default="benchmarks/results/bench_rbpf.json")
@@ -207,7 +207,7 @@ def main(argv=None) -> int:
     rbcfg = RBPFConfig(weight=a.weight, dynamic_rule=a.dynamic_rule, static_source=a.static_source,
                        **({} if a.weight_beams is None else {"weight_beams": a.weight_beams}))
     results["rbpf"] = {"weight": a.weight, "dynamic_rule": a.dynamic_rule, "static_source": a.static_source,
-                       "max_range_policy": a.max_range_policy, "weight_beams": a.weight_beams}
+                       "max_range_policy": a.max_range_policy, "weight_beams": rbcfg.weight_beams}
     if a.static_source != "map" and not a.dynamic:
         ap.error(f"--static-source {a.static_source} needs --dynamic DYN.npz")
     place = load_map(day / man["static_map"]) if a.static_source == "place" else None  # the empty place

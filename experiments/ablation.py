@@ -87,57 +87,64 @@ PAPER = ("--rbpf-weight", "bz", "--rbpf-dynamic", "flip")
 #: RBPF-HMM's no-return readings compared in every run (the rows measured so) or skipped in every run
 COMPARE = ("--rbpf-max-range", "compare")
 SKIP = ("--max-range", "skip", "--rbpf-max-range", "skip")
+#: every beam of the simulated laser in RBPF-HMM's weight (the rows measured so; the default weighs 60)
+ALL180 = ("--rbpf-weight-beams", "180")
 FOUR = ("s01_0700", "s04_1000", "s08_1400", "s11_1700")
 ROWS = [
-    Row("protocol", "the default: smoothed start, changed cells, marginal weight, no-return readings floored in "
-        "tracking and compared in global runs", reuse=("paper", "floor", "compare")),
-    Row("compare", "the default with no-return readings compared in tracking too", COMPARE, reuse=("paper",)),
-    Row("floor", "the default with no-return readings floored in global runs too (its tracking runs are the "
-        "default's)", ("--rbpf-max-range", "floor"), {"tracking": 50}, reuse=("paper",)),
+    Row("protocol", "the default: smoothed start, changed cells, marginal weight on 60 of the 180 beams, "
+        "no-return readings floored in tracking and compared in global runs", reuse=("paper", "default")),
+    Row("default", "the default (its runs are the protocol's)", (), reuse=(), methods=("rbpf-hmm",)),
+    Row("floor", "the default with all 180 beams in the weight (no-return readings floored)",
+        ("--rbpf-max-range", "floor") + ALL180, {"tracking": 50}, reuse=(), methods=("rbpf-hmm",)),
+    Row("compare", "all 180 beams in the weight, no-return readings compared in tracking too", COMPARE + ALL180,
+        reuse=("paper",)),
     Row("paper", "BZ weight, flipping cells, stationary start (the paper's weight and cells)",
-        PAPER + ("--rbpf-prior", "stationary") + COMPARE, reuse=()),
+        PAPER + ("--rbpf-prior", "stationary") + COMPARE + ALL180, reuse=()),
     Row("weight-marginal", "marginal weight, flipping cells, stationary start",
-        ("--rbpf-weight", "marginal", "--rbpf-dynamic", "flip", "--rbpf-prior", "stationary") + COMPARE,
+        ("--rbpf-weight", "marginal", "--rbpf-dynamic", "flip", "--rbpf-prior", "stationary") + COMPARE + ALL180,
         {"tracking": 15}, sessions=FOUR, methods=("rbpf-hmm",)),
     Row("weight-exact", "exact weight, flipping cells, stationary start",
-        ("--rbpf-weight", "exact", "--rbpf-dynamic", "flip", "--rbpf-prior", "stationary") + COMPARE,
+        ("--rbpf-weight", "exact", "--rbpf-dynamic", "flip", "--rbpf-prior", "stationary") + COMPARE + ALL180,
         {"tracking": 15}, sessions=FOUR, methods=("rbpf-hmm",)),
     Row("prior-map", "BZ, flipping cells, start m0 = the MCL-S map (the paper's)",
-        PAPER + ("--rbpf-prior", "map") + COMPARE, {"tracking": 15}, sessions=FOUR, methods=("rbpf-hmm",)),
+        PAPER + ("--rbpf-prior", "map") + COMPARE + ALL180, {"tracking": 15}, sessions=FOUR, methods=("rbpf-hmm",)),
     Row("weight-beams-90", "the compare row with 90 of the 180 beams in the weight",
         ("--rbpf-weight-beams", "90") + COMPARE, reuse=("paper",)),
     Row("objects", "smoothed, objects weight, learned static cells",
-        SMOOTHED + ("--rbpf-weight", "objects", "--rbpf-static", "learned") + COMPARE, {"tracking": 50, "global": 7}),
+        SMOOTHED + ("--rbpf-weight", "objects", "--rbpf-static", "learned") + COMPARE + ALL180,
+        {"tracking": 50, "global": 7}),
     Row("place", "smoothed, objects weight, static cells of the empty place",
-        SMOOTHED + ("--rbpf-weight", "objects", "--rbpf-static", "place") + COMPARE),
+        SMOOTHED + ("--rbpf-weight", "objects", "--rbpf-static", "place") + COMPARE + ALL180),
     Row("joint", "the place set with the joint weight",
-        SMOOTHED + ("--rbpf-weight", "joint", "--rbpf-static", "place") + COMPARE),
+        SMOOTHED + ("--rbpf-weight", "joint", "--rbpf-static", "place") + COMPARE + ALL180),
     Row("joint-clip", "the joint set, start beliefs in [0.25, 0.75]",
-        SMOOTHED + ("--rbpf-weight", "joint", "--rbpf-static", "place", "--rbpf-prior-clip", "0.25") + COMPARE,
+        SMOOTHED + ("--rbpf-weight", "joint", "--rbpf-static", "place", "--rbpf-prior-clip", "0.25") + COMPARE
+        + ALL180,
         {"tracking": 50}),
     Row("skip", "the place set, no-return readings skipped by every method in every run",
-        SMOOTHED + ("--rbpf-weight", "objects", "--rbpf-static", "place") + SKIP,
+        SMOOTHED + ("--rbpf-weight", "objects", "--rbpf-static", "place") + SKIP + ALL180,
         {"tracking": 50, "global": 1}, baseline="skip", reuse=()),
     Row("joint-skip", "the joint set, no-return readings skipped by every method",
-        SMOOTHED + ("--rbpf-weight", "joint", "--rbpf-static", "place") + SKIP, {"tracking": 50},
+        SMOOTHED + ("--rbpf-weight", "joint", "--rbpf-static", "place") + SKIP + ALL180, {"tracking": 50},
         baseline="skip"),
     Row("bz-skip", "the place set with the BZ weight, no-return readings skipped by every method",
-        SMOOTHED + ("--rbpf-weight", "bz", "--rbpf-static", "place") + SKIP, {"tracking": 50},
+        SMOOTHED + ("--rbpf-weight", "bz", "--rbpf-static", "place") + SKIP + ALL180, {"tracking": 50},
         baseline="skip"),
-    Row("marginal-skip", "the default, no-return readings skipped by every method in every run", SKIP,
+    Row("marginal-skip", "the default, no-return readings skipped by every method in every run", SKIP + ALL180,
         {"tracking": 50}, baseline="skip"),
     Row("lifelong", "earlier sessions only, BZ, flipping cells, learned start",
-        ("--history", "earlier", "--rbpf-prior", "learned") + PAPER + COMPARE,
+        ("--history", "earlier", "--rbpf-prior", "learned") + PAPER + COMPARE + ALL180,
         {"tracking": 50}, baseline="lifelong", reuse=("paper",),
         methods=("mcl-gt", "mcl-s", "rbpf-hmm", "mcl-tm")),
     Row("lifelong-marginal", "earlier sessions only, marginal weight, changed cells, learned start (the compare "
-        "row with --history earlier)", ("--history", "earlier") + COMPARE, {"tracking": 50}, baseline="lifelong",
+        "row with --history earlier)", ("--history", "earlier") + COMPARE + ALL180,
+        {"tracking": 50}, baseline="lifelong",
         reuse=("lifelong", "paper"), methods=("mcl-gt", "mcl-s", "rbpf-hmm", "mcl-tm")),
 ]
 ROWS_BY_NAME = {r.name: r for r in ROWS}
 #: The bench options that decide an update's cost (benchmarks/bench_rbpf.py records them).
 BENCH_KEYS = {"weight": "bz", "dynamic_rule": "flip", "static_source": "map", "max_range_policy": "compare",
-              "weight_beams": None}
+              "weight_beams": 180}
 
 
 def _config(d: Path) -> dict:
@@ -205,6 +212,8 @@ def bench_times(cfg: dict, bench: Path = BENCH) -> dict | None:
             if setting is None:
                 continue
             have = {k: (doc.get("rbpf") or {}).get(k, v) for k, v in BENCH_KEYS.items()}
+            if have["weight_beams"] is None:  # a run that records none weighed at most 180 beams
+                have["weight_beams"] = 180
             # the policy the setting ran (the option's is null when it went by mode)
             have["max_range_policy"] = setting.get("max_range_policy") or have["max_range_policy"]
             if have == want:

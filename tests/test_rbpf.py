@@ -74,6 +74,7 @@ def _world(seed=0, H=120, W=160):
 def _filter(n=50, seed=1, beams=37, **kw):
     g, qe, qx = _world()
     kw.setdefault("prior", "map")  # the test world's dynamic block is floor with π = 0.4: start from the map
+    kw.setdefault("weight_beams", 180)  # the beams these tests weigh (every beam of up to 180)
     cfg = RBPFConfig(**kw)
     sh = SharedBelief(g, qe, qx, config=cfg)
     ang = np.linspace(-math.pi / 2, math.pi / 2, beams)
@@ -244,6 +245,7 @@ def test_map_update_waits_for_concentration_when_asked():
 def _certain_filter(n, angles, **kw):
     """A filter on the test world whose shared belief is exactly the prior map's 0 / 1 (no clipping)."""
     g, qe, qx = _world()
+    kw.setdefault("weight_beams", 180)
     cfg = RBPFConfig(prior="map", prior_clip=0.0, **kw)
     sh = SharedBelief(g, qe, qx, config=cfg)
     f = RBPFHMM(sh, np.asarray(angles, float), 12.0, config=MCLConfig(particles=n), rbpf=cfg,
@@ -509,7 +511,7 @@ def test_marginal_weight_two_pass_equals_cell_by_cell_trace(objects):
             c = math.cos(th) * f.cos_a[b] - math.sin(th) * f.sin_a[b]
             s = math.sin(th) * f.cos_a[b] + math.cos(th) * f.sin_a[b]
             ref[i] += K._beam_marginal_ll(grid, bel, maps, par, i, (gx, gy, c, s), z[b],
-                                          (z[b] + 1.5 * f.rbpf.d_c) * inv, objects)
+                                          (z[b] + 1.5 * f.rbpf.d_c) * inv, par.eps, objects)
     np.testing.assert_array_equal(got, ref)
     # the cases are there: beams whose record filled up, and beams that returned nothing
     stops = K.Stops(np.empty((beams, K.STOPS_MAX)), np.empty((beams, K.STOPS_MAX), np.int64),
@@ -828,6 +830,7 @@ def _filter_on(angles, n, **kw):
     """A filter of the test world on the given beam angles, its particles and local maps drawn from seed 21
     (the same for every call), at time 100 s."""
     g, qe, qx = _world()
+    kw.setdefault("weight_beams", 180)
     cfg = RBPFConfig(prior="map", **kw)
     sh = SharedBelief(g, qe, qx, config=cfg)
     f = RBPFHMM(sh, np.asarray(angles, float), 12.0, config=MCLConfig(particles=n), rbpf=cfg,
@@ -878,12 +881,25 @@ def test_skip_policy_still_clears_a_car_with_no_return_readings(weight):
     assert beliefs[1] == pytest.approx(0.9 * (1 - h_o) / (0.9 * (1 - h_o) + 0.1 * (1 - h_f)), abs=5e-5)
 
 
+def _floored_reference(weight, angles, lp, z, f, **kw):
+    """The floor policy's weight of the test world's particles (:func:`_filter_on`), computed beam by beam:
+    the skip weight plus, per no-return reading b, ``log(l_b + f)`` with ``l_b`` recovered from the
+    compare-policy weight of the filter built on beam b alone (``exp(ll) − ε``)."""
+    skip = _filter_on(angles, 30, weight=weight, max_range_policy="skip", **kw)
+    ref = skip._weigh(lp, z, skip.angles, skip.weights)
+    eps = math.exp(-RBPFConfig().d_c ** 2 / RBPFConfig().sigma ** 2)
+    for b in np.flatnonzero(z >= 12.0):
+        one = _filter_on(angles[b:b + 1], 30, weight=weight, **kw)
+        ll = one._weigh(one.laser_poses(), z[b:b + 1], one.angles, one.weights)
+        ref = ref + np.log(np.maximum(np.exp(ll) - eps, 0.0) + f)
+    return ref
+
+
 @pytest.mark.parametrize("weight", ["bz", "exact", "marginal", "objects", "joint"])
 def test_floor_policy_floors_each_no_return_reading(weight):
     """``max_range_policy="floor"``: each particle's weight is the skip weight (the readings that returned) plus,
-    per no-return reading b, ``log(l_b + f)`` with ``l_b`` that reading's likelihood under the same weight,
-    recovered from the compare-policy weight of the filter built on beam b alone (``exp(ll) − ε``); in the
-    update the no-return readings cost at most −log f each."""
+    per no-return reading b, ``log(l_b + f)`` with ``l_b`` that reading's likelihood under the same weight
+    (:func:`_floored_reference`); the no-return readings cost at most −log f each."""
     angles = np.linspace(-math.pi / 2, math.pi / 2, 61)
     f = 0.05
     floor = _filter_on(angles, 30, weight=weight, max_range_policy="floor", max_range_floor=f)
@@ -891,18 +907,44 @@ def test_floor_policy_floors_each_no_return_reading(weight):
     rng = np.random.default_rng(5)
     z = np.clip(floor.expected_ranges()[4] + rng.normal(0, 0.3, angles.size), 0.05, 11.9)
     z[::4] = 12.0  # 16 no-return readings
+    got = floor._weigh(lp, z, floor.angles, floor.weights)
+    np.testing.assert_allclose(got, _floored_reference(weight, angles, lp, z, f), rtol=1e-12, atol=1e-8)
     skip = _filter_on(angles, 30, weight=weight, max_range_policy="skip")
-    ref = skip._weigh(lp, z, skip.angles, skip.weights)
-    eps = math.exp(-RBPFConfig().d_c ** 2 / RBPFConfig().sigma ** 2)
-    for b in np.flatnonzero(z >= 12.0):
-        one = _filter_on(angles[b:b + 1], 30, weight=weight)
-        ll = one._weigh(one.laser_poses(), z[b:b + 1], one.angles, one.weights)
-        ref = ref + np.log(np.maximum(np.exp(ll) - eps, 0.0) + f)
-    got = floor._weigh(lp, z, floor.angles, floor.weights) + floor._no_return_floor_ll(lp, z)
-    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-8)
-    nr = floor._no_return_floor_ll(lp, z)
+    nr = got - skip._weigh(lp, z, skip.angles, skip.weights)
     assert np.all(nr >= 16 * math.log(f) - 1e-9) and np.all(nr <= 16 * math.log(1 + f) + 1e-9)
     assert nr.min() < 16 * math.log(1 + f) - 1.0  # some particles' beams cross cells they believe occupied
+
+
+@pytest.mark.parametrize("weight", ["bz", "exact", "marginal", "objects"])
+def test_floor_in_the_kernel_equals_two_passes_bit_for_bit(weight):
+    """The kernels floor the no-return readings in their one pass (``Params.floor_max_range``): the result is,
+    bit for bit, the weight of the readings that returned plus the same kernel run a second time on the
+    no-return readings alone with its floor ε raised to ``max_range_floor`` — the two sums are kept apart —
+    for every weight that scores its beams one by one."""
+    from dyngrid.rbpf import kernels as K
+
+    angles = np.linspace(-math.pi / 2, math.pi / 2, 61)
+    f = 0.05
+    floor = _filter_on(angles, 30, weight=weight, max_range_policy="floor", max_range_floor=f)
+    lp = floor.laser_poses()
+    rng = np.random.default_rng(8)
+    z = np.clip(floor.expected_ranges()[7] + rng.normal(0, 0.3, angles.size), 0.05, 11.9)
+    z[1::3] = 12.0
+    floor.particles[0, :2] = [-30.0, 8.0]  # one particle outside the map: every beam returns nothing
+    lp = floor.laser_poses()
+    got = floor._weigh(lp, z, floor.angles, floor.weights)
+    skip = _filter_on(angles, 30, weight=weight, max_range_policy="skip")
+    skip.particles[:] = floor.particles
+    ret = skip._weigh(lp, z, skip.angles, skip.weights)
+    nr = z >= 12.0
+    par = floor.params._replace(eps=f, log_eps=math.log(f), c_bz=-math.log(f), floor_max_range=False)
+    scan = floor._scan(lp, np.ascontiguousarray(z[nr]), np.ascontiguousarray(floor.cos_a[nr]),
+                       np.ascontiguousarray(floor.sin_a[nr]))
+    second = np.empty(lp.shape[0])
+    wk = floor.weight_kernel
+    wk.weigh(floor._candidate_grid() if wk.candidates else floor._grid, floor._belief(), floor._maps(), scan, par,
+             second)
+    np.testing.assert_array_equal(got, ret + second)
 
 
 def test_floor_policy_in_the_update():
@@ -916,8 +958,7 @@ def test_floor_policy_in_the_update():
         z[1::3] = 12.0
         f.config = dataclasses.replace(f.config, resample_ratio=0.0)  # keep the particles to compare weights
         lp = f.laser_poses()
-        s = _filter_on(angles, 30, weight=weight, max_range_policy="skip", map_beams=None)
-        expect = s._weigh(lp, z, s.angles, s.weights) + f._no_return_floor_ll(lp, z)
+        expect = _floored_reference(weight, angles, lp, z, 0.05)
         w0 = f.weights.copy()
         f._odom_last = None
         f.moved_enough = lambda odom: True
@@ -1019,17 +1060,50 @@ def test_weight_beams_option(bad):
         RBPFConfig(weight_beams=bad)
 
 
-def test_weight_beams_default_is_every_beam_of_a_180_beam_laser_and_180_of_a_denser_one():
-    """The default weighs a scan of up to 180 beams on all of them, a denser one on 180 evenly spread; 0 weighs
-    every beam."""
+def test_weight_beams_default_is_the_map_updates_60():
+    """The default weighs a scan of up to 60 beams on all of them, a denser one on 60 evenly spread — the beams
+    of the map update (``map_beams``) — and 0 weighs every beam."""
     from dyngrid.rbpf.filter import _spread
 
-    assert RBPFConfig().weight_beams == 180
-    for n, want in ((37, None), (180, None), (361, _spread(361, 180)), (1081, _spread(1081, 180))):
-        f, _ = _filter(n=3, beams=n)
+    assert RBPFConfig().weight_beams == 60 == RBPFConfig().map_beams
+    for n, want in ((37, None), (60, None), (180, _spread(180, 60)), (1081, _spread(1081, 60))):
+        f, _ = _filter(n=3, beams=n, weight_beams=RBPFConfig().weight_beams)
         if want is None:
             assert f.weight_sel is None
         else:
             np.testing.assert_array_equal(f.weight_sel, want)
-            assert f.weight_sel.size == 180 and f.weight_sel[0] == 0 and f.weight_sel[-1] == n - 1
+            assert f.weight_sel.size == 60 and f.weight_sel[0] == 0 and f.weight_sel[-1] == n - 1
+            np.testing.assert_array_equal(np.flatnonzero(f.upd_beam), f.weight_sel)
     assert _filter(n=3, beams=1081, weight_beams=0)[0].weight_sel is None
+
+
+@pytest.mark.parametrize("weight", ["marginal", "joint"])
+def test_map_update_on_the_candidate_code_equals_the_stop_cell_code(weight):
+    """A weight that traces the candidate code (every dynamic cell a stop cell) updates the local maps on that
+    code too (:meth:`RBPFHMM._step`), so the stop-cell code of the cells occupied for some particle is not
+    rebuilt after every update: the local maps after one update are bit for bit those of the update traced on
+    that code — with planted local maps, no-return readings and misses."""
+    from dyngrid.rbpf import kernels as K
+
+    angles = np.linspace(-math.pi / 2, math.pi / 2, 61)
+    maps = []
+    for cand in (True, False):
+        f = _filter_on(angles, 30, weight=weight, map_beams=None)
+        rng = np.random.default_rng(9)
+        z = np.clip(f.expected_ranges()[3] + rng.normal(0, 0.3, angles.size), 0.05, 11.9)
+        z[::5] = 12.0
+        f._set_time(130.0)
+        f.step += 1
+        lp = f.laser_poses()
+        before = f.maps.pq.copy()
+        if cand:
+            f._step(lp, z, False, True)
+        else:
+            f._refresh(code=True)
+            r = np.minimum(z, f.max_range)
+            K.rbpf_step(f._grid, f._belief(), f._maps(), f._scan(lp, r), f.params, False, True, f._all,
+                        np.zeros(lp.shape[0]), f._counts)
+        maps.append((f.maps.keys.copy(), f.maps.pq.copy(), f.maps.tq.copy()))
+    for a, b in zip(*maps):
+        np.testing.assert_array_equal(a, b)
+    assert (maps[0][1] != before).sum() > 100  # the update changed the planted maps

@@ -85,9 +85,9 @@ def add_parser(subparsers) -> None:
                    help="bound RBPF-HMM's initial beliefs of the dynamic cells to [C, 1 - C], 0 <= C < 0.5 "
                         "(default 0.02): how far the start trusts its prior")
     p.add_argument("--rbpf-weight-beams", dest="weight_beams", type=int, default=None, metavar="N",
-                   help="at most N beams, evenly spread, in RBPF-HMM's scan likelihood (default 180, every beam "
-                        "of the simulated laser; 0: every beam); fewer make its update cheaper at some cost in "
-                        "accuracy (docs/experiments.md)")
+                   help="at most N beams, evenly spread, in RBPF-HMM's scan likelihood (default 60, AMCL's "
+                        "max_beams and the map update's; 0: every beam); more cost more time "
+                        "(docs/experiments.md)")
     p.add_argument("--likelihood-scale", type=float, default=None, metavar="S",
                    help="temper every method's scan likelihood to p^S, 0 < S <= 1 (default 1: the paper's)")
     p.add_argument("--max-range", choices=MAX_RANGE_POLICIES, default=None, dest="max_range_policy",

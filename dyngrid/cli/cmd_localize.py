@@ -52,9 +52,9 @@ def add_parser(subparsers) -> None:
                    help="rbpf-hmm: bound the initial beliefs of the dynamic cells to [C, 1 - C], 0 <= C < 0.5 "
                         "(default 0.02): how far the start trusts its prior")
     p.add_argument("--rbpf-weight-beams", dest="weight_beams", type=int, default=None, metavar="N",
-                   help="rbpf-hmm: at most N beams, evenly spread, in the scan likelihood (default 180, the "
-                        "paper's SICK LMS; 0: every beam); fewer make the update cheaper at some cost in "
-                        "accuracy (docs/experiments.md)")
+                   help="rbpf-hmm: at most N beams, evenly spread, in the scan likelihood (default 60, AMCL's "
+                        "max_beams and the map update's; 0: every beam); more cost more time "
+                        "(docs/experiments.md)")
     p.add_argument("--rbpf-dynamic", "--dynamic-rule", dest="dynamic_rule", choices=("flip", "changed"), default="changed",
                    help="rbpf-hmm: dynamic cells are those that flip back and forth (the paper's) or every "
                         "cell that changed in the learning data (default: also a car that came and stayed)")

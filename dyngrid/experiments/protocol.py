@@ -156,7 +156,7 @@ class ExperimentSpec:
         default 0.02): how far the start may trust the prior it was given.
     weight_beams : int or None
         At most this many beams, evenly spread, in RBPF-HMM's scan likelihood (``RBPFConfig.weight_beams``, 0:
-        every beam; None: its default, 180, every beam of the simulated laser).
+        every beam; None: its default, 60, recorded as that number).
     likelihood_scale : float
         Tempering exponent of every method's scan likelihood (:class:`dyngrid.pf.mcl.MCLConfig`; 1 = none).
     max_range_policy : {"compare", "skip"}
@@ -257,6 +257,10 @@ class ExperimentSpec:
         if "rbpf-periodic" in self.methods and self.history != "earlier":
             raise OptionError("method rbpf-periodic needs history earlier (its model is learned on the sessions "
                               "before each run)")
+        if self.weight_beams is None:
+            from dyngrid.rbpf.filter import RBPFConfig
+
+            object.__setattr__(self, "weight_beams", RBPFConfig().weight_beams)
         if self.prior is None and self.history in DEFAULT_PRIORS:
             object.__setattr__(self, "prior", DEFAULT_PRIORS[self.history])
         if self.prior not in RBPF_PRIORS:
@@ -339,12 +343,15 @@ def recorded_spec(values: dict) -> dict:
     """A spec as a ``config.json`` records it (:meth:`ExperimentSpec.to_dict`), under the current names
     (:func:`dyngrid.options.canonical_names`) and meanings: a spec written before RBPF-HMM had a no-return
     policy of its own (``rbpf_max_range_policy``) gave it the experiment's ``max_range_policy`` in every mode,
-    and one written before that field compared them."""
+    and one written before that field compared them; a spec that left ``weight_beams`` unset (null) was
+    written while RBPF-HMM weighed at most 180 beams."""
     from dyngrid.options import canonical_names
 
     out = canonical_names(values)
     out.setdefault("max_range_policy", "compare")
     out.setdefault("rbpf_max_range_policy", out["max_range_policy"])
+    if out.get("weight_beams") is None:
+        out["weight_beams"] = 180
     return out
 
 

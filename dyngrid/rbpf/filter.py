@@ -116,11 +116,10 @@ class RBPFConfig:
         Beams of the map update, evenly spread (default 60, like AMCL's max_beams); None: all.
     weight_beams : int
         At most this many beams, evenly spread, in the scan likelihood (0: every beam); the map update takes
-        ``map_beams``.  The default 180 is every beam of the paper's laser (a SICK LMS, 180 beams over 180°),
-        on which the documented results are measured, and bounds the cost on denser lasers (a 1,081-beam scan
-        is weighed on 180).  The weight's cost grows with its beams: at 10,000 particles 90 of 180 bring
-        the update to 3.0 MCL updates with the readings compared (``benchmarks/bench_rbpf.py
-        --weight-beams``), at some cost in tracking (docs/experiments.md, "Fewer beams in the weight").
+        ``map_beams``.  The default 60 is AMCL's ``max_beams`` and the map update's count (the same beams of a
+        180-beam scan).  The weight's cost grows with its beams: 60 of 180 take a third of the time of all
+        180 (``benchmarks/bench_rbpf.py --weight-beams``); docs/experiments.md ("Beams in the weight") gives
+        what 60, 90 and 180 do in tracking and global localization.
     max_misses : int
         Per beam, at most this many cells the particle believed occupied but the beam went through get a miss
         (the nearest ones; the beam's end cell gets the hit) ...
@@ -169,7 +168,7 @@ class RBPFConfig:
     prior_clip: float = 0.02
     static_source: str = "map"
     map_beams: int | None = 60
-    weight_beams: int = 180
+    weight_beams: int = 60
     max_misses: int = 3
     max_range_misses: bool = True
     max_range_policy: str = "compare"
@@ -429,17 +428,12 @@ class RBPFHMM(MCL):
         self.touched = np.zeros(shared.num_dynamic, dtype=np.uint8)
         self._code_m = None
         self._mask_built = None
+        self._code_current = False  # self.code holds the stop cells of the current maps (_refresh)
         self.refresh_built = 0
         self.refresh_skipped = 0
         self._n_chunks = max(1, numba.get_num_threads())
         #: the options in kernel units, and the scan likelihood's kernels (chosen once, by name)
         self.params = fronts.params(rbpf, shared.geom[2], self._n_chunks)
-        #: max_range_policy "floor": the kernels' parameters for the no-return readings, their floor ε raised
-        self._params_floor = None
-        if rbpf.max_range_policy == "floor":
-            f = float(rbpf.max_range_floor)
-            self._params_floor = self.params._replace(eps=f, log_eps=math.log(f), c_bz=-math.log(f),
-                                                      skip_max_range=False)
         self.weight_kernel = K.WEIGHT_KERNELS[rbpf.weight]
         self._grid = self._make_grid(self.code)
         self._grid_m = None
@@ -470,11 +464,17 @@ class RBPFHMM(MCL):
         return fronts.scan(np.ascontiguousarray(laser_poses, dtype=np.float64), cos_a, sin_a, ranges_m, upd)
 
     # ------------------------------------------------------------------ grids
-    def _refresh(self) -> None:
-        """Rebuild the stop-cell code and the touched flags from the shared belief and all local maps."""
+    def _refresh(self, code: bool | None = None) -> None:
+        """Rebuild the touched flags and the stop-cell code (cells occupied for some particle) from the shared
+        belief and all local maps.  The code only when ``code`` (default: when the weight traces it, not the
+        candidate code); else it is rebuilt when next read (:meth:`expected_ranges`)."""
         sh = self.shared
         K.maybe_occupied(self._belief(), self._maps(), sh.static_occ, sh.cell_index, self.rbpf.occ_thresh,
                          self._mask)
+        self._code_current = False
+        if not (code if code is not None else not self.weight_kernel.candidates):
+            return
+        self._code_current = True
         if self._mask_built is not None and np.array_equal(self._mask, self._mask_built):
             self.refresh_skipped += 1
             return  # the same stop cells: the free radii are still exact
@@ -513,12 +513,18 @@ class RBPFHMM(MCL):
         """Weigh and/or update the local maps of the particles ``sel`` (default: all); returns the scan
         log-likelihoods (zero where not weighed; max-range readings left out of them under
         ``max_range_policy="skip"``).  The live-entry counts of the updated particles land in
-        ``self._counts`` (:meth:`_record_counts` takes them into the statistics)."""
+        ``self._counts`` (:meth:`_record_counts` takes them into the statistics).
+
+        With a weight that traces the candidate code the map update traces it too: its stop cells (every
+        dynamic cell) include those occupied for some particle, and :func:`~dyngrid.rbpf.kernels.rbpf_step`
+        decides every stop cell by the particle's own belief, so the maps are the same as on the stop-cell
+        code, which then need not be rebuilt after every update."""
         r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
         out = np.zeros(laser_poses.shape[0])
         if sel is None:
             sel = self._all
-        K.rbpf_step(self._grid, self._belief(), self._maps(), self._scan(laser_poses, r), self.params, bool(weigh),
+        grid = self._candidate_grid() if self.weight_kernel.candidates else self._grid
+        K.rbpf_step(grid, self._belief(), self._maps(), self._scan(laser_poses, r), self.params, bool(weigh),
                     bool(update), np.ascontiguousarray(sel, dtype=np.int64), out, self._counts)
         return out
 
@@ -530,32 +536,18 @@ class RBPFHMM(MCL):
 
     def _weighed_beams(self, ranges, skip: bool = True):
         """The readings the weight uses, clipped to max range, and their beams' (cos, sin): those of
-        ``weight_beams`` (every beam of a scan of up to 180), and with ``max_range_policy`` ``"skip"`` or
-        ``"floor"`` (and ``skip``) of these the ones that returned."""
+        ``weight_beams`` (60 by default), and with ``max_range_policy="skip"`` (and
+        ``skip``) of these the ones that returned.  The kernels floor the no-return readings themselves
+        (``"floor"``, :attr:`dyngrid.rbpf.fronts.Params.nr_eps`)."""
         r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
         c, s = self._weight_cs
         if self.weight_sel is not None:
             r = r[self.weight_sel]
-        if skip and self.rbpf.max_range_policy != "compare":
+        if skip and self.rbpf.max_range_policy == "skip":
             keep = r < self.max_range
             if not keep.all():
                 r, c, s = r[keep], c[keep], s[keep]
         return np.ascontiguousarray(r), np.ascontiguousarray(c), np.ascontiguousarray(s)
-
-    def _no_return_floor_ll(self, laser_poses, ranges) -> np.ndarray:
-        """``max_range_policy="floor"``: the log-likelihood (N,) of the weight's no-return readings, each
-        ``log(l + max_range_floor)`` with ``l`` its likelihood under the configured weight (the weight's kernel
-        on those beams alone, its floor ε replaced)."""
-        r, c, s = self._weighed_beams(ranges, skip=False)
-        nr = r >= self.max_range
-        out = np.zeros(laser_poses.shape[0])
-        if nr.any():
-            wk = self.weight_kernel
-            scan = self._scan(laser_poses, np.ascontiguousarray(r[nr]), np.ascontiguousarray(c[nr]),
-                              np.ascontiguousarray(s[nr]))
-            wk.weigh(self._candidate_grid() if wk.candidates else self._grid, self._belief(), self._maps(), scan,
-                     self._params_floor, out)
-        return out
 
     def _weigh(self, laser_poses, ranges, angles, weights):
         """Scan log-likelihood of every particle under its predicted map (no map update), by the kernel of
@@ -573,6 +565,8 @@ class RBPFHMM(MCL):
     def expected_ranges(self, laser_poses=None) -> np.ndarray:
         """Expected ranges (N, B) [m] of every particle's beams under its predicted map."""
         lp = self.laser_poses() if laser_poses is None else laser_poses
+        if not self._code_current:
+            self._refresh(code=True)
         out = np.empty((lp.shape[0], self.angles.size))
         no_reading = np.full(self.angles.size, self.max_range)
         K.expected_ranges(self._grid, self._belief(), self._maps(), self._scan(lp, no_reading), self.params, out)
@@ -664,8 +658,6 @@ class RBPFHMM(MCL):
             loglik = self._weigh(lp, ranges, self.angles, self.weights)
             if upd and not lazy:
                 self._step(lp, ranges, False, True)
-        if self._params_floor is not None:
-            loglik = loglik + self._no_return_floor_ll(lp, ranges)
         # tempering, map prior, normalisation and the recovery averages exactly as MCL (MCL._incorporate)
         lm = self._incorporate(loglik)
         resampled, ne = self.resample_if_needed((lp, ranges) if lazy else None)

@@ -96,6 +96,10 @@ class Params(NamedTuple):
     max_range_misses: bool  #: a no-return reading gives misses along its whole length
     skip_max_range: bool  #: no-return readings are left out of the weight (max_range_policy "skip")
     n_chunks: int  #: particle chunks of the parallel kernels
+    floor_max_range: bool  #: no-return readings are floored at ``nr_eps`` (max_range_policy "floor")
+    nr_c_bz: float  #: a no-return reading's floor: ``c_bz``, or −log max_range_floor under "floor"
+    nr_eps: float  #: exp(−nr_c_bz), that floor as a likelihood
+    nr_log_eps: float  #: −nr_c_bz, its log
 
 
 def _array(name: str, a, dtype, ndim: int, shape=None) -> np.ndarray:
@@ -158,7 +162,11 @@ def params(config, res_m: float, n_chunks: int) -> Params:
     ``res_m`` [m] cells, the parallel kernels splitting the particles into ``n_chunks``."""
     sig2 = config.sigma ** 2
     c_bz = config.d_c ** 2 / sig2
+    floor = config.max_range_policy == "floor"
+    nr_c_bz = -math.log(float(config.max_range_floor)) if floor else c_bz
+    nr_eps = float(config.max_range_floor) if floor else math.exp(-c_bz)
     return Params(float(config.occ_thresh), 1.0 / sig2, c_bz, float(config.d_c), math.exp(-c_bz), -c_bz,
                   float(config.h_o), float(config.h_f), float(config.store_eps), int(config.max_misses),
                   float(config.miss_margin) / float(res_m), bool(config.max_range_misses),
-                  config.max_range_policy != "compare", max(1, int(n_chunks)))
+                  config.max_range_policy == "skip", max(1, int(n_chunks)), floor, nr_c_bz, nr_eps,
+                  math.log(nr_eps) if floor else -c_bz)

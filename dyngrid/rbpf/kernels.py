@@ -464,6 +464,7 @@ def rbpf_step(grid, bel, maps, scan, par, weigh, update, sel, out_ll, counts):
             gx = (poses[i, 0] - grid.origin_x_m) * inv
             gy = (poses[i, 1] - grid.origin_y_m) * inv
             acc = 0.0
+            acc_nr = 0.0  # the floored no-return readings (par.floor_max_range), summed apart
             nbuf = 0
             if nf > 0:
                 cast_fan_exact(code, stride, gx, gy, ct, stn, f_cos, f_sin, f_lim, t_u, cell_u)
@@ -511,7 +512,10 @@ def rbpf_step(grid, bel, maps, scan, par, weigh, update, sel, out_ll, counts):
                     t, nbuf, t_static = trace_beam(grid, bel, maps, par, i, beam, obs, nbuf, serial)
                 if wgt:
                     zhat = zmax if t >= max_t else min(t * res, zmax)
-                    acc += bz_logp(z - zhat, inv_sigma2, c_bz)
+                    if par.floor_max_range and z >= zmax:
+                        acc_nr += bz_logp(z - zhat, inv_sigma2, par.nr_c_bz)
+                    else:
+                        acc += bz_logp(z - zhat, inv_sigma2, c_bz)
                 if end_k >= 0 and t_static > t_end - 1.0:
                     # the end cell is observed unless a static obstacle blocks the particle's ray before it
                     # (a trace that stopped early, after its misses, is taken as unblocked)
@@ -519,7 +523,7 @@ def rbpf_step(grid, bel, maps, scan, par, weigh, update, sel, out_ll, counts):
             if update and nbuf > 0:
                 _apply_observations(maps, bel, par, i, obs, nbuf, scratch)
             if weigh:
-                out_ll[i] = acc
+                out_ll[i] = acc + acc_nr
             if update:
                 n = 0
                 for sl in range(C):
@@ -634,15 +638,20 @@ def weigh_exact(grid, bel, maps, scan, par, out):
         gx = (poses[i, 0] - grid.origin_x_m) * inv
         gy = (poses[i, 1] - grid.origin_y_m) * inv
         acc = 0.0
+        acc_nr = 0.0  # the floored no-return readings (par.floor_max_range), summed apart
         for b in range(cos_a.size):
             c = ct * cos_a[b] - st * sin_a[b]
             s = st * cos_a[b] + ct * sin_a[b]
             hit = ranges[b] < zmax
             t_end = ranges[b] * inv
             ll = _beam_exact_ll(grid, bel, maps, par, i, (gx, gy, c, s), t_end, hit)
-            m = ll if ll > log_eps else log_eps
-            acc += m + math.log1p(math.exp(-abs(ll - log_eps)))
-        out[i] = acc
+            if par.floor_max_range and not hit:
+                m = ll if ll > par.nr_log_eps else par.nr_log_eps
+                acc_nr += m + math.log1p(math.exp(-abs(ll - par.nr_log_eps)))
+            else:
+                m = ll if ll > log_eps else log_eps
+                acc += m + math.log1p(math.exp(-abs(ll - log_eps)))
+        out[i] = acc + acc_nr
 
 
 # ------------------------------------------------------------------ the marginal (forward-model) likelihood
@@ -668,7 +677,7 @@ def _first_return(lik, mass, mass_run, q_run, t_prev, t, q, g, objects):
 
 
 @njit(**NJIT)
-def _beam_marginal_ll(grid, bel, maps, par, i, ray, z, cut_t, objects):
+def _beam_marginal_ll(grid, bel, maps, par, i, ray, z, cut_t, eps, objects):
     """``log(Σ_k w_k·exp(−(z − r_k)²/σ²) + ε)`` for one beam ``ray = (gx, gy, c, s)`` [cells] of particle
     ``i`` with reading ``z`` [m]: Blake–Zisserman marginalised over the map.
 
@@ -678,8 +687,9 @@ def _beam_marginal_ll(grid, bel, maps, par, i, ray, z, cut_t, objects):
     w_k = q_k·Π_{j<k}(1 − q_j), and the beam returns nothing (expected range = max range) with the rest
     (the forward sensor model of Thrun, "Learning occupancy grid maps with forward sensor models", 2003,
     with the BZ residual of docs/algorithms.md §4).  Σ w_k = 1, so ε is the same floor as in
-    :func:`dyngrid.sensors.robust.bz_logp`, and on a map of beliefs 0 / 1 the two are equal.  Candidates
-    beyond ``cut_t`` [cells] (z + 1.5·d_c) add less than ε^2.25 each and are not visited.
+    :func:`dyngrid.sensors.robust.bz_logp`, and on a map of beliefs 0 / 1 the two are equal (``eps`` is ε:
+    ``par.eps``, or :func:`_beam_floor`'s for a no-return reading).  Candidates beyond ``cut_t`` [cells]
+    (z + 1.5·d_c) add less than ε^2.25 each and are not visited.
 
     ``objects``: a run of dynamic cells the beam crosses one after the other (no gap over 1.5 cells) is one
     object — a parked car is there or not, its cells are not independent coins — so the run's cells are
@@ -691,7 +701,7 @@ def _beam_marginal_ll(grid, bel, maps, par, i, ray, z, cut_t, objects):
     """
     code, dyn, stride, H, W = grid.code, grid.dyn, grid.stride, grid.H, grid.W
     max_t, res = grid.max_range_cells, grid.res_m
-    inv_sigma2, eps = par.inv_sigma2, par.eps
+    inv_sigma2 = par.inv_sigma2
     gx, gy, c, s = ray
     mass = 1.0
     lik = 0.0
@@ -903,11 +913,21 @@ def _tail_lik(grid, par, stops, j, start, z, belief, objects):
 
 
 @njit(**NJIT)
-def _marginal_from_stops(grid, par, stops, j, z, belief, objects):
+def _marginal_from_stops(grid, par, stops, j, z, belief, eps, objects):
     """:func:`_beam_marginal_ll` of beam ``j`` from its recorded candidates (:func:`cast_fan_stops`), with
     ``belief`` (D,) the particle's predicted beliefs (:func:`_scatter_beliefs`): the same sums in the same
     order."""
-    return math.log(_tail_lik(grid, par, stops, j, 0, z, belief, objects) + par.eps)
+    return math.log(_tail_lik(grid, par, stops, j, 0, z, belief, objects) + eps)
+
+
+@njit(inline="always", **NJIT)
+def _beam_floor(grid, par, z):
+    """``(ε, no_return)`` of a reading ``z`` [m]: the floor of its likelihood — ``par.nr_eps`` for a
+    no-return reading under ``par.floor_max_range``, else ``par.eps`` — and whether it is such a reading
+    (its log-likelihood is then summed apart, so that the sum is the returned readings' plus the floored
+    ones')."""
+    nr = par.floor_max_range and z >= grid.max_range_m
+    return (par.nr_eps if nr else par.eps), nr
 
 
 @njit(**NJIT)
@@ -925,10 +945,16 @@ def _off_map_ll(grid, par, ranges):
     :func:`_beam_marginal_ll`)."""
     zmax = grid.max_range_cells * grid.res_m
     acc = 0.0
+    acc_nr = 0.0
     for b in range(ranges.size):
         d = ranges[b] - zmax
-        acc += math.log(math.exp(-d * d * par.inv_sigma2) + par.eps)
-    return acc
+        eps, nr = _beam_floor(grid, par, ranges[b])
+        ll = math.log(math.exp(-d * d * par.inv_sigma2) + eps)
+        if nr:
+            acc_nr += ll
+        else:
+            acc += ll
+    return acc + acc_nr
 
 
 @njit(**NJIT)
@@ -965,15 +991,21 @@ def _marginal_chunk(grid, bel, maps, scan, par, lo, hi, objects, out):
             out[i] = _off_map_ll(grid, par, ranges)
             continue
         acc = 0.0
+        acc_nr = 0.0
         for b in range(B):
             z = ranges[b]
+            eps, nr = _beam_floor(grid, par, z)
             if stops.n[b] >= STOPS_MAX:  # more candidates than the record holds: cell by cell
                 ray = (gx, gy, ct * cos_a[b] - st * sin_a[b], st * cos_a[b] + ct * sin_a[b])
-                acc += _beam_marginal_ll(grid, bel, maps, par, i, ray, z, cut_t[b], objects)
+                ll = _beam_marginal_ll(grid, bel, maps, par, i, ray, z, cut_t[b], eps, objects)
             else:
-                acc += _marginal_from_stops(grid, par, stops, b, z, belief, objects)
+                ll = _marginal_from_stops(grid, par, stops, b, z, belief, eps, objects)
+            if nr:
+                acc_nr += ll
+            else:
+                acc += ll
         _unscatter_beliefs(maps, bel, i, belief)
-        out[i] = acc
+        out[i] = acc + acc_nr
 
 
 @njit(**NJIT_PARALLEL)
@@ -1004,14 +1036,14 @@ def weigh_objects(grid, bel, maps, scan, par, out):
 
 # ------------------------------------------------------------------ objects across the scan
 @njit(**NJIT)
-def _joint_beam(grid, par, stops, j, z, belief, mids, lbuf):
+def _joint_beam(grid, par, stops, j, z, belief, eps, mids, lbuf):
     """Beam ``j`` of :func:`weigh_joint` from its recorded candidates, reading ``z`` [m].  When its first
     candidate is a dynamic cell, of object ``o``, the candidates of ``o`` that come first on the beam are its
     segment: given the object's uniform u the return comes at the segment's first cell whose belief exceeds u,
     else the beam goes on to the rest (the per-beam object marginal :func:`_tail_lik`, from mass 1).  Writes
-    ``log(l(u_m) + ε)`` for every node ``u_m`` of ``mids`` into ``lbuf`` and returns ``(o, 0)``; a beam whose
-    first candidate is static, or that has none, returns ``(−1, its log-likelihood)``."""
-    dyn, obj, res, inv_sigma2, eps = grid.dyn, grid.obj, grid.res_m, par.inv_sigma2, par.eps
+    ``log(l(u_m) + ε)`` (``eps`` is ε) for every node ``u_m`` of ``mids`` into ``lbuf`` and returns ``(o, 0)``; a
+    beam whose first candidate is static, or that has none, returns ``(−1, its log-likelihood)``."""
+    dyn, obj, res, inv_sigma2 = grid.dyn, grid.obj, grid.res_m, par.inv_sigma2
     rec_t, rec_i = stops.t, stops.idx
     n = stops.n[j]
     if n == 0 or dyn[rec_i[j, 0]] < 0:
@@ -1073,11 +1105,12 @@ def _joint_chunk(grid, bel, maps, scan, par, lo, hi, out):
         n_o = 0
         for b in range(B):
             z = ranges[b]
+            eps = _beam_floor(grid, par, z)[0]
             if stops.n[b] >= STOPS_MAX:  # more candidates than the record holds: per beam, cell by cell
                 ray = (gx, gy, ct * cos_a[b] - st * sin_a[b], st * cos_a[b] + ct * sin_a[b])
-                tot += _beam_marginal_ll(grid, bel, maps, par, i, ray, z, cut_t[b], True)
+                tot += _beam_marginal_ll(grid, bel, maps, par, i, ray, z, cut_t[b], eps, True)
                 continue
-            o, ll = _joint_beam(grid, par, stops, b, z, belief, mids, lbuf)
+            o, ll = _joint_beam(grid, par, stops, b, z, belief, eps, mids, lbuf)
             if o < 0:
                 tot += ll
                 continue
