@@ -22,7 +22,10 @@ flip``); the defaults are RBPF-HMM's (the marginal weight, the changed cells).
 beams; ``compare``; ``floor``, RBPF-HMM's alone: MCL compares); by default RBPF-HMM's in each mode
 (:data:`dyngrid.config.RBPF_MAX_RANGE_DEFAULTS`): floored in the tracking setting (500 particles), compared in
 the global one (10,000).  The JSON's ``rbpf.max_range_policy`` is the option (null: by mode), each setting's
-``max_range_policy`` RBPF-HMM's policy in it and ``mcl_max_range_policy`` MCL's.
+``max_range_policy`` RBPF-HMM's policy in it and ``mcl_max_range_policy`` MCL's.  ``--weight-beams`` is
+RBPF-HMM's beams in the weight, by default those of each mode (:data:`dyngrid.config.RBPF_WEIGHT_BEAMS_DEFAULTS`:
+60 at 500 particles, 90 at 10,000; MCL weighs every beam); the JSON's ``rbpf.weight_beams`` is the option (null:
+by mode), each setting's ``weight_beams`` the beams it weighed.
 
 ``--breakdown`` (the marginal and objects weights) times, after the 10,000-particle updates, on one thread and
 on those particles and the last scan: the weight kernel; its candidate pass alone (every beam traced through
@@ -49,7 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from dyngrid.config import (MAX_RANGE_POLICIES, RBPF_MAX_RANGE_DEFAULTS, RBPF_MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES,
-                            RBPF_WEIGHTS)
+                            RBPF_WEIGHT_BEAMS_DEFAULTS, RBPF_WEIGHTS)
 
 
 def _day(data: str | None) -> Path:
@@ -168,7 +171,8 @@ def main(argv=None) -> int:
                          "left out, compared or floored (default: RBPF-HMM's in each mode, floored at 500 "
                          "particles (tracking) and compared at 10,000 (global))")
     ap.add_argument("--weight-beams", type=int, default=None,
-                    help="at most this many beams in RBPF-HMM's scan likelihood (default: RBPFConfig's, 60; 0: all)")
+                    help="at most this many beams in RBPF-HMM's scan likelihood (default: by mode, 60 at 500 "
+                         "particles (tracking), 90 at 10,000 (global); 0: all)")
     ap.add_argument("--breakdown", action="store_true",
                     help="also time the marginal weight's parts on one thread at 10,000 particles (see above)")
     ap.add_argument("--out", default="benchmarks/results/bench_rbpf.json")
@@ -207,7 +211,7 @@ def main(argv=None) -> int:
     rbcfg = RBPFConfig(weight=a.weight, dynamic_rule=a.dynamic_rule, static_source=a.static_source,
                        **({} if a.weight_beams is None else {"weight_beams": a.weight_beams}))
     results["rbpf"] = {"weight": a.weight, "dynamic_rule": a.dynamic_rule, "static_source": a.static_source,
-                       "max_range_policy": a.max_range_policy, "weight_beams": rbcfg.weight_beams}
+                       "max_range_policy": a.max_range_policy, "weight_beams": a.weight_beams}
     if a.static_source != "map" and not a.dynamic:
         ap.error(f"--static-source {a.static_source} needs --dynamic DYN.npz")
     place = load_map(day / man["static_map"]) if a.static_source == "place" else None  # the empty place
@@ -221,12 +225,14 @@ def main(argv=None) -> int:
     step = max(1, len(log) // (a.updates + 3))
     for mode, n in (("tracking", 500), ("global", 10_000)):
         policy = a.max_range_policy or RBPF_MAX_RANGE_DEFAULTS[mode]
+        wb = RBPF_WEIGHT_BEAMS_DEFAULTS[mode] if a.weight_beams is None else a.weight_beams
         mcl_policy = policy if policy in MAX_RANGE_POLICIES else "compare"
         sensor = BeamModel(BeamModelConfig(max_range_policy=mcl_policy), caster)
         cfg = MCLConfig(particles=n, update_min_d=0.0, update_min_a=0.0)
         mcl = MCL(prior, sensor, angles, log.laser.offset, config=cfg, rng=np.random.default_rng(7))
         rb = RBPFHMM(shared, angles, maxr, log.laser.offset, config=cfg,
-                     rbpf=dataclasses.replace(rbcfg, max_range_policy=policy), rng=np.random.default_rng(7))
+                     rbpf=dataclasses.replace(rbcfg, max_range_policy=policy, weight_beams=wb),
+                     rng=np.random.default_rng(7))
         for f in (mcl, rb):
             if mode == "tracking":
                 f.init_gaussian(log.true_pose[0], np.diag([1.0, 1.0, 0.5]))
@@ -247,6 +253,7 @@ def main(argv=None) -> int:
                     cacc.append((time.process_time() - cic) * 1e3)
         st = rb.local_map_stats()
         row = {"mode": mode, "particles": n, "max_range_policy": policy, "mcl_max_range_policy": mcl_policy,
+               "weight_beams": wb,
                "mcl_update_ms_median": float(np.median(t_m)),
                "rbpf_update_ms_median": float(np.median(t_r)),
                "ratio_rbpf_over_mcl": float(np.median(t_r) / np.median(t_m)),

@@ -45,6 +45,12 @@ RBPF_MAX_RANGE_POLICIES = ("compare", "skip", "floor")
 #: the particles everywhere (global) it is the evidence against the poses that face a wall, and is compared
 #: (docs/experiments.md, "No-return readings").
 RBPF_MAX_RANGE_DEFAULTS = {"tracking": "floor", "global": "compare"}
+#: RBPF-HMM's beams in the weight by mode when none is given (``RBPFConfig.weight_beams``; ``dyngrid localize``
+#: and ``dyngrid experiment``): near the truth (tracking) 60, AMCL's ``max_beams`` and the map update's, as
+#: accurate as 180 at a third of the cost; with the particles everywhere (global) 90, since a set that must
+#: pick one of many far-apart places needs the evidence of more beams per update (docs/experiments.md, "Beams
+#: in the weight").
+RBPF_WEIGHT_BEAMS_DEFAULTS = {"tracking": 60, "global": 90}
 
 #: Absolute tolerance used by tests comparing float64 kernels with their oracles.
 TEST_ATOL = 1e-9

@@ -27,14 +27,16 @@ def localize_defaults(method: str, mode: str) -> dict:
     """The defaults of ``method`` in ``mode`` (module docstring), in the vocabulary of :mod:`dyngrid.options`:
     ``particles``, ``init_cov``, ``ess_target`` (None: from the log, :func:`dyngrid.pf.defaults.ess_target_for`),
     ``motion_outliers``, ``direction_check``, ``estimate``, ``beams`` (None: all), ``unknown_occupied`` (None: the
-    ray caster's) and ``max_range_policy`` (no-return readings skipped; RBPF-HMM's by mode,
-    :data:`dyngrid.config.RBPF_MAX_RANGE_DEFAULTS`)."""
-    from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS
+    ray caster's), ``max_range_policy`` (no-return readings skipped; RBPF-HMM's by mode,
+    :data:`dyngrid.config.RBPF_MAX_RANGE_DEFAULTS`) and ``weight_beams`` (RBPF-HMM's, by mode,
+    :data:`dyngrid.config.RBPF_WEIGHT_BEAMS_DEFAULTS`; None for the other methods)."""
+    from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS, RBPF_WEIGHT_BEAMS_DEFAULTS
     from dyngrid.pf import defaults as d
 
     real = method in REAL_LOG_METHODS
     return {"particles": d.PARTICLES_GLOBAL if mode == "global" else d.PARTICLES,
             "max_range_policy": RBPF_MAX_RANGE_DEFAULTS[mode] if method == "rbpf-hmm" else d.MAX_RANGE_POLICY,
+            "weight_beams": RBPF_WEIGHT_BEAMS_DEFAULTS[mode] if method == "rbpf-hmm" else None,
             "init_cov": tuple(d.INIT_COV) if real else (1.0, 1.0, 0.5),
             "ess_target": None if real else 0.0,
             "motion_outliers": (d.OUTLIER_FRACTION, d.OUTLIER_SCALE) if real else (0, 1),

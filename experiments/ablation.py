@@ -92,12 +92,14 @@ ALL180 = ("--rbpf-weight-beams", "180")
 FOUR = ("s01_0700", "s04_1000", "s08_1400", "s11_1700")
 ROWS = [
     Row("protocol", "the default: smoothed start, changed cells, marginal weight on 60 of the 180 beams, "
-        "no-return readings floored in tracking and compared in global runs", reuse=("paper", "default")),
-    Row("default", "the default (its runs are the protocol's)", (), reuse=(), methods=("rbpf-hmm",)),
+        "no-return readings floored in tracking and compared in global runs", reuse=("paper", "default",
+                                                                                  "weight-beams-90")),
+    Row("default", "the default: 60 beams in tracking, 90 in global runs (its runs are the protocol's; the "
+        "global ones those of weight-beams-90)", (), reuse=("weight-beams-90",), methods=("rbpf-hmm",)),
     Row("floor", "the default with all 180 beams in the weight (no-return readings floored)",
         ("--rbpf-max-range", "floor") + ALL180, {"tracking": 50}, reuse=(), methods=("rbpf-hmm",)),
     Row("compare", "all 180 beams in the weight, no-return readings compared in tracking too", COMPARE + ALL180,
-        reuse=("paper",)),
+        reuse=(), methods=("rbpf-hmm",)),
     Row("paper", "BZ weight, flipping cells, stationary start (the paper's weight and cells)",
         PAPER + ("--rbpf-prior", "stationary") + COMPARE + ALL180, reuse=()),
     Row("weight-marginal", "marginal weight, flipping cells, stationary start",
@@ -108,7 +110,8 @@ ROWS = [
         {"tracking": 15}, sessions=FOUR, methods=("rbpf-hmm",)),
     Row("prior-map", "BZ, flipping cells, start m0 = the MCL-S map (the paper's)",
         PAPER + ("--rbpf-prior", "map") + COMPARE + ALL180, {"tracking": 15}, sessions=FOUR, methods=("rbpf-hmm",)),
-    Row("weight-beams-90", "the compare row with 90 of the 180 beams in the weight",
+    Row("weight-beams-90", "the compare row with 90 of the 180 beams in the weight (its global runs are the "
+        "default's)",
         ("--rbpf-weight-beams", "90") + COMPARE, reuse=("paper",)),
     Row("objects", "smoothed, objects weight, learned static cells",
         SMOOTHED + ("--rbpf-weight", "objects", "--rbpf-static", "learned") + COMPARE + ALL180,
@@ -196,7 +199,7 @@ def bench_times(cfg: dict, bench: Path = BENCH) -> dict | None:
     default), each from a run whose no-return policy (the bench's, for both filters) is RBPF-HMM's in that
     mode (:data:`dyngrid.config.RBPF_MAX_RANGE_DEFAULTS` when ``cfg`` gives none), and the files; None when
     no bench run has them."""
-    from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS
+    from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS, RBPF_WEIGHT_BEAMS_DEFAULTS
 
     docs = []
     for f in sorted(bench.glob("bench_rbpf*.json")):
@@ -207,13 +210,15 @@ def bench_times(cfg: dict, bench: Path = BENCH) -> dict | None:
     for mode in ("tracking", "global"):
         want = {k: cfg.get(k, v) for k, v in BENCH_KEYS.items()}
         want["max_range_policy"] = cfg.get("rbpf_max_range_policy") or RBPF_MAX_RANGE_DEFAULTS[mode]
+        wb = cfg.get("rbpf_weight_beams")
+        want["weight_beams"] = RBPF_WEIGHT_BEAMS_DEFAULTS[mode] if wb is None else wb
         for f, doc in docs:
             setting = {s["mode"]: s for s in doc["settings"]}.get(mode)
             if setting is None:
                 continue
             have = {k: (doc.get("rbpf") or {}).get(k, v) for k, v in BENCH_KEYS.items()}
-            if have["weight_beams"] is None:  # a run that records none weighed at most 180 beams
-                have["weight_beams"] = 180
+            # the beams the setting weighed (a run that records none weighed at most 180)
+            have["weight_beams"] = setting.get("weight_beams", have["weight_beams"] or 180)
             # the policy the setting ran (the option's is null when it went by mode)
             have["max_range_policy"] = setting.get("max_range_policy") or have["max_range_policy"]
             if have == want:

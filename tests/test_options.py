@@ -35,7 +35,7 @@ def test_localize_and_experiment_build_the_same_rbpf_config():
                           "--rbpf-weight-beams", "90")
     cli = method_options("rbpf-hmm", args).rbpf
     spec = default_spec("tracking").with_options(weight="joint", static_source="place", dynamic_rule="changed",
-                                                 prior_clip=0.1, sigma=0.3, d_c=0.8, weight_beams=90)
+                                                 prior_clip=0.1, sigma=0.3, d_c=0.8, rbpf_weight_beams=90)
     assert cli == spec.rbpf_config("global")  # compare: the experiments' default in global runs
     assert cli != spec.rbpf_config("tracking")
     assert (cli.weight, cli.static_source, cli.dynamic_rule, cli.prior_clip, cli.sigma, cli.d_c, cli.weight_beams) == \
@@ -65,6 +65,36 @@ def test_legacy_names_of_committed_configurations():
     assert (rb.weight, rb.static_source, rb.dynamic_rule, spec.prior) == ("joint", "place", "changed", "smoothed")
     assert rb.prior == "stationary"  # the smoothed belief is the initial belief of a stationary start
     assert row_settings(cfg, "rbpf-hmm", "tracking") == row_settings(spec.to_dict(), "rbpf-hmm", "tracking")
+    assert recorded["rbpf_weight_beams"] == 180 == spec.rbpf_config("global").weight_beams  # null then: 180
+
+
+def test_rbpf_weight_beams_go_by_mode():
+    """RBPF-HMM weighs 60 beams in tracking and 90 in global runs unless told (``dyngrid experiment`` by the
+    run's mode, ``dyngrid localize`` by ``--mode``); an explicit count holds in both; a config.json written
+    before the field named it ``weight_beams`` (null: 180), and row settings compare the mode's value."""
+    from dyngrid.config import RBPF_WEIGHT_BEAMS_DEFAULTS
+    from dyngrid.experiments.plan import row_settings
+    from dyngrid.experiments.protocol import default_spec, recorded_spec
+    from dyngrid.localize import localize_defaults
+
+    assert RBPF_WEIGHT_BEAMS_DEFAULTS == {"tracking": 60, "global": 90}
+    spec = default_spec("memory")
+    assert spec.rbpf_weight_beams is None
+    assert (spec.rbpf_config("tracking").weight_beams, spec.rbpf_config("global").weight_beams) == (60, 90)
+    fixed = spec.with_options(rbpf_weight_beams=180)
+    assert (fixed.rbpf_config("tracking").weight_beams, fixed.rbpf_config("global").weight_beams) == (180, 180)
+    for mode, n in (("tracking", 60), ("global", 90)):
+        assert localize_defaults("rbpf-hmm", mode)["weight_beams"] == n
+        explicit = spec.with_options(rbpf_weight_beams=n).to_dict()
+        assert row_settings(spec.to_dict(), "rbpf-hmm", mode) == row_settings(explicit, "rbpf-hmm", mode)
+        assert row_settings(spec.to_dict(), "rbpf-hmm", mode) != row_settings(fixed.to_dict(), "rbpf-hmm", mode)
+    assert localize_defaults("mcl", "global")["weight_beams"] is None
+    old = {k: v for k, v in spec.to_dict().items() if k != "rbpf_weight_beams"}
+    assert recorded_spec(dict(old, weight_beams=None))["rbpf_weight_beams"] == 180
+    assert recorded_spec(dict(old, weight_beams=90))["rbpf_weight_beams"] == 90
+    assert "weight_beams" not in recorded_spec(dict(old, weight_beams=90))
+    args = _localize_args("--method", "rbpf-hmm", "--dynamic", "d.npz")
+    assert args["weight_beams"] is None  # the command fills in the mode's
 
 
 def test_beam_and_baseline_options():

@@ -84,10 +84,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--rbpf-prior-clip", dest="prior_clip", type=float, default=None, metavar="C",
                    help="bound RBPF-HMM's initial beliefs of the dynamic cells to [C, 1 - C], 0 <= C < 0.5 "
                         "(default 0.02): how far the start trusts its prior")
-    p.add_argument("--rbpf-weight-beams", dest="weight_beams", type=int, default=None, metavar="N",
-                   help="at most N beams, evenly spread, in RBPF-HMM's scan likelihood (default 60, AMCL's "
-                        "max_beams and the map update's; 0: every beam); more cost more time "
-                        "(docs/experiments.md)")
+    p.add_argument("--rbpf-weight-beams", dest="rbpf_weight_beams", type=int, default=None, metavar="N",
+                   help="at most N beams, evenly spread, in RBPF-HMM's scan likelihood, in every run (default: "
+                        "by the run's mode, 60 in tracking, 90 in global runs; 0: every beam); more cost more "
+                        "time (docs/experiments.md)")
     p.add_argument("--likelihood-scale", type=float, default=None, metavar="S",
                    help="temper every method's scan likelihood to p^S, 0 < S <= 1 (default 1: the paper's)")
     p.add_argument("--max-range", choices=MAX_RANGE_POLICIES, default=None, dest="max_range_policy",
@@ -144,7 +144,7 @@ def _run(args) -> int:
     seed(args.seed)
     integer(args.particles, "--particles", 1, MAX_PARTICLES, " (dyngrid.limits.MAX_PARTICLES)")
     integer(args.beams, "--beams", 1, MAX_BEAMS, " (dyngrid.limits.MAX_BEAMS)")
-    integer(args.weight_beams, "--rbpf-weight-beams", 0, MAX_BEAMS, " (dyngrid.limits.MAX_BEAMS)")
+    integer(args.rbpf_weight_beams, "--rbpf-weight-beams", 0, MAX_BEAMS, " (dyngrid.limits.MAX_BEAMS)")
     integer(args.steps, "--steps", 1)
     integer(args.global_steps, "--global-steps", 1)
     real(args.likelihood_scale, "--likelihood-scale", 0.0, 1.0, open_lo=True)
@@ -165,7 +165,7 @@ def _run(args) -> int:
                  "base_seed": args.seed, "learn_method": args.learn, "prior": args.prior,
                  "weight": args.weight, "dynamic_rule": args.dynamic_rule,
                  "static_source": args.static_source, "prior_clip": args.prior_clip,
-                 "weight_beams": args.weight_beams, "likelihood_scale": args.likelihood_scale,
+                 "rbpf_weight_beams": args.rbpf_weight_beams, "likelihood_scale": args.likelihood_scale,
                  "max_range_policy": args.max_range_policy, "rbpf_max_range_policy": args.rbpf_max_range_policy,
                  "miss_range": args.miss_range,
                  "history": args.history, "experience_sessions": args.experience_sessions, "days": args.days}

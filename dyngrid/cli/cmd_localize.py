@@ -52,9 +52,9 @@ def add_parser(subparsers) -> None:
                    help="rbpf-hmm: bound the initial beliefs of the dynamic cells to [C, 1 - C], 0 <= C < 0.5 "
                         "(default 0.02): how far the start trusts its prior")
     p.add_argument("--rbpf-weight-beams", dest="weight_beams", type=int, default=None, metavar="N",
-                   help="rbpf-hmm: at most N beams, evenly spread, in the scan likelihood (default 60, AMCL's "
-                        "max_beams and the map update's; 0: every beam); more cost more time "
-                        "(docs/experiments.md)")
+                   help="rbpf-hmm: at most N beams, evenly spread, in the scan likelihood (default 60 in "
+                        "tracking, AMCL's max_beams and the map update's, 90 with --mode global; 0: every "
+                        "beam); more cost more time (docs/experiments.md)")
     p.add_argument("--rbpf-dynamic", "--dynamic-rule", dest="dynamic_rule", choices=("flip", "changed"), default="changed",
                    help="rbpf-hmm: dynamic cells are those that flip back and forth (the paper's) or every "
                         "cell that changed in the learning data (default: also a car that came and stayed)")
@@ -174,7 +174,7 @@ def run(args) -> int:
     defaults = localize_defaults(args.method, args.mode)
     ess_auto = args.ess_target is None and defaults["ess_target"] is None  # set from the log once it is read
     beams_defaulted = args.beams is None and defaults["beams"] is not None
-    for name in ("particles", "estimate", "beams", "max_range_policy"):
+    for name in ("particles", "estimate", "beams", "max_range_policy", "weight_beams"):
         if getattr(args, name) is None:
             setattr(args, name, defaults[name])
     if args.init_cov is None:

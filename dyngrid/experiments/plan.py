@@ -16,7 +16,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS
+from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS, RBPF_WEIGHT_BEAMS_DEFAULTS
 from dyngrid.errors import OptionError
 from dyngrid.experiments.prepare import PreparedDay, prepare_day
 from dyngrid.experiments.protocol import METHODS, ExperimentSpec, default_spec, recorded_spec
@@ -32,7 +32,7 @@ NOT_IN_ROW = ("name", "modes", "methods", "runs", "sessions")
 #: history-using methods draw on): a row of any other method does not depend on them.
 _RBPF = ("rbpf-hmm", "rbpf-periodic")
 FIELD_METHODS = {"learn_method": _RBPF, "prior": ("rbpf-hmm",), "weight": _RBPF, "dynamic_rule": _RBPF,
-                 "static_source": _RBPF, "prior_clip": _RBPF, "weight_beams": _RBPF,
+                 "static_source": _RBPF, "prior_clip": _RBPF, "rbpf_weight_beams": _RBPF,
                  "rbpf_max_range_policy": _RBPF,
                  "max_range_policy": tuple(m for m in METHODS if m not in _RBPF),
                  "history": ("mcl-s", "mcl-tm", "rbpf-hmm", "rbpf-periodic", "experience", "experience-gt"),
@@ -48,6 +48,8 @@ def row_settings(spec: dict, method: str, mode: str | None = None) -> dict:
     spec = recorded_spec(spec)
     if mode is not None and spec.get("rbpf_max_range_policy") is None:
         spec["rbpf_max_range_policy"] = RBPF_MAX_RANGE_DEFAULTS[mode]
+    if mode is not None and spec.get("rbpf_weight_beams") is None:
+        spec["rbpf_weight_beams"] = RBPF_WEIGHT_BEAMS_DEFAULTS[mode]
     defaults = ExperimentSpec(name="tracking", methods=("mcl-s",)).to_dict()
     return {k: spec.get(k, v) for k, v in defaults.items()
             if k not in NOT_IN_ROW and method in FIELD_METHODS.get(k, (method,))}

@@ -58,7 +58,7 @@ import json
 import math
 from dataclasses import asdict, dataclass, field, replace
 
-from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS
+from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS, RBPF_WEIGHT_BEAMS_DEFAULTS
 from dyngrid.errors import OptionError
 
 #: Experiments of Sec. 6 (``all`` on the command line runs them in this order).
@@ -154,9 +154,10 @@ class ExperimentSpec:
     prior_clip : float
         RBPF-HMM's initial beliefs of the dynamic cells are bounded to ``[c, 1 − c]`` (``RBPFConfig.prior_clip``,
         default 0.02): how far the start may trust the prior it was given.
-    weight_beams : int or None
+    rbpf_weight_beams : int or None
         At most this many beams, evenly spread, in RBPF-HMM's scan likelihood (``RBPFConfig.weight_beams``, 0:
-        every beam; None: its default, 60, recorded as that number).
+        every beam) in every run; None (default): by the run's mode (:meth:`rbpf_beams`,
+        :data:`dyngrid.config.RBPF_WEIGHT_BEAMS_DEFAULTS`).
     likelihood_scale : float
         Tempering exponent of every method's scan likelihood (:class:`dyngrid.pf.mcl.MCLConfig`; 1 = none).
     max_range_policy : {"compare", "skip"}
@@ -211,7 +212,7 @@ class ExperimentSpec:
     dynamic_rule: str = "changed"
     static_source: str = "map"
     prior_clip: float = 0.02
-    weight_beams: int | None = None
+    rbpf_weight_beams: int | None = None
     likelihood_scale: float = 1.0
     max_range_policy: str = "compare"
     rbpf_max_range_policy: str | None = None
@@ -257,10 +258,6 @@ class ExperimentSpec:
         if "rbpf-periodic" in self.methods and self.history != "earlier":
             raise OptionError("method rbpf-periodic needs history earlier (its model is learned on the sessions "
                               "before each run)")
-        if self.weight_beams is None:
-            from dyngrid.rbpf.filter import RBPFConfig
-
-            object.__setattr__(self, "weight_beams", RBPFConfig().weight_beams)
         if self.prior is None and self.history in DEFAULT_PRIORS:
             object.__setattr__(self, "prior", DEFAULT_PRIORS[self.history])
         if self.prior not in RBPF_PRIORS:
@@ -289,13 +286,18 @@ class ExperimentSpec:
         from dyngrid.options import rbpf_config
 
         values = dict(self.to_dict(), prior={"smoothed": "stationary"}.get(self.prior, self.prior),
-                      rbpf_max_range_policy=self.rbpf_policy(mode))
+                      rbpf_max_range_policy=self.rbpf_policy(mode), weight_beams=self.rbpf_beams(mode))
         return rbpf_config(values)
 
     def rbpf_policy(self, mode: str) -> str:
         """RBPF-HMM's no-return policy in ``mode`` runs: ``rbpf_max_range_policy``, or when None the default
         of the mode (:data:`dyngrid.config.RBPF_MAX_RANGE_DEFAULTS`)."""
         return self.rbpf_max_range_policy or RBPF_MAX_RANGE_DEFAULTS[mode]
+
+    def rbpf_beams(self, mode: str) -> int:
+        """RBPF-HMM's beams in the weight in ``mode`` runs: ``rbpf_weight_beams``, or when None the default of
+        the mode (:data:`dyngrid.config.RBPF_WEIGHT_BEAMS_DEFAULTS`)."""
+        return RBPF_WEIGHT_BEAMS_DEFAULTS[mode] if self.rbpf_weight_beams is None else self.rbpf_weight_beams
 
     def particles(self, mode: str) -> int:
         """Particle count of ``mode``."""
@@ -343,15 +345,17 @@ def recorded_spec(values: dict) -> dict:
     """A spec as a ``config.json`` records it (:meth:`ExperimentSpec.to_dict`), under the current names
     (:func:`dyngrid.options.canonical_names`) and meanings: a spec written before RBPF-HMM had a no-return
     policy of its own (``rbpf_max_range_policy``) gave it the experiment's ``max_range_policy`` in every mode,
-    and one written before that field compared them; a spec that left ``weight_beams`` unset (null) was
-    written while RBPF-HMM weighed at most 180 beams."""
+    and one written before that field compared them; one written before RBPF-HMM's beams in the weight went
+    by mode (``rbpf_weight_beams``) named them ``weight_beams``, unset (null) meaning at most 180 in every
+    mode."""
     from dyngrid.options import canonical_names
 
     out = canonical_names(values)
     out.setdefault("max_range_policy", "compare")
     out.setdefault("rbpf_max_range_policy", out["max_range_policy"])
-    if out.get("weight_beams") is None:
-        out["weight_beams"] = 180
+    if "rbpf_weight_beams" not in out:
+        wb = out.pop("weight_beams", None)
+        out["rbpf_weight_beams"] = 180 if wb is None else wb
     return out
 
 
