@@ -91,9 +91,9 @@ SKIP = ("--max-range", "skip", "--rbpf-max-range", "skip")
 ALL180 = ("--rbpf-weight-beams", "180")
 FOUR = ("s01_0700", "s04_1000", "s08_1400", "s11_1700")
 ROWS = [
-    Row("protocol", "the default: smoothed start, changed cells, marginal weight on 60 of the 180 beams, "
-        "no-return readings floored in tracking and compared in global runs", reuse=("paper", "default",
-                                                                                  "weight-beams-90")),
+    Row("protocol", "the default: smoothed start, changed cells, marginal weight; 60 beams in it and no-return "
+        "readings floored in tracking, 90 beams and the readings compared in global runs",
+        reuse=("paper", "default", "weight-beams-90")),
     Row("default", "the default: 60 beams in tracking, 90 in global runs (its runs are the protocol's; the "
         "global ones those of weight-beams-90)", (), reuse=("weight-beams-90",), methods=("rbpf-hmm",)),
     Row("floor", "the default with all 180 beams in the weight (no-return readings floored)",

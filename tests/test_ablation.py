@@ -76,15 +76,17 @@ def test_the_committed_protocol_is_the_default():
 def test_update_times_come_from_the_experiments_map(ablation, tmp_path):
     """A bench run on another prior map (``--map``) has the same options as the default's but does not time the
     experiments' setting: the table takes the run on the MCL-S map, whatever the files' order; and each mode's
-    time from a run with RBPF-HMM's no-return policy in that mode (the default: floor in tracking, compare in
-    global runs)."""
+    time from a run with RBPF-HMM's no-return policy and beams in the weight in that mode (the default: floor
+    and 60 beams in tracking, compare and 90 in global runs; a run that records no beams per setting weighed
+    180)."""
     import json
 
-    def bench(name, prior, policy, ms):
+    def bench(name, prior, policy, ms, beams=(60, 90)):
         doc = {"map": {"prior": prior}, "rbpf": {"weight": "marginal", "dynamic_rule": "changed",
                                                  "max_range_policy": policy},
-               "settings": [{"mode": m, "rbpf_update_ms_median": ms * k, "mcl_update_ms_median": 1.0}
-                            for m, k in (("tracking", 1), ("global", 10))]}
+               "settings": [{"mode": m, "rbpf_update_ms_median": ms * k, "mcl_update_ms_median": 1.0,
+                             **({} if b is None else {"weight_beams": b})}
+                            for m, k, b in (("tracking", 1, beams[0]), ("global", 10, beams[1]))]}
         (tmp_path / name).write_text(json.dumps(doc))
 
     default = {"weight": "marginal", "dynamic_rule": "changed"}
@@ -96,5 +98,9 @@ def test_update_times_come_from_the_experiments_map(ablation, tmp_path):
     assert got["file"].endswith("bench_rbpf_b.json, " + str(tmp_path / "bench_rbpf_c.json"))
     got = ablation.bench_times(dict(default, rbpf_max_range_policy="compare"), bench=tmp_path)
     assert (got["tracking_rbpf_ms"], got["global_rbpf_ms"]) == (30.0, 300.0)
+    assert ablation.bench_times(dict(default, rbpf_weight_beams=180), bench=tmp_path) is None
+    bench("bench_rbpf_d.json", "mcl-s", "floor", 40.0, beams=(None, None))  # written before: 180 beams
+    got = ablation.bench_times(dict(default, rbpf_weight_beams=180, rbpf_max_range_policy="floor"), bench=tmp_path)
+    assert (got["tracking_rbpf_ms"], got["global_rbpf_ms"]) == (40.0, 400.0)
     (tmp_path / "bench_rbpf_b.json").unlink()
     assert ablation.bench_times(default, bench=tmp_path) is None

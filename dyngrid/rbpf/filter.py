@@ -117,9 +117,10 @@ class RBPFConfig:
     weight_beams : int
         At most this many beams, evenly spread, in the scan likelihood (0: every beam); the map update takes
         ``map_beams``.  The default 60 is AMCL's ``max_beams`` and the map update's count (the same beams of a
-        180-beam scan).  The weight's cost grows with its beams: 60 of 180 take a third of the time of all
-        180 (``benchmarks/bench_rbpf.py --weight-beams``); docs/experiments.md ("Beams in the weight") gives
-        what 60, 90 and 180 do in tracking and global localization.
+        180-beam scan); ``dyngrid localize`` and ``dyngrid experiment`` take 90 in global localization
+        (:data:`dyngrid.config.RBPF_WEIGHT_BEAMS_DEFAULTS`).  The weight's cost grows with its beams
+        (``benchmarks/bench_rbpf.py --weight-beams``); docs/experiments.md ("Beams in the weight") gives what
+        60, 90 and 180 do in tracking and global localization.
     max_misses : int
         Per beam, at most this many cells the particle believed occupied but the beam went through get a miss
         (the nearest ones; the beam's end cell gets the hit) ...
