@@ -895,18 +895,25 @@ def _floored_reference(weight, angles, lp, z, f, **kw):
     return ref
 
 
+def _floored_scan(weight, seed, row, no_return, f=0.05):
+    """A floor-policy filter of the test world (:func:`_filter_on`, 61 beams) and a scan near particle
+    ``row``'s expected ranges (seed ``seed``) with the beams ``no_return`` (a slice) returning nothing."""
+    angles = np.linspace(-math.pi / 2, math.pi / 2, 61)
+    floor = _filter_on(angles, 30, weight=weight, max_range_policy="floor", max_range_floor=f)
+    rng = np.random.default_rng(seed)
+    z = np.clip(floor.expected_ranges()[row] + rng.normal(0, 0.3, angles.size), 0.05, 11.9)
+    z[no_return] = 12.0
+    return angles, floor, z
+
+
 @pytest.mark.parametrize("weight", ["bz", "exact", "marginal", "objects", "joint"])
 def test_floor_policy_floors_each_no_return_reading(weight):
     """``max_range_policy="floor"``: each particle's weight is the skip weight (the readings that returned) plus,
     per no-return reading b, ``log(l_b + f)`` with ``l_b`` that reading's likelihood under the same weight
     (:func:`_floored_reference`); the no-return readings cost at most −log f each."""
-    angles = np.linspace(-math.pi / 2, math.pi / 2, 61)
     f = 0.05
-    floor = _filter_on(angles, 30, weight=weight, max_range_policy="floor", max_range_floor=f)
+    angles, floor, z = _floored_scan(weight, 5, 4, slice(None, None, 4), f)  # 16 no-return readings
     lp = floor.laser_poses()
-    rng = np.random.default_rng(5)
-    z = np.clip(floor.expected_ranges()[4] + rng.normal(0, 0.3, angles.size), 0.05, 11.9)
-    z[::4] = 12.0  # 16 no-return readings
     got = floor._weigh(lp, z, floor.angles, floor.weights)
     np.testing.assert_allclose(got, _floored_reference(weight, angles, lp, z, f), rtol=1e-12, atol=1e-8)
     skip = _filter_on(angles, 30, weight=weight, max_range_policy="skip")
@@ -921,15 +928,8 @@ def test_floor_in_the_kernel_equals_two_passes_bit_for_bit(weight):
     bit for bit, the weight of the readings that returned plus the same kernel run a second time on the
     no-return readings alone with its floor ε raised to ``max_range_floor`` — the two sums are kept apart —
     for every weight that scores its beams one by one."""
-    from dyngrid.rbpf import kernels as K
-
-    angles = np.linspace(-math.pi / 2, math.pi / 2, 61)
     f = 0.05
-    floor = _filter_on(angles, 30, weight=weight, max_range_policy="floor", max_range_floor=f)
-    lp = floor.laser_poses()
-    rng = np.random.default_rng(8)
-    z = np.clip(floor.expected_ranges()[7] + rng.normal(0, 0.3, angles.size), 0.05, 11.9)
-    z[1::3] = 12.0
+    angles, floor, z = _floored_scan(weight, 8, 7, slice(1, None, 3), f)
     floor.particles[0, :2] = [-30.0, 8.0]  # one particle outside the map: every beam returns nothing
     lp = floor.laser_poses()
     got = floor._weigh(lp, z, floor.angles, floor.weights)
