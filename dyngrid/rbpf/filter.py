@@ -472,10 +472,11 @@ class RBPFHMM(MCL):
         sh = self.shared
         K.maybe_occupied(self._belief(), self._maps(), sh.static_occ, sh.cell_index, self.rbpf.occ_thresh,
                          self._mask)
-        self._code_current = False
-        if not (code if code is not None else not self.weight_kernel.candidates):
+        if code is None:
+            code = not self.weight_kernel.candidates
+        self._code_current = code
+        if not code:
             return
-        self._code_current = True
         if self._mask_built is not None and np.array_equal(self._mask, self._mask_built):
             self.refresh_skipped += 1
             return  # the same stop cells: the free radii are still exact

@@ -168,5 +168,4 @@ def params(config, res_m: float, n_chunks: int) -> Params:
     return Params(float(config.occ_thresh), 1.0 / sig2, c_bz, float(config.d_c), math.exp(-c_bz), -c_bz,
                   float(config.h_o), float(config.h_f), float(config.store_eps), int(config.max_misses),
                   float(config.miss_margin) / float(res_m), bool(config.max_range_misses),
-                  config.max_range_policy == "skip", max(1, int(n_chunks)), floor, nr_c_bz, nr_eps,
-                  math.log(nr_eps) if floor else -c_bz)
+                  config.max_range_policy == "skip", max(1, int(n_chunks)), floor, nr_c_bz, nr_eps, -nr_c_bz)

@@ -645,12 +645,14 @@ def weigh_exact(grid, bel, maps, scan, par, out):
             hit = ranges[b] < zmax
             t_end = ranges[b] * inv
             ll = _beam_exact_ll(grid, bel, maps, par, i, (gx, gy, c, s), t_end, hit)
-            if par.floor_max_range and not hit:
-                m = ll if ll > par.nr_log_eps else par.nr_log_eps
-                acc_nr += m + math.log1p(math.exp(-abs(ll - par.nr_log_eps)))
+            nr = par.floor_max_range and not hit
+            le = par.nr_log_eps if nr else log_eps
+            m = ll if ll > le else le
+            term = m + math.log1p(math.exp(-abs(ll - le)))
+            if nr:
+                acc_nr += term
             else:
-                m = ll if ll > log_eps else log_eps
-                acc += m + math.log1p(math.exp(-abs(ll - log_eps)))
+                acc += term
         out[i] = acc + acc_nr
 
 
