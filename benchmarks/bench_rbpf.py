@@ -13,7 +13,7 @@ Writes JSON (``--out``, default ``benchmarks/results/bench_rbpf.json``; ``map.pr
 
     python benchmarks/bench_rbpf.py [--data DAY_DIR] [--updates 15] [--weight bz|marginal|exact|objects|joint] [--static-source map|learned|place]
                                     [--dynamic-rule flip|changed] [--max-range-policy compare|skip|floor]
-                                    [--weight-beams N]
+                                    [--weight-beams N] [--weight-beam-pick even|top-up]
 
 ``--weight``/``--dynamic-rule`` time the RBPF-HMM option sets of the ablation (``experiments/ablation.py``:
 its objects row uses ``--weight objects --static-source learned``, its paper row ``--weight bz --dynamic-rule
@@ -25,7 +25,9 @@ the global one (10,000).  The JSON's ``rbpf.max_range_policy`` is the option (nu
 ``max_range_policy`` RBPF-HMM's policy in it and ``mcl_max_range_policy`` MCL's.  ``--weight-beams`` is
 RBPF-HMM's beams in the weight, by default those of each mode (:data:`dyngrid.config.RBPF_WEIGHT_BEAMS_DEFAULTS`:
 60 at 500 particles, 90 at 10,000; MCL weighs every beam); the JSON's ``rbpf.weight_beams`` is the option (null:
-by mode), each setting's ``weight_beams`` the beams it weighed.
+by mode), each setting's ``weight_beams`` the beams it weighed; ``--weight-beam-pick`` how it picks them (by default
+by mode, :data:`dyngrid.config.RBPF_WEIGHT_BEAM_PICK_DEFAULTS`), each setting's ``weight_beam_pick`` the pick and
+``weighed_beams_mean`` the mean beams per weight (topped up with returned readings: more than ``weight_beams``).
 
 ``--breakdown`` (the marginal and objects weights) times, after the 10,000-particle updates, on one thread and
 on those particles and the last scan: the weight kernel; its candidate pass alone (every beam traced through
@@ -52,7 +54,8 @@ from pathlib import Path
 import numpy as np
 
 from dyngrid.config import (MAX_RANGE_POLICIES, RBPF_MAX_RANGE_DEFAULTS, RBPF_MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES,
-                            RBPF_WEIGHT_BEAMS_DEFAULTS, RBPF_WEIGHTS)
+                            RBPF_WEIGHT_BEAM_PICK_DEFAULTS, RBPF_WEIGHT_BEAM_PICKS, RBPF_WEIGHT_BEAMS_DEFAULTS,
+                            RBPF_WEIGHTS)
 
 
 def _day(data: str | None) -> Path:
@@ -173,6 +176,9 @@ def main(argv=None) -> int:
     ap.add_argument("--weight-beams", type=int, default=None,
                     help="at most this many beams in RBPF-HMM's scan likelihood (default: by mode, 60 at 500 "
                          "particles (tracking), 90 at 10,000 (global); 0: all)")
+    ap.add_argument("--weight-beam-pick", choices=RBPF_WEIGHT_BEAM_PICKS, default=None,
+                    help="RBPF-HMM's weight beams evenly spread or topped up with returned readings (default: by "
+                         "mode, top-up at 500 particles (tracking), even at 10,000 (global))")
     ap.add_argument("--breakdown", action="store_true",
                     help="also time the marginal weight's parts on one thread at 10,000 particles (see above)")
     ap.add_argument("--out", default="benchmarks/results/bench_rbpf.json")
@@ -211,7 +217,8 @@ def main(argv=None) -> int:
     rbcfg = RBPFConfig(weight=a.weight, dynamic_rule=a.dynamic_rule, static_source=a.static_source,
                        **({} if a.weight_beams is None else {"weight_beams": a.weight_beams}))
     results["rbpf"] = {"weight": a.weight, "dynamic_rule": a.dynamic_rule, "static_source": a.static_source,
-                       "max_range_policy": a.max_range_policy, "weight_beams": a.weight_beams}
+                       "max_range_policy": a.max_range_policy, "weight_beams": a.weight_beams,
+                       "weight_beam_pick": a.weight_beam_pick}
     if a.static_source != "map" and not a.dynamic:
         ap.error(f"--static-source {a.static_source} needs --dynamic DYN.npz")
     place = load_map(day / man["static_map"]) if a.static_source == "place" else None  # the empty place
@@ -226,12 +233,14 @@ def main(argv=None) -> int:
     for mode, n in (("tracking", 500), ("global", 10_000)):
         policy = a.max_range_policy or RBPF_MAX_RANGE_DEFAULTS[mode]
         wb = RBPF_WEIGHT_BEAMS_DEFAULTS[mode] if a.weight_beams is None else a.weight_beams
+        pick = a.weight_beam_pick or RBPF_WEIGHT_BEAM_PICK_DEFAULTS[mode]
         mcl_policy = policy if policy in MAX_RANGE_POLICIES else "compare"
         sensor = BeamModel(BeamModelConfig(max_range_policy=mcl_policy), caster)
         cfg = MCLConfig(particles=n, update_min_d=0.0, update_min_a=0.0)
         mcl = MCL(prior, sensor, angles, log.laser.offset, config=cfg, rng=np.random.default_rng(7))
         rb = RBPFHMM(shared, angles, maxr, log.laser.offset, config=cfg,
-                     rbpf=dataclasses.replace(rbcfg, max_range_policy=policy, weight_beams=wb),
+                     rbpf=dataclasses.replace(rbcfg, max_range_policy=policy, weight_beams=wb,
+                                              weight_beam_pick=pick),
                      rng=np.random.default_rng(7))
         for f in (mcl, rb):
             if mode == "tracking":
@@ -253,7 +262,8 @@ def main(argv=None) -> int:
                     cacc.append((time.process_time() - cic) * 1e3)
         st = rb.local_map_stats()
         row = {"mode": mode, "particles": n, "max_range_policy": policy, "mcl_max_range_policy": mcl_policy,
-               "weight_beams": wb,
+               "weight_beams": wb, "weight_beam_pick": pick,
+               "weighed_beams_mean": rb.weighed_beams / max(rb.weighs, 1),
                "mcl_update_ms_median": float(np.median(t_m)),
                "rbpf_update_ms_median": float(np.median(t_r)),
                "ratio_rbpf_over_mcl": float(np.median(t_r) / np.median(t_m)),

@@ -51,6 +51,14 @@ RBPF_MAX_RANGE_DEFAULTS = {"tracking": "floor", "global": "compare"}
 #: pick one of many far-apart places needs the evidence of more beams per update (docs/experiments.md, "Beams
 #: in the weight").
 RBPF_WEIGHT_BEAMS_DEFAULTS = {"tracking": 60, "global": 90}
+#: How RBPF-HMM picks the weight's beams (``RBPFConfig.weight_beam_pick``) by mode when none is given:
+#: ``"even"``, evenly spread over the scan; ``"top-up"``, those and as many other returned readings as make
+#: ``weight_beams`` returned ones.  In tracking the evenly spread beams of a scan that returns little (an empty
+#: lot at 7 am) hold a third as many returned readings, and the pose lives in these; global localization keeps
+#: its 90 evenly spread beams (its cost at 10,000 particles; docs/experiments.md, "Beams in the weight").
+RBPF_WEIGHT_BEAM_PICK_DEFAULTS = {"tracking": "top-up", "global": "even"}
+#: The values of ``RBPFConfig.weight_beam_pick``.
+RBPF_WEIGHT_BEAM_PICKS = ("even", "top-up")
 
 #: Absolute tolerance used by tests comparing float64 kernels with their oracles.
 TEST_ATOL = 1e-9

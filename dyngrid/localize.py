@@ -29,14 +29,16 @@ def localize_defaults(method: str, mode: str) -> dict:
     ``motion_outliers``, ``direction_check``, ``estimate``, ``beams`` (None: all), ``unknown_occupied`` (None: the
     ray caster's), ``max_range_policy`` (no-return readings skipped; RBPF-HMM's by mode,
     :data:`dyngrid.config.RBPF_MAX_RANGE_DEFAULTS`) and ``weight_beams`` (RBPF-HMM's, by mode,
-    :data:`dyngrid.config.RBPF_WEIGHT_BEAMS_DEFAULTS`; None for the other methods)."""
-    from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS, RBPF_WEIGHT_BEAMS_DEFAULTS
+    :data:`dyngrid.config.RBPF_WEIGHT_BEAMS_DEFAULTS`; None for the other methods) and ``weight_beam_pick``
+    (how RBPF-HMM picks them, :data:`dyngrid.config.RBPF_WEIGHT_BEAM_PICK_DEFAULTS`)."""
+    from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS, RBPF_WEIGHT_BEAM_PICK_DEFAULTS, RBPF_WEIGHT_BEAMS_DEFAULTS
     from dyngrid.pf import defaults as d
 
     real = method in REAL_LOG_METHODS
     return {"particles": d.PARTICLES_GLOBAL if mode == "global" else d.PARTICLES,
             "max_range_policy": RBPF_MAX_RANGE_DEFAULTS[mode] if method == "rbpf-hmm" else d.MAX_RANGE_POLICY,
             "weight_beams": RBPF_WEIGHT_BEAMS_DEFAULTS[mode] if method == "rbpf-hmm" else None,
+            "weight_beam_pick": RBPF_WEIGHT_BEAM_PICK_DEFAULTS[mode] if method == "rbpf-hmm" else None,
             "init_cov": tuple(d.INIT_COV) if real else (1.0, 1.0, 0.5),
             "ess_target": None if real else 0.0,
             "motion_outliers": (d.OUTLIER_FRACTION, d.OUTLIER_SCALE) if real else (0, 1),
@@ -189,7 +191,8 @@ def localize(job: LocalizeJob, *, adapt_log: Callable | None = None, record: Cal
         rb = job.options.rbpf
         stats["config"]["rbpf"] = {"weight": rb.weight, "prior": rb.prior, "dynamic_rule": rb.dynamic_rule,
                                    "static_source": rb.static_source, "prior_clip": rb.prior_clip,
-                                   "weight_beams": rb.weight_beams, "max_range_policy": rb.max_range_policy,
+                                   "weight_beams": rb.weight_beams, "weight_beam_pick": rb.weight_beam_pick,
+                                   "max_range_policy": rb.max_range_policy,
                                    "dynamic": str(job.options.dynamic)}
         if gap is not None:
             stats["config"]["rbpf"]["start_after_grid_s"] = gap

@@ -5,10 +5,10 @@ configuration, :class:`~dyngrid.experiments.protocol.ExperimentSpec`) describe a
 mapping of names to values, and hand it to :func:`method_options` (the method's options: its sensor and
 what only it reads) and :func:`filter_options` (the particle filter and the motion model every method shares).
 The names are the library's own: RBPF-HMM's are the fields of :class:`~dyngrid.rbpf.filter.RBPFConfig`
-(``weight``, ``prior``, ``dynamic_rule``, ``static_source``, ``prior_clip``, ``weight_beams``, ``occ_thresh``,
-``sigma``, ``d_c``, ``max_range_policy``), the beam model's those of the experiment protocol (``sigma``, ``d_c``,
-``occ_thresh``, ``max_range_policy``).  Configurations that name RBPF-HMM's options ``rbpf_*`` read as the
-current names (:data:`LEGACY_NAMES`, :func:`canonical_names`).
+(``weight``, ``prior``, ``dynamic_rule``, ``static_source``, ``prior_clip``, ``weight_beams``,
+``weight_beam_pick``, ``occ_thresh``, ``sigma``, ``d_c``, ``max_range_policy``), the beam model's those of the
+experiment protocol (``sigma``, ``d_c``, ``occ_thresh``, ``max_range_policy``).  Configurations that name
+RBPF-HMM's options ``rbpf_*`` read as the current names (:data:`LEGACY_NAMES`, :func:`canonical_names`).
 
 =====================  ===================================  ==================================================
 method                 options                              names it reads besides the sensor's
@@ -44,7 +44,7 @@ from dyngrid.errors import OptionError
 LEGACY_NAMES = {"rbpf_weight": "weight", "rbpf_prior": "prior", "rbpf_dynamic_rule": "dynamic_rule",
                 "rbpf_static": "static_source", "rbpf_prior_clip": "prior_clip"}
 #: RBPF-HMM's options that the command line and the experiments set (RBPFConfig's names).
-RBPF_NAMES = ("weight", "prior", "dynamic_rule", "static_source", "prior_clip", "weight_beams")
+RBPF_NAMES = ("weight", "prior", "dynamic_rule", "static_source", "prior_clip", "weight_beams", "weight_beam_pick")
 #: Methods whose particle count may adapt (KLD-sampling): their particles carry no maps of their own.
 KLD_METHODS = ("mcl", "static-robust", "static-rejection")
 #: Methods that weigh with a single scan model of their own (the likelihood field may replace it).

@@ -89,13 +89,19 @@ COMPARE = ("--rbpf-max-range", "compare")
 SKIP = ("--max-range", "skip", "--rbpf-max-range", "skip")
 #: every beam of the simulated laser in RBPF-HMM's weight (the rows measured so; the default weighs 60)
 ALL180 = ("--rbpf-weight-beams", "180")
+#: the weight's beams evenly spread in every run (the default tops them up with returned readings in tracking)
+EVEN = ("--rbpf-weight-beam-pick", "even")
 FOUR = ("s01_0700", "s04_1000", "s08_1400", "s11_1700")
 ROWS = [
-    Row("protocol", "the default: smoothed start, changed cells, marginal weight; 60 beams in it and no-return "
-        "readings floored in tracking, 90 beams and the readings compared in global runs",
+    Row("protocol", "the default: smoothed start, changed cells, marginal weight; 60 beams in it topped up "
+        "with returned readings and no-return readings floored in tracking, 90 evenly spread beams and the "
+        "readings compared in global runs",
         reuse=("paper", "default", "weight-beams-90")),
-    Row("default", "the default: 60 beams in tracking, 90 in global runs (its runs are the protocol's; the "
-        "global ones those of weight-beams-90)", (), reuse=("weight-beams-90",), methods=("rbpf-hmm",)),
+    Row("default", "the default: 60 beams topped up with returned readings in tracking, 90 evenly spread in "
+        "global runs (its runs are the protocol's; the global ones those of weight-beams-90)", (),
+        reuse=("weight-beams-90",), methods=("rbpf-hmm",)),
+    Row("even-beams", "the default with the 60 beams of the weight evenly spread in tracking too",
+        EVEN, {"tracking": 50}, reuse=(), methods=("rbpf-hmm",)),
     Row("floor", "the default with all 180 beams in the weight (no-return readings floored)",
         ("--rbpf-max-range", "floor") + ALL180, {"tracking": 50}, reuse=(), methods=("rbpf-hmm",)),
     Row("compare", "all 180 beams in the weight, no-return readings compared in tracking too", COMPARE + ALL180,
@@ -110,9 +116,9 @@ ROWS = [
         {"tracking": 15}, sessions=FOUR, methods=("rbpf-hmm",)),
     Row("prior-map", "BZ, flipping cells, start m0 = the MCL-S map (the paper's)",
         PAPER + ("--rbpf-prior", "map") + COMPARE + ALL180, {"tracking": 15}, sessions=FOUR, methods=("rbpf-hmm",)),
-    Row("weight-beams-90", "the compare row with 90 of the 180 beams in the weight (its global runs are the "
-        "default's)",
-        ("--rbpf-weight-beams", "90") + COMPARE, reuse=("paper",)),
+    Row("weight-beams-90", "the compare row with 90 of the 180 beams in the weight, evenly spread (its global "
+        "runs are the default's)",
+        ("--rbpf-weight-beams", "90") + EVEN + COMPARE, reuse=("paper",)),
     Row("objects", "smoothed, objects weight, learned static cells",
         SMOOTHED + ("--rbpf-weight", "objects", "--rbpf-static", "learned") + COMPARE + ALL180,
         {"tracking": 50, "global": 7}),
@@ -199,7 +205,7 @@ def bench_times(cfg: dict, bench: Path = BENCH) -> dict | None:
     default), each from a run whose no-return policy (the bench's, for both filters) is RBPF-HMM's in that
     mode (:data:`dyngrid.config.RBPF_MAX_RANGE_DEFAULTS` when ``cfg`` gives none), and the files; None when
     no bench run has them."""
-    from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS, RBPF_WEIGHT_BEAMS_DEFAULTS
+    from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS, RBPF_WEIGHT_BEAM_PICK_DEFAULTS, RBPF_WEIGHT_BEAMS_DEFAULTS
 
     docs = []
     for f in sorted(bench.glob("bench_rbpf*.json")):
@@ -212,6 +218,9 @@ def bench_times(cfg: dict, bench: Path = BENCH) -> dict | None:
         want["max_range_policy"] = cfg.get("rbpf_max_range_policy") or RBPF_MAX_RANGE_DEFAULTS[mode]
         wb = cfg.get("rbpf_weight_beams")
         want["weight_beams"] = RBPF_WEIGHT_BEAMS_DEFAULTS[mode] if wb is None else wb
+        # how the beams were picked; the same for every pick when all of the bench's 180 are weighed
+        want["weight_beam_pick"] = (None if want["weight_beams"] in (0, 180) else
+                                    cfg.get("rbpf_weight_beam_pick") or RBPF_WEIGHT_BEAM_PICK_DEFAULTS[mode])
         for f, doc in docs:
             setting = {s["mode"]: s for s in doc["settings"]}.get(mode)
             if setting is None:
@@ -219,6 +228,9 @@ def bench_times(cfg: dict, bench: Path = BENCH) -> dict | None:
             have = {k: (doc.get("rbpf") or {}).get(k, v) for k, v in BENCH_KEYS.items()}
             # the beams the setting weighed (a run that records none weighed at most 180)
             have["weight_beams"] = setting.get("weight_beams", have["weight_beams"] or 180)
+            # the pick (a run that records none picked evenly)
+            have["weight_beam_pick"] = (None if have["weight_beams"] in (0, 180) else
+                                        setting.get("weight_beam_pick", "even"))
             # the policy the setting ran (the option's is null when it went by mode)
             have["max_range_policy"] = setting.get("max_range_policy") or have["max_range_policy"]
             if have == want:

@@ -81,12 +81,14 @@ def test_update_times_come_from_the_experiments_map(ablation, tmp_path):
     180)."""
     import json
 
-    def bench(name, prior, policy, ms, beams=(60, 90)):
+    def bench(name, prior, policy, ms, beams=(60, 90), picks=("top-up", "even")):
         doc = {"map": {"prior": prior}, "rbpf": {"weight": "marginal", "dynamic_rule": "changed",
                                                  "max_range_policy": policy},
                "settings": [{"mode": m, "rbpf_update_ms_median": ms * k, "mcl_update_ms_median": 1.0,
-                             **({} if b is None else {"weight_beams": b})}
-                            for m, k, b in (("tracking", 1, beams[0]), ("global", 10, beams[1]))]}
+                             **({} if b is None else {"weight_beams": b}),
+                             **({} if p is None else {"weight_beam_pick": p})}
+                            for m, k, b, p in (("tracking", 1, beams[0], picks[0]),
+                                               ("global", 10, beams[1], picks[1]))]}
         (tmp_path / name).write_text(json.dumps(doc))
 
     default = {"weight": "marginal", "dynamic_rule": "changed"}
@@ -99,8 +101,13 @@ def test_update_times_come_from_the_experiments_map(ablation, tmp_path):
     got = ablation.bench_times(dict(default, rbpf_max_range_policy="compare"), bench=tmp_path)
     assert (got["tracking_rbpf_ms"], got["global_rbpf_ms"]) == (30.0, 300.0)
     assert ablation.bench_times(dict(default, rbpf_weight_beams=180), bench=tmp_path) is None
-    bench("bench_rbpf_d.json", "mcl-s", "floor", 40.0, beams=(None, None))  # written before: 180 beams
+    bench("bench_rbpf_d.json", "mcl-s", "floor", 40.0, beams=(None, None), picks=(None, None))  # before: 180
     got = ablation.bench_times(dict(default, rbpf_weight_beams=180, rbpf_max_range_policy="floor"), bench=tmp_path)
     assert (got["tracking_rbpf_ms"], got["global_rbpf_ms"]) == (40.0, 400.0)
     (tmp_path / "bench_rbpf_b.json").unlink()
     assert ablation.bench_times(default, bench=tmp_path) is None
+    # 60 beams picked evenly (a run that records no pick) time the even pick, not the default's top-up
+    bench("bench_rbpf_e.json", "mcl-s", "floor", 50.0, picks=(None, None))
+    assert ablation.bench_times(default, bench=tmp_path) is None
+    got = ablation.bench_times(dict(default, rbpf_weight_beam_pick="even"), bench=tmp_path)
+    assert (got["tracking_rbpf_ms"], got["global_rbpf_ms"]) == (50.0, 300.0)  # global: the compare run

@@ -877,3 +877,25 @@ def test_history_earlier_uses_only_the_sessions_before(tiny_day, tmp_path):
         resolve_spec("tracking", dict(ov, prior="smoothed"))
     with pytest.raises(OptionError, match="prior learned needs history earlier"):
         resolve_spec("tracking", dict(ov, history="all"))
+
+
+def test_config_check_compares_the_options_by_mode_as_they_run(tmp_path):
+    """RBPF-HMM's options whose None is the mode's default compare as the values they take in the
+    experiment's modes: global rows written with the weight's beams picked evenly (before the field: read as
+    even) take the default (even in global runs) and refuse a top-up; tracking rows picked evenly refuse the
+    default (top-up in tracking)."""
+    from dyngrid.experiments.plan import _check_config, resolve_spec
+
+    for name, ok, bad in (("global", (None, "even"), ("top-up",)), ("tracking", ("even",), (None, "top-up"))):
+        path = tmp_path / name / "config.json"
+        path.parent.mkdir()
+        old = resolve_spec(name, {}).to_dict()
+        old.pop("rbpf_weight_beam_pick")  # written before the field
+        path.write_text(json.dumps({"experiment": old}))
+        for pick in ok:
+            _check_config(path, resolve_spec(name, {"rbpf_weight_beam_pick": pick}))
+        for pick in bad:
+            with pytest.raises(OptionError, match="rbpf_weight_beam_pick"):
+                _check_config(path, resolve_spec(name, {"rbpf_weight_beam_pick": pick}))
+        _check_config(path, resolve_spec(name, {"rbpf_weight_beams": {"global": 90, "tracking": 60}[name],
+                                                "rbpf_weight_beam_pick": "even"}))

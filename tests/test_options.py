@@ -32,7 +32,7 @@ def test_localize_and_experiment_build_the_same_rbpf_config():
     args = _localize_args("--method", "rbpf-hmm", "--dynamic", "d.npz", "--weight", "joint", "--static-cells", "place",
                           "--static-map", "p.yaml", "--dynamic-rule", "changed", "--prior-clip", "0.1",
                           "--max-range-policy", "compare", "--sigma", "0.3", "--crossover", "0.8",
-                          "--rbpf-weight-beams", "90")
+                          "--rbpf-weight-beams", "90", "--rbpf-weight-beam-pick", "even")
     cli = method_options("rbpf-hmm", args).rbpf
     spec = default_spec("tracking").with_options(weight="joint", static_source="place", dynamic_rule="changed",
                                                  prior_clip=0.1, sigma=0.3, d_c=0.8, rbpf_weight_beams=90)
@@ -44,7 +44,7 @@ def test_localize_and_experiment_build_the_same_rbpf_config():
     same = _localize_args("--method", "rbpf-hmm", "--dynamic", "d.npz", "--rbpf-weight", "joint", "--rbpf-static",
                           "place", "--static-map", "p.yaml", "--rbpf-dynamic", "changed", "--rbpf-prior-clip", "0.1",
                           "--max-range-policy", "compare", "--sigma", "0.3", "--crossover", "0.8",
-                          "--rbpf-weight-beams", "90")
+                          "--rbpf-weight-beams", "90", "--rbpf-weight-beam-pick", "even")
     assert method_options("rbpf-hmm", same).rbpf == cli
 
 
@@ -95,6 +95,38 @@ def test_rbpf_weight_beams_go_by_mode():
     assert "weight_beams" not in recorded_spec(dict(old, weight_beams=90))
     args = _localize_args("--method", "rbpf-hmm", "--dynamic", "d.npz")
     assert args["weight_beams"] is None  # the command fills in the mode's
+
+
+def test_rbpf_weight_beam_pick_goes_by_mode():
+    """RBPF-HMM tops its weight's beams up with returned readings in tracking and spreads them evenly in global
+    runs unless told; a config.json written before the field picked evenly, which reads as unset where it
+    weighed all 180 beams (the same beams either way) and as even elsewhere."""
+    from dyngrid.config import RBPF_WEIGHT_BEAM_PICK_DEFAULTS
+    from dyngrid.experiments.plan import row_settings
+    from dyngrid.experiments.protocol import default_spec, recorded_spec
+    from dyngrid.localize import localize_defaults
+
+    assert RBPF_WEIGHT_BEAM_PICK_DEFAULTS == {"tracking": "top-up", "global": "even"}
+    spec = default_spec("memory")
+    assert spec.rbpf_weight_beam_pick is None
+    assert (spec.rbpf_config("tracking").weight_beam_pick, spec.rbpf_config("global").weight_beam_pick) == \
+        ("top-up", "even")
+    even = spec.with_options(rbpf_weight_beam_pick="even")
+    assert (even.rbpf_config("tracking").weight_beam_pick, even.rbpf_config("global").weight_beam_pick) == \
+        ("even", "even")
+    assert row_settings(spec.to_dict(), "rbpf-hmm", "global") == row_settings(even.to_dict(), "rbpf-hmm", "global")
+    assert row_settings(spec.to_dict(), "rbpf-hmm", "tracking") != row_settings(even.to_dict(), "rbpf-hmm", "tracking")
+    assert row_settings(spec.to_dict(), "mcl-s", "tracking") == row_settings(even.to_dict(), "mcl-s", "tracking")
+    for mode, pick in (("tracking", "top-up"), ("global", "even")):
+        assert localize_defaults("rbpf-hmm", mode)["weight_beam_pick"] == pick
+    assert localize_defaults("mcl", "tracking")["weight_beam_pick"] is None
+    old = {k: v for k, v in spec.to_dict().items() if k != "rbpf_weight_beam_pick"}
+    assert recorded_spec(dict(old, rbpf_weight_beams=None))["rbpf_weight_beam_pick"] == "even"
+    assert recorded_spec(dict(old, rbpf_weight_beams=90))["rbpf_weight_beam_pick"] == "even"
+    assert recorded_spec(dict(old, rbpf_weight_beams=180))["rbpf_weight_beam_pick"] is None
+    args = _localize_args("--method", "rbpf-hmm", "--dynamic", "d.npz")
+    assert args["weight_beam_pick"] is None  # the command fills in the mode's
+    assert method_options("rbpf-hmm", dict(args, weight_beam_pick="even")).rbpf.weight_beam_pick == "even"
 
 
 def test_beam_and_baseline_options():

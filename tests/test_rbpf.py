@@ -1025,7 +1025,7 @@ def test_weight_beams_weigh_the_evenly_spread_subset(weight, policy):
     angles = np.linspace(-math.pi / 2, math.pi / 2, 61)
     sel = _spread(61, 21)
     assert sel.size == 21 and sel[0] == 0 and sel[-1] == 60 and np.all(np.diff(sel) == 3)
-    few = _filter_on(angles, 30, weight=weight, max_range_policy=policy, weight_beams=21)
+    few = _filter_on(angles, 30, weight=weight, max_range_policy=policy, weight_beams=21, weight_beam_pick="even")
     lp = few.laser_poses()
     rng = np.random.default_rng(7)
     z = np.clip(few.expected_ranges()[3] + rng.normal(0, 0.3, angles.size), 0.05, 11.9)
@@ -1107,3 +1107,56 @@ def test_map_update_on_the_candidate_code_equals_the_stop_cell_code(weight):
     for a, b in zip(*maps):
         np.testing.assert_array_equal(a, b)
     assert (maps[0][1] != before).sum() > 100  # the update changed the planted maps
+
+
+def test_topped_up_picks_the_planted_beams():
+    """The even beams and as many other returned ones (evenly spread over them) as make that many returned, on
+    planted scans: all returned beams when fewer returned, the even beams alone when they all returned."""
+    from dyngrid.rbpf.filter import _spread, _topped_up
+
+    even = _spread(180, 60)
+    ret = np.zeros(180, dtype=np.bool_)
+    ret[100:130] = True  # 30 returned readings, 10 of them on even beams
+    got = _topped_up(ret, even)
+    assert np.all(np.isin(even, got)) and np.all(np.diff(got) > 0)
+    np.testing.assert_array_equal(got[ret[got]], np.arange(100, 130))  # every returned beam
+    assert got.size == 60 + 20
+    ret[:] = True
+    np.testing.assert_array_equal(_topped_up(ret, even), even)  # the even beams already hold 60 returned
+    ret[:] = False
+    ret[0:90] = True  # 30 of the even beams returned, 60 others
+    got = _topped_up(ret, even)
+    assert ret[got].sum() == 60 and got.size == 90
+    added = np.setdiff1d(got, even)
+    others = np.setdiff1d(np.arange(90), even)
+    np.testing.assert_array_equal(added, others[_spread(others.size, 30)])  # spread over the others
+    ret[:] = False
+    np.testing.assert_array_equal(_topped_up(ret, even), even)  # nothing returned
+
+
+def test_weight_beam_pick_weighs_the_picked_beams():
+    """A filter topping its weight's beams up with returned readings gives every particle the weight of the
+    same filter picking evenly whose weight beams are set to the topped-up ones (bit for bit)."""
+    from dyngrid.rbpf.filter import _topped_up
+
+    angles = np.linspace(-math.pi / 2, math.pi / 2, 121)
+    f = _filter_on(angles, 30, weight_beams=40, weight_beam_pick="top-up", max_range_policy="floor")
+    g = _filter_on(angles, 30, weight_beams=40, weight_beam_pick="even", max_range_policy="floor")
+    rng = np.random.default_rng(4)
+    z = np.clip(f.expected_ranges()[3] + rng.normal(0, 0.2, angles.size), 0.05, 12.0)
+    z[rng.random(angles.size) < 0.6] = 12.0  # most readings return nothing
+    returned = z < 12.0
+    sel = _topped_up(returned, f.weight_sel)
+    assert sel.size > f.weight_sel.size
+    g.weight_sel = sel
+    g._weight_cs = (np.ascontiguousarray(g.cos_a[sel]), np.ascontiguousarray(g.sin_a[sel]))
+    lp = f.laser_poses()
+    np.testing.assert_array_equal(f._weigh(lp, z, f.angles, f.weights), g._weigh(lp, z, g.angles, g.weights))
+    assert not np.array_equal(f._weigh(lp, z, f.angles, f.weights),
+                              _filter_on(angles, 30, weight_beams=40, weight_beam_pick="even",
+                                         max_range_policy="floor")._weigh(lp, z, f.angles, f.weights))
+
+
+def test_weight_beam_pick_option():
+    with pytest.raises(OptionError, match="weight_beam_pick"):
+        RBPFConfig(weight_beam_pick="random")

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from dyngrid.config import MAX_RANGE_POLICIES, RBPF_MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
+from dyngrid.config import (MAX_RANGE_POLICIES, RBPF_MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHT_BEAM_PICKS,
+                             RBPF_WEIGHTS)
 
 HELP = "run the paper's experiments (global, tracking, rejection, experience, memory) on a day of sessions"
 
@@ -88,6 +89,11 @@ def add_parser(subparsers) -> None:
                    help="at most N beams, evenly spread, in RBPF-HMM's scan likelihood, in every run (default: "
                         "by the run's mode, 60 in tracking, 90 in global runs; 0: every beam); more cost more "
                         "time (docs/experiments.md)")
+    p.add_argument("--rbpf-weight-beam-pick", dest="rbpf_weight_beam_pick", choices=RBPF_WEIGHT_BEAM_PICKS,
+                   default=None,
+                   help="RBPF-HMM's weight beams evenly spread (even) or topped up with returned readings to N "
+                        "returned ones (top-up), in every run (default: by the run's mode, top-up in tracking, "
+                        "even in global runs)")
     p.add_argument("--likelihood-scale", type=float, default=None, metavar="S",
                    help="temper every method's scan likelihood to p^S, 0 < S <= 1 (default 1: the paper's)")
     p.add_argument("--max-range", choices=MAX_RANGE_POLICIES, default=None, dest="max_range_policy",
@@ -165,7 +171,8 @@ def _run(args) -> int:
                  "base_seed": args.seed, "learn_method": args.learn, "prior": args.prior,
                  "weight": args.weight, "dynamic_rule": args.dynamic_rule,
                  "static_source": args.static_source, "prior_clip": args.prior_clip,
-                 "rbpf_weight_beams": args.rbpf_weight_beams, "likelihood_scale": args.likelihood_scale,
+                 "rbpf_weight_beams": args.rbpf_weight_beams, "rbpf_weight_beam_pick": args.rbpf_weight_beam_pick,
+                 "likelihood_scale": args.likelihood_scale,
                  "max_range_policy": args.max_range_policy, "rbpf_max_range_policy": args.rbpf_max_range_policy,
                  "miss_range": args.miss_range,
                  "history": args.history, "experience_sessions": args.experience_sessions, "days": args.days}

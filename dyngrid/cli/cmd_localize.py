@@ -7,7 +7,7 @@ import argparse
 from dyngrid.cli.bagopts import add_bag_arguments
 from dyngrid.cli.nav2opts import add_params_argument
 from dyngrid.cli.options import numbers
-from dyngrid.config import RBPF_MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
+from dyngrid.config import RBPF_MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHT_BEAM_PICKS, RBPF_WEIGHTS
 
 HELP = "localize a CARMEN log on a map (RBPF-HMM, MCL and the baselines)"
 
@@ -55,6 +55,10 @@ def add_parser(subparsers) -> None:
                    help="rbpf-hmm: at most N beams, evenly spread, in the scan likelihood (default 60 in "
                         "tracking, AMCL's max_beams and the map update's, 90 with --mode global; 0: every "
                         "beam); more cost more time (docs/experiments.md)")
+    p.add_argument("--rbpf-weight-beam-pick", dest="weight_beam_pick", choices=RBPF_WEIGHT_BEAM_PICKS, default=None,
+                   help="rbpf-hmm: the weight's beams evenly spread (even, the default with --mode global), or "
+                        "those and as many other returned readings as make N returned ones (top-up, the "
+                        "default in tracking: a scan that returns little still weighs what it saw)")
     p.add_argument("--rbpf-dynamic", "--dynamic-rule", dest="dynamic_rule", choices=("flip", "changed"), default="changed",
                    help="rbpf-hmm: dynamic cells are those that flip back and forth (the paper's) or every "
                         "cell that changed in the learning data (default: also a car that came and stayed)")
@@ -174,7 +178,7 @@ def run(args) -> int:
     defaults = localize_defaults(args.method, args.mode)
     ess_auto = args.ess_target is None and defaults["ess_target"] is None  # set from the log once it is read
     beams_defaulted = args.beams is None and defaults["beams"] is not None
-    for name in ("particles", "estimate", "beams", "max_range_policy", "weight_beams"):
+    for name in ("particles", "estimate", "beams", "max_range_policy", "weight_beams", "weight_beam_pick"):
         if getattr(args, name) is None:
             setattr(args, name, defaults[name])
     if args.init_cov is None:

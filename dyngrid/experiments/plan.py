@@ -16,7 +16,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS, RBPF_WEIGHT_BEAMS_DEFAULTS
+from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS, RBPF_WEIGHT_BEAM_PICK_DEFAULTS, RBPF_WEIGHT_BEAMS_DEFAULTS
 from dyngrid.errors import OptionError
 from dyngrid.experiments.prepare import PreparedDay, prepare_day
 from dyngrid.experiments.protocol import METHODS, ExperimentSpec, default_spec, recorded_spec
@@ -33,10 +33,16 @@ NOT_IN_ROW = ("name", "modes", "methods", "runs", "sessions")
 _RBPF = ("rbpf-hmm", "rbpf-periodic")
 FIELD_METHODS = {"learn_method": _RBPF, "prior": ("rbpf-hmm",), "weight": _RBPF, "dynamic_rule": _RBPF,
                  "static_source": _RBPF, "prior_clip": _RBPF, "rbpf_weight_beams": _RBPF,
+                 "rbpf_weight_beam_pick": _RBPF,
                  "rbpf_max_range_policy": _RBPF,
                  "max_range_policy": tuple(m for m in METHODS if m not in _RBPF),
                  "history": ("mcl-s", "mcl-tm", "rbpf-hmm", "rbpf-periodic", "experience", "experience-gt"),
                  "experience_sessions": ("experience", "experience-gt")}
+
+
+#: RBPF-HMM's options whose value None is the default of the run's mode, with those defaults.
+BY_MODE = {"rbpf_max_range_policy": RBPF_MAX_RANGE_DEFAULTS, "rbpf_weight_beams": RBPF_WEIGHT_BEAMS_DEFAULTS,
+           "rbpf_weight_beam_pick": RBPF_WEIGHT_BEAM_PICK_DEFAULTS}
 
 
 def row_settings(spec: dict, method: str, mode: str | None = None) -> dict:
@@ -46,10 +52,9 @@ def row_settings(spec: dict, method: str, mode: str | None = None) -> dict:
     :data:`~dyngrid.config.RBPF_MAX_RANGE_DEFAULTS`): all but :data:`NOT_IN_ROW` and the fields
     :data:`FIELD_METHODS` gives to other methods only."""
     spec = recorded_spec(spec)
-    if mode is not None and spec.get("rbpf_max_range_policy") is None:
-        spec["rbpf_max_range_policy"] = RBPF_MAX_RANGE_DEFAULTS[mode]
-    if mode is not None and spec.get("rbpf_weight_beams") is None:
-        spec["rbpf_weight_beams"] = RBPF_WEIGHT_BEAMS_DEFAULTS[mode]
+    for k, by_mode in BY_MODE.items():
+        if mode is not None and spec.get(k) is None:
+            spec[k] = by_mode[mode]
     defaults = ExperimentSpec(name="tracking", methods=("mcl-s",)).to_dict()
     return {k: spec.get(k, v) for k, v in defaults.items()
             if k not in NOT_IN_ROW and method in FIELD_METHODS.get(k, (method,))}
@@ -171,7 +176,13 @@ def _check_config(path: Path, spec: ExperimentSpec) -> None:
     new = spec.to_dict()
     # a field added to the spec after the results were written reads as its default there
     defaults = type(spec)(name=spec.name, methods=("mcl-s",)).to_dict()
-    diff = [k for k in new if k not in EXTENSIBLE and old.get(k, defaults[k]) != new[k]]
+    old = {k: old.get(k, v) for k, v in defaults.items()}
+    modes = tuple(new["modes"]) if tuple(old["modes"]) == tuple(new["modes"]) else ()
+    # RBPF-HMM's options by mode compare as the values they take in the experiment's modes
+    for k, by_mode in BY_MODE.items():
+        for d in (old, new):
+            d[k] = tuple(by_mode[m] if d[k] is None else d[k] for m in modes) or d[k]
+    diff = [k for k in new if k not in EXTENSIBLE and old[k] != new[k]]
     if diff:
         k = diff[0]
         raise OptionError(f"{path.parent} holds results made with {k}={old.get(k)!r}, not {new[k]!r}; "

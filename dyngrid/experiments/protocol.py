@@ -58,7 +58,7 @@ import json
 import math
 from dataclasses import asdict, dataclass, field, replace
 
-from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS, RBPF_WEIGHT_BEAMS_DEFAULTS
+from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS, RBPF_WEIGHT_BEAM_PICK_DEFAULTS, RBPF_WEIGHT_BEAMS_DEFAULTS
 from dyngrid.errors import OptionError
 
 #: Experiments of Sec. 6 (``all`` on the command line runs them in this order).
@@ -158,6 +158,11 @@ class ExperimentSpec:
         At most this many beams, evenly spread, in RBPF-HMM's scan likelihood (``RBPFConfig.weight_beams``, 0:
         every beam) in every run; None (default): by the run's mode (:meth:`rbpf_beams`,
         :data:`dyngrid.config.RBPF_WEIGHT_BEAMS_DEFAULTS`).
+    rbpf_weight_beam_pick : {"even", "top-up"} or None
+        How RBPF-HMM picks those beams (``RBPFConfig.weight_beam_pick``): evenly spread, or topped up with
+        returned readings to ``rbpf_weight_beams`` returned ones, in every run; None (default): by the run's
+        mode, topped up in tracking, even in global runs (:meth:`rbpf_pick`,
+        :data:`dyngrid.config.RBPF_WEIGHT_BEAM_PICK_DEFAULTS`).
     likelihood_scale : float
         Tempering exponent of every method's scan likelihood (:class:`dyngrid.pf.mcl.MCLConfig`; 1 = none).
     max_range_policy : {"compare", "skip"}
@@ -213,6 +218,7 @@ class ExperimentSpec:
     static_source: str = "map"
     prior_clip: float = 0.02
     rbpf_weight_beams: int | None = None
+    rbpf_weight_beam_pick: str | None = None
     likelihood_scale: float = 1.0
     max_range_policy: str = "compare"
     rbpf_max_range_policy: str | None = None
@@ -286,7 +292,8 @@ class ExperimentSpec:
         from dyngrid.options import rbpf_config
 
         values = dict(self.to_dict(), prior={"smoothed": "stationary"}.get(self.prior, self.prior),
-                      rbpf_max_range_policy=self.rbpf_policy(mode), weight_beams=self.rbpf_beams(mode))
+                      rbpf_max_range_policy=self.rbpf_policy(mode), weight_beams=self.rbpf_beams(mode),
+                      weight_beam_pick=self.rbpf_pick(mode))
         return rbpf_config(values)
 
     def rbpf_policy(self, mode: str) -> str:
@@ -298,6 +305,11 @@ class ExperimentSpec:
         """RBPF-HMM's beams in the weight in ``mode`` runs: ``rbpf_weight_beams``, or when None the default of
         the mode (:data:`dyngrid.config.RBPF_WEIGHT_BEAMS_DEFAULTS`)."""
         return RBPF_WEIGHT_BEAMS_DEFAULTS[mode] if self.rbpf_weight_beams is None else self.rbpf_weight_beams
+
+    def rbpf_pick(self, mode: str) -> str:
+        """How RBPF-HMM picks the weight's beams in ``mode`` runs: ``rbpf_weight_beam_pick``, or when None the
+        default of the mode (:data:`dyngrid.config.RBPF_WEIGHT_BEAM_PICK_DEFAULTS`)."""
+        return self.rbpf_weight_beam_pick or RBPF_WEIGHT_BEAM_PICK_DEFAULTS[mode]
 
     def particles(self, mode: str) -> int:
         """Particle count of ``mode``."""
@@ -347,7 +359,9 @@ def recorded_spec(values: dict) -> dict:
     policy of its own (``rbpf_max_range_policy``) gave it the experiment's ``max_range_policy`` in every mode,
     and one written before that field compared them; one written before RBPF-HMM's beams in the weight went
     by mode (``rbpf_weight_beams``) named them ``weight_beams``, unset (null) meaning at most 180 in every
-    mode."""
+    mode; and one written before ``rbpf_weight_beam_pick`` picked them evenly, which reads as unset where it
+    weighed 180 or every beam (every beam of the 180-beam lasers those results were made with, where the two
+    picks are the same)."""
     from dyngrid.options import canonical_names
 
     out = canonical_names(values)
@@ -356,6 +370,8 @@ def recorded_spec(values: dict) -> dict:
     if "rbpf_weight_beams" not in out:
         wb = out.pop("weight_beams", None)
         out["rbpf_weight_beams"] = 180 if wb is None else wb
+    if "rbpf_weight_beam_pick" not in out:
+        out["rbpf_weight_beam_pick"] = None if out["rbpf_weight_beams"] in (0, 180) else "even"
     return out
 
 

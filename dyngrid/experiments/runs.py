@@ -185,10 +185,11 @@ def _map(path: str):
 
 def _values(task: Task) -> dict:
     """The experiment's settings in the vocabulary of :mod:`dyngrid.options` (the spec's own field names;
-    RBPF-HMM's no-return policy and beams in the weight those of the task's mode)."""
+    RBPF-HMM's no-return policy, beams in the weight and their pick those of the task's mode)."""
     spec = task.spec
     return dict(spec.to_dict(), particles=spec.particles(task.mode), likelihood_scale=float(spec.likelihood_scale),
-                rbpf_max_range_policy=spec.rbpf_policy(task.mode), weight_beams=spec.rbpf_beams(task.mode))
+                rbpf_max_range_policy=spec.rbpf_policy(task.mode), weight_beams=spec.rbpf_beams(task.mode),
+                weight_beam_pick=spec.rbpf_pick(task.mode))
 
 
 def _sensor(path: str, beam, laser):

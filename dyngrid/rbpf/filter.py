@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dyngrid.config import RBPF_MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHTS
+from dyngrid.config import RBPF_MAX_RANGE_POLICIES, RBPF_STATIC_SOURCES, RBPF_WEIGHT_BEAM_PICKS, RBPF_WEIGHTS
 from dyngrid.errors import InputError, OptionError
 from dyngrid.grid.gridmap import GridMap
 from dyngrid.hmm.dynamic_grid import DEFAULT_CHANGE_RATE, DYNAMIC_RULES, dynamic_cells
@@ -44,6 +44,21 @@ PRIORS = ("map", "stationary", "learned")
 def _spread(n: int, k: int) -> np.ndarray:
     """``k`` of the beam indices ``0 .. n − 1``, evenly spread (both ends included)."""
     return np.unique(np.round(np.linspace(0, n - 1, k)).astype(np.int64))
+
+
+def _topped_up(returned: np.ndarray, even: np.ndarray) -> np.ndarray:
+    """The beams ``even`` and as many other returned beams (evenly spread over them) as make ``even.size``
+    returned ones in all (every returned beam when fewer returned)."""
+    k = even.size
+    have = int(returned[even].sum())
+    if have >= k:
+        return even
+    rest = np.flatnonzero(returned)
+    rest = rest[~np.isin(rest, even)]
+    if rest.size == 0:
+        return even
+    add = rest[_spread(rest.size, min(k - have, rest.size))]
+    return np.sort(np.concatenate((even, add)))
 
 
 def _is_count(v, lo: int) -> bool:
@@ -115,12 +130,20 @@ class RBPFConfig:
     map_beams : int or None
         Beams of the map update, evenly spread (default 60, like AMCL's max_beams); None: all.
     weight_beams : int
-        At most this many beams, evenly spread, in the scan likelihood (0: every beam); the map update takes
+        This many beams, evenly spread, in the scan likelihood (0: every beam; ``weight_beam_pick="top-up"``
+        adds returned ones to them); the map update takes
         ``map_beams``.  The default 60 is AMCL's ``max_beams`` and the map update's count (the same beams of a
         180-beam scan); ``dyngrid localize`` and ``dyngrid experiment`` take 90 in global localization
         (:data:`dyngrid.config.RBPF_WEIGHT_BEAMS_DEFAULTS`).  The weight's cost grows with its beams
         (``benchmarks/bench_rbpf.py --weight-beams``); docs/experiments.md ("Beams in the weight") gives what
         60, 90 and 180 do in tracking and global localization.
+    weight_beam_pick : {"top-up", "even"}
+        Which beams the weight takes when ``weight_beams`` is fewer than the scan's: ``"even"``, that many
+        evenly spread; ``"top-up"`` (default), those and as many of the other returned readings (evenly spread
+        over them) as make ``weight_beams`` returned ones, all of them when fewer returned.  A scan that
+        returns little (an open place, a long-range laser) then still weighs the readings that place the
+        robot, at the cost of up to twice the beams; ``dyngrid localize`` and ``dyngrid experiment`` pick
+        evenly in global localization (:data:`dyngrid.config.RBPF_WEIGHT_BEAM_PICK_DEFAULTS`).
     max_misses : int
         Per beam, at most this many cells the particle believed occupied but the beam went through get a miss
         (the nearest ones; the beam's end cell gets the hit) ...
@@ -170,6 +193,7 @@ class RBPFConfig:
     static_source: str = "map"
     map_beams: int | None = 60
     weight_beams: int = 60
+    weight_beam_pick: str = "top-up"
     max_misses: int = 3
     max_range_misses: bool = True
     max_range_policy: str = "compare"
@@ -207,6 +231,9 @@ class RBPFConfig:
             raise OptionError(f"prior_clip must lie in [0, 0.5), got {self.prior_clip}")
         if self.map_beams is not None and not _is_count(self.map_beams, 1):
             raise OptionError(f"map_beams must be an integer >= 1 or None (every beam), got {self.map_beams!r}")
+        if self.weight_beam_pick not in RBPF_WEIGHT_BEAM_PICKS:
+            raise OptionError(f"weight_beam_pick must be one of {', '.join(RBPF_WEIGHT_BEAM_PICKS)}, "
+                              f"got {self.weight_beam_pick!r}")
         if not _is_count(self.weight_beams, 0):
             raise OptionError(f"weight_beams must be an integer >= 0 (0: every beam), got {self.weight_beams!r}")
         if not (self.sigma > 0 and self.d_c > 0 and 0 < self.mix_eps < 1 and self.max_misses >= 0):
@@ -411,6 +438,9 @@ class RBPFHMM(MCL):
             self.weight_sel = _spread(self.angles.size, rbpf.weight_beams)
             self._weight_cs = (np.ascontiguousarray(self.cos_a[self.weight_sel]),
                                np.ascontiguousarray(self.sin_a[self.weight_sel]))
+        #: scans weighed and the beams they weighed in all (their mean: the weight's beams per scan)
+        self.weighs = 0
+        self.weighed_beams = 0
         self.times = np.zeros(65536)
         self.step = 0
         self.now = 0.0
@@ -538,12 +568,15 @@ class RBPFHMM(MCL):
 
     def _weighed_beams(self, ranges, skip: bool = True):
         """The readings the weight uses, clipped to max range, and their beams' (cos, sin): those of
-        ``weight_beams`` (60 by default), and with ``max_range_policy="skip"`` (and
-        ``skip``) of these the ones that returned.  The kernels floor the no-return readings themselves
-        (``"floor"``, :attr:`dyngrid.rbpf.fronts.Params.nr_eps`)."""
+        ``weight_beams`` (60 by default), topped up with returned readings (``weight_beam_pick``), and with
+        ``max_range_policy="skip"`` (and ``skip``) of these the ones that returned.  The kernels floor the
+        no-return readings themselves (``"floor"``, :attr:`dyngrid.rbpf.fronts.Params.nr_eps`)."""
         r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
         c, s = self._weight_cs
-        if self.weight_sel is not None:
+        if self.weight_sel is not None and self.rbpf.weight_beam_pick == "top-up":
+            sel = _topped_up(r < self.max_range, self.weight_sel)
+            r, c, s = r[sel], self.cos_a[sel], self.sin_a[sel]
+        elif self.weight_sel is not None:
             r = r[self.weight_sel]
         if skip and self.rbpf.max_range_policy == "skip":
             keep = r < self.max_range
@@ -560,6 +593,8 @@ class RBPFHMM(MCL):
             scan = self._scan(laser_poses, *self._weighed_beams(ranges, skip=False))
         else:
             scan = self._scan(laser_poses, *self._weighed_beams(ranges))
+        self.weighs += 1
+        self.weighed_beams += scan.ranges_m.size
         wk.weigh(self._candidate_grid() if wk.candidates else self._grid, self._belief(), self._maps(), scan,
                  self.params, out)
         return out
@@ -656,6 +691,8 @@ class RBPFHMM(MCL):
         self.lazy_updates += int(lazy)
         if self.weight_kernel.fused and self.weight_sel is None:
             loglik = self._step(lp, ranges, True, upd and not lazy)  # weight from the map before this scan
+            self.weighs += 1
+            self.weighed_beams += self.angles.size
         else:
             loglik = self._weigh(lp, ranges, self.angles, self.weights)
             if upd and not lazy:
