@@ -206,6 +206,7 @@ def bench_times(cfg: dict, bench: Path = BENCH) -> dict | None:
     mode (:data:`dyngrid.config.RBPF_MAX_RANGE_DEFAULTS` when ``cfg`` gives none), and the files; None when
     no bench run has them."""
     from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS, RBPF_WEIGHT_BEAM_PICK_DEFAULTS, RBPF_WEIGHT_BEAMS_DEFAULTS
+    from dyngrid.experiments.protocol import EVERY_BEAM
 
     docs = []
     for f in sorted(bench.glob("bench_rbpf*.json")):
@@ -219,7 +220,7 @@ def bench_times(cfg: dict, bench: Path = BENCH) -> dict | None:
         wb = cfg.get("rbpf_weight_beams")
         want["weight_beams"] = RBPF_WEIGHT_BEAMS_DEFAULTS[mode] if wb is None else wb
         # how the beams were picked; the same for every pick when all of the bench's 180 are weighed
-        want["weight_beam_pick"] = (None if want["weight_beams"] in (0, 180) else
+        want["weight_beam_pick"] = (None if want["weight_beams"] in EVERY_BEAM else
                                     cfg.get("rbpf_weight_beam_pick") or RBPF_WEIGHT_BEAM_PICK_DEFAULTS[mode])
         for f, doc in docs:
             setting = {s["mode"]: s for s in doc["settings"]}.get(mode)
@@ -229,7 +230,7 @@ def bench_times(cfg: dict, bench: Path = BENCH) -> dict | None:
             # the beams the setting weighed (a run that records none weighed at most 180)
             have["weight_beams"] = setting.get("weight_beams", have["weight_beams"] or 180)
             # the pick (a run that records none picked evenly)
-            have["weight_beam_pick"] = (None if have["weight_beams"] in (0, 180) else
+            have["weight_beam_pick"] = (None if have["weight_beams"] in EVERY_BEAM else
                                         setting.get("weight_beam_pick", "even"))
             # the policy the setting ran (the option's is null when it went by mode)
             have["max_range_policy"] = setting.get("max_range_policy") or have["max_range_policy"]

@@ -1149,7 +1149,6 @@ def test_weight_beam_pick_weighs_the_picked_beams():
     sel = _topped_up(returned, f.weight_sel)
     assert sel.size > f.weight_sel.size
     g.weight_sel = sel
-    g._weight_cs = (np.ascontiguousarray(g.cos_a[sel]), np.ascontiguousarray(g.sin_a[sel]))
     lp = f.laser_poses()
     np.testing.assert_array_equal(f._weigh(lp, z, f.angles, f.weights), g._weigh(lp, z, g.angles, g.weights))
     assert not np.array_equal(f._weigh(lp, z, f.angles, f.weights),

@@ -353,6 +353,11 @@ def default_spec(name: str) -> ExperimentSpec:
     raise OptionError(f"unknown experiment {name!r}; valid: {', '.join(EXPERIMENTS)}")
 
 
+#: RBPF-HMM's beams in the weight that are every beam of the 180-beam lasers the committed results were made
+#: with (0: every beam): there the weight's beam pick changes nothing.
+EVERY_BEAM = (0, 180)
+
+
 def recorded_spec(values: dict) -> dict:
     """A spec as a ``config.json`` records it (:meth:`ExperimentSpec.to_dict`), under the current names
     (:func:`dyngrid.options.canonical_names`) and meanings: a spec written before RBPF-HMM had a no-return
@@ -371,7 +376,7 @@ def recorded_spec(values: dict) -> dict:
         wb = out.pop("weight_beams", None)
         out["rbpf_weight_beams"] = 180 if wb is None else wb
     if "rbpf_weight_beam_pick" not in out:
-        out["rbpf_weight_beam_pick"] = None if out["rbpf_weight_beams"] in (0, 180) else "even"
+        out["rbpf_weight_beam_pick"] = None if out["rbpf_weight_beams"] in EVERY_BEAM else "even"
     return out
 
 

@@ -49,15 +49,13 @@ def _spread(n: int, k: int) -> np.ndarray:
 def _topped_up(returned: np.ndarray, even: np.ndarray) -> np.ndarray:
     """The beams ``even`` and as many other returned beams (evenly spread over them) as make ``even.size``
     returned ones in all (every returned beam when fewer returned)."""
-    k = even.size
     have = int(returned[even].sum())
-    if have >= k:
+    if have >= even.size:
         return even
-    rest = np.flatnonzero(returned)
-    rest = rest[~np.isin(rest, even)]
-    if rest.size == 0:
-        return even
-    add = rest[_spread(rest.size, min(k - have, rest.size))]
+    others = returned.copy()
+    others[even] = False
+    rest = np.flatnonzero(others)
+    add = rest[_spread(rest.size, min(even.size - have, rest.size))]
     return np.sort(np.concatenate((even, add)))
 
 
@@ -431,13 +429,10 @@ class RBPFHMM(MCL):
         if rbpf.map_beams is not None and rbpf.map_beams < self.angles.size:
             self.upd_beam[:] = False
             self.upd_beam[_spread(self.angles.size, rbpf.map_beams)] = True
-        #: the beams of the scan likelihood (None: all) and their (cos, sin)
+        #: the evenly spread beams of the scan likelihood (None: all)
         self.weight_sel = None
-        self._weight_cs = (self.cos_a, self.sin_a)
         if 0 < rbpf.weight_beams < self.angles.size:
             self.weight_sel = _spread(self.angles.size, rbpf.weight_beams)
-            self._weight_cs = (np.ascontiguousarray(self.cos_a[self.weight_sel]),
-                               np.ascontiguousarray(self.sin_a[self.weight_sel]))
         #: scans weighed and the beams they weighed in all (their mean: the weight's beams per scan)
         self.weighs = 0
         self.weighed_beams = 0
@@ -572,12 +567,12 @@ class RBPFHMM(MCL):
         ``max_range_policy="skip"`` (and ``skip``) of these the ones that returned.  The kernels floor the
         no-return readings themselves (``"floor"``, :attr:`dyngrid.rbpf.fronts.Params.nr_eps`)."""
         r = np.minimum(np.ascontiguousarray(ranges, dtype=np.float64), self.max_range)
-        c, s = self._weight_cs
-        if self.weight_sel is not None and self.rbpf.weight_beam_pick == "top-up":
-            sel = _topped_up(r < self.max_range, self.weight_sel)
-            r, c, s = r[sel], self.cos_a[sel], self.sin_a[sel]
-        elif self.weight_sel is not None:
-            r = r[self.weight_sel]
+        c, s = self.cos_a, self.sin_a
+        if self.weight_sel is not None:
+            sel = self.weight_sel
+            if self.rbpf.weight_beam_pick == "top-up":
+                sel = _topped_up(r < self.max_range, sel)
+            r, c, s = r[sel], c[sel], s[sel]
         if skip and self.rbpf.max_range_policy == "skip":
             keep = r < self.max_range
             if not keep.all():
