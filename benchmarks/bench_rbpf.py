@@ -8,12 +8,23 @@ dynamic grid (``--dynamic DYN.npz`` learned with
 the same code), and real scans of one session.  Both filters get the same particles, scans and odometry;
 each timed update is the full ``update()`` (motion, weighting, resampling, and for RBPF-HMM the map update).
 
+``--schedule`` chooses the scans.  ``spaced`` (the default, which the option sets' JSON files were measured
+with) takes ``--updates + 2`` scans evenly spread over the session, so between two updates the robot travels
+tens of metres and the 500 tracking particles spread over metres: a stress test of the weight, which traces
+further from poses off the robot's.  ``protocol`` updates as a run of ``dyngrid experiment`` does:
+from a start drawn among the scans with a ground-truth pose (``--seed``), whenever the odometry moved 0.1 m or turned 0.1 rad
+(the protocol's ``update_min_d`` / ``update_min_a``); in the tracking setting from a Gaussian around the true
+pose (as the protocol's tracking runs) and timed after 10 updates, in the global one from a uniform start and
+timed from the third update (the first updates of a global run, while the particles are spread);
+``benchmarks/bench_rbpf_day.py`` runs it on every session of the day.  Each setting's ``schedule`` in the
+JSON names it.
+
 Writes JSON (``--out``, default ``benchmarks/results/bench_rbpf.json``; ``map.prior`` is ``"mcl-s"`` or the
 ``--map`` given) and prints medians.
 
     python benchmarks/bench_rbpf.py [--data DAY_DIR] [--updates 15] [--weight bz|marginal|exact|objects|joint] [--static-source map|learned|place]
                                     [--dynamic-rule flip|changed] [--max-range-policy compare|skip|floor]
-                                    [--weight-beams N] [--weight-beam-pick even|top-up]
+                                    [--weight-beams N] [--weight-beam-pick even|top-up] [--schedule protocol|spaced]
 
 ``--weight``/``--dynamic-rule`` time the RBPF-HMM option sets of the ablation (``experiments/ablation.py``:
 its objects row uses ``--weight objects --static-source learned``, its paper row ``--weight bz --dynamic-rule
@@ -146,6 +157,29 @@ def _breakdown(rb, sensor, ranges) -> dict:
     return res
 
 
+def _schedule(log, schedule: str, mode: str, updates: int, seed: int) -> tuple[np.ndarray, int, int]:
+    """``(scans, timed_from, start)``: the scan indexes both filters update on, the first of them timed, and
+    the scan whose true pose the tracking start is drawn around (``--schedule``, see above; the protocol's
+    start drawn with ``seed``)."""
+    if schedule == "spaced":
+        step = max(1, len(log) // (updates + 3))
+        return np.arange(updates + 2) * step, 2, 0
+    from dyngrid.experiments.protocol import ExperimentSpec
+    from dyngrid.experiments.runs import update_schedule
+
+    spec = {f.name: f.default for f in dataclasses.fields(ExperimentSpec)}  # the protocol's defaults
+    have = np.flatnonzero(np.all(np.isfinite(log.true_pose), axis=1))
+    timed_from = 10 if mode == "tracking" else 2
+    rng = np.random.default_rng(seed)
+    for _ in range(1000 if have.size else 0):  # a start drawn as the protocol draws one: where the run fits
+        start = int(have[rng.integers(0, have.size)])
+        scans = update_schedule(log.odom, start, len(log), spec["update_min_d"], spec["update_min_a"],
+                                limit=timed_from + updates)
+        if scans.size == timed_from + updates:
+            return scans, timed_from, start
+    raise SystemExit(f"{log.source}: no start with {timed_from + updates} updates and a ground-truth pose")
+
+
 def _mcl_s_map(day: Path) -> Path:
     """The map ``dyngrid experiment`` gives MCL-S and RBPF-HMM on ``day``: every session joined into one run
     and mapped from its poses (:func:`dyngrid.experiments.prepare.prepare_day`), in a temporary directory."""
@@ -179,6 +213,10 @@ def main(argv=None) -> int:
     ap.add_argument("--weight-beam-pick", choices=RBPF_WEIGHT_BEAM_PICKS, default=None,
                     help="RBPF-HMM's weight beams evenly spread or topped up with returned readings (default: by "
                          "mode, top-up at 500 particles (tracking), even at 10,000 (global))")
+    ap.add_argument("--schedule", choices=("spaced", "protocol"), default="spaced",
+                    help="the scans updated: spread evenly over the session (default), or as a run of the protocol "
+                         "updates (see above)")
+    ap.add_argument("--seed", type=int, default=7, help="the protocol schedule's start draw (default 7)")
     ap.add_argument("--breakdown", action="store_true",
                     help="also time the marginal weight's parts on one thread at 10,000 particles (see above)")
     ap.add_argument("--out", default="benchmarks/results/bench_rbpf.json")
@@ -229,8 +267,8 @@ def main(argv=None) -> int:
         shared = SharedBelief(prior, qe, qx, config=rbcfg)
     results["dynamic_cells"] = shared.num_dynamic
     caster = RayCaster(prior, threshold=0.6, max_range=maxr)
-    step = max(1, len(log) // (a.updates + 3))
     for mode, n in (("tracking", 500), ("global", 10_000)):
+        scans, timed_from, start = _schedule(log, a.schedule, mode, a.updates, a.seed)
         policy = a.max_range_policy or RBPF_MAX_RANGE_DEFAULTS[mode]
         wb = RBPF_WEIGHT_BEAMS_DEFAULTS[mode] if a.weight_beams is None else a.weight_beams
         pick = a.weight_beam_pick or RBPF_WEIGHT_BEAM_PICK_DEFAULTS[mode]
@@ -244,12 +282,11 @@ def main(argv=None) -> int:
                      rng=np.random.default_rng(7))
         for f in (mcl, rb):
             if mode == "tracking":
-                f.init_gaussian(log.true_pose[0], np.diag([1.0, 1.0, 0.5]))
+                f.init_gaussian(log.true_pose[start], np.diag([1.0, 1.0, 0.5]))
             else:
                 f.init_uniform()
         t_m, t_r, c_m, c_r = [], [], [], []
-        for k in range(a.updates + 2):
-            i = k * step
+        for k, i in enumerate(scans):
             for f, acc, cacc in ((mcl, t_m, c_m), (rb, t_r, c_r)):
                 tic = time.perf_counter()
                 cic = time.process_time()
@@ -257,11 +294,12 @@ def main(argv=None) -> int:
                     f.update(log.odom[i], log.ranges[i], t=float(log.timestamps[i]))
                 else:
                     f.update(log.odom[i], log.ranges[i])
-                if k >= 2:  # the first two include compilation / cache loading
+                if k >= timed_from:  # not the first: compilation / cache loading (tracking: convergence too)
                     acc.append((time.perf_counter() - tic) * 1e3)
                     cacc.append((time.process_time() - cic) * 1e3)
         st = rb.local_map_stats()
-        row = {"mode": mode, "particles": n, "max_range_policy": policy, "mcl_max_range_policy": mcl_policy,
+        row = {"mode": mode, "particles": n, "schedule": a.schedule, "scans": [int(scans[0]), int(scans[-1])],
+               "timed_updates": len(t_r), "max_range_policy": policy, "mcl_max_range_policy": mcl_policy,
                "weight_beams": wb, "weight_beam_pick": pick,
                "weighed_beams_mean": rb.weighed_beams / max(rb.weighs, 1),
                "mcl_update_ms_median": float(np.median(t_m)),
@@ -280,7 +318,7 @@ def main(argv=None) -> int:
         if a.breakdown and mode == "global":
             if not rb.weight_kernel.candidates:
                 ap.error("--breakdown needs a weight with a candidate pass (marginal, objects or joint)")
-            results["breakdown"] = bd = _breakdown(rb, sensor, log.ranges[(a.updates + 1) * step])
+            results["breakdown"] = bd = _breakdown(rb, sensor, log.ranges[scans[-1]])
             print(f"breakdown, one thread, N={bd['particles']}: weight {bd['weight_ms']:.1f} ms, candidate pass "
                   f"{bd['candidate_pass_ms']:.1f} ms, the pass on static stop cells only "
                   f"{bd['static_stops_pass_ms']:.1f} ms; MCL's sensor model {bd['mcl_sensor_ms']:.1f} ms")

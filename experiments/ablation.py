@@ -202,7 +202,7 @@ def _rate(rows, method, key) -> float | None:
 def bench_times(cfg: dict, bench: Path = BENCH) -> dict | None:
     """RBPF-HMM's and MCL's median update [ms] at 500 (tracking) and 10,000 (global) particles in the committed
     bench runs with ``cfg``'s :data:`BENCH_KEYS` on the experiments' prior map (the MCL-S map, the bench's
-    default), each from a run whose no-return policy (the bench's, for both filters) is RBPF-HMM's in that
+    default) and the spaced scans (the bench's default schedule; a run that records none), each from a run whose no-return policy (the bench's, for both filters) is RBPF-HMM's in that
     mode (:data:`dyngrid.config.RBPF_MAX_RANGE_DEFAULTS` when ``cfg`` gives none), and the files; None when
     no bench run has them."""
     from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS, RBPF_WEIGHT_BEAM_PICK_DEFAULTS, RBPF_WEIGHT_BEAMS_DEFAULTS
@@ -224,7 +224,7 @@ def bench_times(cfg: dict, bench: Path = BENCH) -> dict | None:
                                     cfg.get("rbpf_weight_beam_pick") or RBPF_WEIGHT_BEAM_PICK_DEFAULTS[mode])
         for f, doc in docs:
             setting = {s["mode"]: s for s in doc["settings"]}.get(mode)
-            if setting is None:
+            if setting is None or setting.get("schedule", "spaced") != "spaced":  # the option sets' scans
                 continue
             have = {k: (doc.get("rbpf") or {}).get(k, v) for k, v in BENCH_KEYS.items()}
             # the beams the setting weighed (a run that records none weighed at most 180)

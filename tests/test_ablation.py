@@ -81,12 +81,13 @@ def test_update_times_come_from_the_experiments_map(ablation, tmp_path):
     180)."""
     import json
 
-    def bench(name, prior, policy, ms, beams=(60, 90), picks=("top-up", "even")):
+    def bench(name, prior, policy, ms, beams=(60, 90), picks=("top-up", "even"), schedule=None):
         doc = {"map": {"prior": prior}, "rbpf": {"weight": "marginal", "dynamic_rule": "changed",
                                                  "max_range_policy": policy},
                "settings": [{"mode": m, "rbpf_update_ms_median": ms * k, "mcl_update_ms_median": 1.0,
                              **({} if b is None else {"weight_beams": b}),
-                             **({} if p is None else {"weight_beam_pick": p})}
+                             **({} if p is None else {"weight_beam_pick": p}),
+                             **({} if schedule is None else {"schedule": schedule})}
                             for m, k, b, p in (("tracking", 1, beams[0], picks[0]),
                                                ("global", 10, beams[1], picks[1]))]}
         (tmp_path / name).write_text(json.dumps(doc))
@@ -94,7 +95,9 @@ def test_update_times_come_from_the_experiments_map(ablation, tmp_path):
     default = {"weight": "marginal", "dynamic_rule": "changed"}
     bench("bench_rbpf_a_gtmap.json", "/tmp/day/s06_1200.yaml", "floor", 5.0)
     bench("bench_rbpf_b.json", "mcl-s", "floor", 20.0)
-    bench("bench_rbpf_c.json", "mcl-s", "compare", 30.0)
+    bench("bench_rbpf_c.json", "mcl-s", "compare", 30.0, schedule="spaced")  # recorded or not: spaced
+    # the same options on the protocol's scans (--schedule protocol) time another setting: not the table's
+    bench("bench_rbpf_a_protocol.json", "mcl-s", "floor", 2.0, schedule="protocol")
     got = ablation.bench_times(default, bench=tmp_path)
     assert (got["tracking_rbpf_ms"], got["global_rbpf_ms"]) == (20.0, 300.0)
     assert got["file"].endswith("bench_rbpf_b.json, " + str(tmp_path / "bench_rbpf_c.json"))
