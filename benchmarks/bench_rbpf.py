@@ -11,20 +11,21 @@ each timed update is the full ``update()`` (motion, weighting, resampling, and f
 ``--schedule`` chooses the scans.  ``spaced`` (the default, which the option sets' JSON files were measured
 with) takes ``--updates + 2`` scans evenly spread over the session, so between two updates the robot travels
 tens of metres and the 500 tracking particles spread over metres: a stress test of the weight, which traces
-further from poses off the robot's.  ``protocol`` updates as a run of ``dyngrid experiment`` does:
-from a start drawn among the scans with a ground-truth pose (``--seed``), whenever the odometry moved 0.1 m or turned 0.1 rad
-(the protocol's ``update_min_d`` / ``update_min_a``); in the tracking setting from a Gaussian around the true
-pose (as the protocol's tracking runs) and timed after 10 updates, in the global one from a uniform start and
-timed from the third update (the first updates of a global run, while the particles are spread);
-``benchmarks/bench_rbpf_day.py`` runs it on every session of the day.  Each setting's ``schedule`` in the
-JSON names it.
+further from poses off the robot's.  ``protocol`` updates as a run of ``dyngrid experiment`` does: from a
+start drawn among the scans with a ground-truth pose (``--seed``), whenever the odometry moved 0.1 m or
+turned 0.1 rad (the protocol's ``update_min_d`` / ``update_min_a``); in the tracking setting from a Gaussian
+around the true pose (as the protocol's tracking runs) and timed after 10 updates, in the global one from a
+uniform start and timed from the third update (the first updates of a global run, while the particles are
+spread); ``benchmarks/bench_rbpf_day.py`` runs it on every session of the day.  Each setting's ``schedule``
+in the JSON names it.
 
 Writes JSON (``--out``, default ``benchmarks/results/bench_rbpf.json``; ``map.prior`` is ``"mcl-s"`` or the
 ``--map`` given) and prints medians.
 
     python benchmarks/bench_rbpf.py [--data DAY_DIR] [--updates 15] [--weight bz|marginal|exact|objects|joint] [--static-source map|learned|place]
                                     [--dynamic-rule flip|changed] [--max-range-policy compare|skip|floor]
-                                    [--weight-beams N] [--weight-beam-pick even|top-up] [--schedule protocol|spaced]
+                                    [--weight-beams N] [--weight-beam-pick even|top-up]
+                                    [--schedule spaced|protocol] [--seed S]
 
 ``--weight``/``--dynamic-rule`` time the RBPF-HMM option sets of the ablation (``experiments/ablation.py``:
 its objects row uses ``--weight objects --static-source learned``, its paper row ``--weight bz --dynamic-rule

@@ -14,7 +14,8 @@ RBPF-HMM's update [ms] and of their ratio, with min and max over the sessions.  
 not run again (``--fresh`` runs them all), so an interrupted run resumes.  Options this script does not know
 go to bench_rbpf.py (e.g. ``--weight-beam-pick even``) and are recorded as ``bench_options``.
 
-    python benchmarks/bench_rbpf_day.py --data DAY_DIR --dynamic-dir experiments/results/cache/dynamic [bench_rbpf.py options]
+    python benchmarks/bench_rbpf_day.py --data DAY_DIR --dynamic-dir experiments/results/cache/dynamic \
+        [bench_rbpf.py options]
 """
 
 from __future__ import annotations
@@ -94,7 +95,8 @@ def main(argv=None) -> int:
                                                                   "ratio": r["ratio_rbpf_over_mcl"]}
                                                    for r in rows})
         s = summary["modes"][mode]
-        print(f"{mode:8s} N={s['particles']:6d} over {s['sessions']} sessions: MCL {s['mcl_update_ms']['median']:.1f} ms "
+        print(f"{mode:8s} N={s['particles']:6d} over {s['sessions']} sessions: "
+              f"MCL {s['mcl_update_ms']['median']:.1f} ms "
               f"({s['mcl_update_ms']['min']:.1f}-{s['mcl_update_ms']['max']:.1f}), RBPF-HMM "
               f"{s['rbpf_update_ms']['median']:.1f} ms ({s['rbpf_update_ms']['min']:.1f}-"
               f"{s['rbpf_update_ms']['max']:.1f}), x{s['ratio_rbpf_over_mcl']['median']:.2f} "
