@@ -165,16 +165,16 @@ def _schedule(log, schedule: str, mode: str, updates: int, seed: int) -> tuple[n
     if schedule == "spaced":
         step = max(1, len(log) // (updates + 3))
         return np.arange(updates + 2) * step, 2, 0
-    from dyngrid.experiments.protocol import ExperimentSpec
+    from dyngrid.experiments.protocol import default_spec
     from dyngrid.experiments.runs import update_schedule
 
-    spec = {f.name: f.default for f in dataclasses.fields(ExperimentSpec)}  # the protocol's defaults
+    spec = default_spec("tracking")  # the protocol's update thresholds, the same in every experiment
     have = np.flatnonzero(np.all(np.isfinite(log.true_pose), axis=1))
     timed_from = 10 if mode == "tracking" else 2
     rng = np.random.default_rng(seed)
     for _ in range(1000 if have.size else 0):  # a start drawn as the protocol draws one: where the run fits
         start = int(have[rng.integers(0, have.size)])
-        scans = update_schedule(log.odom, start, len(log), spec["update_min_d"], spec["update_min_a"],
+        scans = update_schedule(log.odom, start, len(log), spec.update_min_d, spec.update_min_a,
                                 limit=timed_from + updates)
         if scans.size == timed_from + updates:
             return scans, timed_from, start
@@ -227,6 +227,7 @@ def main(argv=None) -> int:
     from dyngrid.grid.raycast import RayCaster
     from dyngrid.io.carmen import read_scanlog
     from dyngrid.io.mapserver import load_map
+    from dyngrid.io.outputs import write_json
     from dyngrid.pf.mcl import MCL, MCLConfig
     from dyngrid.rbpf.filter import RBPFConfig, RBPFHMM, SharedBelief
     from dyngrid.sensors.beam import BeamModel, BeamModelConfig
@@ -327,7 +328,7 @@ def main(argv=None) -> int:
     results["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=2))
+    write_json(out, results, indent=2)  # atomically: bench_rbpf_day.py resumes from these files
     print(f"peak RSS {results['peak_rss_mb']:.0f} MB; wrote {out}")
     return 0
 

@@ -12,7 +12,8 @@ Writes one JSON per session under ``--out-dir`` (``<session>.json``, bench_rbpf.
 ``--out`` (default ``benchmarks/results/bench_rbpf_day.json``): per mode the sessions' medians of MCL's and
 RBPF-HMM's update [ms] and of their ratio, with min and max over the sessions.  A session whose JSON exists is
 not run again (``--fresh`` runs them all), so an interrupted run resumes.  Options this script does not know
-go to bench_rbpf.py (e.g. ``--weight-beam-pick even``) and are recorded as ``bench_options``.
+go to bench_rbpf.py (e.g. ``--weight-beam-pick even``) and are recorded as ``bench_options``; the summary's
+``load_average`` holds each session run's own.
 
     python benchmarks/bench_rbpf_day.py --data DAY_DIR --dynamic-dir experiments/results/cache/dynamic \
         [bench_rbpf.py options]
@@ -22,11 +23,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
+
+from dyngrid.io.outputs import write_json
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -79,11 +81,15 @@ def main(argv=None) -> int:
                              "--seed", str(a.seed + k), "--out", str(path), *extra])
             res = json.loads(path.read_text())
             res["map"]["prior"] = "mcl-s"  # built once in a temporary directory
-            path.write_text(json.dumps(res, indent=2))
-        per.append((name, json.loads(path.read_text())))
+            write_json(path, res, indent=2)
+        else:
+            res = json.loads(path.read_text())
+        per.append((name, res))
     summary = {"data": str(day), "dynamic_dir": str(dyn), "updates": a.updates, "seed": a.seed,
                "bench_options": extra, "rbpf": per[0][1]["rbpf"],
-               "machine": per[0][1]["machine"], "load_average": os.getloadavg(), "modes": {}}
+               "machine": per[0][1]["machine"],
+               # each session's 1-minute load average as its run recorded it (not when this summary is written)
+               "load_average": {name: res["load_average"] for name, res in per}, "modes": {}}
     for mode in ("tracking", "global"):
         rows = []
         for name, res in per:
@@ -103,7 +109,7 @@ def main(argv=None) -> int:
               f"({s['ratio_rbpf_over_mcl']['min']:.2f}-{s['ratio_rbpf_over_mcl']['max']:.2f})")
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(summary, indent=2))
+    write_json(out, summary, indent=2)
     print(f"wrote {out}")
     return 0
 

@@ -202,9 +202,10 @@ def _rate(rows, method, key) -> float | None:
 def bench_times(cfg: dict, bench: Path = BENCH) -> dict | None:
     """RBPF-HMM's and MCL's median update [ms] at 500 (tracking) and 10,000 (global) particles in the committed
     bench runs with ``cfg``'s :data:`BENCH_KEYS` on the experiments' prior map (the MCL-S map, the bench's
-    default) and the spaced scans (the bench's default schedule; a run that records none), each from a run whose no-return policy (the bench's, for both filters) is RBPF-HMM's in that
-    mode (:data:`dyngrid.config.RBPF_MAX_RANGE_DEFAULTS` when ``cfg`` gives none), and the files; None when
-    no bench run has them."""
+    default) and the spaced scans (the bench's default schedule, also of a run that records none), each from a
+    run whose no-return policy (the bench's, for both filters) is RBPF-HMM's in that mode
+    (:data:`dyngrid.config.RBPF_MAX_RANGE_DEFAULTS` when ``cfg`` gives none), and the files; None when no bench
+    run has them."""
     from dyngrid.config import RBPF_MAX_RANGE_DEFAULTS, RBPF_WEIGHT_BEAM_PICK_DEFAULTS, RBPF_WEIGHT_BEAMS_DEFAULTS
     from dyngrid.experiments.protocol import EVERY_BEAM
 
