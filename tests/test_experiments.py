@@ -658,6 +658,24 @@ def test_every_experiment_reduced_with_rbpf_and_mcl_tm(tiny_day, tmp_path):
         prepare_day(tiny_day, tmp_path / "pool", need=("dynamic",), learn_method="count")
 
 
+def test_a_cached_grid_without_transition_counts_is_refused(tiny_day, tmp_path):
+    """Grids learned for an experiment carry the counted transitions; a cached one without them (an older
+    dyngrid's) would silently give the "changed" rule by rate alone, so preparing the day again refuses it,
+    naming the file."""
+    import dataclasses
+
+    from dyngrid.experiments.prepare import prepare_day
+    from dyngrid.hmm.dynamic_grid import load_dynamic
+
+    day = prepare_day(tiny_day, tmp_path, need=("dynamic",), learn_method="count", sessions=("s02_0800",))
+    path = day.dynamic_grid("s02_0800")
+    grid = load_dynamic(path)
+    assert grid.transitions is not None and grid.transitions.max() >= 1
+    dataclasses.replace(grid, transitions=None).save(path)
+    with pytest.raises(OptionError, match="no transition counts"):
+        prepare_day(tiny_day, tmp_path, need=("dynamic",), learn_method="count", sessions=("s02_0800",))
+
+
 def test_rows_shared_between_experiments_are_reused_not_recomputed(tiny_day, tmp_path):
     ov = dict(SMALL, runs=1, sessions=("s01_0700", "s02_0800"))
     t = plan_experiment("tracking", tiny_day, tmp_path / "r", dict(ov, methods=("mcl-s",)))

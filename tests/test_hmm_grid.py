@@ -301,3 +301,30 @@ def test_sort_parts_is_the_stable_sort_of_the_joined_records():
     np.testing.assert_array_equal(hit, jh[order])
     np.testing.assert_array_equal(offsets, np.concatenate([[0], np.cumsum(np.bincount(jc, minlength=n_cells))]))
     assert scan.dtype == np.int32 and hit.dtype == np.uint8
+
+
+def test_npz_keeps_transitions_and_the_changed_rule_uses_them(tmp_path: Path):
+    """``transitions`` round-trips through the .npz; a cell with one counted change and rates at the prior is
+    dynamic under "changed" only with the counts; a negative count is refused, naming the key."""
+    dg = small_grid(2)
+    dg.entry_rate[:] = 1e-7
+    dg.exit_rate[:] = 1e-7
+    dg.occupancy[:] = 0.5
+    trans = np.zeros(dg.shape)
+    trans[1, 2] = 1.0
+    p = tmp_path / "dyn.npz"
+    DynamicGrid(dg.entry_rate, dg.exit_rate, dg.occupancy, dg.resolution, dg.origin, dg.last_time,
+                transitions=trans).save(p)
+    back = load_dynamic(p)
+    np.testing.assert_array_equal(back.transitions, trans)
+    m = back.dynamic_mask(rule="changed")
+    assert m[1, 2] and m.sum() == 1
+    assert not dg.dynamic_mask(rule="changed").any()  # the same rates without counts
+    assert back.dynamic_mask(rule="changed", min_transitions=2.0).sum() == 0
+    bad = tmp_path / "neg.npz"
+    with np.load(p) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["transitions"] = -trans
+    np.savez(bad, **arrays)
+    with pytest.raises(InputError, match="transitions"):
+        load_dynamic(bad)

@@ -285,3 +285,74 @@ def test_smoothed_belief_after_the_last_record_is_the_filter():
     res = learn_rates(obs, LearnOptions(method="em", prior_rate=1e-3, prior_time=100.0))
     t = obs.last_time + 300.0
     np.testing.assert_allclose(smoothed_belief_at(obs, res, t), belief_at(obs, res, t), atol=1e-12)
+
+
+def test_transitions_counted_and_a_car_seen_once_after_days_is_changed():
+    """Four days of hourly sessions (7:00-18:00, 20 records each): cell 0 free for three and a half days, then
+    occupied in the last 4 sessions (one entry, never seen leaving); cell 1 a wall; cell 2 a lane; cell 3 a
+    spot occupied 9:00-16:00 every day (one entry and one exit a day).  The learners count the changes
+    (counting: exactly; EM: their expectation, within 0.01 where the sessions show every change); by rate alone the car that came once after days of
+    free data is a wall (its entry rate ~1/(3.5 d) is below the 2/day threshold), by its count it changed."""
+    from dyngrid.hmm.dynamic_grid import dynamic_cells
+
+    days, hours = 4, np.arange(7, 19)
+    sess_t = np.array([d * 86400.0 + h * 3600.0 for d in range(days) for h in hours])
+    n_s = sess_t.size
+    hour = np.tile(hours, days)
+    occupied = np.zeros((4, n_s), bool)
+    occupied[0, -4:] = True
+    occupied[1] = True
+    occupied[3] = (hour >= 9) & (hour <= 16)
+    cells, t, hits, sess = [], [], [], []
+    for c in range(4):
+        for s in range(n_s):
+            cells.append(np.full(20, c))
+            t.append(sess_t[s] + np.arange(20) * 0.5)
+            hits.append(np.full(20, occupied[c, s], np.uint8))
+            sess.append(np.full(20, s, np.int32))
+    obs = CellObservations.from_sequences(GridGeometry(4, 1, 0.1), np.concatenate(cells), np.concatenate(t),
+                                          np.concatenate(hits), np.concatenate(sess))
+    for method in ("count", "em"):
+        res = learn_rates(obs, LearnOptions(method=method))
+        if method == "count":
+            np.testing.assert_array_equal(res.transitions, [1.0, 0.0, 0.0, 2.0 * days])
+        else:  # EM also expects unseen round trips in the gaps between sessions of a cell that flips daily
+            np.testing.assert_allclose(res.transitions[:3], [1.0, 0.0, 0.0], atol=0.01)
+            assert res.transitions[3] >= 2.0 * days
+        pi = stationary(res.entry_rate, res.exit_rate)
+        by_rate = dynamic_cells(res.entry_rate, res.exit_rate, pi, "changed")
+        by_count = dynamic_cells(res.entry_rate, res.exit_rate, pi, "changed", transitions=res.transitions)
+        assert max(res.entry_rate[0], res.exit_rate[0]) < 2.0 / 86400.0, method
+        assert by_rate.tolist() == [False, False, False, True], method
+        assert by_count.tolist() == [True, False, False, True], method
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.integers(2, 12), st.floats(0.05, 0.95))
+def test_counts_add_no_cell_to_the_rate_rule_within_half_a_day(seed, n_sessions, p_occ):
+    """Counting learner, records spanning under half a day (one day of hourly sessions): every cell with a
+    counted change already has a rate above 2/day (one change in at most ``T`` seconds gives at least
+    ``1/(T + β)``), so the "changed" rule with counts is the rule by rate alone there."""
+    from dyngrid.hmm.dynamic_grid import dynamic_cells
+
+    rng = np.random.default_rng(seed)
+    n_cells = 30
+    starts = np.sort(rng.uniform(0.0, 11.5 * 3600.0, n_sessions))
+    cells, t, hits, sess = [], [], [], []
+    for c in range(n_cells):
+        for s in np.flatnonzero(rng.random(n_sessions) < 0.8):
+            k = int(rng.integers(1, 6))
+            cells.append(np.full(k, c))
+            t.append(starts[s] + np.sort(rng.uniform(0.0, 60.0, k)))
+            hits.append((rng.random(k) < p_occ).astype(np.uint8))
+            sess.append(np.full(k, s, np.int32))
+    if not cells:
+        return
+    obs = CellObservations.from_sequences(GridGeometry(n_cells, 1, 0.1), np.concatenate(cells),
+                                          np.concatenate(t), np.concatenate(hits), np.concatenate(sess))
+    res = learn_rates(obs, LearnOptions(method="count"))
+    pi = stationary(res.entry_rate, res.exit_rate)
+    by_rate = dynamic_cells(res.entry_rate, res.exit_rate, pi, "changed")
+    by_count = dynamic_cells(res.entry_rate, res.exit_rate, pi, "changed", transitions=res.transitions)
+    np.testing.assert_array_equal(by_count, by_rate)
+    assert (res.transitions >= 1).any() or not by_rate.any()

@@ -365,10 +365,15 @@ def prepare_day(data_dir, results_dir, *, need=("mcl_s", "gt", "dynamic"), learn
 
     def learned_with(key: str, p: Path, wanted_here: bool) -> None:
         """Refuse a cached grid learned with another estimator than the one asked for."""
+        from dyngrid.io.npz import npz_headers
+
         made = rec.doc["artifacts"][key].get("method")
         if wanted_here and made is not None and made != learn_method:
             raise OptionError(f"the cached dynamic grid {p} was learned with {made}, not {learn_method}; "
                               "use another --out (or --learn " + made + ")")
+        if wanted_here and "transitions" not in npz_headers(str(p)):
+            raise OptionError(f"the cached dynamic grid {p} holds no transition counts (an older dyngrid learned "
+                              "it; the \"changed\" rule needs them): use another --out, or delete the cache")
 
     # ---------------------------------------------------------------- MCL-S: all sessions as one run
     mcl_s = None

@@ -19,6 +19,8 @@ key                shape / dtype    meaning
 ``method``         () str           "em" or "count"
 ``hit_occupied``   (H, W) float64   optional: per-cell P(hit | occ) when EM learned it
 ``hit_free``       (H, W) float64   optional: per-cell P(hit | free) when EM learned it
+``transitions``    (H, W) float64   optional: state changes the learner found in the cell's data
+                                    (``N_01 + N_10``; EM: expected), used by the "changed" rule
 ``model``          () str           optional: "periodic" when the file holds a FreMEn model too
                                     (absent: "hmm", the rates only)
 =================  ===============  ===========================================================
@@ -60,9 +62,11 @@ GRID_KEYS = ("entry_rate", "exit_rate", "occupancy", "stationary")
 
 #: Default threshold of :meth:`DynamicGrid.dynamic_mask`: one full free→occupied→free cycle per ~28 h.
 DEFAULT_FLIP_RATE = 1e-5
-#: Default threshold of the ``"changed"`` rule: twice the learner's prior rate (one change per day,
+#: Default rate threshold of the ``"changed"`` rule: twice the learner's prior rate (one change per day,
 #: :class:`dyngrid.hmm.learn.LearnOptions`), so only a transition in the data lifts a rate above it.
 DEFAULT_CHANGE_RATE = 2.0 / 86400.0
+#: Default count threshold of the ``"changed"`` rule: one state change found in the cell's data.
+DEFAULT_MIN_TRANSITIONS = 1.0
 DYNAMIC_RULES = ("flip", "changed")
 MODELS = ("hmm", "periodic")
 PERIODIC_KEYS = ("periodic_p0", "periodic_amplitude", "periodic_phase", "periodic_index", "periodic_periods",
@@ -72,18 +76,24 @@ MAX_PERIODIC_COMPONENTS = 16
 
 
 def dynamic_cells(entry_rate, exit_rate, stationary, rule: str = "flip", rate_threshold: float = DEFAULT_FLIP_RATE,
-                  change_rate: float = DEFAULT_CHANGE_RATE, min_occupancy: float = 0.01) -> np.ndarray:
+                  change_rate: float = DEFAULT_CHANGE_RATE, min_occupancy: float = 0.01, transitions=None,
+                  min_transitions: float = DEFAULT_MIN_TRANSITIONS) -> np.ndarray:
     """Which cells are effectively dynamic (need per-particle state in the RBPF-HMM).
 
     ``"flip"``: the stationary flip rate ``q_e·q_x/(q_e + q_x)`` exceeds ``rate_threshold`` and the
     stationary occupancy lies in ``[min_occupancy, 1 − min_occupancy]`` — the cell changes back and forth.
-    ``"changed"``: the larger rate exceeds ``change_rate`` and the occupancy is at least ``min_occupancy`` —
-    the data show the cell changing at least once, in either direction.  A parking spot whose car came at
-    8 am and stayed the day has a large entry rate but an exit rate at its prior: its flip rate is that of
-    a wall (it is ``"flip"``-static, occupied, even at 7 am), while ``"changed"`` keeps it dynamic, so a
-    particle can see it empty.  Walls and lanes have rates at or below the prior and stay static; with
-    prior rate ``r`` and ``T`` seconds of data in the state left, one transition gives a rate near
-    ``1/T``, so ``change_rate`` = 2r detects it for ``T`` up to ~half a day.
+    ``"changed"``: the data show the cell changing at least once, in either direction, and its occupancy is
+    at least ``min_occupancy``.  A parking spot whose car came at 8 am and stayed the day has a large entry
+    rate but an exit rate at its prior: its flip rate is that of a wall (it is ``"flip"``-static, occupied,
+    even at 7 am), while ``"changed"`` keeps it dynamic, so a particle can see it empty.
+
+    A change is shown by ``transitions`` (the learner's count of state changes, ``N_01 + N_10``) reaching
+    ``min_transitions``, or by the larger rate exceeding ``change_rate``.  The rate alone fails on long
+    records: with prior rate ``r`` and ``T`` seconds of data in the state left, one transition gives a rate
+    near ``1/T``, above ``change_rate`` = 2r only for ``T`` up to ~half a day, so over several days a car that
+    came once and was not seen leaving is a wall by its rate.  Walls and lanes have no transitions and rates
+    at or below the prior, and stay static.  ``transitions=None`` (grids written without counts): the rate
+    test only.
     """
     qe = np.asarray(entry_rate, dtype=np.float64)
     qx = np.asarray(exit_rate, dtype=np.float64)
@@ -94,7 +104,10 @@ def dynamic_cells(entry_rate, exit_rate, stationary, rule: str = "flip", rate_th
             flip = np.where(s > 0, qe * qx / np.where(s > 0, s, 1.0), 0.0)
         return (flip > float(rate_threshold)) & (pi >= min_occupancy) & (pi <= 1.0 - min_occupancy)
     if rule == "changed":
-        return (np.maximum(qe, qx) > float(change_rate)) & (pi >= min_occupancy)
+        changed = np.maximum(qe, qx) > float(change_rate)
+        if transitions is not None:
+            changed |= np.asarray(transitions, dtype=np.float64) >= float(min_transitions)
+        return changed & (pi >= min_occupancy)
     raise OptionError(f"unknown dynamic-cell rule {rule!r}; valid: {', '.join(DYNAMIC_RULES)}")
 
 
@@ -118,6 +131,8 @@ class DynamicGrid:
         Observation model.
     observations : (H, W) int64 or None
     method : str
+    transitions : (H, W) float64 or None
+        State changes the learner found in each cell's data (:class:`~dyngrid.hmm.learn.LearnResult`).
     source : str or None
     """
 
@@ -135,6 +150,7 @@ class DynamicGrid:
     hit_occupied: np.ndarray | None = None
     hit_free: np.ndarray | None = None
     periodic: object | None = None  # a dyngrid.hmm.periodic.PeriodicModel on the same grid
+    transitions: np.ndarray | None = None
 
     @property
     def model(self) -> str:
@@ -170,7 +186,7 @@ class DynamicGrid:
                                  self.source, field=name)
         if self.observations is None:
             self.observations = np.zeros(shape, dtype=np.int64)
-        for name in ("hit_occupied", "hit_free"):
+        for name in ("hit_occupied", "hit_free", "transitions"):
             a = getattr(self, name)
             if a is not None:
                 a = np.asarray(a, dtype=np.float64)
@@ -243,7 +259,8 @@ class DynamicGrid:
             return np.where(s > 0, self.entry_rate * self.exit_rate / np.where(s > 0, s, 1.0), 0.0)
 
     def dynamic_mask(self, rate_threshold: float = DEFAULT_FLIP_RATE, min_occupancy: float = 0.01,
-                     rule: str = "flip", change_rate: float = DEFAULT_CHANGE_RATE) -> np.ndarray:
+                     rule: str = "flip", change_rate: float = DEFAULT_CHANGE_RATE,
+                     min_transitions: float = DEFAULT_MIN_TRANSITIONS) -> np.ndarray:
         """Cells that are effectively dynamic (:func:`dynamic_cells`; default rule ``"flip"``: flip rate
         (:meth:`flip_rate`) above ``rate_threshold`` [1/s] and stationary occupancy within
         ``[min_occupancy, 1 − min_occupancy]``).
@@ -254,7 +271,7 @@ class DynamicGrid:
         need per-particle state in the RBPF-HMM.
         """
         return dynamic_cells(self.entry_rate, self.exit_rate, self.stationary, rule, rate_threshold, change_rate,
-                             min_occupancy)
+                             min_occupancy, self.transitions, min_transitions)
 
     def holding_times(self) -> tuple[np.ndarray, np.ndarray]:
         """Mean holding times [s]: ``(1/q_e, 1/q_x)`` (free, occupied); ``inf`` where a rate is 0."""
@@ -276,6 +293,8 @@ class DynamicGrid:
         extra = {}
         if self.hit_occupied is not None and self.hit_free is not None:
             extra = dict(hit_occupied=self.hit_occupied, hit_free=self.hit_free)
+        if self.transitions is not None:
+            extra["transitions"] = self.transitions
         if self.periodic is not None:
             pm = self.periodic
             extra.update(model=np.str_("periodic"), periodic_p0=pm.p0, periodic_amplitude=pm.amplitude,
@@ -347,7 +366,7 @@ def load_dynamic(path: str | Path) -> DynamicGrid:
         if shape[0] * shape[1] > MAX_GRID_CELLS:
             raise InputError(f"a grid of {shape[0]} x {shape[1]} cells is more than dyngrid reads "
                              f"({MAX_GRID_CELLS:,} cells, dyngrid.limits.MAX_GRID_CELLS)", path, field="shape")
-        optional = tuple(k for k in ("observations", "hit_occupied", "hit_free") if k in members)
+        optional = tuple(k for k in ("observations", "hit_occupied", "hit_free", "transitions") if k in members)
         for key in GRID_KEYS + optional:
             check_member(members, key, path, shape=shape, kinds="fiu" if key == "observations" else "f")
         arrays = {}
@@ -361,6 +380,8 @@ def load_dynamic(path: str | Path) -> DynamicGrid:
         for key in ("entry_rate", "exit_rate"):
             if np.any(arrays[key] < 0):
                 raise InputError("rates must be >= 0", path, field=key)
+        if "transitions" in arrays and np.any(arrays["transitions"] < 0):
+            raise InputError("transition counts must be >= 0", path, field="transitions")
         for key in ("occupancy", "stationary", "hit_occupied", "hit_free"):
             if key in arrays and np.any((arrays[key] < 0) | (arrays[key] > 1)):
                 raise InputError("probabilities must lie in [0, 1]", path, field=key)
@@ -385,7 +406,7 @@ def load_dynamic(path: str | Path) -> DynamicGrid:
         return DynamicGrid(arrays["entry_rate"], arrays["exit_rate"], arrays["occupancy"], res, tuple(origin),
                            last_time, h_o, h_f, arrays.get("observations"), method, source=path,
                            hit_occupied=arrays.get("hit_occupied"), hit_free=arrays.get("hit_free"),
-                           periodic=periodic)
+                           periodic=periodic, transitions=arrays.get("transitions"))
 
 
 def _load_periodic(members, get, shape, path):
@@ -443,4 +464,5 @@ def from_learn_result(result, geometry: GridGeometry, options, origin=None, peri
                        geometry.resolution, tuple(origin), result.last_time,
                        options.h_o, options.h_f, result.observed.reshape(sh), options.method,
                        hit_occupied=result.hit_occupied.reshape(sh) if learned_h else None,
-                       hit_free=result.hit_free.reshape(sh) if learned_h else None, periodic=periodic)
+                       hit_free=result.hit_free.reshape(sh) if learned_h else None, periodic=periodic,
+                       transitions=None if result.transitions is None else result.transitions.reshape(sh))

@@ -110,7 +110,11 @@ class LearnOptions:
 
 @dataclass
 class LearnResult:
-    """Per-cell learned parameters, flat ``(C,)`` arrays (NaN-free; unobserved cells carry the prior)."""
+    """Per-cell learned parameters, flat ``(C,)`` arrays (NaN-free; unobserved cells carry the prior).
+
+    ``transitions``: the state changes the learner found in each cell's data, ``N_01 + N_10`` (counting: whole
+    changes between sessions; EM: their expectation under the learned parameters); 0 for unobserved cells.
+    """
 
     entry_rate: np.ndarray
     exit_rate: np.ndarray
@@ -122,6 +126,7 @@ class LearnResult:
     last_time: float
     hit_occupied: np.ndarray | None = None
     hit_free: np.ndarray | None = None
+    transitions: np.ndarray | None = None
 
 
 # -------------------------------------------------------------------------------------------- EM kernels
@@ -242,7 +247,8 @@ def em_cell(times, hits, q_e, q_x, p0, h_o, h_f, alpha, beta, max_iter, tol, fbu
     pseudo-observations centred on the given ``h_o``, ``h_f`` (``h_o`` kept ≥ ``h_f`` + 0.1 so the states keep
     their meaning).  Stops when an iteration raises the objective by less than ``tol`` nats.
 
-    Returns ``(q_e, q_x, p0, h_o, h_f, p_last, objective, iterations)``.
+    Returns ``(q_e, q_x, p0, h_o, h_f, p_last, objective, iterations, transitions)``; ``transitions`` is
+    ``E[N_01] + E[N_10]`` under the returned parameters.
     """
     h_o0 = h_o
     h_f0 = h_f
@@ -250,10 +256,12 @@ def em_cell(times, hits, q_e, q_x, p0, h_o, h_f, alpha, beta, max_iter, tol, fbu
     prev = -np.inf
     K = times.shape[0]
     converged = False
+    n_trans = 0.0
     for it in range(1, max_iter + 1):
         ll, n01, n10, t0, t1, gam, g_occ, g_oh, g_fh = em_estep(times, hits, q_e, q_x, p0, h_o, h_f, fbuf,
                                                                  obuf)
         obj = _objective(ll, q_e, q_x, h_o, h_f, alpha, beta, kappa, h_o0, h_f0)
+        n_trans = n01 + n10
         if obj - prev < tol:
             converged = True
             break
@@ -270,15 +278,16 @@ def em_cell(times, hits, q_e, q_x, p0, h_o, h_f, alpha, beta, max_iter, tol, fbu
             h_f = hf
     if not converged:
         # max_iter reached: evaluate the last update
-        ll = em_estep(times, hits, q_e, q_x, p0, h_o, h_f, fbuf, obuf)[0]
+        ll, n01, n10 = em_estep(times, hits, q_e, q_x, p0, h_o, h_f, fbuf, obuf)[:3]
         obj = _objective(ll, q_e, q_x, h_o, h_f, alpha, beta, kappa, h_o0, h_f0)
+        n_trans = n01 + n10
     # on a normal stop the parameters are those of the last E-step (the one that showed convergence)
-    return q_e, q_x, p0, h_o, h_f, fbuf[K - 1], obj, it
+    return q_e, q_x, p0, h_o, h_f, fbuf[K - 1], obj, it, n_trans
 
 
 @njit(**NJIT_PARALLEL)
 def _em_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, q_e0, q_x0, p00, h_o, h_f, alpha, beta,
-              max_iter, tol, kappa, out_qe, out_qx, out_p0, out_ho, out_hf, out_plast, out_ll, out_it):
+              max_iter, tol, kappa, out_qe, out_qx, out_p0, out_ho, out_hf, out_plast, out_ll, out_it, out_n):
     for j in prange(cell_ids.shape[0]):
         c = cell_ids[j]
         lo = offsets[c]
@@ -289,7 +298,7 @@ def _em_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, q_e0, q_x0, p00,
             times[k] = scan_times[rec_scan[lo + k]]
         fbuf = np.empty(K, dtype=np.float64)
         obuf = np.empty(K, dtype=np.float64)
-        qe, qx, p0, ho, hf, pl, ll, it = em_cell(times, rec_hit[lo:hi], q_e0[j], q_x0[j], p00[j], h_o, h_f,
+        qe, qx, p0, ho, hf, pl, ll, it, n = em_cell(times, rec_hit[lo:hi], q_e0[j], q_x0[j], p00[j], h_o, h_f,
                                                  alpha, beta, max_iter, tol, fbuf, obuf, kappa)
         out_qe[j] = qe
         out_qx[j] = qx
@@ -299,6 +308,7 @@ def _em_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, q_e0, q_x0, p00,
         out_plast[j] = pl
         out_ll[j] = ll
         out_it[j] = it
+        out_n[j] = n
 
 
 # ----------------------------------------------------------------------------------------- count kernel
@@ -321,7 +331,7 @@ def session_run(k, hi, rec_scan, rec_hit, scan_times, scan_session, llr_hit, llr
 
 @njit(**NJIT_PARALLEL)
 def _count_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, scan_session, llr_hit, llr_miss,
-                 alpha, beta, out_qe, out_qx, out_first):
+                 alpha, beta, out_qe, out_qx, out_first, out_n):
     for j in prange(cell_ids.shape[0]):
         c = cell_ids[j]
         lo = offsets[c]
@@ -358,6 +368,7 @@ def _count_cells(cell_ids, offsets, rec_scan, rec_hit, scan_times, scan_session,
         out_qe[j] = (n01 + alpha) / (t0 + beta)
         out_qx[j] = (n10 + alpha) / (t1 + beta)
         out_first[j] = first
+        out_n[j] = n01 + n10
 
 
 @njit(**NJIT)
@@ -457,7 +468,8 @@ def learn_rates(obs, options: LearnOptions | None = None, prior_occupancy=None) 
     args = (cell_ids, obs.cell_offsets, obs.scan, obs.hit, obs.scan_times)
     llr_hit = math.log(opt.h_o / opt.h_f)
     llr_miss = math.log((1.0 - opt.h_o) / (1.0 - opt.h_f))
-    _count_cells(*args, obs.scan_session, llr_hit, llr_miss, alpha, beta, qe, qx, first)
+    trans = np.empty(n)
+    _count_cells(*args, obs.scan_session, llr_hit, llr_miss, alpha, beta, qe, qx, first, trans)
     loglik = np.full(n, np.nan)
     iters = np.zeros(n, dtype=np.int64)
     ho = np.full(n, opt.h_o)
@@ -467,7 +479,7 @@ def learn_rates(obs, options: LearnOptions | None = None, prior_occupancy=None) 
         out = [np.empty(n) for _ in range(7)]
         kappa = float(opt.observation_prior) if opt.learn_observation else 0.0
         _em_cells(*args, qe.copy(), qx.copy(), p0, opt.h_o, opt.h_f, alpha, beta, int(opt.max_iter),
-                  float(opt.tol), kappa, *out, iters)
+                  float(opt.tol), kappa, *out, iters, trans)
         qe, qx, p_init, ho, hf, _, loglik = out
     else:
         p_init = stationary(qe, qx)
@@ -500,8 +512,10 @@ def learn_rates(obs, options: LearnOptions | None = None, prior_occupancy=None) 
     hf_full = np.full(n_cells, opt.h_f)
     ho_full[cell_ids] = ho
     hf_full[cell_ids] = hf
+    trans_full = np.zeros(n_cells)
+    trans_full[cell_ids] = trans
     return LearnResult(entry, exit_, initial, occupancy, counts.astype(np.int64), ll_full, it_full, last_time,
-                       ho_full, hf_full)
+                       ho_full, hf_full, trans_full)
 
 
 def belief_at(obs, result: LearnResult, t_end: float, unseen: float | None = None) -> np.ndarray:

@@ -104,11 +104,13 @@ class RBPFConfig:
         this [1/s] and its stationary occupancy lies in [0.01, 0.99] (default: one cycle per ~28 h).
     dynamic_rule : {"flip", "changed"}
         Which cells carry per-particle state (:func:`dyngrid.hmm.dynamic_grid.dynamic_cells`): ``"flip"`` by
-        ``rate_threshold`` (the paper's); ``"changed"`` (default) every cell whose larger rate exceeds
-        ``change_rate`` and whose occupancy is at least 0.01 — also the spots whose car came and stayed, which
-        "flip" makes walls.
+        ``rate_threshold`` (the paper's); ``"changed"`` (default) every cell whose data show a change of state
+        (at least one counted transition, or a larger rate above ``change_rate``) and whose occupancy is at
+        least 0.01 — also the spots whose car came and stayed, which "flip" makes walls.
     change_rate : float
-        [1/s] the ``"changed"`` rule's threshold (default twice the learner's prior rate, 2/day).
+        [1/s] the ``"changed"`` rule's rate threshold (default twice the learner's prior rate, 2/day); a grid
+        with counted transitions (:attr:`~dyngrid.hmm.dynamic_grid.DynamicGrid.transitions`) also takes every
+        cell with at least one.
     max_rate : float
         Cap on ``q_e + q_x`` [1/s] (π kept), so that cells flipping fast (sensor noise on object edges, people
         walking) keep their prior for minutes, not seconds: the localizer models *semi-static* change.
